@@ -1,0 +1,408 @@
+"""Finding the H marking in an image: its 8 edge lines, 16 grid points and 12 corners.
+
+Pipeline (all adaptive, no fixed global threshold):
+
+1. Candidate regions: the image (or a half-size copy, for large frames) against its local mean
+   over a window that scales with the image, once for bright and once for dark regions; the
+   outlines of the connected regions are traced.
+2. Shape: each outline is undistorted (so edges are straight under lens distortion), reduced to
+   12 vertices, and kept only if its pattern of convex and re-entrant corners is that of an H.
+3. Sub-pixel edges: intensity profiles across each of the 12 sides are read from the raw image
+   at their distorted positions; the edge is where a profile crosses halfway between its inside
+   and outside levels. Each marker line (4 in set A, 4 in set B) is a total-least-squares fit to
+   the edge points of all sides lying on it, in undistorted coordinates.
+4. Sets A and B are told apart by the cross ratios of their intersections (the paper's test),
+   which must match the configured marker; contrast and edge support must be sufficient.
+
+Pose and the final check (reprojection of all 16 grid points) are done by
+:class:`helipad_pose.estimator.Estimator`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .marker import OUTLINE_CONVEX, OUTLINE_GRID_INDEX, OUTLINE_SIDE_LINE, HMarker, cross_ratio
+from .pose import grid_from_lines
+
+POLARITIES = ('auto', 'light', 'dark')
+_PATTERN = ''.join('C' if c else 'X' for c in OUTLINE_CONVEX)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Detector settings; the defaults suit 640×480 to 4K cameras.
+
+    Attributes:
+        polarity: ``auto``, ``light`` (bright H on a darker pad, ICAO) or ``dark`` (dark H).
+        min_size_px: smallest H outline extent considered, pixels.
+        window_fraction: local-mean window as a fraction of the smaller image side.
+        threshold_offset: grey levels above/below the local mean that count as H.
+        min_contrast: smallest H-to-background step at the edges, grey levels.
+        cross_ratio_tolerance: allowed relative deviation of the measured cross ratios.
+        min_edge_support: fraction of edge samples per line that must find a clean edge.
+        max_candidates: stop after this many shape candidates per image (bounds the time).
+    """
+
+    polarity: str = 'auto'
+    min_size_px: float = 16.0
+    window_fraction: float = 0.25
+    threshold_offset: float = 6.0
+    min_contrast: float = 12.0
+    cross_ratio_tolerance: float = 0.3
+    min_edge_support: float = 0.5
+    max_candidates: int = 40
+
+    def __post_init__(self) -> None:
+        if self.polarity not in POLARITIES:
+            raise ValueError(f'polarity must be one of {POLARITIES}, got {self.polarity!r}')
+        for name in ('min_size_px', 'window_fraction', 'threshold_offset', 'min_contrast',
+                     'cross_ratio_tolerance', 'min_edge_support'):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f'{name} must be finite and >= 0, got {v}')
+        if not 0 < self.window_fraction <= 1:
+            raise ValueError('window_fraction must be in (0, 1]')
+
+
+@dataclass
+class Candidate:
+    """An H found in the image, before pose.
+
+    Coordinates are *normalized* (undistorted rays) unless named ``_px`` (raw-image pixels).
+    Grid and lines follow the marker numbering: ``grid[i, j] = A_i ∩ B_j``.
+    """
+
+    lines_a: np.ndarray          # (4, 3) homogeneous, normalized coordinates
+    lines_b: np.ndarray          # (4, 3)
+    grid: np.ndarray             # (4, 4, 2) normalized
+    weights: np.ndarray          # (4, 4) relative confidence of each grid point
+    polarity: str                # 'light' or 'dark': the H is brighter / darker
+    contrast: float              # median edge step, grey levels
+    edge_support: float          # fraction of edge samples that found an edge
+    cross_ratios: tuple[float, float]   # measured (A, B)
+    outline_px: np.ndarray       # (12, 2) the coarse outline it came from, raw pixels
+
+
+# Step 1: candidate outlines ---------------------------------------------------------------------
+
+def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, float]]:
+    """Traced region outlines (raw-image pixel coordinates) and the scale they were found at."""
+    h, w = gray.shape
+    scale = 1.0
+    search = gray
+    while max(search.shape) > 1000:
+        search = cv2.pyrDown(search)
+        scale *= 2.0
+    sh, sw = search.shape
+    k = int(cfg.window_fraction * min(sh, sw)) | 1
+    k = max(k, 15)
+    mean = cv2.blur(search, (k, k), borderType=cv2.BORDER_REFLECT)
+    diff = search - mean
+    # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
+    sample = diff[::4, ::4]
+    sigma = 1.4826 * float(np.median(np.abs(sample)))
+    offset = max(cfg.threshold_offset, 0.8 * sigma)
+    binaries = []
+    if cfg.polarity in ('auto', 'light'):
+        binaries.append((diff > offset).astype(np.uint8))
+    if cfg.polarity in ('auto', 'dark'):
+        binaries.append((diff < -offset).astype(np.uint8))
+    min_span = cfg.min_size_px / scale
+    out = []
+    for b in binaries:
+        contours, _ = cv2.findContours(b, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+        for c in contours:
+            if len(c) < 10:
+                continue
+            x, y, bw, bh = cv2.boundingRect(c)
+            if max(bw, bh) < min_span or bw >= sw - 1 or bh >= sh - 1:
+                continue
+            pts = c.reshape(-1, 2).astype(np.float64)
+            # Pyramid pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
+            out.append((pts * scale + (scale - 1) / 2.0, scale))
+    return out
+
+
+# Step 2: shape -----------------------------------------------------------------------------------
+
+def _signed_area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _reduce_to(poly: np.ndarray, n: int) -> np.ndarray:
+    """Drop the least significant vertex (smallest triangle area) until ``n`` remain."""
+    p = [tuple(v) for v in poly.tolist()]
+    while len(p) > n:
+        m = len(p)
+        best, best_k = None, 0
+        for k in range(m):
+            (ax, ay), (bx, by), (cx, cy) = p[k - 1], p[k], p[(k + 1) % m]
+            area = abs((bx - ax) * (cy - ay) - (cx - ax) * (by - ay))
+            if best is None or area < best:
+                best, best_k = area, k
+        del p[best_k]
+    return np.array(p)
+
+
+def _h_outline(contour: np.ndarray, camera: Camera) -> np.ndarray | None:
+    """12 outline vertices (ideal pixels) in :data:`OUTLINE_GRID_INDEX` order, or None.
+
+    One of the two symmetric starts is returned; the caller resolves the 180° ambiguity.
+
+    Args:
+        contour: (N, 2) closed outline in raw-image pixels.
+        camera: to undistort the outline, so that the H's edges are straight.
+    """
+    c32 = contour.astype(np.float32).reshape(-1, 1, 2)
+    area = abs(cv2.contourArea(c32))
+    if area < 20:
+        return None
+    hull_area = cv2.contourArea(cv2.convexHull(c32))
+    solidity = area / max(hull_area, 1e-9)
+    if not 0.25 <= solidity <= 0.85:
+        return None
+    # An H has exactly two deep bays in its convex hull (the gaps between the legs).
+    ci = contour.astype(np.int32).reshape(-1, 1, 2)
+    try:
+        defects = cv2.convexityDefects(ci, cv2.convexHull(ci, returnPoints=False))
+    except cv2.error:  # self-intersecting traces of thin regions
+        return None
+    if defects is None or len(defects) < 2:
+        return None
+    depth = np.sort(defects.reshape(-1, 4)[:, 3])[::-1] / 256.0
+    x, y, bw, bh = cv2.boundingRect(ci)
+    if depth[1] < 0.12 * max(bw, bh) or (len(depth) > 2 and depth[2] > 0.5 * depth[1]):
+        return None
+    # Simplify in raw pixels (cheap), then undistort only the vertices: the sub-pixel stage
+    # re-measures every edge, so the vertices need only be close.
+    eps = max(1.0, 0.01 * max(bw, bh))
+    poly = cv2.approxPolyDP(c32, eps, True)
+    if len(poly) > 24:
+        poly = cv2.approxPolyDP(c32, 2 * eps, True)
+    elif len(poly) < 12:
+        poly = cv2.approxPolyDP(c32, 0.5 * eps, True)
+    if not 12 <= len(poly) <= 24:
+        return None
+    poly = camera.pixels_to_ideal(poly.reshape(-1, 2))
+    poly = _reduce_to(poly, 12)
+    # A front-facing H, in OUTLINE order, runs counter-clockwise on screen (negative signed
+    # area with y down); a loop traced the other way round is reversed.
+    if _signed_area(poly) > 0:
+        poly = poly[::-1]
+    prev, nxt = np.roll(poly, 1, axis=0), np.roll(poly, -1, axis=0)
+    cross = ((poly[:, 0] - prev[:, 0]) * (nxt[:, 1] - poly[:, 1])
+             - (poly[:, 1] - prev[:, 1]) * (nxt[:, 0] - poly[:, 0]))
+    pattern = ''.join('C' if c < 0 else 'X' for c in cross.tolist())
+    shift = (pattern * 2).find(_PATTERN)
+    if shift < 0:
+        return None
+    return np.roll(poly, -shift, axis=0)
+
+
+# Step 3: sub-pixel edges -------------------------------------------------------------------------
+
+def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
+                 ) -> tuple[list[np.ndarray], list[np.ndarray], float, float]:
+    """Sub-pixel edge points (ideal pixels) along each of the 12 sides.
+
+    Returns:
+        (points per side, contrast per side's samples, overall support fraction, polarity sign
+        (+1 when the inside is brighter)).
+    """
+    nxt = np.roll(outline, -1, axis=0)
+    seg = nxt - outline
+    length = np.linalg.norm(seg, axis=1)
+    # Profiles may reach no further than about half a stroke on either side; the four
+    # shortest sides are the leg ends, one stroke wide.
+    short = np.sort(length)[:4].mean()
+    half = float(np.clip(0.4 * short, 1.0, 10.0))
+    n_prof = int(np.clip(np.ceil(2 * half / 0.5), 5, 41)) | 1
+    offs = np.linspace(-half, half, n_prof)
+    tangents = seg / np.maximum(length[:, None], 1e-9)
+    # For a loop with negative signed area (y down), (-ty, tx) points out of the H.
+    normals = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+    all_pts, all_idx = [], []
+    for k in range(12):
+        n_s = int(np.clip(length[k] / 1.5, 3, 60))
+        s = np.linspace(0.15, 0.85, n_s)
+        base = outline[k] + s[:, None] * seg[k]
+        prof = base[:, None, :] + offs[None, :, None] * normals[k]
+        all_pts.append(prof.reshape(-1, 2))
+        all_idx.append(np.full(n_s, k))
+    pts_ideal = np.vstack(all_pts)
+    side = np.concatenate(all_idx)
+    raw = camera.ideal_to_pixels(pts_ideal).astype(np.float32)
+    vals = cv2.remap(gray, raw[:, 0].reshape(-1, n_prof), raw[:, 1].reshape(-1, n_prof),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    inside = vals[:, :2].mean(axis=1)     # negative offsets: interior side
+    outside = vals[:, -2:].mean(axis=1)
+    step = outside - inside
+    sign = -np.sign(np.nanmedian(step))   # +1: the H is brighter than its surroundings
+    if sign == 0 or not np.isfinite(sign):
+        return [], [], 0.0, 0.0
+    level = 0.5 * (inside + outside)
+    # Work on profiles that rise from inside to outside: flip the bright-H case.
+    v = (vals - level[:, None]) * (-sign)
+    ok = np.isfinite(v).all(axis=1) & (np.abs(step) > 0) & (np.sign(step) == -sign)
+    # The first crossing of zero from the inside (v < 0 -> v >= 0).
+    neg = v < 0
+    cross_idx = np.argmax(~neg, axis=1)
+    ok &= cross_idx > 0
+    ok &= neg[:, :1].ravel()
+    # Reject profiles that cross back (another edge within the window).
+    after = np.where(np.arange(n_prof)[None, :] >= cross_idx[:, None], neg, False)
+    ok &= ~after.any(axis=1)
+    ci = np.clip(cross_idx, 1, n_prof - 1)
+    r = np.arange(len(v))
+    v0, v1 = v[r, ci - 1], v[r, ci]
+    frac = np.where(np.abs(v1 - v0) > 1e-9, -v0 / (v1 - v0), 0.5)
+    off = offs[ci - 1] + frac * (offs[1] - offs[0])
+    base = pts_ideal.reshape(-1, n_prof, 2)[:, n_prof // 2]
+    normals_s = normals[side]
+    edge = base + off[:, None] * normals_s
+    per_side, per_contrast = [], []
+    for k in range(12):
+        sel = ok & (side == k)
+        per_side.append(edge[sel])
+        per_contrast.append(np.abs(step[sel]))
+    support = float(ok.mean()) if len(ok) else 0.0
+    return per_side, per_contrast, support, float(sign)
+
+
+def _fit_line(points: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """TLS line (a, b, c) through points with one 3-MAD outlier pass; also the RMS distance."""
+    if len(points) < 3:
+        return None
+    for _ in range(2):
+        c = points.mean(axis=0)
+        _, _, vt = np.linalg.svd(points - c, full_matrices=False)
+        n = vt[-1]
+        d = (points - c) @ n
+        mad = np.median(np.abs(d)) * 1.4826 + 0.05
+        keep = np.abs(d) <= 3 * mad
+        if keep.all() or keep.sum() < 3:
+            break
+        points = points[keep]
+    line = np.array([n[0], n[1], -n @ c])
+    return line, float(np.sqrt(np.mean(d ** 2)))
+
+
+def _ideal_line_to_normalized(line: np.ndarray, K: np.ndarray) -> np.ndarray:
+    # x_ideal = K x_norm  =>  l_norm = Kᵀ l_ideal
+    ln = K.T @ line
+    return ln / np.linalg.norm(ln[:2])
+
+
+# Candidates ---------------------------------------------------------------------------------------
+
+def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
+                    config: DetectorConfig = DetectorConfig()) -> list[Candidate]:
+    """All H candidates in a greyscale image that pass the shape, edge and cross-ratio checks.
+
+    Args:
+        gray: (H, W) float32 grey levels (see :func:`helipad_pose.image.to_gray`).
+        camera: the calibration of this image (raw, distorted images are fine).
+        marker: the configured marking; its cross ratios must match.
+        config: detector settings.
+
+    Returns:
+        Candidates, largest first; duplicates (the same H traced twice) removed.
+    """
+    cands: list[Candidate] = []
+    expected_a, expected_b = marker.cross_ratio_a, marker.cross_ratio_b
+    outlines = _outlines(gray, config)
+    outlines.sort(key=lambda o: -len(o[0]))
+    tried = 0
+    centres: list[np.ndarray] = []
+    for pts, _scale in outlines:
+        poly = _h_outline(pts, camera)
+        if poly is None:
+            continue
+        centre = poly.mean(axis=0)
+        span = float(np.max(np.ptp(poly, axis=0)))
+        if any(np.linalg.norm(centre - c) < 0.1 * span for c in centres):
+            continue
+        tried += 1
+        if tried > config.max_candidates:
+            break
+        cand = _refine_candidate(gray, camera, poly, config, expected_a, expected_b)
+        if cand is None:
+            continue
+        centres.append(centre)
+        cands.append(cand)
+    return cands
+
+
+def _fit_marker_lines(gray, camera, poly, cfg):
+    """One pass of edge sampling and line fitting around a 12-vertex outline (ideal pixels)."""
+    per_side, per_contrast, support, sign = _edge_points(gray, camera, poly)
+    if not per_side or support < cfg.min_edge_support:
+        return None
+    groups: dict[tuple[str, int], list[np.ndarray]] = {}
+    for k, key in enumerate(OUTLINE_SIDE_LINE):
+        groups.setdefault(key, []).append(per_side[k])
+    lines, fit_rms = {}, {}
+    for key, chunks in groups.items():
+        fit = _fit_line(np.vstack(chunks))
+        if fit is None:
+            return None
+        lines[key] = _ideal_line_to_normalized(fit[0], camera.K)
+        fit_rms[key] = fit[1]
+    lines_a = np.array([lines[('A', i)] for i in range(4)])
+    lines_b = np.array([lines[('B', j)] for j in range(4)])
+    try:
+        grid = grid_from_lines(lines_a, lines_b)
+    except ArithmeticError:
+        return None
+    if not np.all(np.isfinite(grid)):
+        return None
+    contrast = float(np.median(np.concatenate(per_contrast)))
+    return lines_a, lines_b, grid, fit_rms, support, sign, contrast
+
+
+def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candidate | None:
+    outline_px = camera.ideal_to_pixels(poly)
+    fit = None
+    # The traced outline's vertices can be a few pixels off (rounded, blurred corners); the
+    # corners of the fitted lines are much better, so sample again around those.
+    for _ in range(3):
+        new = _fit_marker_lines(gray, camera, poly, cfg)
+        if new is None:
+            break
+        fit = new
+        corners = camera.normalized_to_ideal(grid_to_corners(fit[2]))
+        moved = float(np.abs(corners - poly).max())
+        poly = corners
+        if moved < 0.05:
+            break
+    if fit is None:
+        return None
+    lines_a, lines_b, grid, fit_rms, support, sign, contrast = fit
+    polarity = 'light' if sign > 0 else 'dark'
+    if cfg.polarity != 'auto' and polarity != cfg.polarity:
+        return None
+    if contrast < cfg.min_contrast:
+        return None
+    cr_a = float(np.mean([cross_ratio(grid[i, :]) for i in range(4)]))
+    cr_b = float(np.mean([cross_ratio(grid[:, j]) for j in range(4)]))
+    tol = cfg.cross_ratio_tolerance
+    if abs(cr_a - expected_a) > tol * expected_a or abs(cr_b - expected_b) > tol * expected_b:
+        return None
+    # Per-point weight from how well its two lines fit their edge points (pixels).
+    ra = np.array([fit_rms[('A', i)] for i in range(4)])
+    rb = np.array([fit_rms[('B', j)] for j in range(4)])
+    weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
+    weights /= weights.mean()
+    return Candidate(lines_a, lines_b, grid, weights, polarity, contrast, support, (cr_a, cr_b),
+                     outline_px)
+
+
+def grid_to_corners(grid: np.ndarray) -> np.ndarray:
+    """(12, 2) outline corners from a (4, 4, 2) grid, in :data:`OUTLINE_GRID_INDEX` order."""
+    return np.array([grid[i, j] for i, j in OUTLINE_GRID_INDEX])

@@ -1,0 +1,179 @@
+"""From an image to the landing site's pose: detector + pose core + verification.
+
+The 180° symmetry of the H: both answers (R and R·Rz(π), same position) explain an image
+equally. :meth:`Estimator.process` reports the one closest to ``reference_rotation`` when given
+(e.g. the previous estimate), otherwise the one whose marker +y axis points more along
+``heading_hint`` (camera optical frame; default (0, -1, 0), the top of the image). Corners and
+grid are numbered for the reported answer.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .detect import Candidate, DetectorConfig, find_candidates, grid_to_corners
+from .errors import DegenerateGeometryError, ImageFormatError
+from .frames import quaternion_from_matrix
+from .image import to_gray
+from .marker import HMarker
+from .pose import METHODS, PoseEstimate, estimate_pose, flip_symmetric, prefers_flip
+
+
+@dataclass
+class Detection:
+    """One detected H and its pose.
+
+    Attributes:
+        position: (3,) H centre in the camera optical frame, metres.
+        rotation: (3, 3) marker frame -> camera optical frame.
+        quaternion: (x, y, z, w) of ``rotation``.
+        corners: (12, 2) outline corners in the input image (raw pixels), ``HMarker.corners``
+            order.
+        grid: (4, 4, 2) the 16 line intersections ``A_i ∩ B_j`` in the input image (raw pixels).
+        reprojection_rms: RMS reprojection error of the 16 grid points, pixels.
+        covariance: (6, 6) of [x y z rx ry rz], camera frame (metres, radians).
+        method: pose method used. polarity: ``light`` or ``dark`` H.
+        cross_ratios: measured (A, B) cross ratios.
+        orthogonality_defect_deg: angle defect of the raw vanishing directions (paper Table 1).
+        span_px: extent of the outline in the image. score: ranking (higher is better).
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    quaternion: tuple[float, float, float, float]
+    corners: np.ndarray
+    grid: np.ndarray
+    reprojection_rms: float
+    covariance: np.ndarray
+    method: str
+    polarity: str
+    cross_ratios: tuple[float, float]
+    orthogonality_defect_deg: float
+    span_px: float
+    contrast: float
+    score: float
+    lines_a: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
+    lines_b: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
+
+    @property
+    def distance(self) -> float:
+        """Distance from the camera to the H centre, metres."""
+        return float(np.linalg.norm(self.position))
+
+
+class Estimator:
+    """Finds H markings in images from one calibrated camera and estimates their poses.
+
+    Args:
+        camera: calibration of the images that will be passed (raw images with their
+            distortion are fine).
+        marker: the marking's dimensions (default ICAO).
+        method: ``robust`` (default) or ``paper``.
+        config: detector settings.
+        max_reprojection_px: a candidate is accepted only if its 16 grid points reproject
+            within this RMS (plus 0.5 % of its size, for large close-up markings), pixels.
+        heading_hint: (3,) camera-frame direction the marker +y axis should prefer.
+    """
+
+    def __init__(self, camera: Camera, marker: HMarker | None = None, method: str = 'robust',
+                 config: DetectorConfig | None = None, max_reprojection_px: float = 1.5,
+                 heading_hint: tuple[float, float, float] = (0.0, -1.0, 0.0)) -> None:
+        if method not in METHODS:
+            raise ValueError(f'method must be one of {METHODS}, got {method!r}')
+        if not (np.isfinite(max_reprojection_px) and max_reprojection_px > 0):
+            raise ValueError('max_reprojection_px must be > 0')
+        hint = np.asarray(heading_hint, dtype=float)
+        if hint.shape != (3,) or not np.all(np.isfinite(hint)) or np.linalg.norm(hint) == 0:
+            raise ValueError('heading_hint must be a non-zero 3-vector')
+        self.camera = camera
+        self.marker = marker or HMarker()
+        self.method = method
+        self.config = config or DetectorConfig()
+        self.max_reprojection_px = float(max_reprojection_px)
+        self.heading_hint = hint / np.linalg.norm(hint)
+        #: Why the last candidate was rejected (for diagnostics), or '' after a detection.
+        self.last_rejection = ''
+        #: Wall time of the last call, milliseconds.
+        self.last_elapsed_ms = 0.0
+
+    def process(self, image: np.ndarray, encoding: str | None = None,
+                reference_rotation: np.ndarray | None = None) -> Detection | None:
+        """The best detection in ``image``, or None.
+
+        Raises:
+            ImageFormatError: for images that cannot be interpreted.
+        """
+        found = self.process_all(image, encoding, reference_rotation)
+        return found[0] if found else None
+
+    def process_all(self, image: np.ndarray, encoding: str | None = None,
+                    reference_rotation: np.ndarray | None = None) -> list[Detection]:
+        """Every H detected in ``image``, best first."""
+        t0 = time.perf_counter()
+        gray = to_gray(image, encoding)
+        cam = self.camera
+        if cam.width and cam.height and (gray.shape[1], gray.shape[0]) != (cam.width,
+                                                                          cam.height):
+            raise ImageFormatError(
+                f'image is {gray.shape[1]}x{gray.shape[0]} but the camera calibration is for '
+                f'{cam.width}x{cam.height}')
+        cands = find_candidates(gray, cam, self.marker, self.config)
+        detections = []
+        self.last_rejection = 'no H-shaped outline' if not cands else ''
+        for cand in cands:
+            det = self._verify(cand, reference_rotation)
+            if det is not None:
+                detections.append(det)
+        detections.sort(key=lambda d: -d.score)
+        if detections:
+            self.last_rejection = ''
+        self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
+        return detections
+
+    def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | None:
+        focal = (self.camera.fx, self.camera.fy)
+        try:
+            # The robust fit is the consistency check for either output method.
+            check = estimate_pose(cand.grid, self.marker, 'robust', lines_a=cand.lines_a,
+                                  lines_b=cand.lines_b, focal=focal, weights=cand.weights)
+        except DegenerateGeometryError as err:
+            self.last_rejection = f'pose: {err}'
+            return None
+        grid_px = self.camera.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
+        span = float(np.max(np.ptp(grid_px.reshape(16, 2), axis=0)))
+        limit = self.max_reprojection_px + 0.005 * span
+        if check.reprojection_rms > limit:
+            self.last_rejection = (f'reprojection RMS {check.reprojection_rms:.2f} px > '
+                                   f'{limit:.2f} px')
+            return None
+        if self.method == 'robust':
+            est = check
+        else:
+            try:
+                est = estimate_pose(cand.grid, self.marker, self.method, lines_a=cand.lines_a,
+                                    lines_b=cand.lines_b, focal=focal)
+            except DegenerateGeometryError as err:
+                self.last_rejection = f'{self.method}: {err}'
+                return None
+        return self._make_detection(est, cand, grid_px, span, reference)
+
+    def _make_detection(self, est: PoseEstimate, cand: Candidate, grid_px: np.ndarray,
+                        span: float, reference: np.ndarray | None) -> Detection:
+        lines_a, lines_b = cand.lines_a, cand.lines_b
+        if prefers_flip(est.rotation, reference, self.heading_hint):
+            est = flip_symmetric(est)
+            grid_px = grid_px[::-1, ::-1]
+            lines_a, lines_b = lines_a[::-1], lines_b[::-1]
+        score = span * cand.edge_support / (est.reprojection_rms + 0.2)
+        return Detection(
+            position=est.translation, rotation=est.rotation,
+            quaternion=quaternion_from_matrix(est.rotation),
+            corners=grid_to_corners(grid_px), grid=grid_px.copy(),
+            reprojection_rms=est.reprojection_rms, covariance=est.covariance,
+            method=est.method, polarity=cand.polarity, cross_ratios=cand.cross_ratios,
+            orthogonality_defect_deg=est.orthogonality_defect_deg, span_px=span,
+            contrast=cand.contrast, score=score, lines_a=lines_a, lines_b=lines_b)
