@@ -21,6 +21,7 @@ Pose and the final check (reprojection of all 16 grid points) are done by
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Callable, Iterator
 
 import cv2
 import numpy as np
@@ -90,8 +91,9 @@ class Candidate:
 
 # Step 1: candidate outlines ---------------------------------------------------------------------
 
-def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, float]]:
-    """Traced region outlines (raw-image pixel coordinates) and the scale they were found at."""
+def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, int]]:
+    """Traced region outlines (raw-image pixel coordinates), each with its sign (+1: a region
+    brighter than its surroundings, -1: darker)."""
     h, w = gray.shape
     scale = 1.0
     search = gray
@@ -101,20 +103,25 @@ def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, f
     sh, sw = search.shape
     k = int(cfg.window_fraction * min(sh, sw)) | 1
     k = max(k, 15)
-    mean = cv2.blur(search, (k, k), borderType=cv2.BORDER_REFLECT)
-    diff = search - mean
+    # A light smoothing keeps sensor noise from breaking the threshold into speckle (which
+    # also costs the contour tracer dearly); edges are measured on the unsmoothed image later.
+    smooth = cv2.GaussianBlur(search, (5, 5), 1.0)
+    mean = cv2.blur(smooth, (k, k), borderType=cv2.BORDER_REFLECT)
+    diff = smooth - mean
     # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
-    sample = diff[::4, ::4]
-    sigma = 1.4826 * float(np.median(np.abs(sample)))
-    offset = max(cfg.threshold_offset, 0.8 * sigma)
+    # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
+    fine = smooth[::2, ::2] - cv2.blur(smooth[::2, ::2], (9, 9))
+    sigma = 1.4826 * float(np.median(np.abs(fine)))
+    offset = max(cfg.threshold_offset, 1.5 * sigma)
     binaries = []
     if cfg.polarity in ('auto', 'light'):
-        binaries.append((diff > offset).astype(np.uint8))
+        binaries.append(((diff > offset).astype(np.uint8), 1))
     if cfg.polarity in ('auto', 'dark'):
-        binaries.append((diff < -offset).astype(np.uint8))
+        binaries.append(((diff < -offset).astype(np.uint8), -1))
     min_span = cfg.min_size_px / scale
+    peak = max(2.5 * offset, cfg.min_contrast)
     out = []
-    for b in binaries:
+    for b, sign in binaries:
         contours, _ = cv2.findContours(b, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
         for c in contours:
             if len(c) < 10:
@@ -122,9 +129,13 @@ def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, f
             x, y, bw, bh = cv2.boundingRect(c)
             if max(bw, bh) < min_span or bw >= sw - 1 or bh >= sh - 1:
                 continue
+            # A marking stands well clear of the threshold somewhere inside its box; texture
+            # that merely crosses it does not.
+            if np.abs(diff[y:y + bh, x:x + bw]).max() < peak:
+                continue
             pts = c.reshape(-1, 2).astype(np.float64)
             # Pyramid pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
-            out.append((pts * scale + (scale - 1) / 2.0, scale))
+            out.append((pts * scale + (scale - 1) / 2.0, sign))
     return out
 
 
@@ -150,8 +161,40 @@ def _reduce_to(poly: np.ndarray, n: int) -> np.ndarray:
     return np.array(p)
 
 
-def _h_outline(contour: np.ndarray, camera: Camera) -> np.ndarray | None:
-    """12 outline vertices (ideal pixels) in :data:`OUTLINE_GRID_INDEX` order, or None.
+_RETRACE_BELOW_PX = 90
+
+
+def _retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | None:
+    """The same region traced again on a 4× upsampled crop, thresholded halfway between the
+    region and its surroundings (Otsu on the crop): a smooth, sub-pixel outline for small
+    markers whose strokes are only a few pixels wide."""
+    x, y, bw, bh = cv2.boundingRect(contour.astype(np.int32).reshape(-1, 1, 2))
+    m = max(3, int(0.25 * max(bw, bh)))
+    x0, y0 = max(x - m, 0), max(y - m, 0)
+    x1, y1 = min(x + bw + m, gray.shape[1]), min(y + bh + m, gray.shape[0])
+    k = 4
+    crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)
+    crop8 = np.clip(crop if sign > 0 else 255.0 - crop, 0, 255).astype(np.uint8)
+    _, binary = cv2.threshold(crop8, 0, 1, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    centre = (contour.mean(axis=0) - [x0, y0] + 0.5) * k - 0.5
+    best, best_area = None, 0.0
+    for c in contours:
+        area = cv2.contourArea(c)
+        if area > best_area and cv2.pointPolygonTest(c, tuple(map(float, centre)), True) > -k * m:
+            best, best_area = c, area
+    if best is None or best_area < 0.3 * cv2.contourArea(
+            contour.astype(np.float32).reshape(-1, 1, 2)) * k * k:
+        return None
+    return (best.reshape(-1, 2).astype(np.float64) + 0.5) / k - 0.5 + [x0, y0]
+
+
+def _h_outlines(contour: np.ndarray, camera: Camera, gray: np.ndarray | None = None,
+                sign: int = 1) -> Iterator[np.ndarray]:
+    """12-vertex H outlines (ideal pixels, :data:`OUTLINE_GRID_INDEX` order) of a region, if it
+    is H-shaped: one per tracing (the small-marker retrace first), best guess first.
 
     One of the two symmetric starts is returned; the caller resolves the 180° ambiguity.
 
@@ -162,35 +205,59 @@ def _h_outline(contour: np.ndarray, camera: Camera) -> np.ndarray | None:
     c32 = contour.astype(np.float32).reshape(-1, 1, 2)
     area = abs(cv2.contourArea(c32))
     if area < 20:
-        return None
+        return
     hull_area = cv2.contourArea(cv2.convexHull(c32))
     solidity = area / max(hull_area, 1e-9)
-    if not 0.25 <= solidity <= 0.85:
-        return None
+    if not 0.12 <= solidity <= 0.85:
+        return
     # An H has exactly two deep bays in its convex hull (the gaps between the legs).
     ci = contour.astype(np.int32).reshape(-1, 1, 2)
     try:
         defects = cv2.convexityDefects(ci, cv2.convexHull(ci, returnPoints=False))
     except cv2.error:  # self-intersecting traces of thin regions
-        return None
+        return
     if defects is None or len(defects) < 2:
-        return None
-    depth = np.sort(defects.reshape(-1, 4)[:, 3])[::-1] / 256.0
+        return
+    d = defects.reshape(-1, 4)
+    order = np.argsort(d[:, 3])[::-1]
+    depth = d[order, 3] / 256.0
     x, y, bw, bh = cv2.boundingRect(ci)
-    if depth[1] < 0.12 * max(bw, bh) or (len(depth) > 2 and depth[2] > 0.5 * depth[1]):
-        return None
+    if (depth[1] < 0.12 * max(bw, bh) or depth[1] < 0.35 * depth[0]
+            or (len(depth) > 2 and depth[2] > 0.5 * depth[1])):
+        return
+    # The two bays face each other across the cross arm: their deepest points are closer to
+    # each other than the bays' mouths are wide... at least closer than the H is large.
+    far = contour[d[order[:2], 2]]
+    if np.linalg.norm(far[0] - far[1]) > 0.6 * max(bw, bh):
+        return
+    hull_poly = cv2.approxPolyDP(cv2.convexHull(c32), 0.04 * cv2.arcLength(c32, True), True)
+    if not 4 <= len(hull_poly) <= 6:
+        return
+    traces = [c32]
+    if gray is not None and max(bw, bh) < _RETRACE_BELOW_PX:
+        finer = _retrace(gray, contour, sign)
+        if finer is not None:
+            traces.insert(0, finer.astype(np.float32).reshape(-1, 1, 2))
     # Simplify in raw pixels (cheap), then undistort only the vertices: the sub-pixel stage
-    # re-measures every edge, so the vertices need only be close.
-    eps = max(1.0, 0.01 * max(bw, bh))
-    poly = cv2.approxPolyDP(c32, eps, True)
-    if len(poly) > 24:
-        poly = cv2.approxPolyDP(c32, 2 * eps, True)
-    elif len(poly) < 12:
-        poly = cv2.approxPolyDP(c32, 0.5 * eps, True)
-    if not 12 <= len(poly) <= 24:
-        return None
-    poly = camera.pixels_to_ideal(poly.reshape(-1, 2))
-    poly = _reduce_to(poly, 12)
+    # re-measures every edge, so the vertices need only be close. Thin, blurred strokes make
+    # the right tolerance uncertain, so a few are tried.
+    base_eps = max(1.0, 0.01 * max(bw, bh))
+    for trace in traces:
+        seen = set()
+        for factor in (1.0, 0.6, 1.6, 0.4, 2.4):
+            poly = cv2.approxPolyDP(trace, base_eps * factor, True)
+            if not 12 <= len(poly) <= 24 or len(poly) in seen:
+                continue
+            seen.add(len(poly))
+            ordered = _label_outline(
+                _reduce_to(camera.pixels_to_ideal(poly.reshape(-1, 2)), 12))
+            if ordered is not None:
+                yield ordered
+                break
+
+
+def _label_outline(poly: np.ndarray) -> np.ndarray | None:
+    """A 12-gon in OUTLINE order if its convex/re-entrant pattern is an H's, else None."""
     # A front-facing H, in OUTLINE order, runs counter-clockwise on screen (negative signed
     # area with y down); a loop traced the other way round is reversed.
     if _signed_area(poly) > 0:
@@ -207,6 +274,30 @@ def _h_outline(contour: np.ndarray, camera: Camera) -> np.ndarray | None:
 
 # Step 3: sub-pixel edges -------------------------------------------------------------------------
 
+#: Outline sides (OUTLINE order) that are leg ends, and for each other side the leg ends whose
+#: length is the stroke it borders; the cross arm's two sides border the cross-arm thickness.
+_LEG_ENDS = (0, 4, 6, 10)
+_SIDE_STROKE = {1: (0, 10), 9: (0, 10), 11: (0, 10), 3: (4, 6), 5: (4, 6), 7: (4, 6)}
+
+
+def _profile_reach(outline: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How far (ideal px) each side's profiles may reach into the H and out of it without
+    meeting another edge: under half a stroke across a leg or the cross arm, further along a
+    leg from its end; outside, the marking's surroundings are unknown, so half a stroke."""
+    stroke = {k: length[k] for k in _LEG_ENDS}
+    mid = outline + 0.5 * (np.roll(outline, -1, axis=0) - outline)
+    crossbar = float(np.linalg.norm(mid[2] - mid[8]))
+    reach_in, reach_out = np.empty(12), np.empty(12)
+    for k in range(12):
+        if k in _LEG_ENDS:
+            reach_in[k], reach_out[k] = 0.8 * stroke[k], 0.4 * stroke[k]
+        elif k in (2, 8):
+            reach_in[k] = reach_out[k] = 0.4 * crossbar
+        else:
+            reach_in[k] = reach_out[k] = 0.4 * min(stroke[j] for j in _SIDE_STROKE[k])
+    return np.clip(reach_in, 1.0, 10.0), np.clip(reach_out, 1.0, 10.0)
+
+
 def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
                  ) -> tuple[list[np.ndarray], list[np.ndarray], float, float]:
     """Sub-pixel edge points (ideal pixels) along each of the 12 sides.
@@ -218,12 +309,9 @@ def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     nxt = np.roll(outline, -1, axis=0)
     seg = nxt - outline
     length = np.linalg.norm(seg, axis=1)
-    # Profiles may reach no further than about half a stroke on either side; the four
-    # shortest sides are the leg ends, one stroke wide.
-    short = np.sort(length)[:4].mean()
-    half = float(np.clip(0.4 * short, 1.0, 10.0))
-    n_prof = int(np.clip(np.ceil(2 * half / 0.5), 5, 41)) | 1
-    offs = np.linspace(-half, half, n_prof)
+    reach_in, reach_out = _profile_reach(outline, length)
+    n_prof = 33
+    unit = np.linspace(-1.0, 1.0, n_prof)
     tangents = seg / np.maximum(length[:, None], 1e-9)
     # For a loop with negative signed area (y down), (-ty, tx) points out of the H.
     normals = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
@@ -232,7 +320,8 @@ def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
         n_s = int(np.clip(length[k] / 1.5, 3, 60))
         s = np.linspace(0.15, 0.85, n_s)
         base = outline[k] + s[:, None] * seg[k]
-        prof = base[:, None, :] + offs[None, :, None] * normals[k]
+        offsets = np.where(unit < 0, unit * reach_in[k], unit * reach_out[k])
+        prof = base[:, None, :] + offsets[None, :, None] * normals[k]
         all_pts.append(prof.reshape(-1, 2))
         all_idx.append(np.full(n_s, k))
     pts_ideal = np.vstack(all_pts)
@@ -262,7 +351,9 @@ def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     r = np.arange(len(v))
     v0, v1 = v[r, ci - 1], v[r, ci]
     frac = np.where(np.abs(v1 - v0) > 1e-9, -v0 / (v1 - v0), 0.5)
-    off = offs[ci - 1] + frac * (offs[1] - offs[0])
+    offs = np.where(unit[None, :] < 0, unit[None, :] * reach_in[side][:, None],
+                    unit[None, :] * reach_out[side][:, None])
+    off = offs[r, ci - 1] + frac * (offs[r, ci] - offs[r, ci - 1])
     base = pts_ideal.reshape(-1, n_prof, 2)[:, n_prof // 2]
     normals_s = normals[side]
     edge = base + off[:, None] * normals_s
@@ -302,7 +393,9 @@ def _ideal_line_to_normalized(line: np.ndarray, K: np.ndarray) -> np.ndarray:
 # Candidates ---------------------------------------------------------------------------------------
 
 def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
-                    config: DetectorConfig = DetectorConfig()) -> list[Candidate]:
+                    config: DetectorConfig = DetectorConfig(),
+                    rejections: list[str] | None = None,
+                    accept: Callable[[Candidate], Any] | None = None) -> list[Any]:
     """All H candidates in a greyscale image that pass the shape, edge and cross-ratio checks.
 
     Args:
@@ -310,40 +403,47 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
         camera: the calibration of this image (raw, distorted images are fine).
         marker: the configured marking; its cross ratios must match.
         config: detector settings.
+        rejections: if given, receives the reason each H-shaped outline was rejected.
+        accept: a further check of each candidate, returning a rejection reason (str) or what
+            to keep for it. When one tracing of a region fails it, the next is tried.
 
     Returns:
-        Candidates, largest first; duplicates (the same H traced twice) removed.
+        What ``accept`` kept (by default the candidates), largest region first; a region is
+        reported once.
     """
-    cands: list[Candidate] = []
+    found: list[Any] = []
     expected_a, expected_b = marker.cross_ratio_a, marker.cross_ratio_b
     outlines = _outlines(gray, config)
     outlines.sort(key=lambda o: -len(o[0]))
     tried = 0
     centres: list[np.ndarray] = []
-    for pts, _scale in outlines:
-        poly = _h_outline(pts, camera)
-        if poly is None:
-            continue
-        centre = poly.mean(axis=0)
-        span = float(np.max(np.ptp(poly, axis=0)))
-        if any(np.linalg.norm(centre - c) < 0.1 * span for c in centres):
-            continue
-        tried += 1
-        if tried > config.max_candidates:
+    for pts, sign in outlines:
+        for poly in _h_outlines(pts, camera, gray, sign):
+            centre = poly.mean(axis=0)
+            span = float(np.max(np.ptp(poly, axis=0)))
+            if any(np.linalg.norm(centre - c) < 0.1 * span for c in centres):
+                break
+            tried += 1
+            if tried > config.max_candidates:
+                return found
+            result = _refine_candidate(gray, camera, poly, config, expected_a, expected_b)
+            if not isinstance(result, str) and accept is not None:
+                result = accept(result)
+            if isinstance(result, str):
+                if rejections is not None:
+                    rejections.append(result)
+                continue
+            centres.append(centre)
+            found.append(result)
             break
-        cand = _refine_candidate(gray, camera, poly, config, expected_a, expected_b)
-        if cand is None:
-            continue
-        centres.append(centre)
-        cands.append(cand)
-    return cands
+    return found
 
 
 def _fit_marker_lines(gray, camera, poly, cfg):
     """One pass of edge sampling and line fitting around a 12-vertex outline (ideal pixels)."""
     per_side, per_contrast, support, sign = _edge_points(gray, camera, poly)
     if not per_side or support < cfg.min_edge_support:
-        return None
+        return f'edge support {support:.2f} below {cfg.min_edge_support:.2f}'
     groups: dict[tuple[str, int], list[np.ndarray]] = {}
     for k, key in enumerate(OUTLINE_SIDE_LINE):
         groups.setdefault(key, []).append(per_side[k])
@@ -351,7 +451,7 @@ def _fit_marker_lines(gray, camera, poly, cfg):
     for key, chunks in groups.items():
         fit = _fit_line(np.vstack(chunks))
         if fit is None:
-            return None
+            return f'too few edge points on line {key[0]}{key[1] + 1}'
         lines[key] = _ideal_line_to_normalized(fit[0], camera.K)
         fit_rms[key] = fit[1]
     lines_a = np.array([lines[('A', i)] for i in range(4)])
@@ -359,21 +459,22 @@ def _fit_marker_lines(gray, camera, poly, cfg):
     try:
         grid = grid_from_lines(lines_a, lines_b)
     except ArithmeticError:
-        return None
-    if not np.all(np.isfinite(grid)):
-        return None
+        return 'fitted lines do not intersect'
     contrast = float(np.median(np.concatenate(per_contrast)))
     return lines_a, lines_b, grid, fit_rms, support, sign, contrast
 
 
-def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candidate | None:
+def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candidate | str:
+    """The refined candidate, or the reason it was rejected."""
     outline_px = camera.ideal_to_pixels(poly)
     fit = None
     # The traced outline's vertices can be a few pixels off (rounded, blurred corners); the
     # corners of the fitted lines are much better, so sample again around those.
     for _ in range(3):
         new = _fit_marker_lines(gray, camera, poly, cfg)
-        if new is None:
+        if isinstance(new, str):
+            if fit is None:
+                return new
             break
         fit = new
         corners = camera.normalized_to_ideal(grid_to_corners(fit[2]))
@@ -381,26 +482,51 @@ def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candid
         poly = corners
         if moved < 0.05:
             break
-    if fit is None:
-        return None
     lines_a, lines_b, grid, fit_rms, support, sign, contrast = fit
     polarity = 'light' if sign > 0 else 'dark'
     if cfg.polarity != 'auto' and polarity != cfg.polarity:
-        return None
+        return f'{polarity} H, but polarity is {cfg.polarity}'
     if contrast < cfg.min_contrast:
-        return None
-    cr_a = float(np.mean([cross_ratio(grid[i, :]) for i in range(4)]))
-    cr_b = float(np.mean([cross_ratio(grid[:, j]) for j in range(4)]))
-    tol = cfg.cross_ratio_tolerance
-    if abs(cr_a - expected_a) > tol * expected_a or abs(cr_b - expected_b) > tol * expected_b:
-        return None
-    # Per-point weight from how well its two lines fit their edge points (pixels).
+        return f'contrast {contrast:.1f} below {cfg.min_contrast:.1f}'
+    # Cross ratios along each line, averaged with weights from how well the line fits its edge
+    # points (motion blur smears leg ends; a smeared line must not decide).
     ra = np.array([fit_rms[('A', i)] for i in range(4)])
     rb = np.array([fit_rms[('B', j)] for j in range(4)])
+    wa, wb = 1.0 / (0.05 ** 2 + ra ** 2), 1.0 / (0.05 ** 2 + rb ** 2)
+    cr_a = float(np.average([cross_ratio(grid[i, :]) for i in range(4)], weights=wa))
+    cr_b = float(np.average([cross_ratio(grid[:, j]) for j in range(4)], weights=wb))
+    # Small markers measure small cross ratios poorly: allow three standard deviations of the
+    # measurement (from edge noise) where that exceeds the relative tolerance.
+    grid_px = camera.normalized_to_ideal(grid.reshape(16, 2)).reshape(4, 4, 2)
+    noise = max(0.35, float(np.median(list(fit_rms.values()))))
+    sig_a = _log_cross_ratio_sigma([grid_px[i, :] for i in range(4)], noise)
+    sig_b = _log_cross_ratio_sigma([grid_px[:, j] for j in range(4)], noise)
+    lim = np.log1p(cfg.cross_ratio_tolerance)
+    if (abs(np.log(max(cr_a, 1e-12) / expected_a)) > max(lim, 3 * sig_a)
+            or abs(np.log(max(cr_b, 1e-12) / expected_b)) > max(lim, 3 * sig_b)):
+        return (f'cross ratios ({cr_a:.3f}, {cr_b:.3f}) do not match the marker '
+                f'({expected_a:.3f}, {expected_b:.3f})')
+    # Per-point weight from how well its two lines fit their edge points (pixels).
     weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
     weights /= weights.mean()
     return Candidate(lines_a, lines_b, grid, weights, polarity, contrast, support, (cr_a, cr_b),
                      outline_px)
+
+
+def _log_cross_ratio_sigma(rows: list[np.ndarray], noise_px: float) -> float:
+    """Standard deviation of the mean log cross ratio of point rows, for point noise in px.
+
+    Edge errors of one H are alike along all its parallel lines (blur, a stroke that prints
+    thin), so the rows are taken as fully correlated: no averaging gain.
+    """
+    sig = []
+    for p in rows:
+        d = np.linalg.norm(p - p[0], axis=1)  # positions along the line
+        a, b, c, e = d
+        grad = np.array([-1 / (b - a) + 1 / (c - a), 1 / (b - a) + 1 / (e - b),
+                         -1 / (e - c) - 1 / (c - a), 1 / (e - c) - 1 / (e - b)])
+        sig.append(noise_px * float(np.linalg.norm(grad)))
+    return float(np.mean(sig))
 
 
 def grid_to_corners(grid: np.ndarray) -> np.ndarray:

@@ -121,35 +121,31 @@ class Estimator:
             raise ImageFormatError(
                 f'image is {gray.shape[1]}x{gray.shape[0]} but the camera calibration is for '
                 f'{cam.width}x{cam.height}')
-        cands = find_candidates(gray, cam, self.marker, self.config)
-        detections = []
-        self.last_rejection = 'no H-shaped outline' if not cands else ''
-        for cand in cands:
-            det = self._verify(cand, reference_rotation)
-            if det is not None:
-                detections.append(det)
+        rejections: list[str] = []
+        detections = find_candidates(gray, cam, self.marker, self.config, rejections,
+                                     lambda c: self._verify(c, reference_rotation))
         detections.sort(key=lambda d: -d.score)
         if detections:
             self.last_rejection = ''
+        else:
+            self.last_rejection = rejections[0] if rejections else 'no H-shaped outline'
         self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
         return detections
 
-    def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | None:
+    def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | str:
+        """The detection a candidate gives, or why it is rejected."""
         focal = (self.camera.fx, self.camera.fy)
         try:
             # The robust fit is the consistency check for either output method.
             check = estimate_pose(cand.grid, self.marker, 'robust', lines_a=cand.lines_a,
                                   lines_b=cand.lines_b, focal=focal, weights=cand.weights)
         except DegenerateGeometryError as err:
-            self.last_rejection = f'pose: {err}'
-            return None
+            return f'pose: {err}'
         grid_px = self.camera.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
         span = float(np.max(np.ptp(grid_px.reshape(16, 2), axis=0)))
         limit = self.max_reprojection_px + 0.005 * span
         if check.reprojection_rms > limit:
-            self.last_rejection = (f'reprojection RMS {check.reprojection_rms:.2f} px > '
-                                   f'{limit:.2f} px')
-            return None
+            return f'reprojection RMS {check.reprojection_rms:.2f} px > {limit:.2f} px'
         if self.method == 'robust':
             est = check
         else:
@@ -157,8 +153,7 @@ class Estimator:
                 est = estimate_pose(cand.grid, self.marker, self.method, lines_a=cand.lines_a,
                                     lines_b=cand.lines_b, focal=focal)
             except DegenerateGeometryError as err:
-                self.last_rejection = f'{self.method}: {err}'
-                return None
+                return f'{self.method}: {err}'
         return self._make_detection(est, cand, grid_px, span, reference)
 
     def _make_detection(self, est: PoseEstimate, cand: Candidate, grid_px: np.ndarray,
