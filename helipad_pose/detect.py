@@ -44,7 +44,9 @@ class DetectorConfig:
         window_fraction: local-mean window as a fraction of the smaller image side.
         threshold_offset: grey levels above/below the local mean that count as H.
         min_contrast: smallest H-to-background step at the edges, grey levels.
-        cross_ratio_tolerance: allowed relative deviation of the measured cross ratios.
+        cross_ratio_tolerance: allowed relative deviation of the measured cross ratios (widened
+            for small markers by the measurement's own uncertainty).
+        edge_bias_px: systematic edge displacement (blur, printing) the cross-ratio test allows.
         min_edge_support: fraction of edge samples per line that must find a clean edge.
         max_candidates: stop after this many shape candidates per image (bounds the time).
     """
@@ -54,7 +56,8 @@ class DetectorConfig:
     window_fraction: float = 0.25
     threshold_offset: float = 6.0
     min_contrast: float = 12.0
-    cross_ratio_tolerance: float = 0.3
+    cross_ratio_tolerance: float = 0.15
+    edge_bias_px: float = 0.5
     min_edge_support: float = 0.5
     max_candidates: int = 40
 
@@ -62,7 +65,7 @@ class DetectorConfig:
         if self.polarity not in POLARITIES:
             raise ValueError(f'polarity must be one of {POLARITIES}, got {self.polarity!r}')
         for name in ('min_size_px', 'window_fraction', 'threshold_offset', 'min_contrast',
-                     'cross_ratio_tolerance', 'min_edge_support'):
+                     'cross_ratio_tolerance', 'edge_bias_px', 'min_edge_support'):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f'{name} must be finite and >= 0, got {v}')
@@ -165,17 +168,20 @@ _RETRACE_BELOW_PX = 90
 
 
 def _retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | None:
-    """The same region traced again on a 4× upsampled crop, thresholded halfway between the
-    region and its surroundings (Otsu on the crop): a smooth, sub-pixel outline for small
-    markers whose strokes are only a few pixels wide."""
+    """The same region traced again on a 4× upsampled crop, thresholded between the region and
+    its surroundings: a smooth, sub-pixel outline for small markers whose strokes are only a
+    few pixels wide."""
     x, y, bw, bh = cv2.boundingRect(contour.astype(np.int32).reshape(-1, 1, 2))
     m = max(3, int(0.25 * max(bw, bh)))
     x0, y0 = max(x - m, 0), max(y - m, 0)
     x1, y1 = min(x + bw + m, gray.shape[1]), min(y + bh + m, gray.shape[0])
     k = 4
     crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)
-    crop8 = np.clip(crop if sign > 0 else 255.0 - crop, 0, 255).astype(np.uint8)
-    _, binary = cv2.threshold(crop8, 0, 1, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    crop = crop if sign > 0 else -crop
+    # The surroundings fill most of the crop (median); thin, blurred strokes never reach the
+    # marking's full level, so cut a third of the way from the surroundings to the extreme.
+    bg, fg = np.percentile(crop, (50, 99))
+    binary = (crop > bg + 0.35 * (fg - bg)).astype(np.uint8)
     contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None
@@ -191,8 +197,8 @@ def _retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | N
     return (best.reshape(-1, 2).astype(np.float64) + 0.5) / k - 0.5 + [x0, y0]
 
 
-def _h_outlines(contour: np.ndarray, camera: Camera, gray: np.ndarray | None = None,
-                sign: int = 1) -> Iterator[np.ndarray]:
+def _h_outlines(contour: np.ndarray, camera: Camera, model: np.ndarray,
+                gray: np.ndarray | None = None, sign: int = 1) -> Iterator[np.ndarray]:
     """12-vertex H outlines (ideal pixels, :data:`OUTLINE_GRID_INDEX` order) of a region, if it
     is H-shaped: one per tracing (the small-marker retrace first), best guess first.
 
@@ -201,6 +207,9 @@ def _h_outlines(contour: np.ndarray, camera: Camera, gray: np.ndarray | None = N
     Args:
         contour: (N, 2) closed outline in raw-image pixels.
         camera: to undistort the outline, so that the H's edges are straight.
+        model: (12, 2) the marker's outline in its plane (:meth:`HMarker.polygon`).
+        gray: the image, for retracing small markers; sign: +1 for a region brighter than its
+            surroundings, -1 for a darker one.
     """
     c32 = contour.astype(np.float32).reshape(-1, 1, 2)
     area = abs(cv2.contourArea(c32))
@@ -239,21 +248,41 @@ def _h_outlines(contour: np.ndarray, camera: Camera, gray: np.ndarray | None = N
         if finer is not None:
             traces.insert(0, finer.astype(np.float32).reshape(-1, 1, 2))
     # Simplify in raw pixels (cheap), then undistort only the vertices: the sub-pixel stage
-    # re-measures every edge, so the vertices need only be close. Thin, blurred strokes make
-    # the right tolerance uncertain, so a few are tried.
-    base_eps = max(1.0, 0.01 * max(bw, bh))
+    # re-measures every edge, so the vertices need only be close. Noise and blur make the right
+    # tolerance uncertain, so several are tried; each labelled 12-gon is scored by how well one
+    # homography maps the marker's outline onto it, and is replaced by that projected outline.
+    span = max(bw, bh)
+    base_eps = max(1.0, 0.01 * span)
     for trace in traces:
+        best, best_err = None, max(1.5, 0.04 * span)
         seen = set()
-        for factor in (1.0, 0.6, 1.6, 0.4, 2.4):
+        for factor in (1.0, 2.0, 0.6, 3.0, 1.5, 0.4):
             poly = cv2.approxPolyDP(trace, base_eps * factor, True)
             if not 12 <= len(poly) <= 24 or len(poly) in seen:
                 continue
             seen.add(len(poly))
             ordered = _label_outline(
                 _reduce_to(camera.pixels_to_ideal(poly.reshape(-1, 2)), 12))
-            if ordered is not None:
-                yield ordered
-                break
+            if ordered is None:
+                continue
+            fitted, err = _fit_outline(model, ordered)
+            if fitted is not None and err < best_err:
+                best, best_err = fitted, err
+        if best is not None:
+            yield best
+
+
+def _fit_outline(model: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """The marker outline mapped onto a labelled 12-gon by a least-squares homography, and the
+    RMS distance (px) between the two."""
+    H, _ = cv2.findHomography(model.astype(np.float64), poly.astype(np.float64), 0)
+    if H is None:
+        return None, np.inf
+    hp = np.column_stack([model, np.ones(len(model))]) @ H.T
+    if np.any(np.abs(hp[:, 2]) < 1e-12):
+        return None, np.inf
+    proj = hp[:, :2] / hp[:, 2:3]
+    return proj, float(np.sqrt(np.mean(np.sum((proj - poly) ** 2, axis=1))))
 
 
 def _label_outline(poly: np.ndarray) -> np.ndarray | None:
@@ -283,13 +312,14 @@ _SIDE_STROKE = {1: (0, 10), 9: (0, 10), 11: (0, 10), 3: (4, 6), 5: (4, 6), 7: (4
 def _profile_reach(outline: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """How far (ideal px) each side's profiles may reach into the H and out of it without
     meeting another edge: under half a stroke across a leg or the cross arm, further along a
-    leg from its end; outside, the marking's surroundings are unknown, so half a stroke."""
+    leg from its end. A profile that meets another edge is dropped, not bent."""
     stroke = {k: length[k] for k in _LEG_ENDS}
     mid = outline + 0.5 * (np.roll(outline, -1, axis=0) - outline)
     crossbar = float(np.linalg.norm(mid[2] - mid[8]))
     reach_in, reach_out = np.empty(12), np.empty(12)
     for k in range(12):
         if k in _LEG_ENDS:
+            # Along the leg inside; outside, other markings (the circle) may be close.
             reach_in[k], reach_out[k] = 0.8 * stroke[k], 0.4 * stroke[k]
         elif k in (2, 8):
             reach_in[k] = reach_out[k] = 0.4 * crossbar
@@ -329,8 +359,11 @@ def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     raw = camera.ideal_to_pixels(pts_ideal).astype(np.float32)
     vals = cv2.remap(gray, raw[:, 0].reshape(-1, n_prof), raw[:, 1].reshape(-1, n_prof),
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    inside = vals[:, :2].mean(axis=1)     # negative offsets: interior side
-    outside = vals[:, -2:].mean(axis=1)
+    # Plateau levels as medians of each half's outer part: robust to another marking (the
+    # circle) entering the far end of a profile.
+    q = n_prof // 3
+    inside = np.median(vals[:, :q], axis=1)     # negative offsets: interior side
+    outside = np.median(vals[:, -q:], axis=1)
     step = outside - inside
     sign = -np.sign(np.nanmedian(step))   # +1: the H is brighter than its surroundings
     if sign == 0 or not np.isfinite(sign):
@@ -350,10 +383,12 @@ def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     ci = np.clip(cross_idx, 1, n_prof - 1)
     r = np.arange(len(v))
     v0, v1 = v[r, ci - 1], v[r, ci]
-    frac = np.where(np.abs(v1 - v0) > 1e-9, -v0 / (v1 - v0), 0.5)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        frac = np.where(np.abs(v1 - v0) > 1e-9, -v0 / (v1 - v0), 0.5)
     offs = np.where(unit[None, :] < 0, unit[None, :] * reach_in[side][:, None],
                     unit[None, :] * reach_out[side][:, None])
     off = offs[r, ci - 1] + frac * (offs[r, ci] - offs[r, ci - 1])
+    step = np.abs(step)
     base = pts_ideal.reshape(-1, n_prof, 2)[:, n_prof // 2]
     normals_s = normals[side]
     edge = base + off[:, None] * normals_s
@@ -361,13 +396,14 @@ def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     for k in range(12):
         sel = ok & (side == k)
         per_side.append(edge[sel])
-        per_contrast.append(np.abs(step[sel]))
+        per_contrast.append(step[sel])
     support = float(ok.mean()) if len(ok) else 0.0
     return per_side, per_contrast, support, float(sign)
 
 
-def _fit_line(points: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """TLS line (a, b, c) through points with one 3-MAD outlier pass; also the RMS distance."""
+def _fit_line(points: np.ndarray) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """TLS line (a, b, c) through points with a 3-MAD outlier pass; also the RMS distance and
+    the points kept."""
     if len(points) < 3:
         return None
     for _ in range(2):
@@ -381,7 +417,75 @@ def _fit_line(points: np.ndarray) -> tuple[np.ndarray, float] | None:
             break
         points = points[keep]
     line = np.array([n[0], n[1], -n @ c])
-    return line, float(np.sqrt(np.mean(d ** 2)))
+    return line, float(np.sqrt(np.mean(d ** 2))), points
+
+
+def _fit_concurrent_lines(point_sets: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Lines through edge points, constrained to meet in one (vanishing) point.
+
+    The lines of set A (or B) are parallel on the ground, so their images are concurrent
+    (or parallel: a vanishing point at infinity, which the homogeneous form handles). Fitting
+    them together lets the long, well-measured lines fix the direction of short ones (the leg
+    ends). The vanishing point is the weighted least-squares point of the free fits, each
+    weighted by the inverse variance of its distance to that point; every line is then the
+    total-least-squares line through it.
+
+    Args:
+        point_sets: four (N_k, 2) arrays of edge points, ideal pixels.
+
+    Returns:
+        ((4, 3) lines with a² + b² = 1, (4,) RMS point-line distances, px), or None if a line
+        has too few points.
+    """
+    free, kept = [], []
+    for pts in point_sets:
+        fit = _fit_line(pts)
+        if fit is None:
+            return None
+        free.append(fit[0])
+        kept.append(fit[2])
+    # Hartley normalisation keeps the small eigenproblems well conditioned.
+    allp = np.vstack(kept)
+    c = allp.mean(axis=0)
+    scale = np.sqrt(2.0) / max(float(np.sqrt(np.mean(np.sum((allp - c) ** 2, axis=1)))), 1e-9)
+    T = np.array([[scale, 0.0, -scale * c[0]], [0.0, scale, -scale * c[1]], [0.0, 0.0, 1.0]])
+    Tinv_t = np.linalg.inv(T).T
+    P = [np.column_stack([(p - c) * scale, np.ones(len(p))]) for p in kept]
+    L = np.array([Tinv_t @ l for l in free])
+    L /= np.linalg.norm(L[:, :2], axis=1, keepdims=True)
+    cent = np.array([p[:, :2].mean(axis=0) for p in P])
+    n_pts = np.array([len(p) for p in P], dtype=float)
+    extent = np.array([max(float(np.ptp((p[:, :2] - m) @ np.array([-l[1], l[0]]))), 1e-6)
+                       for p, m, l in zip(P, cent, L)])
+    w = np.ones(4)
+    v = np.zeros(3)
+    for _ in range(2):
+        _, _, vt = np.linalg.svd(L * np.sqrt(w)[:, None])
+        v = vt[-1]
+        # var(l·v) = σ²/n (offset) + σ² 12/(n L²) |lever|² (direction), σ common to all lines
+        lever = v[None, :2] - cent * v[2]
+        along = np.abs(lever[:, 0] * -L[:, 1] + lever[:, 1] * L[:, 0])
+        var = v[2] ** 2 / n_pts + 12.0 * along ** 2 / (n_pts * extent ** 2)
+        w = 1.0 / np.maximum(var, 1e-18)
+    # Lines through v: l = B x with B spanning v's orthogonal complement.
+    _, _, vt = np.linalg.svd(v.reshape(1, 3))
+    B = vt[1:].T                                          # (3, 2)
+    Nrm = B[:2].T @ B[:2]                                  # x^T Nrm x = a² + b²
+    lines, rms = [], []
+    for p in P:
+        q = p @ B                                          # (N, 2)
+        M = q.T @ q
+        # min xᵀMx subject to xᵀNx = 1: the generalised eigenvector of the smallest value.
+        evals, evecs = np.linalg.eig(np.linalg.solve(Nrm, M))
+        x = np.real(evecs[:, int(np.argmin(np.real(evals)))])
+        ln = B @ x
+        ln /= np.linalg.norm(ln[:2])
+        lo = T.T @ ln                                      # back to ideal pixels
+        lo /= np.linalg.norm(lo[:2])
+        lines.append(lo)
+        d = p @ ln / scale
+        rms.append(float(np.sqrt(np.mean(d ** 2))))
+    return np.array(lines), np.array(rms)
 
 
 def _ideal_line_to_normalized(line: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -413,12 +517,13 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
     """
     found: list[Any] = []
     expected_a, expected_b = marker.cross_ratio_a, marker.cross_ratio_b
+    model = marker.polygon()
     outlines = _outlines(gray, config)
     outlines.sort(key=lambda o: -len(o[0]))
     tried = 0
     centres: list[np.ndarray] = []
     for pts, sign in outlines:
-        for poly in _h_outlines(pts, camera, gray, sign):
+        for poly in _h_outlines(pts, camera, model, gray, sign):
             centre = poly.mean(axis=0)
             span = float(np.max(np.ptp(poly, axis=0)))
             if any(np.linalg.norm(centre - c) < 0.1 * span for c in centres):
@@ -447,15 +552,16 @@ def _fit_marker_lines(gray, camera, poly, cfg):
     groups: dict[tuple[str, int], list[np.ndarray]] = {}
     for k, key in enumerate(OUTLINE_SIDE_LINE):
         groups.setdefault(key, []).append(per_side[k])
-    lines, fit_rms = {}, {}
-    for key, chunks in groups.items():
-        fit = _fit_line(np.vstack(chunks))
+    fit_rms = {}
+    sets = {}
+    for name in 'AB':
+        fit = _fit_concurrent_lines([np.vstack(groups[(name, i)]) for i in range(4)])
         if fit is None:
-            return f'too few edge points on line {key[0]}{key[1] + 1}'
-        lines[key] = _ideal_line_to_normalized(fit[0], camera.K)
-        fit_rms[key] = fit[1]
-    lines_a = np.array([lines[('A', i)] for i in range(4)])
-    lines_b = np.array([lines[('B', j)] for j in range(4)])
+            return f'too few edge points on a line of set {name}'
+        sets[name] = np.array([_ideal_line_to_normalized(l, camera.K) for l in fit[0]])
+        for i in range(4):
+            fit_rms[(name, i)] = float(fit[1][i])
+    lines_a, lines_b = sets['A'], sets['B']
     try:
         grid = grid_from_lines(lines_a, lines_b)
     except ArithmeticError:
@@ -495,15 +601,19 @@ def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candid
     wa, wb = 1.0 / (0.05 ** 2 + ra ** 2), 1.0 / (0.05 ** 2 + rb ** 2)
     cr_a = float(np.average([cross_ratio(grid[i, :]) for i in range(4)], weights=wa))
     cr_b = float(np.average([cross_ratio(grid[:, j]) for j in range(4)], weights=wb))
-    # Small markers measure small cross ratios poorly: allow three standard deviations of the
-    # measurement (from edge noise) where that exceeds the relative tolerance.
+    # Small markers measure small cross ratios poorly: allow for the measurement's noise and a
+    # small systematic edge bias where that exceeds the relative tolerance.
     grid_px = camera.normalized_to_ideal(grid.reshape(16, 2)).reshape(4, 4, 2)
-    noise = max(0.35, float(np.median(list(fit_rms.values()))))
-    sig_a = _log_cross_ratio_sigma([grid_px[i, :] for i in range(4)], noise)
-    sig_b = _log_cross_ratio_sigma([grid_px[:, j] for j in range(4)], noise)
+    # A grid point is the crossing of two lines fitted to many edge points: its noise is well
+    # below the edge points' scatter about the line.
+    noise = max(0.1, 0.5 * float(np.median(list(fit_rms.values()))))
+    allow_a = _log_cross_ratio_allowance([grid_px[i, :] for i in range(4)], noise,
+                                         cfg.edge_bias_px, 'A')
+    allow_b = _log_cross_ratio_allowance([grid_px[:, j] for j in range(4)], noise,
+                                         cfg.edge_bias_px, 'B')
     lim = np.log1p(cfg.cross_ratio_tolerance)
-    if (abs(np.log(max(cr_a, 1e-12) / expected_a)) > max(lim, 3 * sig_a)
-            or abs(np.log(max(cr_b, 1e-12) / expected_b)) > max(lim, 3 * sig_b)):
+    if (abs(np.log(max(cr_a, 1e-12) / expected_a)) > max(lim, allow_a)
+            or abs(np.log(max(cr_b, 1e-12) / expected_b)) > max(lim, allow_b)):
         return (f'cross ratios ({cr_a:.3f}, {cr_b:.3f}) do not match the marker '
                 f'({expected_a:.3f}, {expected_b:.3f})')
     # Per-point weight from how well its two lines fit their edge points (pixels).
@@ -513,20 +623,31 @@ def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candid
                      outline_px)
 
 
-def _log_cross_ratio_sigma(rows: list[np.ndarray], noise_px: float) -> float:
-    """Standard deviation of the mean log cross ratio of point rows, for point noise in px.
+#: How the four points along an A (resp. B) line move when every edge of the H moves outward by
+#: one unit (blur, ink spread): (outer, inner, inner, outer) along A; (leg end, cross arm,
+#: cross arm, leg end) along B, in the grid's order.
+_GROWTH = {'A': np.array([-1.0, 1.0, -1.0, 1.0]), 'B': np.array([-1.0, -1.0, 1.0, 1.0])}
 
-    Edge errors of one H are alike along all its parallel lines (blur, a stroke that prints
-    thin), so the rows are taken as fully correlated: no averaging gain.
+
+def _log_cross_ratio_allowance(rows: list[np.ndarray], noise_px: float, bias_px: float,
+                               line_set: str) -> float:
+    """How far the mean log cross ratio of point rows may stray from the truth: three standard
+    deviations of random point noise, plus the effect of a systematic growth or shrinkage of
+    the H by ``bias_px`` (which changes the stroke widths, so it matters along A lines and
+    hardly along B lines).
+
+    Edge errors of one H are alike along all its parallel lines, so the rows are taken as fully
+    correlated: no averaging gain.
     """
-    sig = []
+    out = []
     for p in rows:
         d = np.linalg.norm(p - p[0], axis=1)  # positions along the line
         a, b, c, e = d
         grad = np.array([-1 / (b - a) + 1 / (c - a), 1 / (b - a) + 1 / (e - b),
                          -1 / (e - c) - 1 / (c - a), 1 / (e - c) - 1 / (e - b)])
-        sig.append(noise_px * float(np.linalg.norm(grad)))
-    return float(np.mean(sig))
+        out.append(3.0 * noise_px * float(np.linalg.norm(grad))
+                   + bias_px * abs(float(grad @ _GROWTH[line_set])))
+    return float(np.mean(out))
 
 
 def grid_to_corners(grid: np.ndarray) -> np.ndarray:
