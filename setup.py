@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'helipad-pose = helipad_pose.cli:main',
+            'helipad_pose_node = helipad_pose.node:main',
         ],
     },
 )

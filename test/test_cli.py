@@ -5,6 +5,7 @@ import shutil
 import subprocess
 import sys
 from importlib import metadata
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -91,4 +92,5 @@ def test_console_script_is_installed():
     if not names:
         pytest.skip('helipad_pose is not installed in this environment (source checkout only)')
     assert names['helipad-pose'] == 'helipad_pose.cli:main'
-    assert shutil.which('helipad-pose') is not None
+    script = Path(sys.executable).parent / 'helipad-pose'
+    assert script.exists() or shutil.which('helipad-pose') is not None

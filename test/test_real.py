@@ -7,6 +7,7 @@ as a 55° horizontal field of view. Detection is checked, pose accuracy cannot b
 """
 
 import csv
+import os
 from pathlib import Path
 
 import cv2
@@ -15,7 +16,8 @@ import pytest
 
 from helipad_pose import Camera, Estimator, HMarker
 
-REAL = Path(__file__).resolve().parents[2] / 'shared' / 'real' / 'yolo-mark-helipad'
+REAL = Path(os.environ.get('HELIPAD_REAL_DIR') or
+            Path(__file__).resolve().parents[2] / 'shared' / 'real' / 'yolo-mark-helipad')
 PRINTED_H = HMarker(height=1.0, width=0.75, stroke=0.1275, crossbar=0.109)
 
 pytestmark = pytest.mark.skipif(not (REAL / 'labels.csv').exists(),

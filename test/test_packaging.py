@@ -1,0 +1,105 @@
+"""The ament_python layout `ros2 run` relies on: build with colcon, resolve the executable
+through the ament index, start it as a process, and receive a pose from it."""
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image
+
+from test_node import FRAME, image_msg, info_msg
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'helipad_pose', 'config',
+                 'README.md')
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    colcon = shutil.which('colcon') or str(Path(sys.executable).parent / 'colcon')
+    if not Path(colcon).exists():
+        pytest.skip('colcon is not installed (pip install colcon-core colcon-ros '
+                    'ros-jazzy-ament-package)')
+    ws = tmp_path_factory.mktemp('ws')
+    src = ws / 'src' / 'helipad_pose'
+    src.mkdir(parents=True)
+    for name in PACKAGE_FILES:
+        p = ROOT / name
+        if p.is_dir():
+            shutil.copytree(p, src / name, ignore=shutil.ignore_patterns('__pycache__'))
+        else:
+            shutil.copy(p, src / name)
+    env = dict(os.environ, PATH=f'{Path(sys.executable).parent}{os.pathsep}{os.environ["PATH"]}')
+    proc = subprocess.run([colcon, 'build', '--base-paths', 'src'], cwd=ws, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return ws
+
+
+def test_install_layout(workspace):
+    prefix = workspace / 'install' / 'helipad_pose'
+    assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+            'helipad_pose').exists()
+    assert (prefix / 'share' / 'helipad_pose' / 'package.xml').exists()
+    assert (prefix / 'share' / 'helipad_pose' / 'config' / 'helipad_pose.yaml').exists()
+    for exe in ('helipad_pose_node', 'helipad-pose'):
+        path = prefix / 'lib' / 'helipad_pose' / exe
+        assert path.exists() and os.access(path, os.X_OK), exe
+
+
+def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
+    from ament_index_python.packages import get_package_prefix
+
+    install = workspace / 'install' / 'helipad_pose'
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(install))
+    # What `ros2 run helipad_pose helipad_pose_node` does: package prefix from the ament
+    # index, then the executable under lib/<package>.
+    prefix = Path(get_package_prefix('helipad_pose'))
+    exe = prefix / 'lib' / 'helipad_pose' / 'helipad_pose_node'
+    assert exe.exists()
+    site = next((install / 'lib').glob('python3*/site-packages'))
+    domain = 40 + os.getpid() % 100
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+               PYTHONPATH=f'{site}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
+    proc = subprocess.Popen(
+        [str(exe), '--ros-args', '-r', 'image:=/cam/image_raw', '-r', 'camera_info:=/cam/info',
+         '--params-file', str(install / 'share' / 'helipad_pose' / 'config' /
+                              'helipad_pose.yaml'),
+         '-p', 'vehicle_frame:=vehicle'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('packaging_peer', context=ctx)
+    try:
+        img_pub = node.create_publisher(Image, '/cam/image_raw', qos_profile_sensor_data)
+        info_pub = node.create_publisher(CameraInfo, '/cam/info', qos_profile_sensor_data)
+        poses = []
+        node.create_subscription(PoseStamped, '/landing_pad/pose', poses.append, 10)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        deadline = time.monotonic() + 60
+        while not poses and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stdout.read()
+            info_pub.publish(info_msg())
+            img_pub.publish(image_msg(FRAME.image, 'bgr8'))
+            for _ in range(10):
+                ex.spin_once(timeout_sec=0.05)
+        assert poses, 'no pose from the node process'
+        assert poses[0].header.frame_id == 'vehicle'
+        ex.shutdown()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
