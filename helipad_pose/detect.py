@@ -114,7 +114,7 @@ def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, i
     # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
     # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
     fine = smooth[::2, ::2] - cv2.blur(smooth[::2, ::2], (9, 9))
-    sigma = 1.4826 * float(np.median(np.abs(fine)))
+    sigma = 1.4826 * float(np.median(np.abs(fine[::3, ::3])))
     offset = max(cfg.threshold_offset, 1.5 * sigma)
     binaries = []
     if cfg.polarity in ('auto', 'light'):
@@ -125,16 +125,22 @@ def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, i
     peak = max(2.5 * offset, cfg.min_contrast)
     out = []
     for b, sign in binaries:
-        contours, _ = cv2.findContours(b, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
-        for c in contours:
-            if len(c) < 10:
+        # The H is a region of one of the two masks (bright H: the bright mask), possibly
+        # inside a hole of another (a ring around it): outer boundaries at every depth.
+        contours, hierarchy = cv2.findContours(b, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        if hierarchy is None:
+            continue
+        outer = hierarchy[0][:, 3] < 0
+        for c, is_outer in zip(contours, outer):
+            if not is_outer or len(c) < 10:
                 continue
             x, y, bw, bh = cv2.boundingRect(c)
             if max(bw, bh) < min_span or bw >= sw - 1 or bh >= sh - 1:
                 continue
-            # A marking stands well clear of the threshold somewhere inside its box; texture
-            # that merely crosses it does not.
-            if np.abs(diff[y:y + bh, x:x + bw]).max() < peak:
+            # A marking stands well clear of the threshold; texture that merely crosses it
+            # does not.
+            if abs(float(diff[y + bh // 2, x:x + bw].mean())) < 0.5 * offset and \
+                    np.abs(diff[y:y + bh, x:x + bw]).max() < peak:
                 continue
             pts = c.reshape(-1, 2).astype(np.float64)
             # Pyramid pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
@@ -180,7 +186,7 @@ def _retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | N
     crop = crop if sign > 0 else -crop
     # The surroundings fill most of the crop (median); thin, blurred strokes never reach the
     # marking's full level, so cut a third of the way from the surroundings to the extreme.
-    bg, fg = np.percentile(crop, (50, 99))
+    bg, fg = np.percentile(crop[::3, ::3], (50, 99))
     binary = (crop > bg + 0.35 * (fg - bg)).astype(np.uint8)
     contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
@@ -211,18 +217,18 @@ def _h_outlines(contour: np.ndarray, camera: Camera, model: np.ndarray,
         gray: the image, for retracing small markers; sign: +1 for a region brighter than its
             surroundings, -1 for a darker one.
     """
-    c32 = contour.astype(np.float32).reshape(-1, 1, 2)
-    area = abs(cv2.contourArea(c32))
+    ci = np.round(contour).astype(np.int32).reshape(-1, 1, 2)
+    area = abs(cv2.contourArea(ci))
     if area < 20:
         return
-    hull_area = cv2.contourArea(cv2.convexHull(c32))
-    solidity = area / max(hull_area, 1e-9)
-    if not 0.12 <= solidity <= 0.85:
-        return
-    # An H has exactly two deep bays in its convex hull (the gaps between the legs).
-    ci = contour.astype(np.int32).reshape(-1, 1, 2)
     try:
-        defects = cv2.convexityDefects(ci, cv2.convexHull(ci, returnPoints=False))
+        hull_idx = cv2.convexHull(ci, returnPoints=False)
+        hull = ci[hull_idx.ravel()]
+        solidity = area / max(cv2.contourArea(hull), 1e-9)
+        if not 0.12 <= solidity <= 0.85:
+            return
+        # An H has exactly two deep bays in its convex hull (the gaps between the legs).
+        defects = cv2.convexityDefects(ci, hull_idx)
     except cv2.error:  # self-intersecting traces of thin regions
         return
     if defects is None or len(defects) < 2:
@@ -231,29 +237,34 @@ def _h_outlines(contour: np.ndarray, camera: Camera, model: np.ndarray,
     order = np.argsort(d[:, 3])[::-1]
     depth = d[order, 3] / 256.0
     x, y, bw, bh = cv2.boundingRect(ci)
-    if (depth[1] < 0.12 * max(bw, bh) or depth[1] < 0.35 * depth[0]
+    span = max(bw, bh)
+    if (depth[1] < 0.12 * span or depth[1] < 0.35 * depth[0]
             or (len(depth) > 2 and depth[2] > 0.5 * depth[1])):
         return
-    # The two bays face each other across the cross arm: their deepest points are closer to
-    # each other than the bays' mouths are wide... at least closer than the H is large.
+    # The two bays face each other across the cross arm: their deepest points are close
+    # together compared with the H's size.
     far = contour[d[order[:2], 2]]
-    if np.linalg.norm(far[0] - far[1]) > 0.6 * max(bw, bh):
+    if np.linalg.norm(far[0] - far[1]) > 0.6 * span:
         return
-    hull_poly = cv2.approxPolyDP(cv2.convexHull(c32), 0.04 * cv2.arcLength(c32, True), True)
+    # The hull is a quadrilateral (the four outer corners), seen in perspective.
+    hull_poly = cv2.approxPolyDP(hull, 0.04 * cv2.arcLength(ci, True), True)
     if not 4 <= len(hull_poly) <= 6:
         return
-    traces = [c32]
-    if gray is not None and max(bw, bh) < _RETRACE_BELOW_PX:
-        finer = _retrace(gray, contour, sign)
-        if finer is not None:
-            traces.insert(0, finer.astype(np.float32).reshape(-1, 1, 2))
+    c32 = contour.astype(np.float32).reshape(-1, 1, 2)
+    def traces() -> Iterator[np.ndarray]:
+        yield c32
+        # Small markers: a finer tracing, made only if the coarse one did not serve.
+        if gray is not None and span < _RETRACE_BELOW_PX:
+            finer = _retrace(gray, contour, sign)
+            if finer is not None:
+                yield finer.astype(np.float32).reshape(-1, 1, 2)
+
     # Simplify in raw pixels (cheap), then undistort only the vertices: the sub-pixel stage
     # re-measures every edge, so the vertices need only be close. Noise and blur make the right
     # tolerance uncertain, so several are tried; each labelled 12-gon is scored by how well one
     # homography maps the marker's outline onto it, and is replaced by that projected outline.
-    span = max(bw, bh)
     base_eps = max(1.0, 0.01 * span)
-    for trace in traces:
+    for trace in traces():
         best, best_err = None, max(1.5, 0.04 * span)
         seen = set()
         for factor in (1.0, 2.0, 0.6, 3.0, 1.5, 0.4):
