@@ -97,8 +97,15 @@ class Harness:
 
     def send(self, image, info=True):
         if info:
-            self.info_pub.publish(info if isinstance(info, CameraInfo) else info_msg())
-            self.spin_until(lambda: bool(self.node._info), 0.5)
+            msg = info if isinstance(info, CameraInfo) else info_msg()
+            key = (msg.width, msg.height)
+            deadline = time.monotonic() + 5.0
+            # Best-effort delivery: repeat the calibration until the node has it.
+            while time.monotonic() < deadline:
+                self.info_pub.publish(msg)
+                if self.spin_until(lambda: key in self.node._info
+                                   and list(self.node._info[key][0].k) == list(msg.k), 0.2):
+                    break
         self.img_pub.publish(image)
 
     def close(self):
