@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'helipad-pose = helipad_pose.cli:main',
             'helipad_pose_node = helipad_pose.node:main',
+            'mavlink_bridge = helipad_pose.bridge:main',
         ],
     },
 )
