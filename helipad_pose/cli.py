@@ -1,7 +1,11 @@
 """The ``helipad-pose`` command line.
 
-``helipad-pose detect IMAGE [IMAGE ...] --camera-info CAMERA.yaml [...]``: detect the H in image
-files and print the pose per image (a table, or one JSON object per line with ``--json``).
+- ``detect IMAGE [IMAGE ...] --camera-info CAMERA.yaml``: detect the H in image files and print
+  the pose per image (a table, or one JSON object per line with ``--json``).
+- ``replay BAG``: run a recorded bag through the node's pipeline (report, CSV, output bag), or
+  publish it in real time with ``--realtime``.
+- ``make-bags OUT_DIR``: regenerate the bundled recordings.
+- ``demo``: the bundled descent through the node and the MAVLink bridge.
 """
 
 from __future__ import annotations
@@ -95,6 +99,68 @@ def cmd_detect(args: argparse.Namespace) -> int:
     return status
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Replay a bag offline (report) or in real time (onto the ROS graph)."""
+    from .replay import ReplayError, format_summary, load_params_file, replay_offline
+
+    try:
+        params = load_params_file(args.params_file)
+        if args.realtime:
+            return _replay_realtime(args)
+        result = replay_offline(args.bag, args.out, params, camera_info=args.camera_info,
+                                image_topic=args.image_topic, truth_topic=args.truth_topic,
+                                progress=not args.quiet)
+    except HelipadError as err:  # ReplayError and calibration errors
+        print(f'helipad-pose: error: {err}', file=sys.stderr)
+        return 2
+    s = result.summary()
+    print(f'replayed {args.bag} ({result.image_topic}) -> {args.out}')
+    print(format_summary(s), end='')
+    if result.truth_topic is None:
+        print('(no ground-truth topic: no evaluation report)')
+    else:
+        print(f'report: {Path(args.out) / "summary.txt"} and plots in {args.out}')
+    return 0
+
+
+def _replay_realtime(args: argparse.Namespace) -> int:
+    import rclpy
+
+    from .replay import replay_realtime
+
+    rclpy.init()
+    node = rclpy.create_node('helipad_pose_replay')
+    try:
+        n = replay_realtime(args.bag, rate=args.rate, loop=args.loop, node=node)
+        print(f'published {n} messages from {args.bag}')
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def cmd_make_bags(args: argparse.Namespace) -> int:
+    """Regenerate the bundled recordings."""
+    from .recordings import make_bags
+
+    for path in make_bags(Path(args.out_dir)):
+        print(path)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The bundled default: the descent through the node and the bridge to a MAVLink peer."""
+    from .demo import run_demo
+
+    try:
+        return run_demo(Path(args.bag), Path(args.out))
+    except HelipadError as err:
+        print(f'helipad-pose: error: {err}', file=sys.stderr)
+        return 2
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``helipad-pose``."""
     parser = argparse.ArgumentParser(prog='helipad-pose',
@@ -109,6 +175,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='one JSON object per image per line')
     p.add_argument('--annotate', metavar='OUT_DIR', help='write annotated images here')
     p.set_defaults(func=cmd_detect)
+
+    r = sub.add_parser('replay', help='run a recorded bag through the pipeline')
+    r.add_argument('bag', metavar='BAG', help='rosbag2 directory (MCAP or sqlite3)')
+    r.add_argument('--out', default='out/replay', help='output folder (default %(default)s)')
+    r.add_argument('--params-file', help='node parameters (ROS 2 YAML, as for --ros-args)')
+    r.add_argument('--camera-info', metavar='CAMERA.yaml',
+                   help='calibration to use when the bag has no camera_info')
+    r.add_argument('--image-topic', help='image topic (default: the first Image topic)')
+    r.add_argument('--truth-topic', help='ground-truth PoseStamped topic (camera frame)')
+    r.add_argument('--realtime', action='store_true',
+                   help='publish onto the ROS graph with the recorded timing instead')
+    r.add_argument('--rate', type=float, default=1.0, help='--realtime speed factor')
+    r.add_argument('--loop', action='store_true', help='--realtime: start over at the end')
+    r.add_argument('--quiet', action='store_true', help='no progress bar')
+    r.set_defaults(func=cmd_replay)
+
+    m = sub.add_parser('make-bags', help='regenerate the bundled recordings')
+    m.add_argument('out_dir', metavar='OUT_DIR')
+    m.set_defaults(func=cmd_make_bags)
+
+    d = sub.add_parser('demo', help='replay the bundled descent through the node and the '
+                                    'MAVLink bridge to a local MAVLink listener')
+    d.add_argument('--bag', default='bags/descent')
+    d.add_argument('--out', default='out/demo')
+    d.set_defaults(func=cmd_demo)
     return parser
 
 

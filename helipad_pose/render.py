@@ -40,7 +40,7 @@ class Scene:
     perimeter: bool = True                     # square perimeter lines parallel to the H edges
     letters: bool = False                      # distractor letters/bars next to the pad
     show_h: bool = True                        # False renders a negative (everything but the H)
-    texture: str = 'grass'                     # 'grass', 'asphalt', 'flat'
+    texture: str = 'grass'                     # 'grass', 'asphalt', 'smooth', 'flat'
     h_colour: tuple[int, int, int] | None = None
     pad_colour: tuple[int, int, int] | None = None
 
@@ -156,12 +156,15 @@ def _texture(kind: str, rng: np.random.Generator, size: int = 512) -> np.ndarray
         return np.full((size, size, 3), (70, 110, 80), np.float32)
     base = (60, 120, 70) if kind == 'grass' else (95, 95, 100)
     tex = np.zeros((size, size), np.float32)
-    for octave, amp in ((8, 40.0), (32, 22.0), (128, 12.0)):
+    octaves = ((8, 40.0), (32, 22.0), (128, 12.0)) if kind != 'smooth' else ((8, 30.0),
+                                                                            (32, 10.0))
+    for octave, amp in octaves:
         coarse = rng.normal(0, 1, (octave, octave)).astype(np.float32)
         tiled = np.tile(coarse, (3, 3))
         up = cv2.resize(tiled, (3 * size, 3 * size), interpolation=cv2.INTER_CUBIC)
         tex += amp * up[size:2 * size, size:2 * size]
-    tex += rng.normal(0, 6.0, (size, size)).astype(np.float32)
+    if kind != 'smooth':  # fine grain (and a texture that compresses poorly)
+        tex += rng.normal(0, 6.0, (size, size)).astype(np.float32)
     out = np.empty((size, size, 3), np.float32)
     for c in range(3):
         out[..., c] = base[c] + tex * (1.0 if kind == 'asphalt' else (0.6 + 0.3 * c))

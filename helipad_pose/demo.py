@@ -1,0 +1,143 @@
+"""``helipad-pose demo``: the bundled descent through the real node and MAVLink bridge.
+
+Everything runs in this process on the real ROS 2 graph: the bag is played with its recorded
+timing (and ``/clock``, the nodes use sim time), ``helipad_pose_node`` detects, the
+``mavlink_bridge`` sends LANDING_TARGET over UDP loopback to a pymavlink listener playing the
+autopilot. Then the same bag is replayed offline for the accuracy report and plots.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault('MAVLINK20', '1')
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _truth(bag: Path) -> dict[int, np.ndarray]:
+    from .recordings import TRUTH_TOPIC
+    from .replay import _open_reader, _stamp_ns
+
+    reader = _open_reader(bag)
+    out = {}
+    try:
+        for conn, _, raw in reader.messages([c for c in reader.connections
+                                             if c.topic == TRUTH_TOPIC]):
+            m = reader.deserialize(raw, conn.msgtype)
+            p = m.pose.position
+            out[_stamp_ns(m.header) // 1000] = np.array([p.x, p.y, p.z])
+    finally:
+        reader.close()
+    return out
+
+
+def run_demo(bag: Path, out: Path) -> int:
+    """Run the demo; returns the exit status."""
+    import rclpy
+    from pymavlink import mavutil
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from .bridge import MavlinkBridge
+    from .node import HelipadPoseNode
+    from .pipeline import PipelineConfig
+    from .replay import ReplayError, format_summary, replay_offline, replay_realtime
+
+    if not bag.exists():
+        raise ReplayError(f'bag not found: {bag}')
+    port = _free_port()
+    listener = mavutil.mavlink_connection(f'udpin:127.0.0.1:{port}', source_system=1,
+                                          source_component=1, dialect='common')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    sim = Parameter('use_sim_time', value=True)
+    from .recordings import IMAGE_TOPIC, INFO_TOPIC
+    node = HelipadPoseNode(context=ctx, parameter_overrides=[sim], cli_args=[
+        '--ros-args', '-r', f'image:={IMAGE_TOPIC}', '-r', f'camera_info:={INFO_TOPIC}'])
+    bridge = MavlinkBridge(context=ctx, parameter_overrides=[
+        sim, Parameter('connection', value=f'udpout:127.0.0.1:{port}'),
+        Parameter('profile', value='ardupilot_body_frd')])
+    player = rclpy.create_node('helipad_pose_replay', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    for n in (node, bridge, player):
+        executor.add_node(n)
+    stop = threading.Event()
+    spinner = threading.Thread(target=lambda: [executor.spin_once(timeout_sec=0.02)
+                                               for _ in iter(stop.is_set, True)], daemon=True)
+    spinner.start()
+    targets = []
+    heartbeat_due = [0.0]
+
+    def poll(wait: float) -> None:
+        end = time.monotonic() + wait
+        while True:
+            msg = listener.recv_match(blocking=False)
+            if msg is not None:
+                if msg.get_type() == 'LANDING_TARGET':
+                    targets.append(msg)
+                elif msg.get_type() == 'HEARTBEAT' and time.monotonic() > heartbeat_due[0]:
+                    listener.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_QUADROTOR,
+                                                mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                0, 0, mavutil.mavlink.MAV_STATE_ACTIVE)
+                    heartbeat_due[0] = time.monotonic() + 0.5
+                continue
+            if time.monotonic() >= end:
+                return
+            time.sleep(0.002)
+
+    try:
+        print(f'== live: {bag} -> helipad_pose_node -> mavlink_bridge -> '
+              f'udp 127.0.0.1:{port} (listener as ArduPilot)')
+        poll(1.5)  # link up: the bridge's heartbeats reach the listener, it answers
+        t0 = time.monotonic()
+        n_msgs = replay_realtime(bag, node=player, spin=poll)
+        poll(1.0)
+        duration = time.monotonic() - t0
+    finally:
+        stop.set()
+        spinner.join(timeout=2.0)
+        executor.shutdown()
+        for n in (player, bridge, node):
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        listener.close()
+
+    truth = _truth(bag)
+    ext = PipelineConfig().extrinsics
+    errs, dists = [], []
+    keys = np.array(sorted(truth))
+    for m in targets:
+        dists.append(m.distance)
+        # time_usec went through float seconds: match to the nearest truth stamp.
+        k = int(keys[np.argmin(np.abs(keys - m.time_usec))]) if len(keys) else None
+        t = truth.get(k) if k is not None and abs(k - m.time_usec) <= 2 else None
+        if t is not None:
+            true_frd = ext.point_to_vehicle(t) * np.array([1.0, -1.0, -1.0])
+            errs.append(np.linalg.norm(np.array([m.x, m.y, m.z]) - true_frd)
+                        / np.linalg.norm(true_frd))
+    print(f'played {n_msgs} messages in {duration:.1f} s')
+    print(f'LANDING_TARGET received: {len(targets)} '
+          f'({len(targets) / max(duration, 1e-9):.1f} Hz), frame BODY_FRD, position_valid 1')
+    if targets:
+        print(f'  distance {max(dists):.1f} m -> {min(dists):.1f} m; error vs truth median '
+              f'{100 * float(np.median(errs)) if errs else math.nan:.2f} % of range '
+              f'({len(errs)} matched by time_usec)')
+    out.mkdir(parents=True, exist_ok=True)
+    print(f'== offline replay of {bag} for the report')
+    result = replay_offline(bag, out, progress=True)
+    print(format_summary(result.summary()), end='')
+    print(f'report and plots: {out}/ (summary.txt, position_error_vs_range.png, '
+          'orientation_error_vs_tilt.png, trajectory.png, frames.csv, replay_bag)')
+    return 0 if targets else 1

@@ -1,0 +1,162 @@
+"""The bundled rosbag2 recordings: rendered approaches written through the real message types.
+
+``helipad-pose make-bags OUT_DIR`` regenerates ``bags/`` deterministically. Each bag holds
+``/camera/image_raw`` (sensor_msgs/Image, mono8), ``/camera/camera_info`` and
+``/ground_truth/landing_pad`` (geometry_msgs/PoseStamped: the H centre and marker frame in the
+camera optical frame, same stamp as the image; the H's 180° symmetry makes the truth one of two
+equivalent orientations, see ``bags/README.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from .camera import Camera
+from .frames import quaternion_from_matrix
+from .marker import HMarker
+from .render import Imaging, Scene, look_at_pose, render
+
+IMAGE_TOPIC = '/camera/image_raw'
+INFO_TOPIC = '/camera/camera_info'
+TRUTH_TOPIC = '/ground_truth/landing_pad'
+OPTICAL_FRAME = 'camera_optical_frame'
+T0_NS = 1_700_000_000 * 1_000_000_000
+
+
+@dataclass(frozen=True)
+class Recording:
+    """How one bundled bag is made."""
+
+    name: str
+    camera: Camera
+    scene: Scene
+    rate_hz: float
+    frames: int
+    seed: int
+
+    def poses(self) -> Iterator[tuple[int, np.ndarray, np.ndarray, Imaging]]:
+        """(frame index, camera_R_marker, camera_t_marker, imaging) for every frame."""
+        rng = np.random.default_rng(self.seed)
+        for k in range(self.frames):
+            s = k / max(self.frames - 1, 1)
+            yield (k, *self._pose(s, rng), self._imaging(k, s, rng))
+
+    def _pose(self, s: float, rng) -> tuple[np.ndarray, np.ndarray]:
+        if self.name == 'descent':
+            # 40 m out at 55° tilt down to 1.5 m straight above, drifting and turning.
+            dist = 40.0 * (1.5 / 40.0) ** s
+            tilt = 55.0 * (1 - s) ** 1.3
+            az = 15.0 + 25.0 * s + 4.0 * math.sin(9 * s)
+            roll = 6.0 * math.sin(5 * s)
+            off = (0.04 * math.sin(7 * s) * (1 - s), 0.05 * math.cos(5 * s) * (1 - s))
+            return look_at_pose(dist, tilt, az, roll, off)
+        # 'harder': a shaky 30 -> 8 m approach over the helideck; the camera pans off the pad
+        # (marking partly out of view, then absent) and back.
+        dist = 30.0 * (8.0 / 30.0) ** s
+        tilt = 40.0 - 25.0 * s + 3.0 * math.sin(13 * s)
+        az = -30.0 + 40.0 * s + 5.0 * math.sin(11 * s)
+        roll = 8.0 * math.sin(7 * s) + rng.normal(0, 0.5)
+        pan = 0.0
+        if 0.45 <= s <= 0.62:          # swing away and back
+            pan = 0.9 * math.sin(math.pi * (s - 0.45) / 0.17)
+        R, t = look_at_pose(dist, tilt, az, roll, (0.02 * math.sin(9 * s), 0.02))
+        # Turning the camera about its own y axis moves the pad sideways out of the image.
+        Rp = _rot_y(pan)
+        return Rp @ R, Rp @ t
+
+    def _imaging(self, k: int, s: float, rng) -> Imaging:
+        if self.name == 'descent':
+            return Imaging(blur_sigma=0.7, noise_sigma=0.8, gain=1.0 + 0.05 * math.sin(3 * s))
+        motion = 6.0 if k % 17 in (5, 6) else 0.0        # a few motion-blurred frames
+        return Imaging(blur_sigma=0.8, noise_sigma=1.0, motion_blur=motion,
+                       motion_angle=float(rng.uniform(0, math.pi)))
+
+
+def _rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def recordings() -> list[Recording]:
+    """The two bundled recordings."""
+    descent_cam = Camera.from_intrinsics(580.0, 580.0, 239.5, 179.5, 480, 360)
+    harder_cam = Camera.from_intrinsics(470.0, 468.0, 242.0, 178.0, 480, 360,
+                                        D=[-0.24, 0.07, 0.0006, -0.0004, 0.0])
+    return [
+        Recording('descent', descent_cam, Scene(texture='smooth'), 15.0, 160, 11),
+        Recording('harder', harder_cam,
+                  Scene(marker=HMarker.helideck(), texture='grass', letters=True), 20.0, 100,
+                  12),
+    ]
+
+
+def _messages(rec: Recording, typestore) -> Iterator[tuple[str, int, object]]:
+    T = typestore.types
+    Header, Time = T['std_msgs/msg/Header'], T['builtin_interfaces/msg/Time']
+    cam = rec.camera
+    for k, R, t, imaging in rec.poses():
+        stamp_ns = T0_NS + int(round(k * 1e9 / rec.rate_hz))
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        header = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=OPTICAL_FRAME)
+        r = render(cam, R, t, rec.scene, imaging, seed=rec.seed * 1000 + k)
+        img = T['sensor_msgs/msg/Image'](
+            header=header, height=cam.height, width=cam.width, encoding='mono8',
+            is_bigendian=0, step=cam.width, data=np.ascontiguousarray(r.image).ravel())
+        d = list(cam.D) if cam.D.size else [0.0] * 5
+        P = np.hstack([cam.K, np.zeros((3, 1))])
+        info = T['sensor_msgs/msg/CameraInfo'](
+            header=header, height=cam.height, width=cam.width, distortion_model='plumb_bob',
+            d=np.array(d, dtype=np.float64), k=cam.K.ravel().astype(np.float64),
+            r=np.eye(3).ravel(), p=P.ravel().astype(np.float64), binning_x=0, binning_y=0,
+            roi=T['sensor_msgs/msg/RegionOfInterest'](x_offset=0, y_offset=0, height=0,
+                                                      width=0, do_rectify=False))
+        qx, qy, qz, qw = quaternion_from_matrix(R)
+        pose = T['geometry_msgs/msg/PoseStamped'](
+            header=header, pose=T['geometry_msgs/msg/Pose'](
+                position=T['geometry_msgs/msg/Point'](x=float(t[0]), y=float(t[1]),
+                                                      z=float(t[2])),
+                orientation=T['geometry_msgs/msg/Quaternion'](x=qx, y=qy, z=qz, w=qw)))
+        yield INFO_TOPIC, stamp_ns, info
+        yield IMAGE_TOPIC, stamp_ns, img
+        yield TRUTH_TOPIC, stamp_ns, pose
+
+
+def write_bag(rec: Recording, path: Path, storage: str = 'mcap', version: int = 9) -> Path:
+    """Render ``rec`` and write it as a rosbag2 (``storage`` 'mcap' or 'sqlite3', bag format
+    ``version`` 8 or 9)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    types = {IMAGE_TOPIC: 'sensor_msgs/msg/Image', INFO_TOPIC: 'sensor_msgs/msg/CameraInfo',
+             TRUTH_TOPIC: 'geometry_msgs/msg/PoseStamped'}
+    writer = Writer(path, version=version, storage_plugin=plugin)
+    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+    with writer:
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
+                 for topic, msgtype in types.items()}
+        for topic, stamp, msg in _messages(rec, typestore):
+            writer.write(conns[topic], stamp, typestore.serialize_cdr(msg, types[topic]))
+    return path
+
+
+def make_bags(out_dir: Path) -> list[Path]:
+    """Write every bundled recording into ``out_dir`` (descent also as sqlite3)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for rec in recordings():
+        for storage in (('mcap', 'sqlite3') if rec.name == 'descent' else ('mcap',)):
+            path = out_dir / (rec.name if storage == 'mcap' else f'{rec.name}_sqlite3')
+            if path.exists():
+                import shutil
+                shutil.rmtree(path)
+            written.append(write_bag(rec, path, storage))
+    return written
