@@ -78,7 +78,9 @@ class Candidate:
     """An H found in the image, before pose.
 
     Coordinates are *normalized* (undistorted rays) unless named ``_px`` (raw-image pixels).
-    Grid and lines follow the marker numbering: ``grid[i, j] = A_i ∩ B_j``.
+    Grid and lines follow the marker numbering: ``grid[i, j] = A_i ∩ B_j``. ``lines_a`` and
+    ``lines_b`` are fitted per set through one vanishing point each (the lines are parallel on
+    the ground).
     """
 
     lines_a: np.ndarray          # (4, 3) homogeneous, normalized coordinates
@@ -90,6 +92,10 @@ class Candidate:
     edge_support: float          # fraction of edge samples that found an edge
     cross_ratios: tuple[float, float]   # measured (A, B)
     outline_px: np.ndarray       # (12, 2) the coarse outline it came from, raw pixels
+    #: The same lines fitted one by one, without the common vanishing point (what the paper's
+    #: method, which averages pairwise intersections, is fed).
+    free_lines_a: np.ndarray | None = None
+    free_lines_b: np.ndarray | None = None
 
 
 # Step 1: candidate outlines ---------------------------------------------------------------------
@@ -445,8 +451,8 @@ def _fit_concurrent_lines(point_sets: list[np.ndarray]) -> tuple[np.ndarray, np.
         point_sets: four (N_k, 2) arrays of edge points, ideal pixels.
 
     Returns:
-        ((4, 3) lines with a² + b² = 1, (4,) RMS point-line distances, px), or None if a line
-        has too few points.
+        ((4, 3) concurrent lines with a² + b² = 1, (4,) their RMS point-line distances (px),
+        (4, 3) the unconstrained per-line fits), or None if a line has too few points.
     """
     free, kept = [], []
     for pts in point_sets:
@@ -496,7 +502,7 @@ def _fit_concurrent_lines(point_sets: list[np.ndarray]) -> tuple[np.ndarray, np.
         lines.append(lo)
         d = p @ ln / scale
         rms.append(float(np.sqrt(np.mean(d ** 2))))
-    return np.array(lines), np.array(rms)
+    return np.array(lines), np.array(rms), np.array(free)
 
 
 def _ideal_line_to_normalized(line: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -564,21 +570,23 @@ def _fit_marker_lines(gray, camera, poly, cfg):
     for k, key in enumerate(OUTLINE_SIDE_LINE):
         groups.setdefault(key, []).append(per_side[k])
     fit_rms = {}
-    sets = {}
+    sets, free = {}, {}
     for name in 'AB':
         fit = _fit_concurrent_lines([np.vstack(groups[(name, i)]) for i in range(4)])
         if fit is None:
             return f'too few edge points on a line of set {name}'
         sets[name] = np.array([_ideal_line_to_normalized(l, camera.K) for l in fit[0]])
+        free[name] = np.array([_ideal_line_to_normalized(l, camera.K) for l in fit[2]])
         for i in range(4):
             fit_rms[(name, i)] = float(fit[1][i])
     lines_a, lines_b = sets['A'], sets['B']
+    free_lines = (free['A'], free['B'])
     try:
         grid = grid_from_lines(lines_a, lines_b)
     except ArithmeticError:
         return 'fitted lines do not intersect'
     contrast = float(np.median(np.concatenate(per_contrast)))
-    return lines_a, lines_b, grid, fit_rms, support, sign, contrast
+    return lines_a, lines_b, grid, fit_rms, support, sign, contrast, free_lines
 
 
 def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candidate | str:
@@ -599,7 +607,7 @@ def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candid
         poly = corners
         if moved < 0.05:
             break
-    lines_a, lines_b, grid, fit_rms, support, sign, contrast = fit
+    lines_a, lines_b, grid, fit_rms, support, sign, contrast, free_lines = fit
     polarity = 'light' if sign > 0 else 'dark'
     if cfg.polarity != 'auto' and polarity != cfg.polarity:
         return f'{polarity} H, but polarity is {cfg.polarity}'
@@ -631,7 +639,7 @@ def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candid
     weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
     weights /= weights.mean()
     return Candidate(lines_a, lines_b, grid, weights, polarity, contrast, support, (cr_a, cr_b),
-                     outline_px)
+                     outline_px, *free_lines)
 
 
 #: How the four points along an A (resp. B) line move when every edge of the H moves outward by

@@ -20,7 +20,8 @@ from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
 from .marker import HMarker
-from .pose import METHODS, PoseEstimate, estimate_pose, flip_symmetric, prefers_flip
+from .pose import (METHODS, PoseEstimate, estimate_pose, flip_symmetric, grid_from_lines,
+                   prefers_flip)
 
 
 @dataclass
@@ -40,6 +41,8 @@ class Detection:
         cross_ratios: measured (A, B) cross ratios.
         orthogonality_defect_deg: angle defect of the raw vanishing directions (paper Table 1).
         span_px: extent of the outline in the image. score: ranking (higher is better).
+        lines_a, lines_b: the 8 fitted lines (normalized coordinates; each set through a common
+            vanishing point); free_lines_a, free_lines_b: the same fitted one by one.
     """
 
     position: np.ndarray
@@ -58,6 +61,8 @@ class Detection:
     score: float
     lines_a: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
     lines_b: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
+    free_lines_a: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
+    free_lines_b: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
 
     @property
     def distance(self) -> float:
@@ -149,20 +154,23 @@ class Estimator:
         if self.method == 'robust':
             est = check
         else:
+            # The paper fits each line on its own and intersects them: give it those lines.
             try:
-                est = estimate_pose(cand.grid, self.marker, self.method, lines_a=cand.lines_a,
-                                    lines_b=cand.lines_b, focal=focal)
+                grid = grid_from_lines(cand.free_lines_a, cand.free_lines_b)
+                est = estimate_pose(grid, self.marker, self.method,
+                                    lines_a=cand.free_lines_a, lines_b=cand.free_lines_b,
+                                    focal=focal)
             except DegenerateGeometryError as err:
                 return f'{self.method}: {err}'
         return self._make_detection(est, cand, grid_px, span, reference)
 
     def _make_detection(self, est: PoseEstimate, cand: Candidate, grid_px: np.ndarray,
                         span: float, reference: np.ndarray | None) -> Detection:
-        lines_a, lines_b = cand.lines_a, cand.lines_b
+        lines = [cand.lines_a, cand.lines_b, cand.free_lines_a, cand.free_lines_b]
         if prefers_flip(est.rotation, reference, self.heading_hint):
             est = flip_symmetric(est)
             grid_px = grid_px[::-1, ::-1]
-            lines_a, lines_b = lines_a[::-1], lines_b[::-1]
+            lines = [ln[::-1] for ln in lines]
         score = span * cand.edge_support / (est.reprojection_rms + 0.2)
         return Detection(
             position=est.translation, rotation=est.rotation,
@@ -171,4 +179,5 @@ class Estimator:
             reprojection_rms=est.reprojection_rms, covariance=est.covariance,
             method=est.method, polarity=cand.polarity, cross_ratios=cand.cross_ratios,
             orthogonality_defect_deg=est.orthogonality_defect_deg, span_px=span,
-            contrast=cand.contrast, score=score, lines_a=lines_a, lines_b=lines_b)
+            contrast=cand.contrast, score=score, lines_a=lines[0], lines_b=lines[1],
+            free_lines_a=lines[2], free_lines_b=lines[3])

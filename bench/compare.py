@@ -1,0 +1,375 @@
+"""helipad_pose against the paper it implements and the fiducials people print instead.
+
+Measures, in one run on one machine:
+
+- speed: detection + pose per frame for helipad_pose, OpenCV ArUco (detectMarkers +
+  solvePnP IPPE_SQUARE) and AprilTag 3 (pupil-apriltags, tag36h11, decimate 1 and 2), at
+  640×480, 1280×720 and 1920×1080 with the marker the same pixel size, single-threaded and with
+  default threads; peak memory of each (a separate process each);
+- accuracy on the same rendered scenes: ``robust``, ``paper`` and cv2.solvePnP (IPPE + LM) from
+  the same 12 detected corners;
+- the paper's own measures (Tables 1-2): orthogonality defect of the recovered directions and
+  the reprojection error of the estimated centre, by tilt;
+- replay throughput on the bundled bags.
+
+    python bench/compare.py                 # the full run, writes docs/BENCHMARKS.md + plots
+    python bench/compare.py --quick --out /tmp/bench   # a smoke run
+
+Needs the ``bench`` extra (``pip install -r requirements-bench.txt``) for AprilTag and plots;
+without it those parts are skipped and say so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from helipad_pose import Camera, Estimator, HMarker
+from helipad_pose.frames import rotation_angle
+from helipad_pose.pose import estimate_pose, grid_from_lines
+from helipad_pose.render import Imaging, Scene, look_at_pose, render
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZES = {'640x480': (640, 480), '1280x720': (1280, 720), '1920x1080': (1920, 1080)}
+MARKER_PX = 160          # the marker's extent in every frame, pixels
+TAG_SIZE = 1.0           # metres, ArUco / AprilTag black square
+FLIP = np.diag([-1.0, -1.0, 1.0])
+
+try:
+    import pupil_apriltags
+except ImportError:  # bench extra not installed
+    pupil_apriltags = None
+
+
+def camera_for(size: str) -> Camera:
+    w, h = SIZES[size]
+    return Camera.from_fov(w, h, 60.0)
+
+
+# Scenes --------------------------------------------------------------------------------------
+
+def _ground(cam: Camera, seed: int) -> np.ndarray:
+    R, t = look_at_pose(30.0, 20.0)
+    return render(cam, R, t, Scene(show_h=False, circle=False, perimeter=False,
+                                   texture='asphalt'), Imaging(noise_sigma=0), seed=seed).image
+
+
+def h_scene(size: str, seed: int, tilt: float = 25.0) -> tuple[np.ndarray, Camera]:
+    cam = camera_for(size)
+    dist = HMarker().size * cam.fx / MARKER_PX
+    R, t = look_at_pose(dist, tilt, 20.0 + seed, 0.0, (0.03, 0.02))
+    r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3), seed=seed)
+    return r.image, cam
+
+
+def tag_scene(size: str, seed: int, family: int, tilt: float = 25.0):
+    """A printed square tag on the same ground, the same pixel size as the H."""
+    cam = camera_for(size)
+    dictionary = cv2.aruco.getPredefinedDictionary(family)
+    side = 400
+    border = 60
+    tag = cv2.aruco.generateImageMarker(dictionary, 3, side)
+    sheet = np.full((side + 2 * border, side + 2 * border), 255, np.uint8)
+    sheet[border:border + side, border:border + side] = tag
+    full = TAG_SIZE * (side + 2 * border) / side
+    dist = TAG_SIZE * cam.fx / MARKER_PX
+    R, t = look_at_pose(dist, tilt, 20.0 + seed, 0.0, (0.03, 0.02))
+    # Sheet pixel -> marker plane (metres, centred) -> image.
+    s = full / sheet.shape[1]
+    A = np.array([[s, 0, -full / 2], [0, -s, full / 2], [0, 0, 1.0]])
+    Hm = cam.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
+    img = _ground(cam, seed).astype(np.float32)
+    mask = cv2.warpPerspective(np.ones_like(sheet, np.float32), Hm, (cam.width, cam.height))
+    warped = cv2.warpPerspective(sheet.astype(np.float32), Hm, (cam.width, cam.height))
+    img = img * (1 - mask) + warped * mask
+    img = cv2.GaussianBlur(img, (0, 0), 0.8)
+    img += np.random.default_rng(seed).normal(0, 3, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8), cam, R, t
+
+
+# Detectors -----------------------------------------------------------------------------------
+
+def make_runner(name: str, size: str, seed: int = 0):
+    """(callable that detects + estimates pose on its frame, frame) for one detector."""
+    if name == 'helipad_pose':
+        img, cam = h_scene(size, seed)
+        est = Estimator(cam)
+        return (lambda: est.process(img)), img
+    if name == 'aruco':
+        img, cam, _, _ = tag_scene(size, seed, cv2.aruco.DICT_4X4_50)
+        det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                      cv2.aruco.DetectorParameters())
+        obj = np.array([[-0.5, 0.5, 0], [0.5, 0.5, 0], [0.5, -0.5, 0], [-0.5, -0.5, 0]],
+                       np.float64) * TAG_SIZE
+
+        def run():
+            corners, ids, _ = det.detectMarkers(img)
+            if ids is None:
+                return None
+            return cv2.solvePnP(obj, corners[0].reshape(4, 2).astype(np.float64), cam.K, None,
+                                flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        return run, img
+    if name.startswith('apriltag'):
+        if pupil_apriltags is None:
+            return None, None
+        img, cam, _, _ = tag_scene(size, seed, cv2.aruco.DICT_APRILTAG_36h11)
+        decimate = 2.0 if name.endswith('decimate2') else 1.0
+        det = pupil_apriltags.Detector(families='tag36h11', nthreads=1, quad_decimate=decimate)
+        params = (cam.fx, cam.fy, cam.K[0, 2], cam.K[1, 2])
+        return (lambda: det.detect(img, estimate_tag_pose=True, camera_params=params,
+                                   tag_size=TAG_SIZE)), img
+    raise ValueError(name)
+
+
+DETECTORS = ('helipad_pose', 'aruco', 'apriltag', 'apriltag_decimate2')
+
+
+def time_runner(run, repeats: int) -> tuple[float, float, bool]:
+    ok = run() is not None
+    run()
+    t = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run()
+        t.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(t)), float(np.percentile(t, 95)), ok
+
+
+def speed_table(repeats: int, sizes: list[str]) -> list[dict]:
+    rows = []
+    for threads in (1, 0):
+        cv2.setNumThreads(threads if threads else -1)
+        for size in sizes:
+            for name in DETECTORS:
+                run, _ = make_runner(name, size)
+                if run is None:
+                    continue
+                med, p95, ok = time_runner(run, repeats)
+                rows.append(dict(threads='1' if threads else 'default', size=size,
+                                 detector=name, median_ms=med, p95_ms=p95, detected=ok))
+    cv2.setNumThreads(-1)
+    return rows
+
+
+def peak_memory(name: str, size: str) -> float | None:
+    """Peak RSS (MiB) of a fresh process that runs one detector 20 times."""
+    code = (f'import sys; sys.path.insert(0, {str(ROOT)!r}); sys.path.insert(0, '
+            f'{str(ROOT / "bench")!r}); import resource, compare; '
+            f'run, _ = compare.make_runner({name!r}, {size!r}); '
+            f'[run() for _ in range(20)] if run else None; '
+            f'print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss if run else -1)')
+    p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                       timeout=300)
+    try:
+        v = int(p.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return None
+    return v / 1024 if v > 0 else None
+
+
+# Accuracy ------------------------------------------------------------------------------------
+
+def accuracy(n: int, seed0: int = 500) -> list[dict]:
+    """robust, paper and solvePnP(IPPE + LM) on the same frames and the same corners."""
+    rng = np.random.default_rng(seed0)
+    cam = camera_for('640x480')
+    marker = HMarker()
+    rows = []
+    for k in range(n):
+        dist = float(rng.uniform(5, 40))
+        tilt = float(rng.uniform(0, 65))
+        R, t = look_at_pose(dist, tilt, float(rng.uniform(-180, 180)),
+                            float(rng.uniform(-15, 15)), (rng.uniform(-0.1, 0.1),
+                                                          rng.uniform(-0.08, 0.08)))
+        r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3), seed=k)
+        if not r.visible:
+            continue
+        det = Estimator(cam).process(r.image)
+        row = dict(dist=dist, tilt=tilt, span=r.span_px, found=det is not None)
+        if det is not None:
+            ests = {'robust': (det.rotation, det.position)}
+            try:
+                # The paper's pipeline: each line fitted on its own, intersections averaged.
+                grid_n = grid_from_lines(det.free_lines_a, det.free_lines_b)
+                p = estimate_pose(grid_n, marker, 'paper', lines_a=det.free_lines_a,
+                                  lines_b=det.free_lines_b, focal=(cam.fx, cam.fy))
+                ests['paper'] = (p.rotation, p.translation)
+                row['paper_defect_deg'] = p.orthogonality_defect_deg
+            except ArithmeticError:
+                row['paper_failed'] = True
+            ok, rv, tv = cv2.solvePnP(marker.corners, det.corners, cam.K, cam.D,
+                                      flags=cv2.SOLVEPNP_IPPE)
+            if ok:
+                rv, tv = cv2.solvePnPRefineLM(marker.corners, det.corners, cam.K, cam.D, rv, tv)
+                ests['solvepnp'] = (cv2.Rodrigues(rv)[0], tv.ravel())
+            row['robust_defect_deg'] = det.orthogonality_defect_deg
+            true_c = cam.project(t[None])[0]
+            for name, (Re, te) in ests.items():
+                row[f'{name}_pos'] = float(np.linalg.norm(te - t) / dist)
+                row[f'{name}_rot'] = float(np.degrees(min(
+                    rotation_angle(Re.T @ R), rotation_angle((Re @ FLIP).T @ R))))
+                if te[2] > 0:
+                    row[f'{name}_centre_px'] = float(np.linalg.norm(
+                        cam.project(te[None])[0] - true_c))
+        rows.append(row)
+    return rows
+
+
+def replay_throughput() -> list[dict]:
+    from helipad_pose.replay import load_params_file, replay_offline
+    out = []
+    for name, params in (('descent', {}), ('harder', load_params_file(
+            ROOT / 'config' / 'helideck.yaml'))):
+        bag = ROOT / 'bags' / name
+        if not bag.exists():
+            continue
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            r = replay_offline(bag, Path(d), params, progress=False)
+            dt = time.perf_counter() - t0
+        out.append(dict(bag=name, frames=len(r.frames), seconds=dt, fps=len(r.frames) / dt))
+    return out
+
+
+# Report --------------------------------------------------------------------------------------
+
+def _med(rows, key):
+    v = [r[key] for r in rows if key in r and np.isfinite(r[key])]
+    return float(np.median(v)) if v else float('nan')
+
+
+def _p95(rows, key):
+    v = [r[key] for r in rows if key in r and np.isfinite(r[key])]
+    return float(np.percentile(v, 95)) if v else float('nan')
+
+
+def write_report(out: Path, speed, memory, acc, replay, args) -> str:
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ['# Benchmarks', '',
+             f'Measured {datetime.date.today().isoformat()} on {platform.machine()} '
+             f'({os.cpu_count()} cores, {platform.python_implementation()} '
+             f'{platform.python_version()}, OpenCV {cv2.__version__}, numpy {np.__version__}).',
+             '', 'Regenerate: `pip install -r requirements-bench.txt && python bench/compare.py`'
+             f' (this run: `{" ".join(sys.argv[1:]) or "default"}`); the detector benchmark: '
+             '`python bench/detector_benchmark.py`; the node: `python bench/node_benchmark.py`.',
+             '', '## Speed: detection + pose per frame', '',
+             f'The marker spans about {MARKER_PX} px in every frame. ArUco is DICT_4X4_50 with '
+             'solvePnP IPPE_SQUARE; AprilTag is pupil-apriltags tag36h11, pose estimated.', '',
+             '| threads | size | detector | median ms | p95 ms | found | ratio to helipad_pose |',
+             '| --- | --- | --- | --- | --- | --- | --- |']
+    base = {(r['threads'], r['size']): r['median_ms'] for r in speed
+            if r['detector'] == 'helipad_pose'}
+    for r in speed:
+        ratio = base[(r['threads'], r['size'])] / r['median_ms']
+        lines.append(f'| {r["threads"]} | {r["size"]} | {r["detector"]} | {r["median_ms"]:.2f} '
+                     f'| {r["p95_ms"]:.2f} | {"yes" if r["detected"] else "NO"} | '
+                     f'{"1.00" if r["detector"] == "helipad_pose" else f"{ratio:.2f}"} |')
+    lines += ['', '"ratio" = helipad_pose time / that detector\'s time (≤ 1 means '
+                  'helipad_pose is faster).', '']
+    if memory:
+        lines += ['Peak resident memory of a process running each detector at 1920×1080 '
+                  '(includes the Python interpreter and libraries):', '',
+                  '| detector | peak RSS MiB |', '| --- | --- |']
+        lines += [f'| {k} | {v:.0f} |' for k, v in memory.items() if v]
+        lines.append('')
+    found = [r for r in acc if r['found']]
+    lines += ['## Accuracy on the same rendered scenes', '',
+              f'{len(acc)} frames, 640×480, range 5-40 m, tilt 0-65°, blur 0.8 px, noise 3; '
+              f'detected {len(found)}. The same 12 detected corners feed solvePnP.', '',
+              '| estimator | position error median % | p95 % | orientation median ° | p95 ° |',
+              '| --- | --- | --- | --- | --- |']
+    for name in ('robust', 'paper', 'solvepnp'):
+        lines.append(f'| {name} | {100 * _med(found, name + "_pos"):.3f} | '
+                     f'{100 * _p95(found, name + "_pos"):.3f} | {_med(found, name + "_rot"):.3f}'
+                     f' | {_p95(found, name + "_rot"):.3f} |')
+    lines += ['', '## The paper\'s own measures (its Tables 1-2), by tilt', '',
+              'Orthogonality defect = |90° - angle between the recovered d_y\' and d_z\'| '
+              '(paper: 3.6° mean on real images); centre error = pixel distance between the '
+              'projected estimated centre and the true one (paper: 1.144 px mean).', '',
+              '| tilt | frames | paper fails | paper defect ° | robust defect ° | '
+              'paper centre px | robust centre px |', '| --- | --- | --- | --- | --- | --- | --- |']
+    for lo, hi in ((0, 5), (5, 15), (15, 30), (30, 45), (45, 66)):
+        band = [r for r in found if lo <= r['tilt'] < hi]
+        fails = sum(1 for r in band if r.get('paper_failed'))
+        mean = (lambda k: float(np.mean([r[k] for r in band if k in r]))
+                if any(k in r for r in band) else float('nan'))
+        lines.append(f'| {lo}-{hi}° | {len(band)} | {fails} | {mean("paper_defect_deg"):.2f} | '
+                     f'{mean("robust_defect_deg"):.2f} | {mean("paper_centre_px"):.3f} | '
+                     f'{mean("robust_centre_px"):.3f} |')
+    lines += ['', 'The robust estimator reports an orthonormal rotation (the defect column is '
+                  'that of its raw vanishing directions before the nearest-rotation step).', '']
+    if replay:
+        lines += ['## Replay throughput', '', '| bag | frames | seconds | frames/s |',
+                  '| --- | --- | --- | --- |']
+        lines += [f'| {r["bag"]} | {r["frames"]} | {r["seconds"]:.1f} | {r["fps"]:.1f} |'
+                  for r in replay]
+        lines.append('')
+    plots = _plots(out, found)
+    for p in plots:
+        lines += [f'![{p.stem}]({p.name})', '']
+    text = '\n'.join(lines)
+    (out / 'results.json').write_text(json.dumps(dict(speed=speed, memory=memory, accuracy=acc,
+                                                      replay=replay), indent=1))
+    return text
+
+
+def _plots(out: Path, found: list[dict]) -> list[Path]:
+    try:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    paths = []
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for name, marker in (('robust', 'o'), ('paper', 'x'), ('solvepnp', '.')):
+        rows = [r for r in found if name + '_pos' in r]
+        axes[0].scatter([r['dist'] for r in rows], [100 * r[name + '_pos'] for r in rows],
+                        marker=marker, label=name, s=14)
+        axes[1].scatter([r['tilt'] for r in rows], [r[name + '_rot'] for r in rows],
+                        marker=marker, label=name, s=14)
+    axes[0].set(xlabel='range (m)', ylabel='position error (% of range)', yscale='log')
+    axes[1].set(xlabel='tilt (deg)', ylabel='orientation error (deg)', yscale='log')
+    for a in axes:
+        a.legend()
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    p = out / 'accuracy.png'
+    fig.savefig(p, dpi=90)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--quick', action='store_true', help='tiny sizes (smoke test)')
+    ap.add_argument('--out', type=Path, default=ROOT / 'docs')
+    args = ap.parse_args(argv)
+    repeats, n_acc = (3, 6) if args.quick else (40, 150)
+    sizes = ['640x480'] if args.quick else list(SIZES)
+    speed = speed_table(repeats, sizes)
+    memory = {} if args.quick else {n: peak_memory(n, '1920x1080') for n in DETECTORS}
+    acc = accuracy(n_acc)
+    replay = [] if args.quick else replay_throughput()
+    text = write_report(args.out, speed, memory, acc, replay, args)
+    name = 'BENCHMARKS.md' if not args.quick else 'BENCHMARKS_quick.md'
+    (args.out / name).write_text(text + '\n')
+    print(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
