@@ -102,12 +102,23 @@ def tag_scene(size: str, seed: int, family: int, tilt: float = 25.0):
 
 def make_runner(name: str, size: str, seed: int = 0):
     """(callable that detects + estimates pose on its frame, frame) for one detector."""
+    if name.startswith('apriltag') and pupil_apriltags is None:
+        return None, None
     if name == 'helipad_pose':
-        img, cam = h_scene(size, seed)
+        img, _ = h_scene(size, seed)
+    else:
+        family = cv2.aruco.DICT_4X4_50 if name == 'aruco' else cv2.aruco.DICT_APRILTAG_36h11
+        img = tag_scene(size, seed, family)[0]
+    return detector_on(name, size, img), img
+
+
+def detector_on(name: str, size: str, img: np.ndarray):
+    """A callable running detector ``name`` (detection + pose) on ``img``."""
+    cam = camera_for(size)
+    if name == 'helipad_pose':
         est = Estimator(cam)
-        return (lambda: est.process(img)), img
+        return lambda: est.process(img)
     if name == 'aruco':
-        img, cam, _, _ = tag_scene(size, seed, cv2.aruco.DICT_4X4_50)
         det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                       cv2.aruco.DetectorParameters())
         obj = np.array([[-0.5, 0.5, 0], [0.5, 0.5, 0], [0.5, -0.5, 0], [-0.5, -0.5, 0]],
@@ -119,16 +130,13 @@ def make_runner(name: str, size: str, seed: int = 0):
                 return None
             return cv2.solvePnP(obj, corners[0].reshape(4, 2).astype(np.float64), cam.K, None,
                                 flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        return run, img
+        return run
     if name.startswith('apriltag'):
-        if pupil_apriltags is None:
-            return None, None
-        img, cam, _, _ = tag_scene(size, seed, cv2.aruco.DICT_APRILTAG_36h11)
         decimate = 2.0 if name.endswith('decimate2') else 1.0
         det = pupil_apriltags.Detector(families='tag36h11', nthreads=1, quad_decimate=decimate)
         params = (cam.fx, cam.fy, cam.K[0, 2], cam.K[1, 2])
-        return (lambda: det.detect(img, estimate_tag_pose=True, camera_params=params,
-                                   tag_size=TAG_SIZE)), img
+        return lambda: det.detect(img, estimate_tag_pose=True, camera_params=params,
+                                  tag_size=TAG_SIZE) or None
     raise ValueError(name)
 
 
@@ -163,19 +171,27 @@ def speed_table(repeats: int, sizes: list[str]) -> list[dict]:
 
 
 def peak_memory(name: str, size: str) -> float | None:
-    """Peak RSS (MiB) of a fresh process that runs one detector 20 times."""
-    code = (f'import sys; sys.path.insert(0, {str(ROOT)!r}); sys.path.insert(0, '
-            f'{str(ROOT / "bench")!r}); import resource, compare; '
-            f'run, _ = compare.make_runner({name!r}, {size!r}); '
-            f'[run() for _ in range(20)] if run else None; '
-            f'print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss if run else -1)')
-    p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                       timeout=300)
+    """Peak RSS (MiB) that running one detector 20 times adds to a fresh process that has
+    already loaded the libraries and the frame (rendering happens here, not there)."""
+    import tempfile
+    _, img = make_runner(name, size)
+    if img is None:
+        return None
+    with tempfile.TemporaryDirectory() as d:
+        frame = Path(d) / 'frame.npy'
+        np.save(frame, img)
+        code = (f'import sys, resource; sys.path[:0] = [{str(ROOT)!r}, {str(ROOT / "bench")!r}]; '
+                f'import numpy as np, compare; img = np.load({str(frame)!r}); '
+                f'base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; '
+                f'run = compare.detector_on({name!r}, {size!r}, img); '
+                f'[run() for _ in range(20)]; '
+                f'print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base)')
+        p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                           timeout=300)
     try:
-        v = int(p.stdout.strip().splitlines()[-1])
+        return int(p.stdout.strip().splitlines()[-1]) / 1024
     except (ValueError, IndexError):
         return None
-    return v / 1024 if v > 0 else None
 
 
 # Accuracy ------------------------------------------------------------------------------------
@@ -279,10 +295,10 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
     lines += ['', '"ratio" = helipad_pose time / that detector\'s time (≤ 1 means '
                   'helipad_pose is faster).', '']
     if memory:
-        lines += ['Peak resident memory of a process running each detector at 1920×1080 '
-                  '(includes the Python interpreter and libraries):', '',
-                  '| detector | peak RSS MiB |', '| --- | --- |']
-        lines += [f'| {k} | {v:.0f} |' for k, v in memory.items() if v]
+        lines += ['Peak memory a detector adds (resident set, MiB) while running at 1920×1080, '
+                  'over a process that has already loaded the libraries and the frame:', '',
+                  '| detector | added peak RSS MiB |', '| --- | --- |']
+        lines += [f'| {k} | {v:.1f} |' for k, v in memory.items() if v is not None]
         lines.append('')
     found = [r for r in acc if r['found']]
     lines += ['## Accuracy on the same rendered scenes', '',

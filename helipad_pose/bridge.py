@@ -21,17 +21,15 @@ from typing import Any
 
 os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink 2 framing
 
-import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,  # noqa
                                 ParameterType, SetParametersResult)
-from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 from .mavlink_target import PROFILES, VehicleState, landing_target_fields  # noqa: E402
-from .node import stamp_to_seconds  # noqa: E402
+from .node import spin_node, stamp_to_seconds  # noqa: E402
 
 MSG_ID_ATTITUDE_QUATERNION = 31
 MSG_ID_LOCAL_POSITION_NED = 32
@@ -441,20 +439,7 @@ class MavlinkBridge(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run helipad_pose mavlink_bridge``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = MavlinkBridge()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:
-        rclpy.logging.get_logger('mavlink_bridge').fatal(f'invalid parameters: {err}')
-        raise SystemExit(2) from err
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(MavlinkBridge, 'mavlink_bridge', args)
 
 
 if __name__ == '__main__':

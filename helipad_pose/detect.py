@@ -360,8 +360,17 @@ def _edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     n_prof = 33
     unit = np.linspace(-1.0, 1.0, n_prof)
     tangents = seg / np.maximum(length[:, None], 1e-9)
-    # For a loop with negative signed area (y down), (-ty, tx) points out of the H.
+    # Profile directions. For a loop with negative signed area (y down), (-ty, tx) points out
+    # of the H.
     normals = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+    # Leg ends are read along the leg, not across the end: in perspective the two are not
+    # perpendicular, and a profile across the end would leave the leg through its side. The
+    # crossing is still a point of the edge whatever the profile's direction.
+    for k in _LEG_ENDS:
+        along = tangents[k - 1] - tangents[(k + 1) % 12]
+        n = np.linalg.norm(along)
+        if n > 1e-9 and along @ normals[k] > 0.3 * n:
+            normals[k] = along / n
     all_pts, all_idx = [], []
     for k in range(12):
         n_s = int(np.clip(length[k] / 1.5, 3, 60))
@@ -635,9 +644,13 @@ def _refine_candidate(gray, camera, poly, cfg, expected_a, expected_b) -> Candid
             or abs(np.log(max(cr_b, 1e-12) / expected_b)) > max(lim, allow_b)):
         return (f'cross ratios ({cr_a:.3f}, {cr_b:.3f}) do not match the marker '
                 f'({expected_a:.3f}, {expected_b:.3f})')
-    # Per-point weight from how well its two lines fit their edge points (pixels).
+    # Per-point weight from how well its two lines fit their edge points (pixels). The four
+    # grid points that are not corners (outer leg edges at the cross-arm heights) add no
+    # measurement of their own: they re-use the cross-arm lines, which would then count double
+    # (measured: 40 % more range error with them than with the 12 corners alone).
     weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
-    weights /= weights.mean()
+    weights[1:3, 0] = weights[1:3, 3] = 0.0
+    weights /= weights[weights > 0].mean()
     return Candidate(lines_a, lines_b, grid, weights, polarity, contrast, support, (cr_a, cr_b),
                      outline_px, *free_lines)
 

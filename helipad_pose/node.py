@@ -12,7 +12,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import rclpy
@@ -384,24 +384,32 @@ def _same_info(a: Any, b: Any) -> bool:
             and a.distortion_model == b.distortion_model)
 
 
-def main(args: list[str] | None = None) -> None:
-    """Entry point of ``ros2 run helipad_pose helipad_pose_node``."""
+def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
+    """Create a node and spin it until shutdown (the Jazzy ``main`` pattern).
+
+    A node that refuses its parameters (``HelipadError`` or ``ValueError`` while it is built)
+    is a fatal, logged error and exit status 2.
+    """
     rclpy.init(args=args)
     node = None
     try:
-        node = HelipadPoseNode()
+        try:
+            node = factory()
+        except (HelipadError, ValueError) as err:
+            rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
+            raise SystemExit(2) from err
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except HelipadError as err:
-        if node is None:
-            rclpy.logging.get_logger('helipad_pose_node').fatal(str(err))
-            raise SystemExit(2) from err
-        raise
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run helipad_pose helipad_pose_node``."""
+    spin_node(HelipadPoseNode, 'helipad_pose_node', args)
 
 
 if __name__ == '__main__':

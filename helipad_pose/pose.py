@@ -213,7 +213,7 @@ def _jacobian_px(R, t, X, focal) -> np.ndarray:
 def _covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
                 sigma_floor_px: float) -> np.ndarray:
     """First-order covariance σ² (Jᵀ W J)⁻¹, σ² from the residuals with a floor (pixels²)."""
-    dof = max(len(residuals) - 6, 1)
+    dof = max(int(np.count_nonzero(weights)) - 6, 1)
     sigma2 = max(float(np.sum(weights * residuals ** 2)) / dof, sigma_floor_px ** 2)
     JtJ = J.T @ (J * weights[:, None])
     try:

@@ -4,8 +4,5 @@
 # plots are left in out/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-python3 -m venv .venv
-.venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -r requirements.txt
-.venv/bin/python -m pip install -q .
+source scripts/setup.sh
 .venv/bin/helipad-pose demo --bag bags/descent --out out/demo

@@ -49,7 +49,7 @@ def test_real_printed_pads():
             rms.append(inside[0].reprojection_rms)
             assert inside[0].polarity == 'dark'
     rate = found / len(frames)
-    # Measured: 34 of 42 frames (81 %); the misses are H's under ~15 px or smeared by motion
+    # Measured: 35 of 42 frames (83 %); the misses are H's under ~15 px or smeared by motion
     # blur. The target is 90 %.
     assert rate >= 0.78, f'{found}/{len(frames)}'
     assert outside == 0
