@@ -26,7 +26,6 @@ import datetime
 import json
 import os
 import platform
-import resource
 import subprocess
 import sys
 import time
@@ -172,7 +171,8 @@ def speed_table(repeats: int, sizes: list[str]) -> list[dict]:
 
 def peak_memory(name: str, size: str) -> float | None:
     """Peak RSS (MiB) that running one detector 20 times adds to a fresh process that has
-    already loaded the libraries and the frame (rendering happens here, not there)."""
+    already loaded the libraries and the frame and run the detector once (rendering happens
+    here, not there; the peak is reset through /proc/self/clear_refs before measuring)."""
     import tempfile
     _, img = make_runner(name, size)
     if img is None:
@@ -180,18 +180,26 @@ def peak_memory(name: str, size: str) -> float | None:
     with tempfile.TemporaryDirectory() as d:
         frame = Path(d) / 'frame.npy'
         np.save(frame, img)
-        code = (f'import sys, resource; sys.path[:0] = [{str(ROOT)!r}, {str(ROOT / "bench")!r}]; '
+        code = (f'import sys; sys.path[:0] = [{str(ROOT)!r}, {str(ROOT / "bench")!r}]; '
                 f'import numpy as np, compare; img = np.load({str(frame)!r}); '
-                f'base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; '
-                f'run = compare.detector_on({name!r}, {size!r}, img); '
-                f'[run() for _ in range(20)]; '
-                f'print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base)')
+                f'run = compare.detector_on({name!r}, {size!r}, img); run(); '
+                f'open("/proc/self/clear_refs", "w").write("5"); '
+                f'base = compare.proc_status("VmRSS"); [run() for _ in range(20)]; '
+                f'print(compare.proc_status("VmHWM") - base)')
         p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                            timeout=300)
     try:
         return int(p.stdout.strip().splitlines()[-1]) / 1024
     except (ValueError, IndexError):
         return None
+
+
+def proc_status(key: str) -> int:
+    """A /proc/self/status memory figure, KiB (Linux)."""
+    for line in Path('/proc/self/status').read_text().splitlines():
+        if line.startswith(key + ':'):
+            return int(line.split()[1])
+    raise KeyError(key)
 
 
 # Accuracy ------------------------------------------------------------------------------------
@@ -204,7 +212,7 @@ def accuracy(n: int, seed0: int = 500) -> list[dict]:
     rows = []
     for k in range(n):
         dist = float(rng.uniform(5, 40))
-        tilt = float(rng.uniform(0, 65))
+        tilt = 0.0 if k % 10 == 0 else float(rng.uniform(0, 65))  # some exactly overhead
         R, t = look_at_pose(dist, tilt, float(rng.uniform(-180, 180)),
                             float(rng.uniform(-15, 15)), (rng.uniform(-0.1, 0.1),
                                                           rng.uniform(-0.08, 0.08)))
@@ -315,17 +323,26 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
               '(paper: 3.6° mean on real images); centre error = pixel distance between the '
               'projected estimated centre and the true one (paper: 1.144 px mean).', '',
               '| tilt | frames | paper fails | paper defect ° | robust defect ° | '
-              'paper centre px | robust centre px |', '| --- | --- | --- | --- | --- | --- | --- |']
-    for lo, hi in ((0, 5), (5, 15), (15, 30), (30, 45), (45, 66)):
+              'paper centre px | robust centre px | paper orientation ° median | '
+              'robust orientation ° median |',
+              '| --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+    for lo, hi in ((0, 1e-9), (1e-9, 5), (5, 15), (15, 30), (30, 45), (45, 66)):
         band = [r for r in found if lo <= r['tilt'] < hi]
         fails = sum(1 for r in band if r.get('paper_failed'))
         mean = (lambda k: float(np.mean([r[k] for r in band if k in r]))
                 if any(k in r for r in band) else float('nan'))
-        lines.append(f'| {lo}-{hi}° | {len(band)} | {fails} | {mean("paper_defect_deg"):.2f} | '
+        label = 'exactly 0°' if hi < 1e-6 else ('0-5° (not 0)' if lo < 1e-6 else f'{lo}-{hi}°')
+        lines.append(f'| {label} | {len(band)} | {fails} | {mean("paper_defect_deg"):.2f} | '
                      f'{mean("robust_defect_deg"):.2f} | {mean("paper_centre_px"):.3f} | '
-                     f'{mean("robust_centre_px"):.3f} |')
-    lines += ['', 'The robust estimator reports an orthonormal rotation (the defect column is '
-                  'that of its raw vanishing directions before the nearest-rotation step).', '']
+                     f'{mean("robust_centre_px"):.3f} | {_med(band, "paper_rot"):.2f} | '
+                     f'{_med(band, "robust_rot"):.2f} |')
+    lines += ['', 'The robust estimator reports an orthonormal rotation (its defect column is '
+                  'that of its raw vanishing directions, before the nearest-rotation step). '
+                  'With exact data and an exactly overhead view the paper\'s vanishing points '
+                  'are at infinity and it raises (see the tests); with measured lines they are '
+                  'nearly parallel instead, the pairwise intersections scatter far out, and its '
+                  'averaged vanishing point, hence its orientation, degrades most near the '
+                  'vertical - the final approach.', '']
     if replay:
         lines += ['## Replay throughput', '', '| bag | frames | seconds | frames/s |',
                   '| --- | --- | --- | --- |']

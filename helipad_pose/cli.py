@@ -16,8 +16,6 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
-
 from .annotate import draw_detection
 from .camera import Camera
 from .errors import HelipadError
@@ -101,7 +99,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a bag offline (report) or in real time (onto the ROS graph)."""
-    from .replay import ReplayError, format_summary, load_params_file, replay_offline
+    from .replay import format_summary, load_params_file, replay_offline
 
     try:
         params = load_params_file(args.params_file)

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import yaml
 
-from helipad_pose import Camera
 from helipad_pose.render import Imaging, Scene, look_at_pose, render
 
 

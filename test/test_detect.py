@@ -6,6 +6,7 @@ import pytest
 from helipad_pose import Camera, Estimator, HMarker, ImageFormatError
 from helipad_pose.detect import DetectorConfig
 from helipad_pose.frames import rotation_angle
+from helipad_pose.marker import OUTLINE_GRID_INDEX
 from helipad_pose.render import Imaging, Scene, look_at_pose, render
 
 FLIP = np.diag([-1.0, -1.0, 1.0])
@@ -67,18 +68,12 @@ def test_detects_with_accuracy(name, cam, dist, tilt, az, scene, imaging, pos_to
     assert det.reprojection_rms < 1.0
     assert det.polarity == scene.polarity
     # Corners are reported in the input (raw) image, in the marker's corner order.
-    ref = r.corners if np.abs(det.corners - r.corners).max() < 5 else \
-        r.grid[::-1, ::-1][tuple(zip(*[(i, j) for i, j in _outline()]))]
-    assert np.abs(det.corners - ref).max() < 1.0
+    flipped = np.array([r.grid[3 - i, 3 - j] for i, j in OUTLINE_GRID_INDEX])
+    assert min(np.abs(det.corners - r.corners).max(), np.abs(det.corners - flipped).max()) < 1.0
     # Covariance is a proper covariance and admits the actual error.
     assert np.all(np.linalg.eigvalsh(det.covariance) > 0)
     sd = np.sqrt(np.diag(det.covariance)[:3])
     assert np.all(np.abs(det.position - r.translation) < 6 * sd + 1e-3 * dist)
-
-
-def _outline():
-    from helipad_pose.marker import OUTLINE_GRID_INDEX
-    return OUTLINE_GRID_INDEX
 
 
 def test_raw_distorted_is_as_accurate_as_rectified(distorted_camera):

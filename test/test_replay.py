@@ -2,7 +2,6 @@
 
 import csv
 import dataclasses
-import math
 import subprocess
 import sys
 import time
@@ -15,7 +14,6 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from helipad_pose.camera import Camera
 from helipad_pose.node import HelipadPoseNode
 from helipad_pose.recordings import (IMAGE_TOPIC, INFO_TOPIC, TRUTH_TOPIC, recordings,
                                      write_bag)
