@@ -50,6 +50,17 @@ def frame(size: tuple[int, int]):
     return msg, info
 
 
+def spin_in_background(ctx, node):
+    """An executor for ``node`` spinning in a daemon thread: (executor, stop event, thread)."""
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    stop = threading.Event()
+    th = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.005)
+                                          for _ in iter(stop.is_set, True)], daemon=True)
+    th.start()
+    return ex, stop, th
+
+
 def measure(ctx, size, rate_hz: float | None, seconds: float) -> dict:
     """Publish from a peer node in ``ctx``; the node under test must be on the same graph."""
     img, info = frame(size)
@@ -59,12 +70,7 @@ def measure(ctx, size, rate_hz: float | None, seconds: float) -> dict:
     lat = []
     peer.create_subscription(PoseStamped, 'landing_pad/pose', lambda m: lat.append(
         time.time() - (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)), 100)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(peer)
-    stop = threading.Event()
-    th = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.005)
-                                          for _ in iter(stop.is_set, True)], daemon=True)
-    th.start()
+    ex, stop, th = spin_in_background(ctx, peer)
     try:
         end = time.monotonic() + 10
         while not lat and time.monotonic() < end:          # warm up: discovery, first frame
@@ -109,12 +115,7 @@ def in_process(size, rate, seconds) -> dict:
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=77)
     node = HelipadPoseNode(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    stop = threading.Event()
-    th = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.005)
-                                          for _ in iter(stop.is_set, True)], daemon=True)
-    th.start()
+    ex, stop, th = spin_in_background(ctx, node)
     try:
         return measure(ctx, size, rate, seconds)
     finally:

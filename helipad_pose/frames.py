@@ -143,13 +143,6 @@ def rpy_from_matrix(R: np.ndarray) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
-def nearest_rotation(M: np.ndarray) -> np.ndarray:
-    """The rotation closest to M in the Frobenius norm (SVD projection, det = +1)."""
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
-
-
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
     """A vector (or (N, 3) vectors) from a FLU body frame to the FRD body frame (and back)."""
     return np.asarray(v, dtype=float) @ FLU_TO_FRD

@@ -76,11 +76,6 @@ def line_through(points: np.ndarray) -> np.ndarray:
     return np.array([n[0], n[1], -n @ c])
 
 
-def intersect(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
-    """Homogeneous intersection of two homogeneous lines."""
-    return np.cross(l1, l2)
-
-
 def grid_from_lines(lines_a: np.ndarray, lines_b: np.ndarray) -> np.ndarray:
     """(4, 4, 2) intersections ``A_i ∩ B_j`` of the 8 lines (inhomogeneous).
 
