@@ -129,6 +129,12 @@ def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, i
         binaries.append(((diff < -offset).astype(np.uint8), -1))
     min_span = cfg.min_size_px / scale
     peak = max(2.5 * offset, cfg.min_contrast)
+    # Edge strength, grey levels per pixel; an H's outline is a step of at least min_contrast
+    # spread by blur over a few pixels.
+    grad = cv2.magnitude(cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3),
+                         cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)) / 8.0
+    min_grad = max(0.12 * cfg.min_contrast,
+                   3.0 * float(np.median(grad[::4, ::4])))
     out = []
     for b, sign in binaries:
         # The H is a region of one of the two masks (bright H: the bright mask), possibly
@@ -143,12 +149,14 @@ def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, i
             x, y, bw, bh = cv2.boundingRect(c)
             if max(bw, bh) < min_span or bw >= sw - 1 or bh >= sh - 1:
                 continue
-            # A marking stands well clear of the threshold; texture that merely crosses it
-            # does not.
-            if abs(float(diff[y + bh // 2, x:x + bw].mean())) < 0.5 * offset and \
-                    np.abs(diff[y:y + bh, x:x + bw]).max() < peak:
+            # A marking stands well clear of the threshold, and its outline is a sharp step
+            # all round; texture that merely crosses the threshold has neither.
+            if np.abs(diff[y:y + bh, x:x + bw]).max() < peak:
                 continue
-            pts = c.reshape(-1, 2).astype(np.float64)
+            pts_i = c.reshape(-1, 2)
+            if float(grad[pts_i[:, 1], pts_i[:, 0]].mean()) < min_grad:
+                continue
+            pts = pts_i.astype(np.float64)
             # Pyramid pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
             out.append((pts * scale + (scale - 1) / 2.0, sign))
     return out
