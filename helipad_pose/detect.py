@@ -103,7 +103,6 @@ class Candidate:
 def _outlines(gray: np.ndarray, cfg: DetectorConfig) -> list[tuple[np.ndarray, int]]:
     """Traced region outlines (raw-image pixel coordinates), each with its sign (+1: a region
     brighter than its surroundings, -1: darker)."""
-    h, w = gray.shape
     scale = 1.0
     search = gray
     while max(search.shape) > 1000:
