@@ -150,3 +150,25 @@ def from_buffer(data: Any, width: int, height: int, encoding: str, step: int,
     arr = np.ascontiguousarray(rows).view(dt).astype(dtype, copy=False)
     shape = (height, width) if channels == 1 else (height, width, channels)
     return arr.reshape(shape)
+
+
+def message_to_array(msg: Any) -> tuple[np.ndarray, str | None]:
+    """A ``sensor_msgs/Image`` or ``CompressedImage`` as a numpy array and its encoding.
+
+    The one adapter for rclpy messages and rosbags dataclasses alike (``data`` as bytes,
+    array.array or a numpy array); honours ``step`` and ``is_bigendian``. The encoding is None
+    for a decoded compressed image (BGR or mono, as OpenCV decodes it).
+
+    Raises:
+        ImageFormatError: malformed or undecodable data.
+    """
+    if hasattr(msg, 'format') and not hasattr(msg, 'encoding'):
+        data = msg.data
+        buf = data.astype(np.uint8, copy=False).ravel() if isinstance(data, np.ndarray) \
+            else np.frombuffer(memoryview(data).cast('B'), np.uint8)
+        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+        if img is None:
+            raise ImageFormatError(f'cannot decode compressed image ({msg.format!r})')
+        return img, None
+    return (from_buffer(msg.data, msg.width, msg.height, msg.encoding, msg.step,
+                        bool(msg.is_bigendian)), msg.encoding)

@@ -30,7 +30,7 @@ from .annotate import draw_detection
 from .camera import Camera
 from .errors import HelipadError, ImageFormatError
 from .frames import quaternion_from_matrix
-from .image import from_buffer
+from .image import message_to_array, to_gray
 from .pipeline import CHOICES, DEFAULTS, RANGES, Pipeline, PipelineConfig, Result
 
 _READ_ONLY = ('qos_depth', 'subscribe_compressed')
@@ -39,27 +39,6 @@ _READ_ONLY = ('qos_depth', 'subscribe_compressed')
 def stamp_to_seconds(stamp: Any) -> float:
     """builtin_interfaces/Time -> seconds."""
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def image_to_array(msg: Any) -> tuple[np.ndarray, str | None]:
-    """An Image (or CompressedImage) message as a numpy array and its encoding.
-
-    Works for rclpy messages and rosbags dataclasses alike; honours ``step`` and
-    ``is_bigendian``.
-
-    Raises:
-        ImageFormatError: malformed or undecodable data.
-    """
-    if hasattr(msg, 'format') and not hasattr(msg, 'encoding'):
-        import cv2
-        buf = np.frombuffer(memoryview(msg.data).cast('B'), np.uint8) \
-            if not isinstance(msg.data, np.ndarray) else msg.data.astype(np.uint8, copy=False)
-        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
-        if img is None:
-            raise ImageFormatError(f'cannot decode compressed image ({msg.format!r})')
-        return img, None
-    return (from_buffer(msg.data, msg.width, msg.height, msg.encoding, msg.step,
-                        bool(msg.is_bigendian)), msg.encoding)
 
 
 def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
@@ -268,7 +247,7 @@ class HelipadPoseNode(Node):
 
     def _process(self, frame: _Frame) -> None:
         msg = frame.msg
-        image, encoding = image_to_array(msg)
+        image, encoding = message_to_array(msg)
         size = (int(image.shape[1]), int(image.shape[0]))
         entry = self._info.get(size)
         if entry is None:
@@ -314,7 +293,6 @@ class HelipadPoseNode(Node):
         self.camera_pose_pub.publish(cam)
 
     def _publish_debug(self, header, image, encoding, result, camera, config) -> None:
-        from .image import to_gray
         if encoding in ('bgr8', None) and image.ndim == 3 and image.shape[2] == 3:
             base = image
         else:

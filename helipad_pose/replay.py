@@ -25,7 +25,7 @@ import numpy as np
 from .camera import Camera
 from .errors import HelipadError
 from .frames import matrix_from_quaternion, quaternion_from_matrix, rotation_angle
-from .image import from_buffer
+from .image import message_to_array
 from .pipeline import DEFAULTS, Pipeline, PipelineConfig
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
@@ -147,17 +147,6 @@ def _pick_topic(reader, wanted: str | None, types: tuple[str, ...], what: str) -
     return found[0] if found else None
 
 
-def _image_array(msg) -> tuple[np.ndarray, str | None]:
-    if hasattr(msg, 'format') and not hasattr(msg, 'encoding'):
-        import cv2
-        img = cv2.imdecode(np.asarray(msg.data, np.uint8), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise HelipadError('cannot decode compressed image')
-        return img, None
-    return from_buffer(np.asarray(msg.data, np.uint8), msg.width, msg.height, msg.encoding,
-                       msg.step, bool(msg.is_bigendian)), msg.encoding
-
-
 def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
@@ -219,7 +208,7 @@ def replay_offline(bag: str | Path, out_dir: str | Path, params: dict | None = N
             stamp = _stamp_ns(msg.header)
             res = FrameResult(stamp, False, 0.0)
             try:
-                image, encoding = _image_array(msg)
+                image, encoding = message_to_array(msg)
                 cam = cameras.get((image.shape[1], image.shape[0]), fallback)
                 if cam is None:
                     raise HelipadError('no valid camera_info for this image size')

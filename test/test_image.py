@@ -57,3 +57,25 @@ def test_mono16_is_stretched_from_its_actual_range():
     twelve_bit = (np.linspace(0, 4095, 64 * 64).reshape(64, 64)).astype(np.uint16)
     g = to_gray(twelve_bit)
     assert g.min() <= 2 and g.max() >= 253
+
+
+def test_message_adapter_rclpy_and_rosbags_forms():
+    from types import SimpleNamespace
+    import array
+    import cv2
+    from helipad_pose.image import message_to_array
+    img = (np.arange(48, dtype=np.uint8).reshape(6, 8) * 5)
+    data, step = _padded(img, pad=3)
+    for d in (data, array.array('B', data), np.frombuffer(data, np.uint8)):
+        msg = SimpleNamespace(data=d, width=8, height=6, encoding='mono8', step=step,
+                              is_bigendian=0)
+        out, enc = message_to_array(msg)
+        np.testing.assert_array_equal(out, img)
+        assert enc == 'mono8'
+    png = cv2.imencode('.png', img)[1].tobytes()
+    for d in (png, np.frombuffer(png, np.uint8)):
+        out, enc = message_to_array(SimpleNamespace(data=d, format='png'))
+        np.testing.assert_array_equal(out, img)
+        assert enc is None
+    with pytest.raises(ImageFormatError, match='decode'):
+        message_to_array(SimpleNamespace(data=b'junk', format='jpeg'))
