@@ -26,23 +26,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _truth(bag: Path) -> dict[int, np.ndarray]:
-    from .recordings import TRUTH_TOPIC
-    from .replay import _open_reader, _stamp_ns
-
-    reader = _open_reader(bag)
-    out = {}
-    try:
-        for conn, _, raw in reader.messages([c for c in reader.connections
-                                             if c.topic == TRUTH_TOPIC]):
-            m = reader.deserialize(raw, conn.msgtype)
-            p = m.pose.position
-            out[_stamp_ns(m.header) // 1000] = np.array([p.x, p.y, p.z])
-    finally:
-        reader.close()
-    return out
-
-
 def run_demo(bag: Path, out: Path) -> int:
     """Run the demo; returns the exit status."""
     import rclpy
@@ -51,6 +34,7 @@ def run_demo(bag: Path, out: Path) -> int:
     from rclpy.parameter import Parameter
 
     from .bridge import MavlinkBridge
+    from .frames import FLU_TO_FRD
     from .node import HelipadPoseNode
     from .pipeline import PipelineConfig
     from .replay import ReplayError, format_summary, replay_offline, replay_realtime
@@ -114,29 +98,30 @@ def run_demo(bag: Path, out: Path) -> int:
         rclpy.try_shutdown(context=ctx)
         listener.close()
 
-    truth = _truth(bag)
-    ext = PipelineConfig().extrinsics
-    errs, dists = [], []
-    keys = np.array(sorted(truth))
-    for m in targets:
-        dists.append(m.distance)
-        # time_usec went through float seconds: match to the nearest truth stamp.
-        k = int(keys[np.argmin(np.abs(keys - m.time_usec))]) if len(keys) else None
-        t = truth.get(k) if k is not None and abs(k - m.time_usec) <= 2 else None
-        if t is not None:
-            true_frd = ext.point_to_vehicle(t) * np.array([1.0, -1.0, -1.0])
-            errs.append(np.linalg.norm(np.array([m.x, m.y, m.z]) - true_frd)
-                        / np.linalg.norm(true_frd))
     print(f'played {n_msgs} messages in {duration:.1f} s')
     print(f'LANDING_TARGET received: {len(targets)} '
           f'({len(targets) / max(duration, 1e-9):.1f} Hz), frame BODY_FRD, position_valid 1')
-    if targets:
-        print(f'  distance {max(dists):.1f} m -> {min(dists):.1f} m; error vs truth median '
-              f'{100 * float(np.median(errs)) if errs else math.nan:.2f} % of range '
-              f'({len(errs)} matched by time_usec)')
     out.mkdir(parents=True, exist_ok=True)
     print(f'== offline replay of {bag} for the report')
     result = replay_offline(bag, out, progress=True)
+    # The stream against the bag's ground truth (the replay has read it, by image stamp).
+    truth = {r.stamp_ns // 1000: r.truth_position for r in result.frames
+             if r.truth_position is not None}
+    keys = np.array(sorted(truth))
+    ext = PipelineConfig().extrinsics
+    errs = []
+    for m in targets:
+        # time_usec went through float seconds: match to the nearest truth stamp.
+        k = int(keys[np.argmin(np.abs(keys - m.time_usec))]) if len(keys) else None
+        if k is not None and abs(k - m.time_usec) <= 2:
+            true_frd = FLU_TO_FRD @ ext.point_to_vehicle(truth[k])
+            errs.append(np.linalg.norm(np.array([m.x, m.y, m.z]) - true_frd)
+                        / np.linalg.norm(true_frd))
+    if targets:
+        dists = [m.distance for m in targets]
+        print(f'LANDING_TARGET distance {max(dists):.1f} m -> {min(dists):.1f} m; error vs '
+              f'truth median {100 * float(np.median(errs)) if errs else math.nan:.2f} % of '
+              f'range ({len(errs)} matched by time_usec)')
     print(format_summary(result.summary()), end='')
     print(f'report and plots: {out}/ (summary.txt, position_error_vs_range.png, '
           'orientation_error_vs_tilt.png, trajectory.png, frames.csv, replay_bag)')
