@@ -25,9 +25,9 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'helipad-pose = helipad_pose.cli:main',
-            'helipad_pose_node = helipad_pose.node:main',
-            'mavlink_bridge = helipad_pose.bridge:main',
+            'helipad-pose = helipad_pose.tools.cli:main',
+            'helipad_pose_node = helipad_pose.ros.node:main',
+            'mavlink_bridge = helipad_pose.ros.bridge:main',
         ],
     },
 )

@@ -35,9 +35,9 @@ import cv2
 import numpy as np
 
 from helipad_pose import Camera, Estimator, HMarker
-from helipad_pose.frames import rotation_angle
-from helipad_pose.pose import estimate_pose, grid_from_lines
-from helipad_pose.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.core.frames import rotation_angle
+from helipad_pose.core.pose import estimate_pose, grid_from_lines
+from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = {'640x480': (640, 480), '1280x720': (1280, 720), '1920x1080': (1920, 1080)}
@@ -251,7 +251,7 @@ def accuracy(n: int, seed0: int = 500) -> list[dict]:
 
 
 def replay_throughput() -> list[dict]:
-    from helipad_pose.replay import load_params_file, replay_offline
+    from helipad_pose.tools.replay import load_params_file, replay_offline
     out = []
     for name, params in (('descent', {}), ('harder', load_params_file(
             ROOT / 'config' / 'helideck.yaml'))):

@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 
 from helipad_pose import Camera, Estimator, HMarker
-from helipad_pose.frames import rotation_angle
-from helipad_pose.render import Imaging, Scene, random_view, render
+from helipad_pose.core.frames import rotation_angle
+from helipad_pose.tools.render import Imaging, Scene, random_view, render
 
 RESOLUTIONS = {'640x480': (640, 480, 60.0), '1920x1080': (1920, 1080, 70.0)}
 

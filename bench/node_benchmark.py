@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from helipad_pose import Camera  # noqa: E402
-from helipad_pose.render import Imaging, Scene, look_at_pose, render  # noqa: E402
+from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render  # noqa: E402
 
 
 def frame(size: tuple[int, int]):
@@ -111,7 +111,7 @@ def _stamp(msg) -> None:
 
 
 def in_process(size, rate, seconds) -> dict:
-    from helipad_pose.node import HelipadPoseNode
+    from helipad_pose.ros.node import HelipadPoseNode
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=77)
     node = HelipadPoseNode(context=ctx)
@@ -128,7 +128,7 @@ def in_process(size, rate, seconds) -> dict:
 
 def cross_process(size, rate, seconds) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID='78', PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, '-m', 'helipad_pose.node'], env=env,
+    proc = subprocess.Popen([sys.executable, '-m', 'helipad_pose.ros.node'], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=78)

@@ -1,19 +1,40 @@
 """helipad_pose: single-image pose of a helipad H marking (Yang & Tsai 1998, made robust).
 
-The algorithm modules import no ROS; the node and the MAVLink bridge are thin layers over them.
+The package has three floors, each importing only from the ones below it:
+
+- :mod:`helipad_pose.core`: the algorithm (numpy/OpenCV, no ROS): marker geometry, camera
+  model, frames, image buffers, pose, detection, the per-frame pipeline, LANDING_TARGET fields.
+- :mod:`helipad_pose.ros`: the rclpy layers over it (the node, the MAVLink bridge).
+- :mod:`helipad_pose.tools`: the command line, bag replay, demo, renderer and recordings.
+
+The names below are the public API; they are imported on first use, so that importing a
+light part of the package (the bridge) does not load the detector or OpenCV.
 """
 
-from .camera import Camera
-from .errors import (CalibrationError, DegenerateGeometryError, HelipadError, ImageFormatError,
-                     MarkerError)
-from .frames import Extrinsics
-from .marker import HMarker
-from .estimator import Detection, Estimator
-from .pose import PoseEstimate, estimate_pose
+from importlib import import_module
+from typing import Any
 
-__all__ = [
-    'Camera', 'CalibrationError', 'DegenerateGeometryError', 'Detection', 'Estimator',
-    'Extrinsics', 'HMarker',
-    'HelipadError', 'ImageFormatError', 'MarkerError', 'PoseEstimate', 'estimate_pose',
-]
+_EXPORTS = {
+    'Camera': 'camera',
+    'CalibrationError': 'errors', 'DegenerateGeometryError': 'errors', 'HelipadError': 'errors',
+    'ImageFormatError': 'errors', 'MarkerError': 'errors',
+    'Extrinsics': 'frames',
+    'HMarker': 'marker',
+    'Detection': 'estimator', 'Estimator': 'estimator',
+    'PoseEstimate': 'pose', 'estimate_pose': 'pose',
+}
+
+__all__ = sorted(_EXPORTS)
 __version__ = '0.1.0'
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(import_module(f'.core.{_EXPORTS[name]}', __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

@@ -7,7 +7,7 @@ import numpy as np
 import yaml
 
 from helipad_pose import Camera
-from helipad_pose.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 OUT = Path(__file__).resolve().parent.parent / 'samples'
 

@@ -15,8 +15,8 @@ from rclpy.parameter import Parameter
 os.environ.setdefault('MAVLINK20', '1')
 from pymavlink import mavutil  # noqa: E402
 
-from helipad_pose.bridge import MavlinkBridge, load_signing_key  # noqa: E402
-from helipad_pose.frames import matrix_from_rpy, quaternion_from_matrix  # noqa: E402
+from helipad_pose.ros.bridge import MavlinkBridge, load_signing_key  # noqa: E402
+from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix  # noqa: E402
 
 mavlink = mavutil.mavlink
 
@@ -306,7 +306,7 @@ def test_whole_chain_image_to_autopilot():
     from sensor_msgs.msg import CameraInfo, Image
 
     from helipad_pose import Extrinsics
-    from helipad_pose.node import HelipadPoseNode
+    from helipad_pose.ros.node import HelipadPoseNode
     from test_node import FRAME, R_TRUE, T_TRUE, image_msg, info_msg
 
     rpy, trans = (0.0, math.pi / 2, 0.0), (0.1, 0.0, -0.1)

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import yaml
 
-from helipad_pose.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, '-m', 'helipad_pose.cli', *args], capture_output=True,
+    return subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', *args], capture_output=True,
                           text=True, timeout=120)
 
 
@@ -90,6 +90,6 @@ def test_console_script_is_installed():
     names = {e.name: e.value for e in eps if e.value.startswith('helipad_pose')}
     if not names:
         pytest.skip('helipad_pose is not installed in this environment (source checkout only)')
-    assert names['helipad-pose'] == 'helipad_pose.cli:main'
+    assert names['helipad-pose'] == 'helipad_pose.tools.cli:main'
     script = Path(sys.executable).parent / 'helipad-pose'
     assert script.exists() or shutil.which('helipad-pose') is not None

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from helipad_pose import Camera, Estimator, HMarker, ImageFormatError
-from helipad_pose.detect import DetectorConfig
-from helipad_pose.frames import rotation_angle
-from helipad_pose.marker import OUTLINE_GRID_INDEX
-from helipad_pose.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.core.detect import DetectorConfig
+from helipad_pose.core.frames import rotation_angle
+from helipad_pose.core.marker import OUTLINE_GRID_INDEX
+from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 FLIP = np.diag([-1.0, -1.0, 1.0])
 

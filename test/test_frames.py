@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from helipad_pose import CalibrationError, Extrinsics
-from helipad_pose.frames import (ENU_TO_NED, FLU_TO_FRD, exp_so3, flu_to_frd, log_so3,
+from helipad_pose.core.frames import (ENU_TO_NED, FLU_TO_FRD, exp_so3, flu_to_frd, log_so3,
                                  matrix_from_quaternion, matrix_from_rpy, pan_tilt_swing_matrix,
                                  quaternion_from_matrix, rpy_from_matrix)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from helipad_pose import ImageFormatError
-from helipad_pose.image import from_buffer, to_gray
+from helipad_pose.core.image import from_buffer, to_gray
 
 
 def _padded(arr, pad):
@@ -63,7 +63,7 @@ def test_message_adapter_rclpy_and_rosbags_forms():
     from types import SimpleNamespace
     import array
     import cv2
-    from helipad_pose.image import message_to_array
+    from helipad_pose.core.image import message_to_array
     img = (np.arange(48, dtype=np.uint8).reshape(6, 8) * 5)
     data, step = _padded(img, pad=3)
     for d in (data, array.array('B', data), np.frombuffer(data, np.uint8)):

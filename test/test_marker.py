@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from helipad_pose import HMarker, MarkerError
-from helipad_pose.marker import OUTLINE_CONVEX, OUTLINE_SIDE_LINE, cross_ratio
+from helipad_pose.core.marker import OUTLINE_CONVEX, OUTLINE_SIDE_LINE, cross_ratio
 
 
 def test_icao_cross_ratios_match_the_paper():

@@ -10,8 +10,8 @@ import pytest
 os.environ.setdefault('MAVLINK20', '1')
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from helipad_pose.frames import matrix_from_rpy, quaternion_from_matrix  # noqa: E402
-from helipad_pose.mavlink_target import (PROFILES, VehicleSample, VehicleState,  # noqa: E402
+from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix  # noqa: E402
+from helipad_pose.core.mavlink_target import (PROFILES, VehicleSample, VehicleState,  # noqa: E402
                                          landing_target_fields)
 
 # The H 8 m ahead, 2 m to the left, 12 m below the vehicle origin (body FLU), turned 30°.
@@ -66,7 +66,7 @@ def test_ardupilot_body_frd_every_field():
     # q: marker frame -> body FRD, w first. The marker's x axis, yawed 30° left in FLU,
     # points 30° left = -30° toward the right in FRD; its z axis (up) points up = -z FRD.
     w, x, y, z = m.q
-    from helipad_pose.frames import matrix_from_quaternion
+    from helipad_pose.core.frames import matrix_from_quaternion
     R = matrix_from_quaternion([x, y, z, w])
     np.testing.assert_allclose(R @ [1, 0, 0], [math.cos(math.radians(30)),
                                                -math.sin(math.radians(30)), 0], atol=1e-6)

@@ -18,10 +18,10 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
 from helipad_pose import Camera, Extrinsics
-from helipad_pose.frames import matrix_from_quaternion, rotation_angle
-from helipad_pose.node import HelipadPoseNode
-from helipad_pose.pipeline import DEFAULTS, default_values
-from helipad_pose.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.core.frames import matrix_from_quaternion, rotation_angle
+from helipad_pose.ros.node import HelipadPoseNode
+from helipad_pose.core.pipeline import DEFAULTS, default_values
+from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 CAMERA = Camera.from_intrinsics(520.0, 520.0, 319.5, 239.5, 640, 480)
 R_TRUE, T_TRUE = look_at_pose(14.0, 25.0, 15.0, roll_deg=5.0, offset=(0.05, 0.02))

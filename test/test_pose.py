@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from helipad_pose import DegenerateGeometryError, HMarker, estimate_pose
-from helipad_pose.frames import log_so3, rotation_angle
-from helipad_pose.pose import (collinear_points_paper, flip_symmetric, line_through,
+from helipad_pose.core.frames import log_so3, rotation_angle
+from helipad_pose.core.pose import (collinear_points_paper, flip_symmetric, line_through,
                                paper_orientation_angles, prefers_flip, vanishing_point_lsq)
-from helipad_pose.render import look_at_pose
+from helipad_pose.tools.render import look_at_pose
 
 F = 800.0  # focal length of the synthetic camera, pixels
 

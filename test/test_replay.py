@@ -14,10 +14,10 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from helipad_pose.node import HelipadPoseNode
-from helipad_pose.recordings import (IMAGE_TOPIC, INFO_TOPIC, TRUTH_TOPIC, recordings,
+from helipad_pose.ros.node import HelipadPoseNode
+from helipad_pose.tools.recordings import (IMAGE_TOPIC, INFO_TOPIC, TRUTH_TOPIC, recordings,
                                      write_bag)
-from helipad_pose.replay import (CAMERA_POSE_TOPIC, POSE_COV_TOPIC, POSE_TOPIC, ReplayError,
+from helipad_pose.tools.replay import (CAMERA_POSE_TOPIC, POSE_COV_TOPIC, POSE_TOPIC, ReplayError,
                                  load_params_file, replay_offline, replay_realtime)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -212,6 +212,6 @@ def test_no_camera_info_needs_a_fallback(tmp_path):
     r = replay_offline(dst, tmp_path / 'o', camera_info=cam_yaml, progress=False)
     assert r.summary()['detections'] == 2
     # The CLI reports the same with a non-zero exit.
-    p = subprocess.run([sys.executable, '-m', 'helipad_pose.cli', 'replay', str(dst), '--out',
+    p = subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', 'replay', str(dst), '--out',
                         str(tmp_path / 'cli')], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and '--camera-info' in p.stderr

@@ -28,8 +28,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.node import Node  # noqa: E402
 
-from .mavlink_target import PROFILES, VehicleState, landing_target_fields  # noqa: E402
-from .node import spin_node, stamp_to_seconds  # noqa: E402
+from ..core.mavlink_target import PROFILES, VehicleState, landing_target_fields  # noqa: E402
+from .common import spin_node, stamp_to_seconds  # noqa: E402
 
 MSG_ID_ATTITUDE_QUATERNION = 31
 MSG_ID_LOCAL_POSITION_NED = 32

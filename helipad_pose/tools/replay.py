@@ -22,11 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from .camera import Camera
-from .errors import HelipadError
-from .frames import matrix_from_quaternion, quaternion_from_matrix, rotation_angle
-from .image import message_to_array
-from .pipeline import DEFAULTS, Pipeline, PipelineConfig
+from ..core.camera import Camera
+from ..core.errors import HelipadError
+from ..core.frames import matrix_from_quaternion, quaternion_from_matrix, rotation_angle
+from ..core.image import message_to_array
+from ..core.pipeline import DEFAULTS, Pipeline, PipelineConfig
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 POSE_TOPIC = '/landing_pad/pose'

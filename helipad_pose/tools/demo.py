@@ -33,10 +33,10 @@ def run_demo(bag: Path, out: Path) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from .bridge import MavlinkBridge
-    from .frames import FLU_TO_FRD
-    from .node import HelipadPoseNode
-    from .pipeline import PipelineConfig
+    from ..ros.bridge import MavlinkBridge
+    from ..core.frames import FLU_TO_FRD
+    from ..ros.node import HelipadPoseNode
+    from ..core.pipeline import PipelineConfig
     from .replay import ReplayError, format_summary, replay_offline, replay_realtime
 
     if not bag.exists():

@@ -12,42 +12,26 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Pose, PoseStamped, PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
-from .annotate import draw_detection
-from .camera import Camera
-from .errors import HelipadError, ImageFormatError
-from .frames import quaternion_from_matrix
-from .image import message_to_array, to_gray
-from .pipeline import CHOICES, DEFAULTS, RANGES, Pipeline, PipelineConfig, Result
+from ..core.annotate import draw_detection
+from ..core.camera import Camera
+from ..core.errors import HelipadError, ImageFormatError
+from ..core.image import message_to_array, to_gray
+from ..core.pipeline import CHOICES, DEFAULTS, RANGES, Pipeline, PipelineConfig, Result
+from .common import pose_msg, spin_node, stamp_to_seconds
 
 _READ_ONLY = ('qos_depth', 'subscribe_compressed')
-
-
-def stamp_to_seconds(stamp: Any) -> float:
-    """builtin_interfaces/Time -> seconds."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
-    """geometry_msgs/Pose from a rotation matrix and a position."""
-    p = Pose()
-    p.position.x, p.position.y, p.position.z = (float(v) for v in position)
-    q = quaternion_from_matrix(rotation)
-    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
-    return p
 
 
 @dataclass
@@ -360,29 +344,6 @@ class HelipadPoseNode(Node):
 def _same_info(a: Any, b: Any) -> bool:
     return (list(a.k) == list(b.k) and list(a.d) == list(b.d)
             and a.distortion_model == b.distortion_model)
-
-
-def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
-    """Create a node and spin it until shutdown (the Jazzy ``main`` pattern).
-
-    A node that refuses its parameters (``HelipadError`` or ``ValueError`` while it is built)
-    is a fatal, logged error and exit status 2.
-    """
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = factory()
-        except (HelipadError, ValueError) as err:
-            rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
-            raise SystemExit(2) from err
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
 
 
 def main(args: list[str] | None = None) -> None:

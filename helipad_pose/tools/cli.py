@@ -16,11 +16,11 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from .annotate import draw_detection
-from .camera import Camera
-from .errors import HelipadError
-from .estimator import Detection, Estimator
-from .marker import HMarker
+from ..core.annotate import draw_detection
+from ..core.camera import Camera
+from ..core.errors import HelipadError
+from ..core.estimator import Detection, Estimator
+from ..core.marker import HMarker
 
 
 def _add_marker_args(p: argparse.ArgumentParser) -> None:

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .camera import Camera
-from .frames import rot_x, rot_z
-from .marker import OUTLINE_GRID_INDEX, HMarker
+from ..core.camera import Camera
+from ..core.frames import rot_x, rot_z
+from ..core.marker import OUTLINE_GRID_INDEX, HMarker
 
 _SUPERSAMPLE = 8
 

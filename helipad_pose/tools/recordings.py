@@ -16,9 +16,9 @@ from typing import Iterator
 
 import numpy as np
 
-from .camera import Camera
-from .frames import quaternion_from_matrix
-from .marker import HMarker
+from ..core.camera import Camera
+from ..core.frames import quaternion_from_matrix
+from ..core.marker import HMarker
 from .render import Imaging, Scene, look_at_pose, render
 
 IMAGE_TOPIC = '/camera/image_raw'

@@ -1,0 +1,1 @@
+"""The algorithm, ROS-free: numpy and OpenCV only (no rclpy, no message packages)."""

@@ -1,0 +1,1 @@
+"""The rclpy layers over the core: the node and the MAVLink bridge."""

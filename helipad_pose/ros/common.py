@@ -1,0 +1,51 @@
+"""Helpers shared by the rclpy layers: the Jazzy main, time stamps, pose messages."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Pose
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from ..core.errors import HelipadError
+from ..core.frames import quaternion_from_matrix
+
+
+def stamp_to_seconds(stamp: Any) -> float:
+    """builtin_interfaces/Time -> seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
+    """geometry_msgs/Pose from a rotation matrix and a position."""
+    p = Pose()
+    p.position.x, p.position.y, p.position.z = (float(v) for v in position)
+    q = quaternion_from_matrix(rotation)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
+    return p
+
+
+def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
+    """Create a node and spin it until shutdown (the Jazzy ``main`` pattern).
+
+    A node that refuses its parameters (``HelipadError`` or ``ValueError`` while it is built)
+    is a fatal, logged error and exit status 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except (HelipadError, ValueError) as err:
+            rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
+            raise SystemExit(2) from err
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
