@@ -37,8 +37,29 @@ def test_detector_benchmark_quick(capsys):
     assert 'method robust' in capsys.readouterr().out
 
 
-@pytest.mark.parametrize('size', ['640x480'])
+@pytest.mark.parametrize('size', ['640x480', '1920x1080'])
 def test_scenes_have_the_same_marker_size(size):
+    """The speed comparison is fair only if the H and the tag cover the same pixels: measured
+    on the images, the H's leg length and the tag's side agree with each other and with
+    MARKER_PX (both foreshortened alike by the same tilt)."""
+    import numpy as np
+
+    from helipad_pose import Estimator
+
     img_h, cam = compare.h_scene(size, 0)
     img_t, _, _, _ = compare.tag_scene(size, 0, compare.cv2.aruco.DICT_4X4_50)
     assert img_h.shape[:2] == img_t.shape[:2] == (cam.height, cam.width)
+    det = Estimator(cam).process(img_h)
+    assert det is not None
+    g = det.grid
+    h_px = np.mean([np.linalg.norm(g[0, j] - g[3, j]) for j in (0, 3)])  # the two outer legs
+    aruco = compare.cv2.aruco.ArucoDetector(
+        compare.cv2.aruco.getPredefinedDictionary(compare.cv2.aruco.DICT_4X4_50),
+        compare.cv2.aruco.DetectorParameters())
+    corners, ids, _ = aruco.detectMarkers(img_t)
+    assert ids is not None and len(corners) == 1
+    q = corners[0].reshape(4, 2)
+    tag_px = np.mean([np.linalg.norm(q[i] - q[(i + 1) % 4]) for i in range(4)])
+    assert abs(h_px - tag_px) < 0.1 * tag_px, (h_px, tag_px)
+    for px in (h_px, tag_px):
+        assert 0.8 * compare.MARKER_PX < px <= 1.05 * compare.MARKER_PX, px

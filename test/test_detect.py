@@ -1,5 +1,7 @@
 """Detector + estimator on rendered images with exact ground truth, negatives and bad input."""
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -59,7 +61,9 @@ def test_detects_with_accuracy(name, cam, dist, tilt, az, scene, imaging, pos_to
                                distorted_camera):
     camera = _camera(cam, distorted_camera)
     R, t = look_at_pose(dist, tilt, az, roll_deg=5.0, offset=(0.05, -0.04))
-    r = render(camera, R, t, scene, imaging, seed=[c[0] for c in CONDITIONS].index(name))
+    # The seed follows the condition's name, not its place in the list: adding or reordering
+    # conditions does not change the images the others are tested on.
+    r = render(camera, R, t, scene, imaging, seed=zlib.crc32(name.encode()))
     assert r.visible
     det = Estimator(camera, scene.marker).process(r.image)
     assert det is not None, name
@@ -101,13 +105,18 @@ def test_paper_method_through_the_detector(camera):
     det = Estimator(camera, method='paper').process(r.image)
     assert det is not None and det.method == 'paper'
     assert _errors(det, r)[0] < 0.05
-    # Straight down the paper's method cannot answer, and says so.
+    # Straight down the paper's vanishing points are (nearly) at infinity: on exact corners it
+    # raises (test_pose); on a real image it must either refuse, saying why, or still be
+    # accurate -- never a wrong answer.
     R, t = look_at_pose(10.0, 0.0, 0.0)
     r = render(camera, R, t, Scene(), Imaging(blur_sigma=0.7), seed=3)
     est = Estimator(camera, method='paper')
     det = est.process(r.image)
     if det is None:
         assert 'paper' in est.last_rejection
+    else:
+        pos, rot = _errors(det, r)
+        assert pos < 0.01 and rot < 1.0, (pos, rot)
 
 
 @pytest.mark.parametrize('scene', [

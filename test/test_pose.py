@@ -101,10 +101,10 @@ def _sweep(seed=7, sigma=0.5):
     for tilt in range(0, 66, 5):
         for dist in (3.0, 6.0, 12.0, 25.0, 40.0, 60.0):
             for _ in range(4):
-                R, t = look_at_pose(dist * 1.0, float(tilt), rng.uniform(-180, 180),
+                # Ideal corner observations (no image bounds: at 3 m the H would overflow a
+                # real 640x480 view, which is not what this compares).
+                R, t = look_at_pose(dist, float(tilt), rng.uniform(-180, 180),
                                     rng.uniform(-20, 20))
-                if dist < 5:  # keep the whole H in a 640x480 view
-                    t = t * 1.0
                 grid = _observe(marker, R, t, rng, sigma)
                 row = [tilt, dist]
                 for method in ('robust', 'paper'):
