@@ -15,7 +15,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'opencv-python-headless', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'opencv-python-headless', 'PyYAML',
+                      'pyserial'],  # serial MAVLink links (pymavlink imports it lazily)
     extras_require={'bench': ['matplotlib', 'pupil-apriltags']},
     zip_safe=True,
     maintainer='helipad_pose developers',

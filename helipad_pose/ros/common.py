@@ -7,6 +7,7 @@ from typing import Any, Callable
 import numpy as np
 import rclpy
 from geometry_msgs.msg import Pose
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -17,6 +18,12 @@ from ..core.frames import quaternion_from_matrix
 def stamp_to_seconds(stamp: Any) -> float:
     """builtin_interfaces/Time -> seconds."""
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds, exactly (a float of seconds since 1970
+    keeps only about 0.2 µs)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
@@ -31,15 +38,17 @@ def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
 def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
     """Create a node and spin it until shutdown (the Jazzy ``main`` pattern).
 
-    A node that refuses its parameters (``HelipadError`` or ``ValueError`` while it is built)
-    is a fatal, logged error and exit status 2.
+    A node that refuses its parameters while it is built is one FATAL log line and exit
+    status 2, never a traceback: the package's own refusals (``HelipadError``, ``ValueError``)
+    and rclpy's (``ParameterException``: a value outside its descriptor's range, or of the
+    wrong type, e.g. ``-p baud:=fast``).
     """
     rclpy.init(args=args)
     node = None
     try:
         try:
             node = factory()
-        except (HelipadError, ValueError) as err:
+        except (HelipadError, ValueError, ParameterException) as err:
             rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
             raise SystemExit(2) from err
         rclpy.spin(node)
