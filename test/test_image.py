@@ -79,3 +79,73 @@ def test_message_adapter_rclpy_and_rosbags_forms():
         assert enc is None
     with pytest.raises(ImageFormatError, match='decode'):
         message_to_array(SimpleNamespace(data=b'junk', format='jpeg'))
+
+
+def _png_declaring(width, height):
+    """A well-formed PNG whose IHDR declares ``width`` x ``height`` (the data is a stub)."""
+    import struct
+    import zlib
+
+    def chunk(kind, body):
+        return (struct.pack('>I', len(body)) + kind + body
+                + struct.pack('>I', zlib.crc32(kind + body)))
+    ihdr = struct.pack('>IIBBBBB', width, height, 8, 0, 0, 0, 0)
+    return (b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', ihdr)
+            + chunk(b'IDAT', zlib.compress(b'\0' * 4096)) + chunk(b'IEND', b''))
+
+
+def _jpeg_declaring(width, height):
+    """A real JPEG with its frame header rewritten to declare ``width`` x ``height``."""
+    import cv2
+    data = bytearray(cv2.imencode('.jpg', np.zeros((16, 24), np.uint8))[1].tobytes())
+    i = data.index(b'\xff\xc0')
+    data[i + 5:i + 9] = height.to_bytes(2, 'big') + width.to_bytes(2, 'big')
+    return bytes(data)
+
+
+@pytest.mark.parametrize('flags', [[], [__import__('cv2').IMWRITE_JPEG_PROGRESSIVE, 1]],
+                         ids=['baseline', 'progressive'])
+def test_encoded_header_is_read_without_decoding(flags):
+    import cv2
+    from helipad_pose.core.image import read_encoded_header
+    img = np.zeros((37, 53, 3), np.uint8)
+    head = read_encoded_header(cv2.imencode('.jpg', img, flags)[1].tobytes())
+    assert (head.format, head.width, head.height, head.complete) == ('jpeg', 53, 37, True)
+    png = cv2.imencode('.png', img)[1]
+    head = read_encoded_header(png)          # numpy buffers too
+    assert (head.format, head.width, head.height, head.complete) == ('png', 53, 37, True)
+    assert read_encoded_header(_png_declaring(40000, 40000)).width == 40000
+    assert read_encoded_header(_jpeg_declaring(40000, 30000)).height == 30000
+
+
+@pytest.mark.parametrize('data, message', [
+    (_png_declaring(40000, 40000), 'declares 40000x40000 png'),
+    (_jpeg_declaring(40000, 40000), 'declares 40000x40000 jpeg'),
+    (_png_declaring(0, 480), 'declares 0x480'),
+    (b'GIF89a' + b'\0' * 40, 'not PNG or JPEG'),
+    (b'\x89PNG\r\n\x1a\n' + b'\0' * 8, 'no IHDR'),
+    (b'\xff\xd8\xff\xda' + b'\0' * 20, 'no frame header'),
+], ids=['png-40000', 'jpeg-40000', 'zero', 'gif', 'png-no-ihdr', 'jpeg-no-sof'])
+def test_compressed_images_refused_from_the_header(data, message):
+    """Issue 10 case 10: the declared size is checked before anything is decoded (no
+    OpenCV assertion text, no multi-gigabyte allocation)."""
+    from types import SimpleNamespace
+    from helipad_pose.core.image import message_to_array
+    with pytest.raises(ImageFormatError, match=message) as info:
+        message_to_array(SimpleNamespace(data=data, format='png'))
+    text = str(info.value)
+    assert '\n' not in text and 'OpenCV' not in text and len(text) < 160
+
+
+@pytest.mark.parametrize('ext', ['.jpg', '.png'])
+def test_truncated_compressed_image_is_refused(ext):
+    import cv2
+    from types import SimpleNamespace
+    from helipad_pose.core.image import message_to_array
+    rng = np.random.default_rng(2)
+    img = (rng.random((120, 160, 3)) * 255).astype(np.uint8)
+    data = cv2.imencode(ext, img)[1].tobytes()
+    with pytest.raises(ImageFormatError, match='truncated'):
+        message_to_array(SimpleNamespace(data=data[:int(0.8 * len(data))], format=ext[1:]))
+    out, _ = message_to_array(SimpleNamespace(data=data + b'\0' * 3, format=ext[1:]))
+    assert out.shape == img.shape

@@ -8,6 +8,7 @@ No ROS import here.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -44,6 +45,7 @@ _BAYER_TO_GRAY = {
     'bayer_grbg8': cv2.COLOR_BayerGB2GRAY,
 }
 
+#: The largest image accepted, pixels (a 64-megapixel frame; BGR, 200 MB decoded).
 MAX_PIXELS = 8192 * 8192
 
 
@@ -152,23 +154,143 @@ def from_buffer(data: Any, width: int, height: int, encoding: str, step: int,
     return arr.reshape(shape)
 
 
+@dataclass(frozen=True)
+class EncodedHeader:
+    """What a PNG or JPEG byte string declares about itself, read without decoding it.
+
+    Attributes:
+        format: ``png`` or ``jpeg``.
+        width, height: the declared size, pixels.
+        complete: whether the data ends as a whole file does (PNG: an IEND chunk; JPEG: an
+            end-of-image marker). A truncated JPEG decodes "successfully" with grey rows.
+    """
+
+    format: str
+    width: int
+    height: int
+    complete: bool
+
+
+_PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+_PNG_IEND = b'\x00\x00\x00\x00IEND\xaeB`\x82'
+# JPEG start-of-frame markers (baseline, progressive, lossless, arithmetic ...): C0-CF except
+# DHT (C4), JPG (C8) and DAC (CC), which share the range but carry no frame header.
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def read_encoded_header(data: bytes | memoryview | np.ndarray) -> EncodedHeader:
+    """The format and declared size of PNG or JPEG data, from its header alone.
+
+    OpenCV offers no cheap way to ask: ``cv2.imdecode`` allocates the declared size first (a
+    header claiming 40000x40000 asks for 4.8 GB) and only then fails with an assertion. This
+    reads the PNG IHDR chunk or the JPEG start-of-frame segment instead.
+
+    Raises:
+        ImageFormatError: data that is neither PNG nor JPEG, or whose header is malformed.
+    """
+    raw = _bytes_view(data)
+    head = bytes(raw[:8])
+    if head.startswith(_PNG_SIGNATURE):
+        # Signature, then the IHDR chunk: length (4), type (4), width (4), height (4), ...
+        if len(raw) < 24 or bytes(raw[12:16]) != b'IHDR':
+            raise ImageFormatError('malformed PNG: no IHDR chunk after the signature')
+        width, height = int.from_bytes(raw[16:20], 'big'), int.from_bytes(raw[20:24], 'big')
+        return EncodedHeader('png', width, height, _ends_with(raw, _PNG_IEND))
+    if head.startswith(b'\xff\xd8'):
+        return _jpeg_header(raw)
+    raise ImageFormatError('not PNG or JPEG data')
+
+
+def _bytes_view(data: bytes | memoryview | np.ndarray) -> memoryview:
+    if isinstance(data, np.ndarray):
+        data = np.ascontiguousarray(data).view(np.uint8).ravel()
+    return memoryview(data).cast('B')
+
+
+def _ends_with(raw: memoryview, tail: bytes) -> bool:
+    # Tolerates zero padding after the end marker (some transports round buffers up).
+    return bytes(raw[-len(tail) - 64:]).rstrip(b'\0').endswith(tail)
+
+
+def _jpeg_header(raw: memoryview) -> EncodedHeader:
+    i = 2
+    while i + 4 <= len(raw):
+        if raw[i] != 0xFF:
+            raise ImageFormatError(f'malformed JPEG: no marker at byte {i}')
+        marker = raw[i + 1]
+        if marker == 0xFF:                     # fill byte before a marker
+            i += 1
+            continue
+        if marker == 0x01 or 0xD0 <= marker <= 0xD8:    # markers without a length
+            i += 2
+            continue
+        if marker in (0xD9, 0xDA):             # end of image / start of scan before a frame
+            break
+        length = int.from_bytes(raw[i + 2:i + 4], 'big')
+        if length < 2:
+            raise ImageFormatError(f'malformed JPEG: segment length {length} at byte {i}')
+        if marker in _JPEG_SOF:
+            if i + 9 > len(raw):
+                break
+            height = int.from_bytes(raw[i + 5:i + 7], 'big')
+            width = int.from_bytes(raw[i + 7:i + 9], 'big')
+            if height == 0:
+                raise ImageFormatError('JPEG with its height deferred to a DNL marker is not '
+                                       'supported')
+            return EncodedHeader('jpeg', width, height, _ends_with(raw, b'\xff\xd9'))
+        i += 2 + length
+    raise ImageFormatError('malformed JPEG: no frame header (SOF) before the image data')
+
+
+def decode_image(data: bytes | memoryview | np.ndarray, what: str = 'compressed image',
+                 ) -> np.ndarray:
+    """Decode PNG or JPEG data, after checking its declared size and that it is whole.
+
+    Returns:
+        The decoded array as OpenCV gives it with ``IMREAD_UNCHANGED`` (mono, BGR or BGRA;
+        8 or 16 bits), of exactly the declared size.
+
+    Raises:
+        ImageFormatError: not PNG/JPEG, a declared size of zero or over :data:`MAX_PIXELS`,
+            truncated data, or data that does not decode.
+    """
+    try:
+        head = read_encoded_header(data)
+    except ImageFormatError as err:
+        raise ImageFormatError(f'cannot decode {what}: {err}') from err
+    size = f'{head.width}x{head.height} {head.format}'
+    if head.width == 0 or head.height == 0:
+        raise ImageFormatError(f'cannot decode {what}: its header declares {size}')
+    if head.width * head.height > MAX_PIXELS:
+        raise ImageFormatError(f'refused {what}: its header declares {size}, more than the '
+                               f'{MAX_PIXELS // 1_000_000} megapixels accepted')
+    if not head.complete:
+        raise ImageFormatError(f'refused {what}: truncated {size} data (no end marker)')
+    img = cv2.imdecode(np.frombuffer(_bytes_view(data), np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None or img.shape[1] != head.width or img.shape[0] != head.height:
+        raise ImageFormatError(f'cannot decode {what}: the {size} data is corrupt')
+    return img
+
+
 def message_to_array(msg: Any) -> tuple[np.ndarray, str | None]:
     """A ``sensor_msgs/Image`` or ``CompressedImage`` as a numpy array and its encoding.
 
     The one adapter for rclpy messages and rosbags dataclasses alike (``data`` as bytes,
     array.array or a numpy array); honours ``step`` and ``is_bigendian``. The encoding is None
-    for a decoded compressed image (BGR or mono, as OpenCV decodes it).
+    for a decoded compressed image (BGR or mono, as OpenCV decodes it). Compressed data must
+    be PNG or JPEG (what image_transport's ``compressed`` plugin sends), its declared size is
+    checked before anything is decoded, and truncated data is refused.
 
     Raises:
-        ImageFormatError: malformed or undecodable data.
+        ImageFormatError: malformed, oversized, truncated or undecodable data.
     """
     if hasattr(msg, 'format') and not hasattr(msg, 'encoding'):
         data = msg.data
-        buf = data.astype(np.uint8, copy=False).ravel() if isinstance(data, np.ndarray) \
-            else np.frombuffer(memoryview(data).cast('B'), np.uint8)
-        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
-        if img is None:
-            raise ImageFormatError(f'cannot decode compressed image ({msg.format!r})')
-        return img, None
+        if isinstance(data, np.ndarray):
+            data = data.astype(np.uint8, copy=False)
+        what = f'compressed image ({msg.format!r})'
+        if not len(data):
+            raise ImageFormatError(f'cannot decode {what}: no data')
+        return decode_image(data, what), None
     return (from_buffer(msg.data, msg.width, msg.height, msg.encoding, msg.step,
                         bool(msg.is_bigendian)), msg.encoding)
