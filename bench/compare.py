@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from helipad_pose import Camera, Estimator, HMarker
-from helipad_pose.core.frames import rotation_angle
+from helipad_pose.core.evaluation import orientation_error_deg, percentile, position_error
 from helipad_pose.core.pose import estimate_pose, grid_from_lines
 from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
@@ -43,7 +43,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SIZES = {'640x480': (640, 480), '1280x720': (1280, 720), '1920x1080': (1920, 1080)}
 MARKER_PX = 160          # the marker's extent in every frame, pixels
 TAG_SIZE = 1.0           # metres, ArUco / AprilTag black square
-FLIP = np.diag([-1.0, -1.0, 1.0])
 
 try:
     import pupil_apriltags
@@ -240,9 +239,8 @@ def accuracy(n: int, seed0: int = 500) -> list[dict]:
             row['robust_defect_deg'] = det.orthogonality_defect_deg
             true_c = cam.project(t[None])[0]
             for name, (Re, te) in ests.items():
-                row[f'{name}_pos'] = float(np.linalg.norm(te - t) / dist)
-                row[f'{name}_rot'] = float(np.degrees(min(
-                    rotation_angle(Re.T @ R), rotation_angle((Re @ FLIP).T @ R))))
+                row[f'{name}_pos'] = position_error(te, t) / dist
+                row[f'{name}_rot'] = orientation_error_deg(Re, R)
                 if te[2] > 0:
                     row[f'{name}_centre_px'] = float(np.linalg.norm(
                         cam.project(te[None])[0] - true_c))
@@ -270,13 +268,11 @@ def replay_throughput() -> list[dict]:
 # Report --------------------------------------------------------------------------------------
 
 def _med(rows, key):
-    v = [r[key] for r in rows if key in r and np.isfinite(r[key])]
-    return float(np.median(v)) if v else float('nan')
+    return percentile((r[key] for r in rows if key in r), 50)
 
 
 def _p95(rows, key):
-    v = [r[key] for r in rows if key in r and np.isfinite(r[key])]
-    return float(np.percentile(v, 95)) if v else float('nan')
+    return percentile((r[key] for r in rows if key in r), 95)
 
 
 def write_report(out: Path, speed, memory, acc, replay, args) -> str:

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from helipad_pose import Camera, Estimator, HMarker
-from helipad_pose.core.frames import rotation_angle
+from helipad_pose.core.evaluation import orientation_error_deg, percentile, position_error
 from helipad_pose.tools.render import Imaging, Scene, random_view, render
 
 RESOLUTIONS = {'640x480': (640, 480, 60.0), '1920x1080': (1920, 1080, 70.0)}
@@ -103,12 +103,8 @@ def run(n_pos: int, n_neg: int, seed0: int = 1000) -> dict:
                        span=case.span_px, ms=ms, found=det is not None, pos_err=np.nan,
                        rot_err=np.nan)
             if det is not None:
-                row['pos_err'] = float(np.linalg.norm(det.position - case.translation)
-                                       / case.distance)
-                flip = np.diag([-1.0, -1.0, 1.0])
-                row['rot_err'] = float(np.degrees(min(
-                    rotation_angle(det.rotation.T @ case.rotation),
-                    rotation_angle((det.rotation @ flip).T @ case.rotation))))
+                row['pos_err'] = position_error(det.position, case.translation) / case.distance
+                row['rot_err'] = orientation_error_deg(det.rotation, case.rotation)
             results[method].append(row)
         if (k + 1) % 50 == 0:
             print(f'  {k + 1}/{n_pos + n_neg} images, {time.perf_counter() - t0:.0f} s',
@@ -126,7 +122,7 @@ def _summary(rows: list[dict]) -> str:
     ms = np.array([r['ms'] for r in rows])
 
     def q(a, p):
-        return f'{np.percentile(a, p):7.3f}' if len(a) else '    n/a'
+        return f'{percentile(a, p):7.3f}' if len(a) else '    n/a'
     return (f'{len(rows):5d} {rate:7.1f} {q(pe, 50)} {q(pe, 95)} {q(re, 50)} {q(re, 95)} '
             f'{np.median(ms):7.2f}')
 

@@ -7,19 +7,15 @@ import pytest
 
 from helipad_pose import Camera, Estimator, HMarker, ImageFormatError
 from helipad_pose.core.detect import DetectorConfig
+from helipad_pose.core.evaluation import orientation_error_deg, relative_position_error
 from helipad_pose.core.frames import rotation_angle
 from helipad_pose.core.marker import OUTLINE_GRID_INDEX
 from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
-FLIP = np.diag([-1.0, -1.0, 1.0])
-
-
 def _errors(det, r):
     """Relative position error and orientation error (degrees, modulo the H's symmetry)."""
-    pos = np.linalg.norm(det.position - r.translation) / np.linalg.norm(r.translation)
-    rot = min(rotation_angle(det.rotation.T @ r.rotation),
-              rotation_angle((det.rotation @ FLIP).T @ r.rotation))
-    return pos, float(np.degrees(rot))
+    return (relative_position_error(det.position, r.translation),
+            orientation_error_deg(det.rotation, r.rotation))
 
 
 CONDITIONS = [

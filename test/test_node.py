@@ -18,7 +18,8 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
 from helipad_pose import Camera, Extrinsics
-from helipad_pose.core.frames import matrix_from_quaternion, rotation_angle
+from helipad_pose.core.evaluation import orientation_error_deg
+from helipad_pose.core.frames import matrix_from_quaternion
 from helipad_pose.ros.node import HelipadPoseNode
 from helipad_pose.core.pipeline import DEFAULTS, default_values
 from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
@@ -129,9 +130,7 @@ def _check_vehicle_pose(msg, ext, R_true=R_TRUE, t_true=T_TRUE, tol=0.01):
     assert np.linalg.norm(got - t_v) < tol * np.linalg.norm(t_true)
     o = msg.pose.orientation
     R = matrix_from_quaternion([o.x, o.y, o.z, o.w])
-    flip = np.diag([-1.0, -1.0, 1.0])
-    err = min(rotation_angle(R.T @ R_v), rotation_angle((R @ flip).T @ R_v))
-    assert math.degrees(err) < 0.7
+    assert orientation_error_deg(R, R_v) < 0.7
 
 
 @pytest.mark.parametrize('rpy, translation', [

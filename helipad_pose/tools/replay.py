@@ -24,7 +24,9 @@ import numpy as np
 
 from ..core.camera import Camera
 from ..core.errors import HelipadError
-from ..core.frames import matrix_from_quaternion, quaternion_from_matrix, rotation_angle
+from ..core.evaluation import (orientation_error_deg, percentile, position_error,
+                               relative_position_error, view_tilt_deg)
+from ..core.frames import matrix_from_quaternion, quaternion_from_matrix
 from ..core.image import message_to_array
 from ..core.pipeline import DEFAULTS, Pipeline, PipelineConfig
 
@@ -81,17 +83,14 @@ class FrameResult:
         """|estimate - truth|, metres (camera frame)."""
         if self.camera_position is None or self.truth_position is None:
             return math.nan
-        return float(np.linalg.norm(self.camera_position - self.truth_position))
+        return position_error(self.camera_position, self.truth_position)
 
     @property
     def orientation_error_deg(self) -> float:
         """Angle between estimate and truth modulo the H's 180° symmetry, degrees."""
         if self.camera_rotation is None or self.truth_rotation is None:
             return math.nan
-        flip = np.diag([-1.0, -1.0, 1.0])
-        return math.degrees(min(rotation_angle(self.camera_rotation.T @ self.truth_rotation),
-                                rotation_angle((self.camera_rotation @ flip).T
-                                               @ self.truth_rotation)))
+        return orientation_error_deg(self.camera_rotation, self.truth_rotation)
 
 
 @dataclass
@@ -105,13 +104,11 @@ class ReplayResult:
         """Counts and error statistics (errors only where truth and estimate both exist)."""
         f = self.frames
         det = [r for r in f if r.detected]
-        rel = np.array([r.position_error / np.linalg.norm(r.truth_position)
-                        for r in det if r.truth_position is not None])
-        rot = np.array([r.orientation_error_deg for r in det if r.truth_rotation is not None])
-        ms = np.array([r.elapsed_ms for r in f]) if f else np.zeros(1)
-
-        def pct(a, q):
-            return float(np.percentile(a, q)) if len(a) else math.nan
+        rel = [relative_position_error(r.camera_position, r.truth_position)
+               for r in det if r.truth_position is not None]
+        rot = [r.orientation_error_deg for r in det if r.truth_rotation is not None]
+        ms = [r.elapsed_ms for r in f] or [0.0]
+        pct = percentile
         return {
             'frames': len(f), 'detections': len(det),
             'detection_ratio': len(det) / len(f) if f else 0.0,
@@ -348,9 +345,9 @@ def write_report(result: ReplayResult, out_dir: Path) -> dict:
     (out_dir / 'summary.txt').write_text(format_summary(s))
     det = [r for r in result.frames if r.detected and r.truth_position is not None]
     rng = np.array([np.linalg.norm(r.truth_position) for r in det])
-    perr = np.array([100 * r.position_error / np.linalg.norm(r.truth_position) for r in det])
-    tilt = np.array([math.degrees(math.acos(max(-1.0, min(1.0, -r.truth_rotation[2, 2]))))
+    perr = np.array([100 * relative_position_error(r.camera_position, r.truth_position)
                      for r in det])
+    tilt = np.array([view_tilt_deg(r.truth_rotation) for r in det])
     oerr = np.array([r.orientation_error_deg for r in det])
     plot(out_dir / 'position_error_vs_range.png', [('estimate', rng, perr, 'o')],
          'Position error vs range', 'range (m)', 'position error (% of range)')
