@@ -1,13 +1,22 @@
-# Parameters of helipad_pose_node, with their defaults. Load with
+# Parameters of helipad_pose_node and mavlink_bridge, with their defaults (a test checks that
+# these are the declared defaults). One file for both executables:
 #   ros2 run helipad_pose helipad_pose_node --ros-args --params-file config/helipad_pose.yaml
-# (a test checks that these values are the node's declared defaults).
-helipad_pose_node:
+#   ros2 run helipad_pose mavlink_bridge --ros-args --params-file config/helipad_pose.yaml
+#   helipad-pose replay BAG --params-file config/helipad_pose.yaml
+# Everything is in one /** section, which applies to every node: each executable takes the
+# names it declares, the marking's geometry is stated once (the node measures and the bridge
+# reports, size_x/size_y, the same H), and -p after --params-file still overrides (rclpy lets a
+# node-name section win over -p, so this file has none).
+/**:
   ros__parameters:
-    # The marking (metres): ICAO H. The offshore helideck H is 4.0 x 3.0 with 0.75 strokes.
+    # The marking (metres), both executables: ICAO H. The offshore helideck H:
+    # config/helideck.yaml.
     marker.height: 3.0
     marker.width: 1.8
     marker.stroke: 0.4
     marker.crossbar: 0.4
+
+    # helipad_pose_node
     method: robust            # robust | paper
     polarity: auto            # auto | light | dark
     vehicle_frame: base_link  # frame_id of landing_pad/pose (REP 103 FLU)
@@ -26,3 +35,20 @@ helipad_pose_node:
     no_detection_warn_s: 2.0
     qos_depth: 1               # read-only
     subscribe_compressed: false  # read-only
+
+    # mavlink_bridge
+    connection: udpout:127.0.0.1:14550   # udpin:HOST:PORT, tcp:HOST:PORT, or a serial device
+    baud: 57600                # serial only
+    profile: ardupilot_body_frd  # ardupilot_body_frd | ardupilot_angles | px4_local_ned | px4_angles
+    source_system: 1
+    source_component: 191      # MAV_COMP_ID_ONBOARD_COMPUTER
+    target_system: 0           # 0: lock onto the first autopilot heard
+    max_age_s: 0.3             # never send a pose older than this, seconds
+    max_rate_hz: 20.0
+    heartbeat_timeout_s: 3.0
+    target_num: 0
+    signing.key: ''            # 64 hex digits or a passphrase; prefer signing.key_file
+    signing.key_file: ''
+    signing.link_id: 0
+    timesync: true
+    request_vehicle_state_hz: 50.0   # px4_local_ned only

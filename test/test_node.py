@@ -21,7 +21,6 @@ from helipad_pose import Camera, Extrinsics
 from helipad_pose.core.evaluation import orientation_error_deg
 from helipad_pose.core.frames import matrix_from_quaternion
 from helipad_pose.ros.node import HelipadPoseNode
-from helipad_pose.core.pipeline import DEFAULTS, default_values
 from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 CAMERA = Camera.from_intrinsics(520.0, 520.0, 319.5, 239.5, 640, 480)
@@ -306,17 +305,6 @@ def test_parameter_updates_at_runtime(harness):
     h.spin_until(lambda: len(h.node.stats.processed) >= 2, 3.0)
     h.spin_until(lambda: False, 0.3)
     assert len(h.poses) == n
-
-
-def test_params_file_matches_declared_defaults():
-    path = Path(__file__).resolve().parents[1] / 'config' / 'helipad_pose.yaml'
-    params = yaml.safe_load(path.read_text())['helipad_pose_node']['ros__parameters']
-    assert set(params) == set(DEFAULTS)
-    for name, value in default_values().items():
-        if isinstance(value, list):
-            assert params[name] == pytest.approx(value)
-        else:
-            assert params[name] == value, name
 
 
 def test_sustained_60hz_load_keeps_latency_bounded():

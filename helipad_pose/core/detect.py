@@ -27,10 +27,10 @@ import cv2
 import numpy as np
 
 from .camera import Camera
-from .marker import OUTLINE_CONVEX, OUTLINE_GRID_INDEX, OUTLINE_SIDE_LINE, HMarker, cross_ratio
+from .marker import (OUTLINE_CONVEX, OUTLINE_GRID_INDEX, OUTLINE_SIDE_LINE, POLARITIES, HMarker,
+                     cross_ratio)
 from .pose import grid_from_lines
 
-POLARITIES = ('auto', 'light', 'dark')
 _PATTERN = ''.join('C' if c else 'X' for c in OUTLINE_CONVEX)
 
 

@@ -20,8 +20,8 @@ from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
 from .marker import HMarker
-from .pose import (METHODS, PoseEstimate, estimate_pose, flip_symmetric, grid_from_lines,
-                   prefers_flip)
+from .pose import (DEFAULT_HEADING_HINT, METHODS, PoseEstimate, estimate_pose, flip_symmetric,
+                   grid_from_lines, prefers_flip)
 
 
 @dataclass
@@ -86,7 +86,7 @@ class Estimator:
 
     def __init__(self, camera: Camera, marker: HMarker | None = None, method: str = 'robust',
                  config: DetectorConfig | None = None, max_reprojection_px: float = 1.5,
-                 heading_hint: tuple[float, float, float] = (0.0, -1.0, 0.0)) -> None:
+                 heading_hint: tuple[float, float, float] = DEFAULT_HEADING_HINT) -> None:
         if method not in METHODS:
             raise ValueError(f'method must be one of {METHODS}, got {method!r}')
         if not (np.isfinite(max_reprojection_px) and max_reprojection_px > 0):

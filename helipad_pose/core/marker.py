@@ -18,6 +18,10 @@ import numpy as np
 
 from .errors import MarkerError
 
+#: How the H is painted: ``light`` (a bright H on a darker pad, ICAO), ``dark`` (a dark H on a
+#: light pad, e.g. printed), or ``auto`` (either).
+POLARITIES = ('auto', 'light', 'dark')
+
 #: Indices (i, j) into the 4×4 grid of the 12 outline corners, counter-clockwise seen from +z,
 #: starting at the bottom-left outer corner. The other four grid points, (1, 0), (1, 3), (2, 0),
 #: (2, 3), lie on the outer leg edges at the cross-arm heights and are not corners.

@@ -1,122 +1,60 @@
 """The per-frame pipeline shared by the node and bag replay, and its validated settings.
 
 Image + calibration in, the landing site in the vehicle frame out. No ROS import: the node
-(:mod:`helipad_pose.node`) and replay adapt messages to these calls.
+(:mod:`helipad_pose.ros.node`) and replay adapt messages to these calls.
 
-Every setting and its default is stated once, in :data:`DEFAULTS` (the node declares its ROS
-parameters from it; ``config/helipad_pose.yaml`` repeats it for ``--params-file`` and a test
-checks the two agree).
+Its settings are :data:`helipad_pose.core.params.NODE_PARAMS` (the node declares its ROS
+parameters from that table; ``config/helipad_pose.yaml`` repeats it for ``--params-file`` and a
+test checks the two agree).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
 from .camera import Camera
-from .detect import POLARITIES, DetectorConfig
-from .errors import HelipadError, MarkerError
+from .detect import DetectorConfig
+from .errors import HelipadError
 from .estimator import Detection, Estimator
 from .frames import Extrinsics
 from .marker import HMarker
-from .pose import METHODS
-
-ROTATION_FORMATS = ('rpy', 'quaternion', 'pan_tilt_swing')
-
-#: name -> (default, description with units). Numbers are float unless the default is int.
-DEFAULTS: dict[str, tuple[Any, str]] = {
-    'marker.height': (3.0, 'H height (leg length), metres'),
-    'marker.width': (1.8, 'H width, metres'),
-    'marker.stroke': (0.4, 'leg stroke width, metres'),
-    'marker.crossbar': (0.4, 'cross-arm thickness, metres'),
-    'method': ('robust', 'pose method: robust (default) or paper (Yang & Tsai 1998)'),
-    'polarity': ('auto', 'auto, light (bright H, ICAO) or dark (dark H on a light pad)'),
-    'vehicle_frame': ('base_link', 'frame_id of the vehicle-frame outputs (REP 103 FLU body)'),
-    'camera.translation': ([0.0, 0.0, 0.0],
-                           'camera optical centre in the vehicle frame [x, y, z], metres'),
-    'camera.rotation_format': ('rpy', 'which of camera.rpy / camera.quaternion / '
-                                      'camera.pan_tilt_swing gives the camera orientation'),
-    'camera.rpy': ([0.0, math.pi / 2, 0.0],
-                   'camera link roll, pitch, yaw in the vehicle frame, radians '
-                   '(pitch +pi/2 = looking straight down, image top toward the nose)'),
-    'camera.quaternion': ([0.0, 0.0, 0.0, 1.0],
-                          'camera optical frame orientation in the vehicle frame [x, y, z, w]'),
-    'camera.pan_tilt_swing': ([0.0, math.pi / 2, 0.0],
-                              'paper form: pan (right +), tilt (down +), swing about the optical '
-                              'axis, radians'),
-    'min_marker_px': (16.0, 'smallest H outline extent considered, pixels'),
-    'max_reprojection_px': (1.5, 'largest RMS reprojection error of an accepted H, pixels'),
-    'heading_hint': ([0.0, -1.0, 0.0], 'camera-frame direction the marker +y axis should take '
-                                       '(resolves the H 180 degree symmetry when there is no '
-                                       'recent estimate)'),
-    'reference_timeout_s': (1.0, 'a previous estimate younger than this (image time) resolves '
-                                 'the 180 degree symmetry, seconds'),
-    'no_detection_warn_s': (2.0, 'diagnostics warn after this long without a detection, '
-                                 'seconds'),
-    'qos_depth': (1, 'image and camera_info subscription depth (sensor-data QoS)'),
-    'subscribe_compressed': (False, 'also subscribe image/compressed'),
-}
-
-#: Numeric ranges (inclusive) checked on every update.
-RANGES: dict[str, tuple[float, float]] = {
-    'marker.height': (0.05, 100.0), 'marker.width': (0.05, 100.0),
-    'marker.stroke': (0.005, 50.0), 'marker.crossbar': (0.005, 50.0),
-    'min_marker_px': (8.0, 10000.0), 'max_reprojection_px': (0.05, 50.0),
-    'reference_timeout_s': (0.0, 60.0), 'no_detection_warn_s': (0.1, 3600.0),
-    'qos_depth': (1, 100),
-}
-
-#: Enumerated values.
-CHOICES: dict[str, tuple[str, ...]] = {
-    'method': METHODS, 'polarity': POLARITIES, 'camera.rotation_format': ROTATION_FORMATS,
-}
-
-#: Array lengths.
-LENGTHS = {'camera.translation': 3, 'camera.rpy': 3, 'camera.quaternion': 4,
-           'camera.pan_tilt_swing': 3, 'heading_hint': 3}
-
-
-def default_values() -> dict[str, Any]:
-    """name -> default value."""
-    return {k: (list(v) if isinstance(v, list) else v) for k, (v, _) in DEFAULTS.items()}
+from .params import NODE_PARAMS, checked_values, marker_from_values
 
 
 @dataclass(frozen=True)
 class PipelineConfig:
     """Validated, immutable settings of the pipeline (swap the whole object to change them)."""
 
-    marker: HMarker = field(default_factory=HMarker)
-    method: str = 'robust'
-    polarity: str = 'auto'
-    vehicle_frame: str = 'base_link'
-    extrinsics: Extrinsics = field(
-        default_factory=lambda: Extrinsics.from_rpy([0, 0, 0], 0.0, math.pi / 2, 0.0))
-    min_marker_px: float = 16.0
-    max_reprojection_px: float = 1.5
-    heading_hint: tuple[float, float, float] = (0.0, -1.0, 0.0)
-    reference_timeout_s: float = 1.0
-    no_detection_warn_s: float = 2.0
+    marker: HMarker
+    method: str
+    polarity: str
+    vehicle_frame: str
+    extrinsics: Extrinsics
+    min_marker_px: float
+    max_reprojection_px: float
+    heading_hint: tuple[float, float, float]
+    reference_timeout_s: float
+    no_detection_warn_s: float
+
+    @classmethod
+    def default(cls) -> 'PipelineConfig':
+        """The settings with every default of the table."""
+        return cls.from_values({})
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> 'PipelineConfig':
-        """Settings from parameter values (names of :data:`DEFAULTS`; missing ones default).
+        """Settings from parameter values (names of ``NODE_PARAMS``; missing ones default).
 
         Raises:
             ValueError: with the reason, for a value of the wrong type, out of range, or
                 inconsistent with the others (e.g. strokes wider than the H).
         """
-        v = default_values()
-        v.update(values)
-        for name, value in v.items():
-            _check_value(name, value)
-        try:
-            marker = HMarker(height=v['marker.height'], width=v['marker.width'],
-                             stroke=v['marker.stroke'], crossbar=v['marker.crossbar'])
-        except MarkerError as err:
-            raise ValueError(str(err)) from err
+        v = checked_values(NODE_PARAMS, values)
+        marker = marker_from_values(v)
         fmt = v['camera.rotation_format']
         try:
             if fmt == 'rpy':
@@ -139,37 +77,6 @@ class PipelineConfig:
                    max_reprojection_px=float(v['max_reprojection_px']), heading_hint=hint,
                    reference_timeout_s=float(v['reference_timeout_s']),
                    no_detection_warn_s=float(v['no_detection_warn_s']))
-
-
-def _check_value(name: str, value: Any) -> None:
-    if name not in DEFAULTS:
-        return
-    default = DEFAULTS[name][0]
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ValueError(f'{name} must be a bool, got {value!r}')
-        return
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ValueError(f'{name} must be a string, got {value!r}')
-        if name in CHOICES and value not in CHOICES[name]:
-            raise ValueError(f'{name} must be one of {", ".join(CHOICES[name])}, got {value!r}')
-        return
-    if isinstance(default, list):
-        try:
-            arr = [float(x) for x in value]
-        except (TypeError, ValueError) as err:
-            raise ValueError(f'{name} must be a list of numbers, got {value!r}') from err
-        if len(arr) != LENGTHS[name] or not all(math.isfinite(x) for x in arr):
-            raise ValueError(f'{name} must be {LENGTHS[name]} finite numbers, got {value!r}')
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f'{name} must be a number, got {value!r}')
-    if isinstance(default, int) and not isinstance(value, int):
-        raise ValueError(f'{name} must be an integer, got {value!r}')
-    lo, hi = RANGES.get(name, (-math.inf, math.inf))
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f'{name} must be in [{lo}, {hi}], got {value!r}')
 
 
 @dataclass

@@ -35,6 +35,10 @@ from .marker import HMarker
 
 METHODS = ('robust', 'paper')
 
+#: Camera-frame direction the marker +y axis should take when nothing else resolves the H's 180°
+#: symmetry: the top of the image (-y optical).
+DEFAULT_HEADING_HINT = (0.0, -1.0, 0.0)
+
 
 @dataclass
 class PoseEstimate:
@@ -516,7 +520,7 @@ def flip_symmetric(estimate: PoseEstimate) -> PoseEstimate:
 
 
 def prefers_flip(rotation: np.ndarray, reference: np.ndarray | None = None,
-                 hint: np.ndarray = np.array([0.0, -1.0, 0.0])) -> bool:
+                 hint: np.ndarray | tuple = DEFAULT_HEADING_HINT) -> bool:
     """Whether the 180°-turned answer should be reported instead of ``rotation``.
 
     With a ``reference`` rotation (e.g. the previous estimate), the answer closer to it wins.
@@ -527,4 +531,4 @@ def prefers_flip(rotation: np.ndarray, reference: np.ndarray | None = None,
         # trace(Rᵀ R_ref) is larger for the closer rotation; the flip negates columns 0 and 1.
         M = rotation.T @ reference
         return (M[0, 0] + M[1, 1]) < 0
-    return float(rotation[:, 1] @ hint) < 0
+    return float(rotation[:, 1] @ np.asarray(hint, dtype=float)) < 0

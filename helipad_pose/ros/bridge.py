@@ -24,46 +24,16 @@ os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,  # noqa
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
-from ..core.mavlink_target import PROFILES, VehicleState, landing_target_fields  # noqa: E402
-from .common import spin_node, stamp_to_seconds  # noqa: E402
+from ..core.mavlink_target import VehicleState, landing_target_fields  # noqa: E402
+from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
+from .common import declare_parameters, spin_node, stamp_to_seconds  # noqa: E402
+
 
 MSG_ID_ATTITUDE_QUATERNION = 31
 MSG_ID_LOCAL_POSITION_NED = 32
-
-#: name -> (default, description, range or choices)
-PARAMS: dict[str, tuple[Any, str, Any]] = {
-    'connection': ('udpout:127.0.0.1:14550', 'pymavlink connection string: udpout:HOST:PORT, '
-                   'udpin:HOST:PORT, tcp:HOST:PORT or a serial device path', None),
-    'baud': (57600, 'serial baud rate', (1200, 4000000)),
-    'profile': ('ardupilot_body_frd', 'how LANDING_TARGET is filled', PROFILES),
-    'source_system': (1, 'our MAVLink system id (the vehicle\'s, for a companion computer)',
-                      (1, 255)),
-    'source_component': (191, 'our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)',
-                         (1, 255)),
-    'target_system': (0, 'autopilot system id to listen to (0 = the first one heard)', (0, 255)),
-    'max_age_s': (0.3, 'never send a pose older than this (image stamp to now), seconds',
-                  (0.01, 5.0)),
-    'max_rate_hz': (20.0, 'at most this many LANDING_TARGET per second', (0.5, 200.0)),
-    'heartbeat_timeout_s': (3.0, 'the link counts as lost after this long without an '
-                                 'autopilot heartbeat, seconds', (0.5, 60.0)),
-    'target_num': (0, 'LANDING_TARGET target_num', (0, 255)),
-    'marker.height': (3.0, 'H height, metres (for size_y)', (0.05, 100.0)),
-    'marker.width': (1.8, 'H width, metres (for size_x)', (0.05, 100.0)),
-    'signing.key': ('', 'MAVLink 2 signing secret: 64 hex digits, or a passphrase hashed with '
-                        'SHA-256 (empty = no signing); never logged', None),
-    'signing.key_file': ('', 'file holding the signing secret (32 raw bytes or the text form)',
-                         None),
-    'signing.link_id': (0, 'signing link id', (0, 255)),
-    'timesync': (True, 'answer the autopilot\'s TIMESYNC requests (PX4 maps time_usec with '
-                       'them)', None),
-    'request_vehicle_state_hz': (50.0, 'px4_local_ned: request LOCAL_POSITION_NED and '
-                                       'ATTITUDE_QUATERNION at this rate', (1.0, 200.0)),
-}
-
 
 def load_signing_key(key: str, key_file: str) -> bytes | None:
     """The 32-byte signing secret from a parameter or a file, or None when neither is set.
@@ -93,25 +63,6 @@ def load_signing_key(key: str, key_file: str) -> bytes | None:
     return hashlib.sha256(text.encode()).digest()
 
 
-def _descriptor(name: str) -> ParameterDescriptor:
-    default, text, extra = PARAMS[name]
-    d = ParameterDescriptor(name=name, description=text)
-    if isinstance(default, bool):
-        d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, str):
-        d.type = ParameterType.PARAMETER_STRING
-        if isinstance(extra, tuple):
-            d.additional_constraints = 'one of: ' + ', '.join(extra)
-    elif isinstance(default, int):
-        d.type = ParameterType.PARAMETER_INTEGER
-        d.integer_range = [IntegerRange(from_value=extra[0], to_value=extra[1], step=1)]
-    else:
-        d.type = ParameterType.PARAMETER_DOUBLE
-        d.floating_point_range = [FloatingPointRange(from_value=float(extra[0]),
-                                                     to_value=float(extra[1]), step=0.0)]
-    return d
-
-
 class _Link:
     """One pymavlink connection, opened and reopened with backoff by the owner's thread."""
 
@@ -129,10 +80,7 @@ class MavlinkBridge(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('mavlink_bridge', **kwargs)
-        for name, (default, _, _) in PARAMS.items():
-            self.declare_parameter(name, default, _descriptor(name))
-        self._values = {n: self.get_parameter(n).value for n in PARAMS}
-        self._validate(self._values)
+        self._values = self._validate(declare_parameters(self, BRIDGE_PARAMS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.vehicle = VehicleState()
@@ -157,26 +105,25 @@ class MavlinkBridge(Node):
 
     # Parameters -----------------------------------------------------------------------------
 
-    def _validate(self, v: dict) -> None:
-        if v['profile'] not in PROFILES:
-            raise ValueError(f'profile must be one of {", ".join(PROFILES)}')
+    @staticmethod
+    def _validate(values: dict) -> dict:
+        """The values checked against the table and each other; raises ValueError."""
+        v = checked_values(BRIDGE_PARAMS, values)
+        marker_from_values(v)   # the same H the node is configured with: consistent sizes
         if not str(v['connection']).strip():
             raise ValueError('connection must not be empty')
-        for name, (_, _, extra) in PARAMS.items():
-            if isinstance(extra, tuple) and not isinstance(extra[0], str):
-                if not (extra[0] <= v[name] <= extra[1]) or not math.isfinite(v[name]):
-                    raise ValueError(f'{name} must be in [{extra[0]}, {extra[1]}]')
         load_signing_key(v['signing.key'], v['signing.key_file'])
+        return v
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
-        ours = [p for p in params if p.name in PARAMS]
+        ours = [p for p in params if p.name in BRIDGE_PARAMS]
         if not ours:
             return SetParametersResult(successful=True)
         values = dict(self._values)
         for p in ours:
             values[p.name] = p.value
         try:
-            self._validate(values)
+            values = self._validate(values)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         relink = any(values[k] != self._values[k] for k in (

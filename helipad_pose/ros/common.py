@@ -1,18 +1,57 @@
-"""Helpers shared by the rclpy layers: the Jazzy main, time stamps, pose messages."""
+"""Helpers shared by the rclpy layers: parameters from the table, the Jazzy main, time stamps,
+pose messages."""
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import Pose
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ..core.errors import HelipadError
 from ..core.frames import quaternion_from_matrix
+from ..core.params import Param
+
+
+def descriptor(param: Param) -> ParameterDescriptor:
+    """The ROS parameter descriptor of a table entry: type, description, range or choices."""
+    d = ParameterDescriptor(name=param.name, description=param.description,
+                            read_only=param.read_only)
+    default = param.default
+    if isinstance(default, bool):
+        d.type = ParameterType.PARAMETER_BOOL
+    elif isinstance(default, str):
+        d.type = ParameterType.PARAMETER_STRING
+        if param.choices is not None:
+            d.additional_constraints = 'one of: ' + ', '.join(param.choices)
+    elif isinstance(default, list):
+        d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+        d.additional_constraints = f'{param.length} finite numbers'
+    elif isinstance(default, int):
+        d.type = ParameterType.PARAMETER_INTEGER
+        if param.range is not None:
+            lo, hi = param.range
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    else:
+        d.type = ParameterType.PARAMETER_DOUBLE
+        if param.range is not None:
+            lo, hi = param.range
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                         to_value=float(hi), step=0.0)]
+    return d
+
+
+def declare_parameters(node: Node, table: Mapping[str, Param]) -> dict[str, Any]:
+    """Declare every parameter of ``table`` on ``node``; returns name -> value in force."""
+    for name, param in table.items():
+        node.declare_parameter(name, param.default, descriptor(param))
+    return {name: node.get_parameter(name).value for name in table}
 
 
 def stamp_to_seconds(stamp: Any) -> float:

@@ -17,8 +17,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -28,11 +27,9 @@ from ..core.annotate import draw_detection
 from ..core.camera import Camera
 from ..core.errors import HelipadError, ImageFormatError
 from ..core.image import message_to_array, to_gray
-from ..core.pipeline import CHOICES, DEFAULTS, RANGES, Pipeline, PipelineConfig, Result
-from .common import pose_msg, spin_node, stamp_to_seconds
-
-_READ_ONLY = ('qos_depth', 'subscribe_compressed')
-
+from ..core.params import NODE_PARAMS
+from ..core.pipeline import Pipeline, PipelineConfig, Result
+from .common import declare_parameters, pose_msg, spin_node, stamp_to_seconds
 
 @dataclass
 class _Frame:
@@ -92,39 +89,12 @@ class _Stats:
             }
 
 
-def _descriptor(name: str) -> ParameterDescriptor:
-    default, text = DEFAULTS[name]
-    d = ParameterDescriptor(name=name, description=text, read_only=name in _READ_ONLY)
-    if isinstance(default, bool):
-        d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, str):
-        d.type = ParameterType.PARAMETER_STRING
-        if name in CHOICES:
-            d.additional_constraints = 'one of: ' + ', '.join(CHOICES[name])
-    elif isinstance(default, list):
-        d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
-        d.additional_constraints = f'{len(default)} finite numbers'
-    elif isinstance(default, int):
-        d.type = ParameterType.PARAMETER_INTEGER
-        lo, hi = RANGES[name]
-        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-    else:
-        d.type = ParameterType.PARAMETER_DOUBLE
-        if name in RANGES:
-            lo, hi = RANGES[name]
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
-                                                         to_value=float(hi), step=0.0)]
-    return d
-
-
 class HelipadPoseNode(Node):
     """The landing-pad detector node (see the module docstring and the README)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('helipad_pose_node', **kwargs)
-        for name, (default, _) in DEFAULTS.items():
-            self.declare_parameter(name, default, _descriptor(name))
-        values = {name: self.get_parameter(name).value for name in DEFAULTS}
+        values = declare_parameters(self, NODE_PARAMS)
         try:
             config = PipelineConfig.from_values(values)
         except ValueError as err:
@@ -163,10 +133,10 @@ class HelipadPoseNode(Node):
     # Parameters -----------------------------------------------------------------------------
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
-        ours = [p for p in params if p.name in DEFAULTS]
+        ours = [p for p in params if p.name in NODE_PARAMS]
         if not ours:
             return SetParametersResult(successful=True)  # e.g. use_sim_time: not ours
-        values = {name: self.get_parameter(name).value for name in DEFAULTS}
+        values = {name: self.get_parameter(name).value for name in NODE_PARAMS}
         for p in ours:
             values[p.name] = p.value
         try:

@@ -21,23 +21,18 @@ from ..core.camera import Camera
 from ..core.errors import HelipadError
 from ..core.estimator import Detection, Estimator
 from ..core.marker import HMarker
+from ..core.params import MARKER_PARAMS, NODE_PARAMS, marker_from_values
 
 
 def _add_marker_args(p: argparse.ArgumentParser) -> None:
-    d = HMarker()
-    p.add_argument('--marker-height', type=float, default=d.height, metavar='M',
-                   help='H height (leg length), metres (default %(default)s)')
-    p.add_argument('--marker-width', type=float, default=d.width, metavar='M',
-                   help='H width, metres (default %(default)s)')
-    p.add_argument('--marker-stroke', type=float, default=d.stroke, metavar='M',
-                   help='leg stroke width, metres (default %(default)s)')
-    p.add_argument('--marker-crossbar', type=float, default=d.crossbar, metavar='M',
-                   help='cross-arm thickness, metres (default %(default)s)')
+    for name, param in MARKER_PARAMS.items():
+        p.add_argument('--' + name.replace('.', '-'), type=float, default=param.default,
+                       metavar='M', help=f'{param.description} (default %(default)s)')
 
 
 def _marker_from_args(args: argparse.Namespace) -> HMarker:
-    return HMarker(height=args.marker_height, width=args.marker_width,
-                   stroke=args.marker_stroke, crossbar=args.marker_crossbar)
+    return marker_from_values({name: getattr(args, name.replace('.', '_'))
+                               for name in MARKER_PARAMS})
 
 
 def _record(path: str, det: Detection | None, elapsed_ms: float) -> dict:
@@ -59,7 +54,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
     try:
         camera = Camera.from_yaml(args.camera_info)
         marker = _marker_from_args(args)
-    except HelipadError as err:
+    except (HelipadError, ValueError) as err:
         print(f'helipad-pose: error: {err}', file=sys.stderr)
         return 2
     estimator = Estimator(camera, marker, method=args.method)
@@ -169,7 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--camera-info', required=True, metavar='CAMERA.yaml',
                    help='camera_info YAML (camera_calibration format)')
     _add_marker_args(p)
-    p.add_argument('--method', choices=('robust', 'paper'), default='robust')
+    method = NODE_PARAMS['method']
+    p.add_argument('--method', choices=method.choices, default=method.default,
+                   help=method.description)
     p.add_argument('--json', action='store_true', help='one JSON object per image per line')
     p.add_argument('--annotate', metavar='OUT_DIR', help='write annotated images here')
     p.set_defaults(func=cmd_detect)

@@ -108,7 +108,7 @@ def run_demo(bag: Path, out: Path) -> int:
     truth = {r.stamp_ns // 1000: r.truth_position for r in result.frames
              if r.truth_position is not None}
     keys = np.array(sorted(truth))
-    ext = PipelineConfig().extrinsics
+    ext = PipelineConfig.default().extrinsics
     errs = []
     for m in targets:
         # time_usec went through float seconds: match to the nearest truth stamp.

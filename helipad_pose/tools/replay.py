@@ -28,7 +28,8 @@ from ..core.evaluation import (orientation_error_deg, percentile, position_error
                                relative_position_error, view_tilt_deg)
 from ..core.frames import matrix_from_quaternion, quaternion_from_matrix
 from ..core.image import message_to_array
-from ..core.pipeline import DEFAULTS, Pipeline, PipelineConfig
+from ..core.params import NODE_PARAMS, unknown_names
+from ..core.pipeline import Pipeline, PipelineConfig
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 POSE_TOPIC = '/landing_pad/pose'
@@ -41,7 +42,11 @@ class ReplayError(HelipadError):
 
 
 def load_params_file(path: str | Path | None, node_name: str = 'helipad_pose_node') -> dict:
-    """Node parameters from a ROS 2 ``--params-file`` YAML (the node's section or ``/**``)."""
+    """Node parameters from a ROS 2 ``--params-file`` YAML (the node's section or ``/**``).
+
+    A ``/**`` section may also hold the bridge's parameters (one file for both executables):
+    those are skipped here; a name that neither executable declares is an error (a typo).
+    """
     if path is None:
         return {}
     import yaml
@@ -54,10 +59,10 @@ def load_params_file(path: str | Path | None, node_name: str = 'helipad_pose_nod
         section = data.get(key) if isinstance(data, dict) else None
         if isinstance(section, dict):
             out.update(section.get('ros__parameters') or {})
-    unknown = sorted(set(out) - set(DEFAULTS))
+    unknown = unknown_names(out)
     if unknown:
         raise ReplayError(f'{path}: unknown parameters {", ".join(unknown)}')
-    return out
+    return {k: v for k, v in out.items() if k in NODE_PARAMS}
 
 
 @dataclass

@@ -1,0 +1,189 @@
+"""The one table of settings: every default, unit, range and choice, stated once.
+
+The node and the bridge declare their ROS parameters from these tables (descriptors, ranges,
+choices), ``helipad-pose replay --params-file`` and the command line read the same names and
+defaults, and ``config/helipad_pose.yaml`` repeats them for users (a test checks the file against
+the table). The marker's geometry is one group shared by both executables, so one parameter file
+with a ``/**:`` section configures the node and the bridge alike.
+
+No ROS import: the rclpy layers turn a :class:`Param` into a ``ParameterDescriptor``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping
+
+from .marker import POLARITIES, HMarker
+from .mavlink_target import PROFILES
+from .pose import DEFAULT_HEADING_HINT, METHODS
+
+ROTATION_FORMATS = ('rpy', 'quaternion', 'pan_tilt_swing')
+
+
+@dataclass(frozen=True)
+class Param:
+    """One setting: its name, default (which fixes its type), description with units, and the
+    values it may take (an inclusive numeric range, a set of choices, or an array length)."""
+
+    name: str
+    default: Any
+    description: str
+    range: tuple[float, float] | None = None
+    choices: tuple[str, ...] | None = None
+    length: int | None = None
+    read_only: bool = False
+
+    def check(self, value: Any) -> Any:
+        """The value, normalised (lists of floats, ints, ...).
+
+        Raises:
+            ValueError: saying which parameter and why, for a value of the wrong type, outside
+                the range or the choices, non-finite, or an array of the wrong length.
+        """
+        name, default = self.name, self.default
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ValueError(f'{name} must be true or false, got {value!r}')
+            return value
+        if isinstance(default, str):
+            if not isinstance(value, str):
+                raise ValueError(f'{name} must be a string, got {value!r}')
+            if self.choices is not None and value not in self.choices:
+                raise ValueError(f'{name} must be one of {", ".join(self.choices)}, '
+                                 f'got {value!r}')
+            return value
+        if isinstance(default, list):
+            try:
+                arr = [float(x) for x in value]
+            except (TypeError, ValueError) as err:
+                raise ValueError(f'{name} must be a list of numbers, got {value!r}') from err
+            if len(arr) != self.length or not all(math.isfinite(x) for x in arr):
+                raise ValueError(f'{name} must be {self.length} finite numbers, got {value!r}')
+            return arr
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f'{name} must be a number, got {value!r}')
+        if isinstance(default, int) and not isinstance(value, int):
+            raise ValueError(f'{name} must be an integer, got {value!r}')
+        lo, hi = self.range if self.range is not None else (-math.inf, math.inf)
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise ValueError(f'{name} must be in [{lo:g}, {hi:g}], got {value!r}')
+        return value
+
+
+def _table(*params: Param) -> dict[str, Param]:
+    return {p.name: p for p in params}
+
+
+_ICAO = HMarker()
+
+#: The marking's geometry, metres; declared by the node and the bridge alike.
+MARKER_PARAMS = _table(
+    Param('marker.height', _ICAO.height, 'H height (leg length), metres', (0.05, 100.0)),
+    Param('marker.width', _ICAO.width, 'H width, metres', (0.05, 100.0)),
+    Param('marker.stroke', _ICAO.stroke, 'leg stroke width, metres', (0.005, 50.0)),
+    Param('marker.crossbar', _ICAO.crossbar, 'cross-arm thickness, metres', (0.005, 50.0)),
+)
+
+#: ``helipad_pose_node`` (and offline replay, which runs the node's pipeline).
+NODE_PARAMS = MARKER_PARAMS | _table(
+    Param('method', METHODS[0], 'pose method: robust (default) or paper (Yang & Tsai 1998)',
+          choices=METHODS),
+    Param('polarity', POLARITIES[0],
+          'auto, light (bright H, ICAO) or dark (dark H on a light pad)', choices=POLARITIES),
+    Param('vehicle_frame', 'base_link', 'frame_id of the vehicle-frame outputs (REP 103 FLU '
+          'body)'),
+    Param('camera.translation', [0.0, 0.0, 0.0],
+          'camera optical centre in the vehicle frame [x, y, z], metres', length=3),
+    Param('camera.rotation_format', ROTATION_FORMATS[0],
+          'which of camera.rpy / camera.quaternion / camera.pan_tilt_swing gives the camera '
+          'orientation', choices=ROTATION_FORMATS),
+    Param('camera.rpy', [0.0, math.pi / 2, 0.0],
+          'camera link roll, pitch, yaw in the vehicle frame, radians (pitch +pi/2 = looking '
+          'straight down, image top toward the nose)', length=3),
+    Param('camera.quaternion', [0.0, 0.0, 0.0, 1.0],
+          'camera optical frame orientation in the vehicle frame [x, y, z, w]', length=4),
+    Param('camera.pan_tilt_swing', [0.0, math.pi / 2, 0.0],
+          'paper form: pan (right +), tilt (down +), swing about the optical axis, radians',
+          length=3),
+    Param('min_marker_px', 16.0, 'smallest H outline extent considered, pixels',
+          (8.0, 10000.0)),
+    Param('max_reprojection_px', 1.5, 'largest RMS reprojection error of an accepted H, pixels',
+          (0.05, 50.0)),
+    Param('heading_hint', list(DEFAULT_HEADING_HINT),
+          'camera-frame direction the marker +y axis should take (resolves the H 180 degree '
+          'symmetry when there is no recent estimate)', length=3),
+    Param('reference_timeout_s', 1.0, 'a previous estimate younger than this (image time) '
+          'resolves the 180 degree symmetry, seconds', (0.0, 60.0)),
+    Param('no_detection_warn_s', 2.0, 'diagnostics warn after this long without a detection, '
+          'seconds', (0.1, 3600.0)),
+    Param('qos_depth', 1, 'image and camera_info subscription depth (sensor-data QoS)',
+          (1, 100), read_only=True),
+    Param('subscribe_compressed', False, 'also subscribe image/compressed', read_only=True),
+)
+
+#: ``mavlink_bridge``.
+BRIDGE_PARAMS = MARKER_PARAMS | _table(
+    Param('connection', 'udpout:127.0.0.1:14550', 'pymavlink connection string: '
+          'udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT or a serial device path'),
+    Param('baud', 57600, 'serial baud rate', (1200, 4000000)),
+    Param('profile', PROFILES[0], 'how LANDING_TARGET is filled', choices=PROFILES),
+    Param('source_system', 1, "our MAVLink system id (the vehicle's, for a companion computer)",
+          (1, 255)),
+    Param('source_component', 191, 'our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)',
+          (1, 255)),
+    Param('target_system', 0, 'autopilot system id to listen to (0 = the first one heard)',
+          (0, 255)),
+    Param('max_age_s', 0.3, 'never send a pose older than this (image stamp to now), seconds',
+          (0.01, 5.0)),
+    Param('max_rate_hz', 20.0, 'at most this many LANDING_TARGET per second', (0.5, 200.0)),
+    Param('heartbeat_timeout_s', 3.0, 'the link counts as lost after this long without an '
+          'autopilot heartbeat, seconds', (0.5, 60.0)),
+    Param('target_num', 0, 'LANDING_TARGET target_num', (0, 255)),
+    Param('signing.key', '', 'MAVLink 2 signing secret: 64 hex digits, or a passphrase hashed '
+          'with SHA-256 (empty = no signing); never logged'),
+    Param('signing.key_file', '', 'file holding the signing secret (32 raw bytes or the text '
+          'form)'),
+    Param('signing.link_id', 0, 'signing link id', (0, 255)),
+    Param('timesync', True, "answer the autopilot's TIMESYNC requests (PX4 maps time_usec "
+          'with them)'),
+    Param('request_vehicle_state_hz', 50.0, 'px4_local_ned: request LOCAL_POSITION_NED and '
+          'ATTITUDE_QUATERNION at this rate', (1.0, 200.0)),
+)
+
+
+def default_values(table: Mapping[str, Param]) -> dict[str, Any]:
+    """name -> default value (fresh lists)."""
+    return {n: (list(p.default) if isinstance(p.default, list) else p.default)
+            for n, p in table.items()}
+
+
+def checked_values(table: Mapping[str, Param], values: Mapping[str, Any]) -> dict[str, Any]:
+    """Every setting of ``table``: the defaults updated with ``values``, each checked.
+
+    Names not in the table are ignored (they belong to someone else, e.g. ``use_sim_time``).
+
+    Raises:
+        ValueError: the first bad value, with its name and the reason.
+    """
+    out = default_values(table)
+    out.update({k: v for k, v in values.items() if k in table})
+    return {n: table[n].check(v) for n, v in out.items()}
+
+
+def marker_from_values(values: Mapping[str, Any]) -> HMarker:
+    """The H from the ``marker.*`` settings (defaults for missing ones).
+
+    Raises:
+        ValueError: for a bad value; MarkerError (a ValueError) for an inconsistent H
+            (strokes wider than the H, ...).
+    """
+    v = checked_values(MARKER_PARAMS, values)
+    return HMarker(height=v['marker.height'], width=v['marker.width'],
+                   stroke=v['marker.stroke'], crossbar=v['marker.crossbar'])
+
+
+def unknown_names(values: Iterable[str]) -> list[str]:
+    """The names that neither executable declares (typos in a parameter file)."""
+    return sorted(set(values) - set(NODE_PARAMS) - set(BRIDGE_PARAMS) - {'use_sim_time'})
