@@ -31,9 +31,9 @@ from ..core.mavlink_target import VehicleState, landing_target_fields  # noqa: E
 from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
 from .common import declare_parameters, spin_node, stamp_to_seconds  # noqa: E402
 
-
 MSG_ID_ATTITUDE_QUATERNION = 31
 MSG_ID_LOCAL_POSITION_NED = 32
+
 
 def load_signing_key(key: str, key_file: str) -> bytes | None:
     """The 32-byte signing secret from a parameter or a file, or None when neither is set.

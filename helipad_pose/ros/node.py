@@ -31,6 +31,7 @@ from ..core.params import NODE_PARAMS
 from ..core.pipeline import Pipeline, PipelineConfig, Result
 from .common import declare_parameters, pose_msg, spin_node, stamp_to_seconds
 
+
 @dataclass
 class _Frame:
     msg: Any
