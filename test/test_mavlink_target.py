@@ -136,10 +136,214 @@ def test_vehicle_state_time_alignment():
         ours = 1000.0 + boot_ms / 1000.0
         vs.add_local_position(boot_ms, 0.1 * k, 0.0, -10.0, ours + 0.005 + 0.02 * (k % 2))
         vs.add_attitude(boot_ms, 0.0, 0.0, 0.01 * k, ours + 0.005)
-    assert vs.offset_s == pytest.approx(1000.005, abs=1e-6)
+    assert vs.clock.offset_s == pytest.approx(1000.005, abs=1e-6)
+    assert vs.clock.rate == 1.0          # under 2 s of history: the rate is not estimated
     s = vs.at(1000.0 + 10.5 + 0.005)          # boot time 10.5 s -> k = 25
     assert s.position_ned[0] == pytest.approx(2.5, abs=1e-6)
     yaw = math.atan2(s.rotation_ned_frd[1, 0], s.rotation_ned_frd[0, 0])
     assert yaw == pytest.approx(0.25, abs=1e-6)
     assert vs.at(1000.0 + 5.0) is None          # before the history
     assert vs.at(1000.0 + 12.0) is None         # too far past the newest sample
+
+
+def _feed(vs, rng, peer_rate, seconds, hz=50.0, start_wall=1.7e9, boot0=30.0):
+    """An autopilot whose boot clock runs at ``peer_rate`` x our wall clock, moving north at
+    2 m/s of its own time; each sample arrives 1..20 ms after it was taken (our clock)."""
+    for k in range(int(seconds * hz)):
+        wall = start_wall + k / hz
+        boot = boot0 + peer_rate * (k / hz)
+        receipt = wall + rng.uniform(0.001, 0.020)
+        vs.add_local_position(int(boot * 1000), 2.0 * boot, 0.0, -10.0, receipt)
+        vs.add_attitude_quaternion(int(boot * 1000), [1.0, 0.0, 0.0, 0.0], receipt)
+    return start_wall + (int(seconds * hz) - 1) / hz     # wall time of the newest sample
+
+
+@pytest.mark.parametrize('peer_rate', [0.88, 1.0, 1.02])
+def test_vehicle_state_follows_a_peer_clock_at_another_rate(peer_rate):
+    """Case 19: PX4 SIH ran at 0.88x wall time; min-offset alignment then put every query past
+    the newest sample. Offset and rate are fitted, so poses from 30..300 ms ago find their state
+    (to the boot time within a few ms), and a query past the newest sample stays bounded."""
+    rng = np.random.default_rng(19)
+    vs = VehicleState()
+    newest_wall = _feed(vs, rng, peer_rate, seconds=12.0)
+    for latency in (0.03, 0.1, 0.2, 0.3):
+        image_wall = newest_wall - latency
+        s = vs.at(image_wall)
+        assert s is not None, (peer_rate, latency)
+        true_boot = 30.0 + peer_rate * (image_wall - 1.7e9)
+        # Within the smallest transport delay (1 ms) plus jitter of the envelope: 5 ms of
+        # autopilot time = 1 cm at 2 m/s.
+        assert s.position_ned[0] == pytest.approx(2.0 * true_boot, abs=0.01)
+    # Extrapolation is bounded: 0.2 s past the newest sample is not known.
+    assert vs.at(newest_wall + 0.2) is None
+    assert vs.clock.rate == pytest.approx(1.0 / peer_rate, rel=2e-3)
+
+
+def test_vehicle_state_rate_is_estimated_only_with_history_and_refused_when_absurd():
+    rng = np.random.default_rng(5)
+    vs = VehicleState()
+    _feed(vs, rng, 0.88, seconds=1.0)
+    assert vs.clock.rate == 1.0                          # too little history for a rate
+    for peer_rate, seconds in ((0.2, 15.0), (3.0, 5.0)):   # 5x, 1/3x: not a clock, a fault
+        vs = VehicleState()
+        newest = _feed(vs, rng, peer_rate, seconds=seconds)
+        assert vs.clock is None
+        assert vs.at(newest - 0.1) is None
+
+
+def test_vehicle_state_reboot_and_reordered_samples():
+    vs = VehicleState()
+    for k in range(20):
+        vs.add_local_position(50_000 + 20 * k, 1.0, 2.0, -3.0, 100.0 + 0.02 * k)
+        vs.add_attitude(50_000 + 20 * k, 0.0, 0.0, 0.0, 100.0 + 0.02 * k)
+    # A packet overtaken on the way (10 ms older than the newest) is dropped, nothing cleared.
+    vs.add_local_position(50_370, 99.0, 99.0, 99.0, 100.39)
+    assert vs.at(100.2).position_ned == pytest.approx([1.0, 2.0, -3.0])
+    # The autopilot rebooted: its clock starts again, the old state is gone.
+    vs.add_local_position(200, 7.0, 0.0, 0.0, 101.0)
+    assert vs.at(100.2) is None
+    vs.add_attitude(200, 0.0, 0.0, 0.0, 101.0)
+    assert vs.at(101.0).position_ned == pytest.approx([7.0, 0.0, 0.0])
+
+
+BAD_SAMPLES = [
+    ('add_attitude_quaternion', ([math.nan, 0.0, 0.0, 1.0],)),
+    ('add_attitude_quaternion', ([0.0, 0.0, 0.0, 0.0],)),
+    ('add_attitude_quaternion', ([2.0, 0.0, 0.0, 0.0],)),
+    ('add_attitude_quaternion', ([math.inf, 0.0, 0.0, 0.0],)),
+    ('add_attitude', (math.nan, 0.0, 0.0)),
+    ('add_attitude', (0.0, math.inf, 0.0)),
+    ('add_local_position', (math.nan, 0.0, -5.0)),
+    ('add_local_position', (0.0, -math.inf, -5.0)),
+    ('add_local_position', (1e30, 0.0, -5.0)),
+]
+
+
+@pytest.mark.parametrize('method, args', BAD_SAMPLES)
+def test_vehicle_state_refuses_non_finite_samples(method, args):
+    """Cases 1 and 2: a NaN/zero quaternion, NaN Euler angles or a NaN position from the
+    autopilot is refused when it arrives, stores nothing, and the state stays queryable."""
+    vs = VehicleState()
+    for k in range(10):
+        vs.add_local_position(1000 + 20 * k, 1.0, 2.0, -3.0, 50.0 + 0.02 * k)
+        vs.add_attitude(1000 + 20 * k, 0.0, 0.0, 0.5, 50.0 + 0.02 * k)
+    with pytest.raises(ValueError):
+        getattr(vs, method)(1200, *args, 50.2)
+    s = vs.at(50.18)
+    assert s.position_ned == pytest.approx([1.0, 2.0, -3.0])
+    np.testing.assert_allclose(s.rotation_ned_frd, matrix_from_rpy(0.0, 0.0, 0.5), atol=1e-9)
+    f = landing_target_fields('px4_local_ned', P_FLU, Q_FLU, STAMP_US, vehicle=s)
+    assert all(math.isfinite(v) for v in (f['x'], f['y'], f['z'], *f['q']))
+
+
+def test_vehicle_state_is_safe_across_threads():
+    """Case 18: the link thread appends while the pose callback interpolates. Unlocked, the
+    query's iteration over a deque raised 'deque mutated during iteration' within a second."""
+    import sys
+    import threading
+
+    vs = VehicleState(horizon_s=5.0)
+    stop = threading.Event()
+    errors = []
+
+    def link():
+        k = 0
+        while not stop.is_set():
+            t = 1000 + 20 * k
+            vs.add_local_position(t, 0.01 * k, 0.0, -5.0, 10.0 + t / 1000)
+            vs.add_attitude(t, 0.0, 0.0, 0.0, 10.0 + t / 1000)
+            k += 1
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    thread = threading.Thread(target=link, daemon=True)
+    thread.start()
+    queries = 0
+    try:
+        while queries < 20000:
+            try:
+                vs.at(10.0 + 1.0 + 0.02 * queries / 100)
+            except RuntimeError as err:
+                errors.append(err)
+                break
+            queries += 1
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)
+        sys.setswitchinterval(old)
+    assert not errors, errors[0]
+
+
+@pytest.mark.parametrize('big', [1e39, -3.5e38, 1e200, 3.5e38])
+def test_positions_beyond_float32_are_refused(big):
+    """Case 3: a finite but huge position became inf after the float32 conversion."""
+    for profile in PROFILES:
+        for axis in range(3):
+            p = [1.0, 0.5, -10.0]
+            p[axis] = big
+            with pytest.raises(ValueError, match='float32'):
+                landing_target_fields(profile, p, Q_FLU, STAMP_US)
+    vehicle = VehicleSample(np.array([3e38, 0.0, 0.0]), np.eye(3))
+    with pytest.raises(ValueError, match='float32'):   # the composed sum overflows
+        landing_target_fields('px4_local_ned', [3e38, 0.0, -10.0], Q_FLU, STAMP_US,
+                              vehicle=vehicle)
+
+
+def _random_number(rng):
+    """Mostly ordinary numbers, often huge or tiny ones of either sign, sometimes NaN/inf."""
+    r = rng.uniform()
+    if r < 0.05:
+        return float(rng.choice([math.nan, math.inf, -math.inf]))
+    if r < 0.5:
+        return float(rng.normal(0.0, 20.0))
+    return float(rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-40.0, 300.0))
+
+
+def test_no_landing_target_ever_carries_a_non_finite_number():
+    """Cases 2/3, as a property: over random poses (positions, quaternions) and random vehicle
+    states fed through VehicleState (which may refuse them), every message either is refused
+    with ValueError or decodes, as the autopilot reads it, to finite numbers only."""
+    rng = np.random.default_rng(2026)
+    sent = refused = 0
+    for trial in range(3000):
+        vs = VehicleState()
+        for k in range(3):
+            t_ms, receipt = 1000 + 20 * k, 100.0 + 0.02 * k
+            pos = [_random_number(rng) if rng.uniform() < 0.1 else float(rng.normal(0, 50))
+                   for _ in range(3)]
+            for add, args in (
+                    (vs.add_local_position, pos),
+                    (vs.add_attitude_quaternion, [[_random_number(rng) if rng.uniform() < 0.3
+                                                   else float(v) for v in
+                                                   rng.normal(size=4) / 2.0]]),
+                    (vs.add_attitude, [_random_number(rng) if rng.uniform() < 0.3
+                                       else float(rng.uniform(-3, 3)) for _ in range(3)])):
+                try:
+                    add(t_ms, *args, receipt)
+                except ValueError:
+                    pass
+        vehicle = vs.at(100.03)
+        position = [_random_number(rng) if rng.uniform() < 0.4 else float(rng.normal(0, 30))
+                    for _ in range(3)]
+        quaternion = [_random_number(rng) if rng.uniform() < 0.2 else float(v)
+                      for v in rng.normal(size=4)]
+        profile = PROFILES[trial % len(PROFILES)]
+        size = (abs(_random_number(rng)), abs(_random_number(rng)))
+        try:
+            fields = landing_target_fields(profile, position, quaternion, STAMP_US, size,
+                                           vehicle=vehicle)
+        except ValueError:
+            refused += 1
+            continue
+        m = _roundtrip(fields)
+        values = [m.x, m.y, m.z, m.distance, m.size_x, m.size_y, m.angle_x, m.angle_y, *m.q]
+        assert all(math.isfinite(v) for v in values), (profile, position, quaternion, fields)
+        sent += 1
+    # Both outcomes are exercised, in earnest.
+    assert sent > 300 and refused > 300, (sent, refused)
+
+
+def test_time_usec_must_be_a_uint64():
+    for bad in (-1, 2**64):
+        with pytest.raises(ValueError, match='time_usec'):
+            landing_target_fields('ardupilot_body_frd', P_FLU, Q_FLU, bad)

@@ -26,6 +26,7 @@ What each autopilot reads (from their sources):
 from __future__ import annotations
 
 import math
+import threading
 from bisect import bisect_left
 from collections import deque
 from dataclasses import dataclass
@@ -42,7 +43,14 @@ MAV_FRAME_BODY_FRD = 12
 LANDING_TARGET_TYPE_VISION_FIDUCIAL = 2
 
 
+#: The largest finite float32: LANDING_TARGET carries float32, anything larger would be inf.
+F32_MAX = float(np.finfo(np.float32).max)
+
+
 def _f32(v: float) -> float:
+    """``v`` as the float32 the message carries; ValueError if it would not be finite."""
+    if not abs(v) <= F32_MAX:   # also false for NaN
+        raise ValueError(f'{v} is not a finite float32')
     return float(np.float32(v))
 
 
@@ -59,73 +67,147 @@ class VehicleSample:
     rotation_ned_frd: np.ndarray  # body FRD -> local NED
 
 
+@dataclass(frozen=True)
+class ClockFit:
+    """Our clock as a line of the autopilot's boot clock: ``ours = offset_s + rate * boot``.
+
+    ``rate`` is our seconds per autopilot second (1/0.88 for an autopilot running at 0.88x
+    wall time); ``offset_s`` includes the smallest transport delay seen.
+    """
+
+    offset_s: float
+    rate: float
+
+    def to_boot(self, ours_s: float) -> float:
+        """Our time (seconds) -> the autopilot's boot time (seconds)."""
+        return (ours_s - self.offset_s) / self.rate
+
+
+#: A vehicle-state sample more than this far behind the newest one means the autopilot
+#: rebooted (its boot clock went back); a smaller step back is a reordered packet, dropped.
+REBOOT_STEP_S = 1.0
+#: Rates (our seconds per autopilot second) outside this are not a clock, they are a fault.
+RATE_LIMITS = (0.5, 2.0)
+#: |LOCAL_POSITION_NED| beyond this (metres) is not a local position.
+MAX_LOCAL_POSITION_M = 1e7
+
+
 class VehicleState:
     """Recent ``LOCAL_POSITION_NED`` and attitude samples, queried at an image's time.
 
-    The autopilot stamps them with its boot time; the offset to our clock is estimated as the
-    smallest (receipt time − boot time) seen recently, i.e. the sample that came through with
-    the least delay. Queries interpolate position linearly and attitude by slerp.
+    The autopilot stamps them with its boot time, whose clock need not tick at our rate (PX4's
+    SIH simulator ran at 0.88x wall time). Our clock is fitted as a line of it, ``ours = offset
+    + rate * boot``, over the last ``clock_window_s``: the samples are binned by boot time, the
+    least-delayed one of each bin (the lower envelope of receipt − boot) is kept, and a
+    least-squares line through them is refined once against its own residuals. With less than
+    ``min_rate_span_s`` of history the rate is taken as 1. Queries map an image time to boot
+    time through the fit, interpolate position linearly and attitude by slerp, and reach at most
+    ``max_extrapolation_s`` (autopilot seconds) past the newest sample.
+
+    Every sample must be finite (and a quaternion of unit length): an ``add_*`` call raises
+    ``ValueError`` for one that is not, and stores nothing.
+
+    Thread safety: the link thread adds samples while the pose callback queries them. One lock
+    guards every deque and the cached fit; each public method holds it for its whole body, so a
+    query never iterates a deque that is being appended to.
 
     Args:
-        horizon_s: how much history is kept, seconds.
+        horizon_s: how much history is kept for interpolation, autopilot seconds.
         max_extrapolation_s: how far past the newest sample a query may reach.
+        clock_window_s: how much history the clock fit uses, autopilot seconds.
+        min_rate_span_s: the history needed before the rate is estimated, autopilot seconds.
     """
 
-    def __init__(self, horizon_s: float = 5.0, max_extrapolation_s: float = 0.05) -> None:
+    def __init__(self, horizon_s: float = 5.0, max_extrapolation_s: float = 0.05,
+                 clock_window_s: float = 10.0, min_rate_span_s: float = 2.0) -> None:
         self.horizon_s = horizon_s
         self.max_extrapolation_s = max_extrapolation_s
+        self.clock_window_s = clock_window_s
+        self.min_rate_span_s = min_rate_span_s
+        self._lock = threading.Lock()
         self._pos: deque[tuple[float, np.ndarray]] = deque()
         self._att: deque[tuple[float, np.ndarray]] = deque()
-        self._offsets: deque[tuple[float, float]] = deque()  # (receipt, receipt - boot)
+        self._clock: deque[tuple[float, float]] = deque()  # (boot, receipt), seconds
+        self._fit: ClockFit | None = None
+        self._fit_stale = True
 
-    def _note_offset(self, boot_s: float, receipt_s: float) -> None:
-        self._offsets.append((receipt_s, receipt_s - boot_s))
-        while self._offsets and receipt_s - self._offsets[0][0] > 10.0:
-            self._offsets.popleft()
-
-    @property
-    def offset_s(self) -> float | None:
-        """Our clock minus the autopilot's boot clock, seconds (None before any sample)."""
-        return min(o for _, o in self._offsets) if self._offsets else None
-
-    def _push(self, buf: deque, t: float, value: np.ndarray) -> None:
-        if buf and t < buf[-1][0]:
-            buf.clear()  # the autopilot rebooted (its clock went back)
-        buf.append((t, value))
-        while buf and t - buf[0][0] > self.horizon_s:
-            buf.popleft()
+    # Samples --------------------------------------------------------------------------------
 
     def add_local_position(self, time_boot_ms: int, x: float, y: float, z: float,
                            receipt_s: float) -> None:
-        """A LOCAL_POSITION_NED sample."""
-        t = time_boot_ms / 1000.0
-        self._note_offset(t, receipt_s)
-        self._push(self._pos, t, np.array([x, y, z], dtype=float))
+        """A LOCAL_POSITION_NED sample (metres, local NED)."""
+        p = np.array([x, y, z], dtype=float)
+        if not np.all(np.isfinite(p)) or np.max(np.abs(p)) > MAX_LOCAL_POSITION_M:
+            raise ValueError(f'LOCAL_POSITION_NED ({x}, {y}, {z}) is not a finite local '
+                             'position')
+        self._add(self._pos, time_boot_ms, receipt_s, p)
 
     def add_attitude_quaternion(self, time_boot_ms: int, q_wxyz: list[float],
                                 receipt_s: float) -> None:
         """An ATTITUDE_QUATERNION sample (q1..q4 = w, x, y, z; FRD body to NED)."""
-        t = time_boot_ms / 1000.0
-        self._note_offset(t, receipt_s)
-        w, x, y, z = q_wxyz
-        self._push(self._att, t, np.array([x, y, z, w], dtype=float))
+        w, x, y, z = (float(v) for v in q_wxyz)
+        q = np.array([x, y, z, w])
+        n = math.hypot(x, y, z, w)
+        # The autopilot sends a unit quaternion (float32); anything far from it is corrupt.
+        if not math.isfinite(n) or abs(n - 1.0) > 0.05:
+            raise ValueError(f'ATTITUDE_QUATERNION {tuple(q_wxyz)} is not a unit quaternion')
+        self._add(self._att, time_boot_ms, receipt_s, q / n)
 
     def add_attitude(self, time_boot_ms: int, roll: float, pitch: float, yaw: float,
                      receipt_s: float) -> None:
         """An ATTITUDE sample (radians, FRD body to NED, ZYX Euler)."""
-        t = time_boot_ms / 1000.0
-        self._note_offset(t, receipt_s)
-        q = quaternion_from_matrix(matrix_from_rpy(roll, pitch, yaw))
-        self._push(self._att, t, np.array(q, dtype=float))
+        angles = np.array([roll, pitch, yaw], dtype=float)
+        if not np.all(np.isfinite(angles)) or np.max(np.abs(angles)) > 4 * math.pi:
+            raise ValueError(f'ATTITUDE ({roll}, {pitch}, {yaw}) is not finite radians')
+        q = quaternion_from_matrix(matrix_from_rpy(*angles))
+        self._add(self._att, time_boot_ms, receipt_s, np.array(q, dtype=float))
+
+    def _add(self, buf: deque, time_boot_ms: int, receipt_s: float, value: np.ndarray) -> None:
+        t = float(time_boot_ms) / 1000.0
+        if not (math.isfinite(t) and t >= 0.0 and math.isfinite(receipt_s)):
+            raise ValueError(f'vehicle-state time {time_boot_ms} ms / receipt {receipt_s} s '
+                             'is not a time')
+        with self._lock:
+            if buf and t < buf[-1][0]:
+                if buf[-1][0] - t <= REBOOT_STEP_S:
+                    return                  # reordered on the way: older than what we have
+                # The autopilot rebooted: its clock and its state start again.
+                self._pos.clear()
+                self._att.clear()
+                self._clock.clear()
+            buf.append((t, value))
+            while buf and t - buf[0][0] > self.horizon_s:
+                buf.popleft()
+            self._clock.append((t, float(receipt_s)))
+            while self._clock and t - self._clock[0][0] > self.clock_window_s:
+                self._clock.popleft()
+            self._fit_stale = True
+
+    # Clock ----------------------------------------------------------------------------------
+
+    @property
+    def clock(self) -> ClockFit | None:
+        """The current fit of our clock against the autopilot's (None before any sample)."""
+        with self._lock:
+            return self._clock_fit()
+
+    def _clock_fit(self) -> ClockFit | None:
+        if self._fit_stale:
+            self._fit = _fit_clock(self._clock, self.min_rate_span_s)
+            self._fit_stale = False
+        return self._fit
+
+    # Queries --------------------------------------------------------------------------------
 
     def at(self, time_s: float) -> VehicleSample | None:
         """The vehicle's state at ``time_s`` (our clock), or None if it is not known then."""
-        offset = self.offset_s
-        if offset is None or not self._pos or not self._att:
-            return None
-        t = time_s - offset
-        p = self._interp(self._pos, t, lambda a, b, s: a + s * (b - a))
-        q = self._interp(self._att, t, _slerp)
+        with self._lock:
+            fit = self._clock_fit()
+            if fit is None or not self._pos or not self._att or not math.isfinite(time_s):
+                return None
+            t = fit.to_boot(time_s)
+            p = self._interp(self._pos, t, lambda a, b, s: a + s * (b - a))
+            q = self._interp(self._att, t, _slerp)
         if p is None or q is None:
             return None
         return VehicleSample(p, matrix_from_quaternion(q))
@@ -142,6 +224,40 @@ class VehicleState:
         (t0, a), (t1, b) = buf[k - 1], buf[k]
         s = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
         return mix(a, b, s)
+
+
+def _fit_clock(samples: deque, min_rate_span_s: float, bin_s: float = 0.25) -> ClockFit | None:
+    """Fit ``receipt = offset + rate * boot`` to the least-delayed samples (lower envelope)."""
+    if not samples:
+        return None
+    data = np.array(samples)
+    boot, receipt = data[:, 0], data[:, 1]
+    # Work relative to the newest sample: receipts are ~1.7e9 s, boot times small.
+    b0, r0 = boot.max(), receipt.max()
+    x, y = boot - b0, receipt - r0
+    bins = np.floor(x / bin_s).astype(int)
+    span = x.max() - x.min()
+    rate = 1.0
+    if span >= min_rate_span_s:
+        for _ in range(2):   # pick each bin's least-delayed sample under the current line, refit
+            keep = _lowest_per_bin(bins, y - rate * x)
+            rate, _ = np.polyfit(x[keep], y[keep], 1)
+        if not (RATE_LIMITS[0] <= rate <= RATE_LIMITS[1]):
+            return None
+    keep = _lowest_per_bin(bins, y - rate * x)
+    # The offset from the least-delayed samples of the last second: the line is anchored where
+    # the queries are (recent), so a small rate error moves them little.
+    recent = keep[x[keep] >= -1.0]
+    offset = float(np.min(y[recent] - rate * x[recent]))
+    return ClockFit(offset_s=float(r0 + offset - rate * b0), rate=float(rate))
+
+
+def _lowest_per_bin(bins: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """Indices of the smallest residual in each bin."""
+    order = np.lexsort((residual, bins))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = bins[order][1:] != bins[order][:-1]
+    return order[first]
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
@@ -175,12 +291,14 @@ def landing_target_fields(profile: str, position_flu: np.ndarray, quaternion_flu
         Keyword arguments of ``landing_target_send`` (q in MAVLink's w, x, y, z order).
 
     Raises:
-        ValueError: for an unknown profile, a non-finite pose, a target that is not below the
-            vehicle's horizon for an angle profile, or a missing vehicle state for
-            ``px4_local_ned``.
+        ValueError: for an unknown profile, a non-finite pose, a field that would not be finite
+            in float32, a time that is not a uint64, a target that is not below the vehicle's
+            horizon for an angle profile, or a missing vehicle state for ``px4_local_ned``.
     """
     if profile not in PROFILES:
         raise ValueError(f'unknown profile {profile!r}; one of {", ".join(PROFILES)}')
+    if not 0 <= int(stamp_us) < 2**64:
+        raise ValueError(f'time_usec {stamp_us} is not a uint64 time')
     p_flu = np.asarray(position_flu, dtype=float)
     if p_flu.shape != (3,) or not np.all(np.isfinite(p_flu)):
         raise ValueError('target position must be 3 finite numbers')
@@ -224,4 +342,17 @@ def landing_target_fields(profile: str, position_flu: np.ndarray, quaternion_flu
     else:
         fields.update(x=x, y=y, z=z, q=_wxyz(R_frd),
                       position_valid=1 if profile == 'ardupilot_body_frd' else 0)
+    _check_finite(fields)
     return fields
+
+
+def _check_finite(fields: dict) -> None:
+    """Refuse a message that would carry a non-finite number.
+
+    Every float field went through :func:`_f32`; this is the last guard over the whole message,
+    so that no field added later can slip through unconverted.
+    """
+    for name, value in fields.items():
+        for v in (value if isinstance(value, list) else [value]):
+            if isinstance(v, float) and not abs(v) <= F32_MAX:
+                raise ValueError(f'LANDING_TARGET {name} would not be finite in float32 ({v})')
