@@ -15,6 +15,13 @@ import yaml
 from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 
+def _one_line(stderr):
+    """The one line a refusal prints: no traceback, no OpenCV/libpng/libjpeg chatter."""
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith('helipad-pose'), stderr
+    return lines[0]
+
+
 def _cli(*args):
     return subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', *args], capture_output=True,
                           text=True, timeout=120)
@@ -57,7 +64,7 @@ def test_bad_image_reported_others_processed(files):
     d, cam, _ = files
     p = _cli('detect', str(d / 'broken.png'), str(d / 'a.png'), '--camera-info', str(cam))
     assert p.returncode == 1
-    assert 'cannot read image' in p.stderr and 'broken.png' in p.stderr
+    assert _one_line(p.stderr).endswith('broken.png: not PNG or JPEG data')
     assert 'yes' in p.stdout  # the table row of a.png
 
 
@@ -93,3 +100,101 @@ def test_console_script_is_installed():
     assert names['helipad-pose'] == 'helipad_pose.tools.cli:main'
     script = Path(sys.executable).parent / 'helipad-pose'
     assert script.exists() or shutil.which('helipad-pose') is not None
+
+
+# Issue 10 cases 14 and 16: hostile files, each one line on stderr and a non-zero exit.
+
+def _png_declaring(path, width, height):
+    """A valid greyscale PNG of ``width`` x ``height`` black pixels (small: it compresses)."""
+    import struct
+    import zlib
+
+    def chunk(kind, body):
+        return struct.pack('>I', len(body)) + kind + body + struct.pack('>I', zlib.crc32(kind + body))
+    z = zlib.compressobj(9)
+    row = bytes(width + 1)                      # filter byte + pixels
+    idat = b''.join(z.compress(row) for _ in range(height)) + z.flush()
+    ihdr = struct.pack('>IIBBBBB', width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', ihdr) + chunk(b'IDAT', idat)
+                     + chunk(b'IEND', b''))
+    return path
+
+
+def test_oversized_png_is_refused_from_its_header(files, tmp_path):
+    d, cam, _ = files
+    huge = _png_declaring(tmp_path / 'huge.png', 40000, 40000)   # OpenCV asserted on this
+    p = _cli('detect', str(huge), str(d / 'a.png'), '--camera-info', str(cam))
+    assert p.returncode == 1
+    assert 'huge.png' in _one_line(p.stderr) and '40000x40000' in p.stderr
+    assert 'yes' in p.stdout                                   # the next image still processed
+
+
+def test_oversized_png_is_not_decoded_before_the_check(tmp_path, files):
+    """20000x20000 is under OpenCV's own limit: it used to be decoded in full (400 MB for
+    grey) before the size check. Now the header is read first: the process stays small."""
+    _, cam, _ = files
+    big = _png_declaring(tmp_path / 'big.png', 20000, 20000)
+    code = ('import resource, sys\n'
+            'from helipad_pose.tools.cli import main\n'
+            'rc = main(sys.argv[1:])\n'
+            'print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n'
+            'sys.exit(rc)\n')
+    p = subprocess.run([sys.executable, '-c', code, 'detect', str(big), '--camera-info',
+                        str(cam), '--json'], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and '20000x20000' in _one_line(p.stderr)
+    assert int(p.stdout.split()[-1]) < 300_000, 'kB resident: the image was decoded'
+
+
+def test_truncated_jpeg_is_refused_not_measured(files, tmp_path):
+    d, cam, _ = files
+    data = cv2.imencode('.jpg', cv2.imread(str(d / 'a.png')), [cv2.IMWRITE_JPEG_QUALITY, 95])[1]
+    whole = tmp_path / 'whole.jpg'
+    whole.write_bytes(data.tobytes())
+    cut = tmp_path / 'cut.jpg'
+    cut.write_bytes(data.tobytes()[:int(0.8 * data.size)])
+    p = _cli('detect', str(whole), str(cut), '--camera-info', str(cam), '--json')
+    assert p.returncode == 1
+    assert 'cut.jpg' in _one_line(p.stderr) and 'truncated' in p.stderr
+    rows = [json.loads(x) for x in p.stdout.splitlines()]
+    assert [r['image'] for r in rows] == [str(whole)] and rows[0]['detected']
+
+
+def test_damaged_png_and_missing_file_say_one_line(files, tmp_path):
+    """Issue 10 case 16: no `libpng error` or `[ WARN:0@...] findDecoder` lines beside ours."""
+    d, cam, _ = files
+    data = (d / 'a.png').read_bytes()
+    damaged = tmp_path / 'damaged.png'
+    damaged.write_bytes(data[:200] + b'x' * (len(data) - 300) + data[-100:])  # IEND kept
+    for path, says in ((damaged, 'corrupt'), (tmp_path / 'missing.png', 'No such file')):
+        p = _cli('detect', str(path), '--camera-info', str(cam))
+        assert p.returncode == 1
+        line = _one_line(p.stderr)
+        assert path.name in line and says in line
+
+
+def test_binary_camera_file(files, tmp_path):
+    d, _, _ = files
+    junk = tmp_path / 'junk.yaml'
+    junk.write_bytes(bytes(np.random.default_rng(0).integers(0, 256, 2000, dtype=np.uint8)))
+    p = _cli('detect', str(d / 'a.png'), '--camera-info', str(junk))
+    assert p.returncode == 2 and 'junk.yaml' in _one_line(p.stderr)
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('camera_matrix: [1, 2\nimage_width: 640\n')
+    p = _cli('detect', str(d / 'a.png'), '--camera-info', str(broken))
+    assert p.returncode == 2 and 'line 2' in _one_line(p.stderr)
+
+
+def test_annotate_to_a_file_or_an_impossible_folder(files, tmp_path):
+    d, cam, _ = files
+    a_file = tmp_path / 'a_file'
+    a_file.write_text('')
+    for target in (a_file, a_file / 'sub', Path('/proc/helipad_pose_nope')):
+        p = _cli('detect', str(d / 'a.png'), '--camera-info', str(cam), '--annotate',
+                 str(target))
+        assert p.returncode == 2 and '--annotate' in _one_line(p.stderr), target
+        assert 'yes' not in p.stdout                     # refused before any work
+
+
+def test_bad_arguments_are_one_line():
+    p = _cli('detect', 'x.png', '--camera-info', 'c.yaml', '--method', 'magic')
+    assert p.returncode == 2 and 'magic' in _one_line(p.stderr)

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from .errors import CalibrationError, DegenerateGeometryError
+from .yamlfile import YamlFileError, load_yaml_file
 
 #: Distortion models and the coefficient counts each accepts (an empty list means no distortion).
 DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
@@ -153,16 +154,10 @@ class Camera:
     @classmethod
     def from_yaml(cls, path: str | Path) -> 'Camera':
         """Camera from a camera_info YAML file as written by camera_calibration."""
-        import yaml
-
         try:
-            text = Path(path).read_text()
-        except OSError as err:
-            raise CalibrationError(f'cannot read camera file {path}: {err.strerror}') from err
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise CalibrationError(f'{path} is not valid YAML: {err}') from err
+            data = load_yaml_file(path)
+        except YamlFileError as err:
+            raise CalibrationError(f'camera file: {err}') from None
         if not isinstance(data, dict):
             raise CalibrationError(f'{path} does not hold a camera_info mapping')
         try:

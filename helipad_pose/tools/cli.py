@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -47,33 +48,61 @@ def _record(path: str, det: Detection | None, elapsed_ms: float) -> dict:
             'elapsed_ms': round(elapsed_ms, 3)}
 
 
-def cmd_detect(args: argparse.Namespace) -> int:
-    """Run detection on image files; returns the exit status."""
+def _error(message: str) -> None:
+    print(f'helipad-pose: error: {message}', file=sys.stderr)
+
+
+def _annotate_dir(path: str) -> Path:
+    """The --annotate folder, created; HelipadError (one line) when it cannot be written."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise HelipadError(f'--annotate {path}: exists and is not a folder') from None
+    except OSError as err:
+        raise HelipadError(f'--annotate {path}: cannot create it ({err.strerror})') from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise HelipadError(f'--annotate {path}: the folder is not writable')
+    return out
+
+
+def _write_annotated(out_dir: Path, path: str, image, det: Detection | None, camera: Camera,
+                     marker: HMarker) -> None:
     import cv2
+
+    out = draw_detection(image, det, camera, marker) if det is not None else image
+    target = out_dir / (Path(path).stem + '.png')
+    try:
+        ok = cv2.imwrite(str(target), out)
+    except cv2.error:
+        ok = False
+    if not ok:
+        raise HelipadError(f'cannot write the annotated image {target}')
+
+
+def cmd_detect(args: argparse.Namespace) -> int:
+    """Run detection on image files; returns the exit status (0, 1 if an image failed, 2 for
+    bad arguments)."""
+    from .decoding import read_image_file
 
     try:
         camera = Camera.from_yaml(args.camera_info)
         marker = _marker_from_args(args)
+        annotate = _annotate_dir(args.annotate) if args.annotate else None
     except (HelipadError, ValueError) as err:
-        print(f'helipad-pose: error: {err}', file=sys.stderr)
+        _error(str(err))
         return 2
     estimator = Estimator(camera, marker, method=args.method)
     status = 0
     if not args.json:
         print(f'{"image":40s} {"found":5s} {"x":>8s} {"y":>8s} {"z":>8s} {"dist":>8s} '
               f'{"rms px":>7s} {"ms":>7s}')
-    if args.annotate:
-        Path(args.annotate).mkdir(parents=True, exist_ok=True)
     for path in args.images:
-        image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
-        if image is None:
-            print(f'helipad-pose: error: cannot read image {path}', file=sys.stderr)
-            status = 1
-            continue
         try:
+            image = read_image_file(path)
             det = estimator.process(image)
         except HelipadError as err:
-            print(f'helipad-pose: error: {path}: {err}', file=sys.stderr)
+            _error(str(err) if path in str(err) else f'{path}: {err}')
             status = 1
             continue
         rec = _record(path, det, estimator.last_elapsed_ms)
@@ -86,9 +115,12 @@ def cmd_detect(args: argparse.Namespace) -> int:
             x, y, z = det.position
             print(f'{path[-40:]:40s} {"yes":5s} {x:8.3f} {y:8.3f} {z:8.3f} {det.distance:8.3f} '
                   f'{det.reprojection_rms:7.3f} {rec["elapsed_ms"]:7.2f}')
-        if args.annotate:
-            out = draw_detection(image, det, camera, marker) if det is not None else image
-            cv2.imwrite(str(Path(args.annotate) / (Path(path).stem + '.png')), out)
+        if annotate is not None:
+            try:
+                _write_annotated(annotate, path, image, det, camera, marker)
+            except HelipadError as err:
+                _error(str(err))
+                status = 1
     return status
 
 
@@ -154,10 +186,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
         return 2
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its refusals in one line (exit 2); ``--help`` shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``helipad-pose``."""
-    parser = argparse.ArgumentParser(prog='helipad-pose',
-                                     description='Helipad H marking detection and pose.')
+    parser = _Parser(prog='helipad-pose', description='Helipad H marking detection and pose.')
     sub = parser.add_subparsers(dest='command', required=True)
     p = sub.add_parser('detect', help='detect the H in image files')
     p.add_argument('images', nargs='+', metavar='IMAGE')
