@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from helipad_pose import Camera, Estimator, HMarker, ImageFormatError
-from helipad_pose.core.detect import DetectorConfig
+from helipad_pose.core.detection import DetectorConfig
 from helipad_pose.core.evaluation import orientation_error_deg, relative_position_error
 from helipad_pose.core.frames import rotation_angle
 from helipad_pose.core.marker import OUTLINE_GRID_INDEX

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .camera import Camera
-from .detect import Candidate, DetectorConfig, find_candidates, grid_to_corners
+from .detection import (Candidate, DetectorConfig, Rejection, StageTimes, find_candidates,
+                        grid_to_corners)
 from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
@@ -104,6 +105,8 @@ class Estimator:
         self.last_rejection = ''
         #: Wall time of the last call, milliseconds.
         self.last_elapsed_ms = 0.0
+        #: Time per detector stage in the last call, and how many candidates each passed on.
+        self.last_times = StageTimes()
 
     def process(self, image: np.ndarray, encoding: str | None = None,
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
@@ -126,18 +129,20 @@ class Estimator:
             raise ImageFormatError(
                 f'image is {gray.shape[1]}x{gray.shape[0]} but the camera calibration is for '
                 f'{cam.width}x{cam.height}')
-        rejections: list[str] = []
+        rejections: list[Rejection] = []
+        self.last_times = StageTimes()
         detections = find_candidates(gray, cam, self.marker, self.config, rejections,
-                                     lambda c: self._verify(c, reference_rotation))
+                                     lambda c: self._verify(c, reference_rotation),
+                                     times=self.last_times)
         detections.sort(key=lambda d: -d.score)
         if detections:
             self.last_rejection = ''
         else:
-            self.last_rejection = rejections[0] if rejections else 'no H-shaped outline'
+            self.last_rejection = str(rejections[0]) if rejections else 'no H-shaped outline'
         self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
         return detections
 
-    def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | str:
+    def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | Rejection:
         """The detection a candidate gives, or why it is rejected."""
         focal = (self.camera.fx, self.camera.fy)
         try:
@@ -145,12 +150,13 @@ class Estimator:
             check = estimate_pose(cand.grid, self.marker, 'robust', lines_a=cand.lines_a,
                                   lines_b=cand.lines_b, focal=focal, weights=cand.weights)
         except DegenerateGeometryError as err:
-            return f'pose: {err}'
+            return Rejection('pose', 'degenerate', f'pose: {err}')
         grid_px = self.camera.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
         span = float(np.max(np.ptp(grid_px.reshape(16, 2), axis=0)))
         limit = self.max_reprojection_px + 0.005 * span
         if check.reprojection_rms > limit:
-            return f'reprojection RMS {check.reprojection_rms:.2f} px > {limit:.2f} px'
+            return Rejection('verify', 'reprojection',
+                             f'reprojection RMS {check.reprojection_rms:.2f} px > {limit:.2f} px')
         if self.method == 'robust':
             est = check
         else:
@@ -161,7 +167,7 @@ class Estimator:
                                     lines_a=cand.free_lines_a, lines_b=cand.free_lines_b,
                                     focal=focal)
             except DegenerateGeometryError as err:
-                return f'{self.method}: {err}'
+                return Rejection('pose', 'degenerate', f'{self.method}: {err}')
         return self._make_detection(est, cand, grid_px, span, reference)
 
     def _make_detection(self, est: PoseEstimate, cand: Candidate, grid_px: np.ndarray,

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .camera import Camera
-from .detect import DetectorConfig
+from .detection import DetectorConfig
 from .errors import HelipadError
 from .estimator import Detection, Estimator
 from .frames import Extrinsics

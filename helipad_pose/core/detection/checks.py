@@ -1,0 +1,92 @@
+"""Stage 4, checks: is a fitted candidate the configured marker?
+
+Polarity and contrast, then the paper's test: the cross ratios of the four intersections along
+each line must match the marker's, within the measurement's own uncertainty (point noise from
+the line fits, and a systematic growth or shrinkage of the H's strokes that follows the
+measured edge width).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera import Camera
+from ..marker import HMarker, cross_ratio
+from .config import DetectorConfig
+from .results import Candidate, MarkerLines, Rejection
+
+#: How the four points along an A (resp. B) line move when every edge of the H moves outward by
+#: one unit (blur, ink spread): (outer, inner, inner, outer) along A; (leg end, cross arm,
+#: cross arm, leg end) along B, in the grid's order.
+_GROWTH = {'A': np.array([-1.0, 1.0, -1.0, 1.0]), 'B': np.array([-1.0, -1.0, 1.0, 1.0])}
+
+
+def log_cross_ratio_allowance(rows: list[np.ndarray], noise_px: float, bias_px: float,
+                              line_set: str) -> float:
+    """How far the mean log cross ratio of point rows may stray from the truth: three standard
+    deviations of random point noise, plus the effect of a systematic growth or shrinkage of
+    the H by ``bias_px`` (which changes the stroke widths, so it matters along A lines and
+    hardly along B lines).
+
+    Edge errors of one H are alike along all its parallel lines, so the rows are taken as fully
+    correlated: no averaging gain.
+    """
+    out = []
+    for p in rows:
+        d = np.linalg.norm(p - p[0], axis=1)  # positions along the line
+        a, b, c, e = d
+        grad = np.array([-1 / (b - a) + 1 / (c - a), 1 / (b - a) + 1 / (e - b),
+                         -1 / (e - c) - 1 / (c - a), 1 / (e - c) - 1 / (e - b)])
+        out.append(3.0 * noise_px * float(np.linalg.norm(grad))
+                   + bias_px * abs(float(grad @ _GROWTH[line_set])))
+    return float(np.mean(out))
+
+
+def edge_bias_px(width_px: float, cfg: DetectorConfig) -> float:
+    """The systematic edge displacement the cross-ratio test allows for, pixels."""
+    return max(cfg.edge_bias_px, cfg.edge_bias_per_width * width_px)
+
+
+def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: DetectorConfig,
+                    outline_px: np.ndarray) -> Candidate | Rejection:
+    """The candidate a line fit gives, or why it is not the configured marker."""
+    edges = fit.edges
+    polarity = 'light' if edges.sign > 0 else 'dark'
+    if cfg.polarity != 'auto' and polarity != cfg.polarity:
+        return Rejection('checks', 'polarity', f'{polarity} H, but polarity is {cfg.polarity}')
+    contrast = fit.contrast
+    if contrast < cfg.min_contrast:
+        return Rejection('checks', 'contrast',
+                         f'contrast {contrast:.1f} below {cfg.min_contrast:.1f}')
+    grid = fit.grid
+    ra, rb = fit.rms_a, fit.rms_b
+    # Cross ratios along each line, averaged with weights from how well the line fits its edge
+    # points (motion blur smears leg ends; a smeared line must not decide).
+    wa, wb = 1.0 / (0.05 ** 2 + ra ** 2), 1.0 / (0.05 ** 2 + rb ** 2)
+    cr_a = float(np.average([cross_ratio(grid[i, :]) for i in range(4)], weights=wa))
+    cr_b = float(np.average([cross_ratio(grid[:, j]) for j in range(4)], weights=wb))
+    # Small markers measure small cross ratios poorly: allow for the measurement's noise and a
+    # systematic edge bias where that exceeds the relative tolerance.
+    grid_px = camera.normalized_to_ideal(grid.reshape(16, 2)).reshape(4, 4, 2)
+    # A grid point is the crossing of two lines fitted to many edge points: its noise is well
+    # below the edge points' scatter about the line.
+    noise = max(0.1, 0.5 * float(np.median(np.concatenate([ra, rb]))))
+    bias = edge_bias_px(edges.width_px, cfg)
+    allow_a = log_cross_ratio_allowance([grid_px[i, :] for i in range(4)], noise, bias, 'A')
+    allow_b = log_cross_ratio_allowance([grid_px[:, j] for j in range(4)], noise, bias, 'B')
+    lim = np.log1p(cfg.cross_ratio_tolerance)
+    expected_a, expected_b = marker.cross_ratio_a, marker.cross_ratio_b
+    if (abs(np.log(max(cr_a, 1e-12) / expected_a)) > max(lim, allow_a)
+            or abs(np.log(max(cr_b, 1e-12) / expected_b)) > max(lim, allow_b)):
+        return Rejection('checks', 'cross_ratio',
+                         f'cross ratios ({cr_a:.3f}, {cr_b:.3f}) do not match the marker '
+                         f'({expected_a:.3f}, {expected_b:.3f})')
+    # Per-point weight from how well its two lines fit their edge points (pixels). The four
+    # grid points that are not corners (outer leg edges at the cross-arm heights) add no
+    # measurement of their own: they re-use the cross-arm lines, which would then count double
+    # (measured: 40 % more range error with them than with the 12 corners alone).
+    weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
+    weights[1:3, 0] = weights[1:3, 3] = 0.0
+    weights /= weights[weights > 0].mean()
+    return Candidate(fit.lines_a, fit.lines_b, grid, weights, polarity, contrast, edges.support,
+                     (cr_a, cr_b), outline_px, fit.free_a, fit.free_b, edges.width_px)

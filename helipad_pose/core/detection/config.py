@@ -1,0 +1,83 @@
+"""The detector's settings: every threshold it uses, named and documented once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ..marker import POLARITIES
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Detector settings; the defaults suit 640×480 to 4K cameras.
+
+    Regions (stage 1):
+        polarity: ``auto``, ``light`` (bright H on a darker pad, ICAO) or ``dark`` (dark H).
+        min_size_px: smallest H outline extent considered, pixels.
+        max_trace_px: frames larger than this (longer side, pixels) are traced on a half-size
+            copy (repeatedly); the edges are still measured at full resolution.
+        window_fraction: local-mean window as a fraction of the smaller traced image side.
+        threshold_offset: grey levels above/below the local mean that count as H (raised on
+            busy ground to 1.5 × the fine-scale noise).
+        min_contrast: smallest H-to-background step at the edges, grey levels.
+
+    Shape (stage 2):
+        retrace_below_px: outlines smaller than this *at the scale they were traced at* are
+            traced again on an upsampled crop (thin strokes lose their corners in a coarse
+            trace).
+        min_solidity, max_solidity: area over convex-hull area of an H outline.
+        outline_fit_px, outline_fit_fraction: the largest RMS distance (px, or fraction of the
+            outline's extent, whichever is larger) between a traced 12-gon and the marker
+            outline mapped onto it by one homography.
+
+    Edges and lines (stage 3):
+        min_edge_support: fraction of edge samples per candidate that must find a clean edge.
+        refine_iterations: re-sampling passes around the fitted corners.
+
+    Checks (stage 4):
+        cross_ratio_tolerance: allowed relative deviation of the measured cross ratios (widened
+            for small markers by the measurement's own uncertainty).
+        edge_bias_px: least systematic edge displacement (ink spread, threshold) the
+            cross-ratio test allows for, pixels.
+        edge_bias_per_width: the allowed edge displacement grows with the measured edge width
+            (blur, motion blur, defocus): bias = max(edge_bias_px, this × width), width being
+            the 10-90 % rise distance of the edge profiles, pixels.
+        max_candidates: stop after this many shape candidates per image (bounds the time).
+    """
+
+    polarity: str = 'auto'
+    min_size_px: float = 16.0
+    max_trace_px: int = 1000
+    window_fraction: float = 0.25
+    threshold_offset: float = 6.0
+    min_contrast: float = 12.0
+    retrace_below_px: float = 90.0
+    min_solidity: float = 0.12
+    max_solidity: float = 0.85
+    outline_fit_px: float = 1.5
+    outline_fit_fraction: float = 0.04
+    min_edge_support: float = 0.5
+    refine_iterations: int = 3
+    cross_ratio_tolerance: float = 0.15
+    edge_bias_px: float = 0.5
+    edge_bias_per_width: float = 0.0
+    max_candidates: int = 40
+
+    def __post_init__(self) -> None:
+        if self.polarity not in POLARITIES:
+            raise ValueError(f'polarity must be one of {POLARITIES}, got {self.polarity!r}')
+        for f in fields(self):
+            if f.name == 'polarity':
+                continue
+            v = getattr(self, f.name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f'{f.name} must be finite and >= 0, got {v}')
+        if not 0 < self.window_fraction <= 1:
+            raise ValueError('window_fraction must be in (0, 1]')
+        if not 0 < self.min_solidity < self.max_solidity <= 1:
+            raise ValueError('need 0 < min_solidity < max_solidity <= 1')
+        if self.max_trace_px < 64 or self.refine_iterations < 1 or self.max_candidates < 1:
+            raise ValueError('max_trace_px >= 64, refine_iterations >= 1 and '
+                             'max_candidates >= 1 are required')
