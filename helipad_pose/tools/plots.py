@@ -24,11 +24,13 @@ def _nice_ticks(lo: float, hi: float, n: int = 5) -> np.ndarray:
 
 
 def plot(path: str | Path, series: Sequence[tuple],
-         title: str, xlabel: str, ylabel: str, size: tuple[int, int] = (720, 440)) -> Path:
+         title: str, xlabel: str, ylabel: str, size: tuple[int, int] = (720, 440),
+         equal_aspect: bool = False) -> Path:
     """Write a PNG plot.
 
     Args:
         series: (label, x, y, style[, colour index]) with style 'o' (points) or '-' (line).
+        equal_aspect: one metre is as long on both axes (maps, top views).
     """
     W, H = size
     left, right, top, bottom = 80, 20, 40, 60
@@ -44,6 +46,15 @@ def plot(path: str | Path, series: Sequence[tuple],
     if y1 <= y0:
         y1 = y0 + 1
     y1 += 0.05 * (y1 - y0)
+    if equal_aspect:  # widen the narrower range about its centre
+        sx = (x1 - x0) / (W - left - right)
+        sy = (y1 - y0) / (H - top - bottom)
+        if sx < sy:
+            c, half = 0.5 * (x0 + x1), 0.5 * sy * (W - left - right)
+            x0, x1 = c - half, c + half
+        else:
+            c, half = 0.5 * (y0 + y1), 0.5 * sx * (H - top - bottom)
+            y0, y1 = c - half, c + half
 
     def px(x, y):
         return (int(left + (x - x0) / (x1 - x0) * (W - left - right)),
