@@ -4,10 +4,13 @@ import math
 import os
 import socket
 import time
+import tty
+import types
 
 import numpy as np
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -19,6 +22,7 @@ from helipad_pose.ros.bridge import MavlinkBridge, load_signing_key  # noqa: E40
 from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix  # noqa: E402
 
 mavlink = mavutil.mavlink
+pytestmark = pytest.mark.ros
 
 
 def free_port():
@@ -28,15 +32,26 @@ def free_port():
 
 
 class Autopilot:
-    """A pymavlink peer playing the autopilot: heartbeats, optional vehicle state."""
+    """A pymavlink peer playing the autopilot: heartbeats, optional vehicle state.
 
-    def __init__(self, port, key=None):
-        self.conn = mavutil.mavlink_connection(f'udpin:127.0.0.1:{port}', source_system=1,
-                                               source_component=1, dialect='common')
+    ``connection`` is its side of the link (udpin by default: it answers once it has heard the
+    bridge; a udpout autopilot speaks first, as PX4 and ArduPilot SITL do). ``clock_rate``
+    is how fast its boot clock runs against ours (PX4 SIH ran at 0.88x).
+    """
+
+    def __init__(self, port, key=None, system=1, connection=None, clock_rate=1.0):
+        self.conn = mavutil.mavlink_connection(connection or f'udpin:127.0.0.1:{port}',
+                                               source_system=system, source_component=1,
+                                               dialect='common')
+        self.speaks_first = connection is not None and connection.startswith('udpout:')
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True)
         self.received = []
         self.boot = time.monotonic()
+        self.clock_rate = clock_rate
+
+    def time_boot_ms(self):
+        return int((time.monotonic() - self.boot) * self.clock_rate * 1000)
 
     def heartbeat(self):
         self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR,
@@ -44,7 +59,7 @@ class Autopilot:
                                      mavlink.MAV_STATE_ACTIVE)
 
     def state(self, pos, rpy):
-        t = int((time.monotonic() - self.boot) * 1000)
+        t = self.time_boot_ms()
         self.conn.mav.local_position_ned_send(t, *pos, 0.0, 0.0, 0.0)
         x, y, z, w = quaternion_from_matrix(matrix_from_rpy(*rpy))
         self.conn.mav.attitude_quaternion_send(t, w, x, y, z, 0.0, 0.0, 0.0)
@@ -65,12 +80,12 @@ class Autopilot:
 
 
 class Rig:
-    def __init__(self, overrides, autopilot=True, key=None):
+    def __init__(self, overrides, autopilot=True, key=None, connection=None, clock_rate=1.0):
         self.port = free_port()
-        self.ap = Autopilot(self.port, key) if autopilot else None
+        self.ap = Autopilot(self.port, key, clock_rate=clock_rate) if autopilot else None
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
-        params = [Parameter('connection', value=f'udpout:127.0.0.1:{self.port}')]
+        params = [Parameter('connection', value=connection or f'udpout:127.0.0.1:{self.port}')]
         params += [Parameter(k, value=v) for k, v in overrides.items()]
         self.bridge = MavlinkBridge(context=self.ctx, parameter_overrides=params)
         self.peer = rclpy.create_node('pose_source', context=self.ctx)
@@ -78,6 +93,7 @@ class Rig:
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.bridge)
         self.ex.add_node(self.peer)
+        self.each_spin = None      # optional extra peer behaviour, called every loop
 
     def spin(self, seconds, until=None, state=None):
         end = time.monotonic() + seconds
@@ -86,17 +102,26 @@ class Rig:
             self.ex.spin_once(timeout_sec=0.01)
             if self.ap is not None:
                 self.ap.poll()
-                if time.monotonic() > next_hb and self.ap.of_type('HEARTBEAT'):
+                if time.monotonic() > next_hb and (self.ap.speaks_first
+                                                   or self.ap.of_type('HEARTBEAT')):
                     self.ap.heartbeat()   # udpin can answer once it has heard the bridge
                     if state is not None:
                         self.ap.state(*state)
                     next_hb = time.monotonic() + (0.02 if state is not None else 0.5)
+            if self.each_spin is not None:
+                self.each_spin()
             if until is not None and until():
                 return True
         return False
 
-    def linked(self):
-        assert self.spin(5.0, until=self.bridge.link_up), 'bridge never heard the autopilot'
+    def linked(self, state=None):
+        assert self.spin(10.0, until=self.bridge.link_up, state=state), \
+            'bridge never heard the autopilot'
+
+    def bridge_address(self):
+        """The bridge's UDP source address, as the autopilot (udpin) saw it."""
+        assert self.spin(5.0, until=lambda: bool(self.ap.conn.clients))
+        return next(iter(self.ap.conn.clients))
 
     def pose(self, p_flu, yaw=0.3, age=0.0):
         m = PoseStamped()
@@ -109,6 +134,12 @@ class Rig:
          m.pose.orientation.w) = q
         self.pub.publish(m)
         return stamp
+
+    def diagnostics(self):
+        """Start collecting /diagnostics; returns the list they are appended to."""
+        got = []
+        self.peer.create_subscription(DiagnosticArray, '/diagnostics', got.append, 10)
+        return got
 
     def close(self):
         self.ex.shutdown()
@@ -175,20 +206,292 @@ def test_px4_angles_over_the_link(rig):
     assert m.angle_y == pytest.approx(-6.0 / 9.0, abs=1e-7)
 
 
-@pytest.mark.parametrize('rig', [{'profile': 'px4_local_ned'}], indirect=True)
-def test_px4_local_ned_composes_the_vehicle_state(rig):
-    state = ((20.0, 5.0, -9.0), (0.0, 0.0, math.pi / 2))   # 9 m up, facing east
-    assert rig.spin(5.0, until=rig.bridge.link_up, state=state)
-    # The bridge asked for the two streams it needs.
-    cmds = [c for c in rig.ap.of_type('COMMAND_LONG')
-            if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
-    assert sorted(int(c.param1) for c in cmds) == [31, 32]
-    rig.spin(0.5, state=state)      # some state history
-    rig.pose(P_FLU)
-    m = _wait_target(rig, state=state)
-    assert m.frame == mavlink.MAV_FRAME_LOCAL_NED and m.position_valid == 1
-    # 6 m ahead (east), 1.5 m right (south), 9 m below: on the ground.
-    assert (m.x, m.y, m.z) == pytest.approx((20.0 - 1.5, 5.0 + 6.0, 0.0), abs=1e-3)
+STATE = ((20.0, 5.0, -9.0), (0.0, 0.0, math.pi / 2))   # 9 m up, facing east
+#: P_FLU seen from STATE: 6 m ahead (east), 1.5 m right (south), 9 m below: on the ground.
+P_NED = (20.0 - 1.5, 5.0 + 6.0, 0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('clock_rate', [1.0, 0.88, 1.02])
+def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
+    """Also case 19: the autopilot's boot clock at 0.88x (PX4 SIH) and 1.02x ours. Min-offset
+    alignment put every query past the newest sample at 0.88x: all poses were dropped."""
+    rig = Rig({'profile': 'px4_local_ned'}, clock_rate=clock_rate)
+    try:
+        rig.linked(state=STATE)
+        # The bridge asked for the two streams it needs.
+        cmds = [c for c in rig.ap.of_type('COMMAND_LONG')
+                if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
+        assert sorted(int(c.param1) for c in cmds) == [31, 32]
+        rig.spin(3.0, state=STATE)      # enough history for the rate to be fitted
+        for _ in range(10):             # images 100 ms old, as from a real pipeline
+            rig.pose(P_FLU, age=0.1)
+            rig.spin(0.1, state=STATE)
+        targets = rig.ap.of_type('LANDING_TARGET')
+        assert len(targets) >= 8, rig.bridge.counts
+        for m in targets:
+            assert m.frame == mavlink.MAV_FRAME_LOCAL_NED and m.position_valid == 1
+            assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
+        if clock_rate != 1.0:
+            assert rig.bridge.vehicle.clock.rate == pytest.approx(1 / clock_rate, rel=0.02)
+    finally:
+        rig.close()
+
+
+def _bad_state_sender(rig, kind):
+    """Every loop, one malformed vehicle-state message of ``kind`` from the autopilot."""
+    nan = float('nan')
+
+    def send():
+        mav, t = rig.ap.conn.mav, rig.ap.time_boot_ms()
+        if kind == 'quaternion nan':
+            mav.attitude_quaternion_send(t, nan, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        elif kind == 'quaternion zero':
+            mav.attitude_quaternion_send(t, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        elif kind == 'attitude nan roll':
+            mav.attitude_send(t, nan, 0.0, math.pi / 2, 0.0, 0.0, 0.0)
+        elif kind == 'position nan x':
+            mav.local_position_ned_send(t, nan, 5.0, -9.0, 0.0, 0.0, 0.0)
+    return send
+
+
+@pytest.mark.parametrize('kind', ['quaternion nan', 'quaternion zero', 'attitude nan roll',
+                                  'position nan x'])
+def test_px4_local_ned_refuses_non_finite_vehicle_state(kind):
+    """Cases 1 and 2: a NaN or zero quaternion, a NaN roll, a NaN position from the autopilot.
+    The bridge exited on the next pose (the quaternion check raised outside the error
+    handling), or stored x = NaN and sent it in every LANDING_TARGET. Now each sample is
+    refused and counted, and the bridge keeps sending targets from the good samples."""
+    rig = Rig({'profile': 'px4_local_ned'})
+    try:
+        rig.linked(state=STATE)
+        rig.each_spin = _bad_state_sender(rig, kind)
+        rig.spin(0.5, state=STATE)
+        for _ in range(5):
+            rig.pose(P_FLU, age=0.05)
+            rig.spin(0.1, state=STATE)
+        targets = rig.ap.of_type('LANDING_TARGET')
+        assert len(targets) >= 3, rig.bridge.counts
+        for m in targets:
+            assert all(math.isfinite(v) for v in (m.x, m.y, m.z, *m.q))
+            assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
+        assert rig.bridge.counts['bad_vehicle_state'] >= 5
+        diags = rig.diagnostics()
+        assert rig.spin(3.0, until=lambda: bool(diags), state=STATE)
+        values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+        assert int(values['vehicle-state samples refused']) >= 5
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize('big', [1e39, -3.5e38, 1e200])
+def test_huge_positions_are_refused_not_sent_as_inf(rig, big):
+    """Case 3: a finite pose beyond float32's range went out as inf."""
+    rig.linked()
+    rig.pose((big, 0.0, -9.0))
+    assert rig.spin(3.0, until=lambda: rig.bridge.counts['rejected'] == 1)
+    assert 'float32' in rig.bridge.last_drop
+    rig.pose(P_FLU)             # the next good pose goes out
+    m = _wait_target(rig)
+    assert len(rig.ap.of_type('LANDING_TARGET')) == 1
+    assert (m.x, m.y, m.z) == pytest.approx((6.0, 1.5, 9.0), abs=1e-5)
+
+
+def test_a_pose_from_the_future_does_not_block_fresh_ones(rig):
+    """Case 7: a pose stamped 0.45 s ahead was sent, then fresh poses were dropped as 'not
+    newer than the last one sent' for 0.45 s."""
+    rig.linked()
+    future = rig.pose(P_FLU, age=-0.45)
+    rig.spin(0.1)
+    stamps = []
+    for _ in range(5):
+        stamps.append(rig.pose(P_FLU))
+        rig.spin(0.08)
+    assert rig.spin(3.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET')) == 5)
+    sent = [m.time_usec for m in rig.ap.of_type('LANDING_TARGET')]
+    assert future // 1000 not in sent
+    assert sent == [s // 1000 for s in stamps]     # exact integer microseconds, in order
+    assert rig.bridge.counts['stale'] == 0 and rig.bridge.counts['future'] == 1
+
+
+def test_signing_on_both_ends():
+    key = load_signing_key('correct horse battery staple', '')
+    rig = Rig({'signing.key': 'correct horse battery staple'}, key=key)
+    try:
+        rig.linked()
+        rig.pose(P_FLU)
+        m = _wait_target(rig)
+        assert m._signed
+        assert rig.ap.conn.mav.signing.goodsig_count > 0
+    finally:
+        rig.close()
+    # An autopilot that does not sign is not listened to.
+    rig = Rig({'signing.key': 'correct horse battery staple'})
+    try:
+        assert not rig.spin(3.0, until=rig.bridge.link_up)
+    finally:
+        rig.close()
+
+
+def _signed_heartbeat(key, timestamp, system=1, link_id=0):
+    """A HEARTBEAT packet signed with ``key`` at ``timestamp`` (10 µs units)."""
+    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=1)
+    mav.signing.secret_key = key
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = timestamp
+    return bytes(mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR,
+                                      mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+                                      mavlink.MAV_STATE_ACTIVE).pack(mav))
+
+
+def test_a_forged_future_timestamp_does_not_lock_the_autopilot_out():
+    """Case 4: pymavlink 2.4.50 stored a stream's timestamp before verifying the signature, so
+    one packet with a wrong key and a timestamp far ahead, on the autopilot's link id, system
+    and component, made every genuine packet after it look like a replay. Now the forged
+    packet changes nothing; replays and unsigned packets are still refused."""
+    key = load_signing_key('correct horse battery staple', '')
+    rig = Rig({'signing.key': 'correct horse battery staple', 'heartbeat_timeout_s': 1.0},
+              key=key)
+    try:
+        rig.linked()
+        bridge_addr = rig.bridge_address()
+        signing = rig.bridge.link.conn.mav.signing
+        streams_before = dict(signing.stream_timestamps)
+        refused = signing.reject_count
+        far_ahead = signing.timestamp + 100 * 24 * 3600 * 100_000     # 100 days
+        link_id = rig.ap.conn.mav.signing.link_id           # the autopilot's stream
+        assert (link_id, 1, 1) in streams_before
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(_signed_heartbeat(b'\x00' * 32, far_ahead, link_id=link_id), bridge_addr)
+            assert rig.spin(3.0, until=lambda: signing.reject_count > refused)
+            # Nothing of the forged packet was kept.
+            assert all(signing.stream_timestamps[k] < far_ahead for k in streams_before)
+            assert signing.timestamp < far_ahead
+            # The genuine autopilot is still heard, well past the heartbeat timeout.
+            rig.spin(2.5)
+            assert rig.bridge.link_up()
+            rig.pose(P_FLU)
+            assert _wait_target(rig)._signed
+            # A replayed genuine packet and an unsigned one stay refused.
+            replay = _signed_heartbeat(key, signing.stream_timestamps[(link_id, 1, 1)] - 10,
+                                       link_id=link_id)
+            refused = signing.reject_count
+            s.sendto(replay, bridge_addr)
+            unsigned = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+            s.sendto(bytes(unsigned.heartbeat_encode(
+                mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+                mavlink.MAV_STATE_ACTIVE).pack(unsigned)), bridge_addr)
+            assert rig.spin(3.0, until=lambda: signing.reject_count >= refused + 2)
+    finally:
+        rig.close()
+
+
+def _other_autopilot(rig, address):
+    """System 2 on the same link: heartbeats and a vehicle state far from system 1's."""
+    mav = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    q = quaternion_from_matrix(matrix_from_rpy(0.0, 0.0, 0.0))
+
+    def send():
+        t = rig.ap.time_boot_ms()
+        for msg in (mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR,
+                                         mavlink.MAV_AUTOPILOT_PX4, 0, 0,
+                                         mavlink.MAV_STATE_ACTIVE),
+                    mav.local_position_ned_encode(t, 500.0, 500.0, -30.0, 0.0, 0.0, 0.0),
+                    mav.attitude_quaternion_encode(t, q[3], q[0], q[1], q[2], 0.0, 0.0, 0.0)):
+            sock.sendto(bytes(msg.pack(mav)), address)
+    return send, sock
+
+
+def test_target_system_0_locks_onto_the_first_autopilot():
+    """Case 5: with target_system 0 the bridge followed whichever system sent the last
+    heartbeat, and composed poses with the other vehicle's position."""
+    rig = Rig({'profile': 'px4_local_ned', 'target_system': 0})
+    try:
+        rig.linked(state=STATE)
+        rig.each_spin, sock = _other_autopilot(rig, rig.bridge_address())
+        rig.spin(1.0, state=STATE)
+        for _ in range(5):
+            rig.pose(P_FLU, age=0.05)
+            rig.spin(0.1, state=STATE)
+        assert rig.bridge.autopilot == (1, 1)
+        assert rig.bridge.counts['other_autopilots'] > 10
+        targets = rig.ap.of_type('LANDING_TARGET')
+        assert len(targets) >= 3, rig.bridge.counts
+        for m in targets:
+            assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
+        sock.close()
+    finally:
+        rig.close()
+
+
+def _quiet_socket():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(('127.0.0.1', 0))
+    s.setblocking(False)
+    return s
+
+
+def _drain(sock):
+    got = []
+    while True:
+        try:
+            got.append(sock.recvfrom(65535)[0])
+        except BlockingIOError:
+            return got
+
+
+@pytest.mark.slow
+def test_udpin_answers_the_autopilot_only():
+    """Case 6: on udpin every socket that ever sent one byte received all LANDING_TARGET and
+    HEARTBEAT traffic afterwards. Now only the tracked autopilot's address is answered; after
+    the autopilot restarts from a new port (and the old one is silent), the new one is."""
+    port = free_port()
+    rig = Rig({'heartbeat_timeout_s': 1.0}, autopilot=False,
+              connection=f'udpin:127.0.0.1:{port}')
+    intruder = _quiet_socket()
+    try:
+        intruder.sendto(b'\x00', ('127.0.0.1', port))      # before the autopilot
+        rig.ap = Autopilot(None, connection=f'udpout:127.0.0.1:{port}')
+        rig.linked()
+        intruder.sendto(b'\xfd', ('127.0.0.1', port))      # and after
+        for _ in range(5):
+            rig.pose(P_FLU)
+            rig.spin(0.1)
+        assert rig.spin(3.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET')) >= 3)
+        rig.spin(1.2)        # at least one more heartbeat from the bridge
+        assert rig.ap.of_type('HEARTBEAT')
+        assert _drain(intruder) == []
+        # The autopilot restarts: a new source port. Once the old address has been silent
+        # for heartbeat_timeout_s, the new one is answered.
+        rig.ap.close()
+        rig.ap = Autopilot(None, connection=f'udpout:127.0.0.1:{port}')
+        assert rig.spin(6.0, until=lambda: bool(rig.ap.of_type('HEARTBEAT')))
+        rig.pose(P_FLU)
+        _wait_target(rig)
+        assert _drain(intruder) == []
+    finally:
+        intruder.close()
+        rig.close()
+
+
+def test_sending_but_no_heartbeat_is_an_error():
+    """Case 20: PX4 locks a UDP link onto the first address it heard; a bridge restarted on
+    udpout: keeps sending and hears nothing. That is an ERROR in diagnostics, not a WARN."""
+    rig = Rig({'heartbeat_timeout_s': 0.5}, autopilot=False)
+    try:
+        diags = rig.diagnostics()
+
+        def error_seen():
+            return any(d.status[0].level == DiagnosticStatus.ERROR for d in diags)
+        assert rig.spin(8.0, until=error_seen)
+        st = next(d.status[0] for d in diags if d.status[0].level == DiagnosticStatus.ERROR)
+        assert st.message.startswith('sending but no heartbeat'), st.message
+        assert 'udpin:' in st.message
+        assert rig.bridge.link.conn is not None     # the link is open: it is sending
+    finally:
+        rig.close()
 
 
 @pytest.mark.parametrize('rig', [{'max_age_s': 0.2, 'max_rate_hz': 5.0}], indirect=True)
@@ -210,25 +513,6 @@ def test_stale_poses_and_rate_limit(rig):
     rig.spin(2.0)
     assert len(rig.ap.of_type('LANDING_TARGET')) == n
     assert len(rig.ap.of_type('HEARTBEAT')) >= 3
-
-
-def test_signing_on_both_ends():
-    key = load_signing_key('correct horse battery staple', '')
-    rig = Rig({'signing.key': 'correct horse battery staple'}, key=key)
-    try:
-        rig.linked()
-        rig.pose(P_FLU)
-        m = _wait_target(rig)
-        assert m._signed
-        assert rig.ap.conn.mav.signing.goodsig_count > 0
-    finally:
-        rig.close()
-    # An autopilot that does not sign is not listened to.
-    rig = Rig({'signing.key': 'correct horse battery staple'})
-    try:
-        assert not rig.spin(3.0, until=rig.bridge.link_up)
-    finally:
-        rig.close()
 
 
 def test_peer_disappears_and_comes_back(rig):
@@ -257,6 +541,77 @@ def test_garbage_inbound_is_ignored(rig):
     _wait_target(rig)
 
 
+class PtyAutopilot(Autopilot):
+    """The autopilot at the far end of a serial line: the master side of a pty pair, reached
+    by the bridge through a stable symlink (as /dev/serial/by-id/... is)."""
+
+    def __init__(self, link_path):
+        self.link_path = link_path
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)                  # no echo before the bridge opens it
+        os.set_blocking(self.master, False)
+        link_path.symlink_to(os.ttyname(self.slave))
+        master = self.master
+
+        class _Port:
+            def write(self, buf):
+                os.write(master, bytes(buf))
+        self.mav = mavlink.MAVLink(_Port(), srcSystem=1, srcComponent=1)
+        self.conn = types.SimpleNamespace(mav=self.mav)
+        self.speaks_first = False
+        self.received = []
+        self.boot = time.monotonic()
+        self.clock_rate = 1.0
+
+    def poll(self):
+        while True:
+            try:
+                data = os.read(self.master, 4096)
+            except (BlockingIOError, OSError):   # EIO while nobody holds the slave open
+                return
+            if not data:
+                return
+            for m in self.mav.parse_buffer(data) or []:
+                if m.get_type() != 'BAD_DATA':
+                    self.received.append(m)
+
+    def close(self):
+        """The device vanishes: both ends closed, the symlink gone."""
+        self.link_path.unlink()
+        os.close(self.master)
+        os.close(self.slave)
+
+
+@pytest.mark.slow
+def test_serial_link_over_a_pty_vanishes_and_comes_back(tmp_path):
+    """Case 8: pyserial was not installed, so every serial link failed with "No module named
+    'serial'". A serial link end to end over a pty pair: heartbeats both ways, a target, the
+    device unplugged (the link goes down, the node stays up), plugged in again (it relinks)."""
+    device = tmp_path / 'ttyFC'
+    ap = PtyAutopilot(device)
+    rig = Rig({}, autopilot=False, connection=str(device))
+    rig.ap = ap
+    try:
+        rig.linked()
+        assert rig.ap.of_type('HEARTBEAT')[0].get_srcComponent() == 191
+        rig.pose(P_FLU)
+        m = _wait_target(rig)
+        assert (m.x, m.y, m.z) == pytest.approx((6.0, 1.5, 9.0), abs=1e-5)
+        errors = rig.bridge.counts['link_errors']
+        rig.ap.close()                                   # unplugged
+        rig.ap = None
+        assert rig.spin(10.0, until=lambda: rig.bridge.link.conn is None
+                        and rig.bridge.counts['link_errors'] > errors)
+        assert not rig.bridge.link_up()
+        rig.ap = PtyAutopilot(device)                    # plugged in again
+        assert rig.spin(15.0, until=rig.bridge.link_up)
+        rig.pose(P_FLU)
+        _wait_target(rig)
+        assert rig.bridge.link.reconnects >= 2
+    finally:
+        rig.close()
+
+
 def test_unopenable_serial_device_keeps_the_node_up():
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -265,7 +620,6 @@ def test_unopenable_serial_device_keeps_the_node_up():
         Parameter('baud', value=921600)])
     try:
         diags = []
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
         peer = rclpy.create_node('diag_listener', context=ctx)
         peer.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
         ex = SingleThreadedExecutor(context=ctx)

@@ -4,14 +4,19 @@ A thin rclpy layer over :mod:`helipad_pose.mavlink_target` and pymavlink. It sub
 node's ``landing_pad/pose`` (vehicle body frame, FLU), fills LANDING_TARGET the way the chosen
 autopilot reads it (``profile``), and keeps the link healthy: HEARTBEAT at 1 Hz as an onboard
 controller, the autopilot's heartbeat tracked, reconnection with backoff, optional MAVLink 2
-signing and TIMESYNC answers. It never sends a pose older than ``max_age_s``, never repeats a
-pose to fill a rate, and sends at most ``max_rate_hz``.
+signing and TIMESYNC answers. It never sends a pose older than ``max_age_s`` or stamped in
+the future, never repeats a pose to fill a rate, sends at most ``max_rate_hz``, and never sends
+a message that carries a non-finite number. It listens to one autopilot: ``target_system``, or
+with 0 the first autopilot heard, locked for the node's life (others are counted and ignored).
+
+Two threads: the executor (pose callback, diagnostics timer, parameter callback) and the link
+thread (open/reopen, heartbeats, inbound messages). What both touch is listed where it is
+defined, with how it is kept safe.
 """
 
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import threading
 import time
@@ -29,10 +34,16 @@ from rclpy.node import Node  # noqa: E402
 
 from ..core.mavlink_target import VehicleState, landing_target_fields  # noqa: E402
 from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
-from .common import declare_parameters, spin_node, stamp_to_seconds  # noqa: E402
+from .common import declare_parameters, spin_node, stamp_to_ns  # noqa: E402
+from .mavlink_link import PeerUdpServer, open_connection, verify_signature_first  # noqa: E402
 
 MSG_ID_ATTITUDE_QUATERNION = 31
 MSG_ID_LOCAL_POSITION_NED = 32
+#: A pose stamped further than this in the future (image stamp minus our clock, seconds) is
+#: refused: it is a clock fault, and sending it would make every fresh pose after it look old.
+FUTURE_TOLERANCE_S = 0.05
+COUNTS = ('sent', 'stale', 'future', 'rate_limited', 'no_vehicle_state', 'rejected',
+          'bad_inbound', 'bad_vehicle_state', 'other_autopilots', 'link_errors')
 
 
 def load_signing_key(key: str, key_file: str) -> bytes | None:
@@ -64,13 +75,19 @@ def load_signing_key(key: str, key_file: str) -> bytes | None:
 
 
 class _Link:
-    """One pymavlink connection, opened and reopened with backoff by the owner's thread."""
+    """One pymavlink connection, opened and reopened with backoff by the link thread.
+
+    ``conn`` is replaced only under ``lock``, and every use of the connection (send, receive)
+    holds ``lock``: pymavlink's objects are not thread-safe, the pose callback sends while the
+    link thread receives. Reading ``conn is None`` without the lock is a single reference read.
+    """
 
     def __init__(self) -> None:
-        self.conn = None
+        self.conn: Any = None
         self.lock = threading.Lock()
         self.backoff = 0.5
         self.next_try = 0.0
+        self.opened_at = 0.0
         self.reconnects = 0
         self.last_error = ''
 
@@ -83,15 +100,23 @@ class MavlinkBridge(Node):
         self._values = self._validate(declare_parameters(self, BRIDGE_PARAMS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        # Appended by the link thread, queried by the pose callback: VehicleState holds its
+        # own lock around every deque (see its docstring).
         self.vehicle = VehicleState()
         self.link = _Link()
-        self.autopilot: tuple[int, int] | None = None   # (system, component) heard
-        self.last_heartbeat: float | None = None
-        self.counts = {k: 0 for k in ('sent', 'stale', 'rate_limited', 'no_vehicle_state',
-                                      'rejected', 'bad_inbound', 'link_errors')}
+        # Written by the link thread only; the executor reads whole references.
+        self.autopilot: tuple[int, int] | None = None   # (system, component) locked onto
+        self.last_heartbeat: float | None = None        # monotonic, of the locked autopilot
+        # Incremented from both threads (link errors from either, the rest from one or the
+        # other): `+=` on a dict item is a read-modify-write, so every increment and the
+        # diagnostics snapshot go through _count/_counts under _stats_lock.
+        self._stats_lock = threading.Lock()
+        self._counts = dict.fromkeys(COUNTS, 0)
         self.last_drop = ''
+        # Executor only: the pose callback and the diagnostics timer are in the node's default
+        # mutually exclusive callback group, so they never run at the same time.
         self._last_sent_wall = 0.0
-        self._last_sent_stamp: float | None = None
+        self._last_sent_ns: int | None = None
         self._latencies: deque[float] = deque(maxlen=200)
         self._sent_times: deque[float] = deque(maxlen=400)
         self._requested_streams = False
@@ -102,6 +127,18 @@ class MavlinkBridge(Node):
         self._running = True
         self._thread = threading.Thread(target=self._run_link, name='mavlink_link', daemon=True)
         self._thread.start()
+
+    # Counters -------------------------------------------------------------------------------
+
+    def _count(self, key: str) -> None:
+        with self._stats_lock:
+            self._counts[key] += 1
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """A snapshot of the counters (sent, dropped by reason, refused inbound, errors)."""
+        with self._stats_lock:
+            return dict(self._counts)
 
     # Parameters -----------------------------------------------------------------------------
 
@@ -128,26 +165,33 @@ class MavlinkBridge(Node):
             return SetParametersResult(successful=False, reason=str(err))
         relink = any(values[k] != self._values[k] for k in (
             'connection', 'baud', 'source_system', 'source_component', 'signing.key',
-            'signing.key_file', 'signing.link_id'))
+            'signing.key_file', 'signing.link_id', 'target_system'))
+        if values['profile'] != self._values['profile']:
+            self._requested_streams = False
+        if values['target_system'] != self._values['target_system']:
+            self.autopilot = self.last_heartbeat = None   # lock onto the new choice
         self._values = values
         if relink:
             self._close_link('parameters changed')
         return SetParametersResult(successful=True)
 
-    # Link -----------------------------------------------------------------------------------
+    # Link (link thread) ---------------------------------------------------------------------
 
     def _open_link(self) -> None:
         v = self._values
-        conn = mavutil.mavlink_connection(
-            v['connection'], baud=v['baud'], source_system=v['source_system'],
-            source_component=v['source_component'], dialect='common', autoreconnect=False)
+        conn = open_connection(v['connection'], v['baud'], v['source_system'],
+                               v['source_component'])
         key = load_signing_key(v['signing.key'], v['signing.key_file'])
         if key is not None:
             conn.setup_signing(key, sign_outgoing=True,
                                allow_unsigned_callback=lambda mav, msg_id: False,
                                link_id=v['signing.link_id'])
+            verify_signature_first(conn)
         with self.link.lock:
             self.link.conn = conn
+            self.link.opened_at = time.monotonic()
+            self.link.reconnects += 1
+            self.link.backoff = 0.5
         self._requested_streams = False
         self.get_logger().info(f'MAVLink link open on {v["connection"]}'
                                + (' (signed)' if key is not None else ''))
@@ -162,10 +206,16 @@ class MavlinkBridge(Node):
                 pass
             self.get_logger().warning(f'MAVLink link closed: {reason}')
 
-    def _link_failed(self, err: Exception) -> None:
-        self.counts['link_errors'] += 1
+    def _link_failed(self, err: Exception, opening: bool = False) -> None:
+        self._count('link_errors')
         self.link.last_error = f'{type(err).__name__}: {err}'
-        self._close_link(self.link.last_error)
+        if opening:
+            self.get_logger().error(
+                f'cannot open MAVLink link {self._values["connection"]}: '
+                f'{self.link.last_error}; retrying in {self.link.backoff:.1f} s',
+                throttle_duration_sec=5.0)
+        else:
+            self._close_link(self.link.last_error)
         self.link.next_try = time.monotonic() + self.link.backoff
         self.link.backoff = min(self.link.backoff * 2, 10.0)
 
@@ -179,17 +229,9 @@ class MavlinkBridge(Node):
                     continue
                 try:
                     self._open_link()
-                    self.link.backoff = 0.5
-                    self.link.reconnects += 1
+                    next_heartbeat = 0.0
                 except Exception as err:  # noqa: BLE001 - no route, port in use, no device
-                    self.counts['link_errors'] += 1
-                    self.link.last_error = f'{type(err).__name__}: {err}'
-                    self.get_logger().error(
-                        f'cannot open MAVLink link {self._values["connection"]}: '
-                        f'{self.link.last_error}; retrying in {self.link.backoff:.1f} s',
-                        throttle_duration_sec=5.0)
-                    self.link.next_try = now + self.link.backoff
-                    self.link.backoff = min(self.link.backoff * 2, 10.0)
+                    self._link_failed(err, opening=True)
                     continue
             try:
                 if now >= next_heartbeat:
@@ -210,6 +252,9 @@ class MavlinkBridge(Node):
             conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                                     mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                     mavutil.mavlink.MAV_STATE_ACTIVE)
+            if getattr(conn, 'portdead', False):
+                # pymavlink's serial write swallows the error of a vanished device.
+                raise OSError(f'serial device {self._values["connection"]} is gone')
 
     def _receive_some(self) -> bool:
         got = False
@@ -219,34 +264,31 @@ class MavlinkBridge(Node):
                 if conn is None:
                     return got
                 msg = conn.recv_msg()
+                source = conn.last_source if isinstance(conn, PeerUdpServer) else None
             if msg is None:
                 return got
             got = True
-            self._handle_inbound(msg)
+            self._handle_inbound(msg, conn, source)
         return got
 
-    def _handle_inbound(self, msg: Any) -> None:
+    def _handle_inbound(self, msg: Any, conn: Any, source: tuple[str, int] | None) -> None:
+        """One inbound message (link thread). ``source`` is its UDP address on udpin."""
         kind = msg.get_type()
         if kind == 'BAD_DATA':
-            self.counts['bad_inbound'] += 1
+            self._count('bad_inbound')
             return
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        want = self._values['target_system']
         if kind == 'HEARTBEAT':
             if msg.type in (mavutil.mavlink.MAV_TYPE_GCS,
                             mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER) or \
                     msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID:
                 return  # not an autopilot
-            if want and src[0] != want:
-                return
-            if self.autopilot is None or self.autopilot[0] != src[0]:
-                self.get_logger().info(f'autopilot heard: system {src[0]} component {src[1]}')
-            self.autopilot = src
-            self.last_heartbeat = time.monotonic()
-            self._request_streams()
+            if self._accept_autopilot(src, conn, source):
+                self.last_heartbeat = time.monotonic()
+                self._request_streams()
             return
-        if self.autopilot is None or src[0] != self.autopilot[0]:
-            return
+        if src != self.autopilot or (source is not None and source != conn.peer):
+            return      # not from the autopilot we listen to
         receipt = time.time()
         try:
             if kind == 'LOCAL_POSITION_NED':
@@ -261,8 +303,44 @@ class MavlinkBridge(Node):
                 with self.link.lock:
                     if self.link.conn is not None:
                         self.link.conn.mav.timesync_send(time.time_ns(), msg.ts1)
-        except (ValueError, TypeError, AttributeError):
-            self.counts['bad_inbound'] += 1
+        except ValueError as err:   # a NaN position, a zero quaternion: refused, counted
+            self._count('bad_vehicle_state')
+            self.get_logger().warning(f'vehicle state refused: {err}',
+                                      throttle_duration_sec=5.0)
+
+    def _accept_autopilot(self, src: tuple[int, int], conn: Any,
+                          source: tuple[str, int] | None) -> bool:
+        """Whether an autopilot heartbeat is the one we listen to; locks onto the first one.
+
+        With ``target_system`` 0 the first autopilot heard is locked onto for the node's life
+        (or until ``target_system`` changes): with two systems on the link, following the last
+        heartbeat would compose poses with the wrong vehicle's state. On udpin the autopilot's
+        address becomes the link's only peer; another address takes over only once the
+        current one has been silent for ``heartbeat_timeout_s`` (the autopilot restarted).
+        """
+        want = self._values['target_system']
+        if self.autopilot is None and (not want or src[0] == want):
+            self.autopilot = src
+            how = 'target_system' if want else 'target_system 0: the first autopilot heard'
+            self.get_logger().info(f'locked onto autopilot system {src[0]} component {src[1]} '
+                                   f'({how}); others are ignored')
+        if src != self.autopilot:
+            self._count('other_autopilots')
+            listening = (f'system {want}' if self.autopilot is None else
+                         f'system {self.autopilot[0]} component {self.autopilot[1]}')
+            self.get_logger().warning(
+                f'ignoring autopilot system {src[0]} component {src[1]}: listening to '
+                f'{listening}', throttle_duration_sec=10.0)
+            return False
+        if isinstance(conn, PeerUdpServer) and source != conn.peer:
+            silent = (self.last_heartbeat is None or time.monotonic() - self.last_heartbeat
+                      > self._values['heartbeat_timeout_s'])
+            if conn.peer is not None and not silent:
+                self._count('other_autopilots')
+                return False
+            conn.peer = source
+            self.get_logger().info(f'answering the autopilot at {source[0]}:{source[1]}')
+        return True
 
     def _request_streams(self) -> None:
         if self._requested_streams or self._values['profile'] != 'px4_local_ned':
@@ -280,29 +358,34 @@ class MavlinkBridge(Node):
         self._requested_streams = True
 
     def link_up(self) -> bool:
-        """True while the link is open and the autopilot's heartbeat is fresh."""
-        return (self.link.conn is not None and self.last_heartbeat is not None
-                and time.monotonic() - self.last_heartbeat < self._values['heartbeat_timeout_s'])
+        """True while the link is open and the autopilot's heartbeat, heard on this link (not
+        before it was reopened), is fresh."""
+        last = self.last_heartbeat
+        return (self.link.conn is not None and last is not None
+                and last >= self.link.opened_at
+                and time.monotonic() - last < self._values['heartbeat_timeout_s'])
 
-    # Poses ----------------------------------------------------------------------------------
+    # Poses (executor) -----------------------------------------------------------------------
 
     def _drop(self, key: str, reason: str) -> None:
-        self.counts[key] += 1
+        self._count(key)
         self.last_drop = reason
         self.get_logger().debug(reason)
 
     def _on_pose(self, msg: PoseStamped) -> None:
         v = self._values
-        stamp = stamp_to_seconds(msg.header.stamp)
-        now = self.get_clock().now().nanoseconds * 1e-9
-        age = now - stamp
-        if age > v['max_age_s']:
-            self._drop('stale', f'pose {age * 1e3:.0f} ms old (max_age_s {v["max_age_s"]})')
+        # Integer nanoseconds from the header to time_usec: float seconds since 1970 would
+        # keep only ~0.2 µs and round differently from the stamp's own microseconds.
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        age_s = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
+        if age_s > v['max_age_s']:
+            self._drop('stale', f'pose {age_s * 1e3:.0f} ms old (max_age_s {v["max_age_s"]})')
             return
-        if age < -0.5:
-            self._drop('stale', f'pose stamped {-age:.2f} s in the future (clock mismatch?)')
+        if age_s < -FUTURE_TOLERANCE_S:
+            # Refused, and not remembered: one bad stamp must not block the fresh poses.
+            self._drop('future', f'pose stamped {-age_s:.3f} s in the future (clock fault?)')
             return
-        if self._last_sent_stamp is not None and stamp <= self._last_sent_stamp:
+        if self._last_sent_ns is not None and stamp_ns <= self._last_sent_ns:
             self._drop('stale', 'pose not newer than the last one sent')
             return
         wall = time.monotonic()
@@ -310,63 +393,90 @@ class MavlinkBridge(Node):
             self._drop('rate_limited', f'rate limit {v["max_rate_hz"]} Hz')
             return
         p, o = msg.pose.position, msg.pose.orientation
-        vehicle = None
-        if v['profile'] == 'px4_local_ned':
-            vehicle = self.vehicle.at(stamp)
-            if vehicle is None:
-                self._drop('no_vehicle_state', 'no vehicle position/attitude at the image time')
-                return
         try:
+            vehicle = None
+            if v['profile'] == 'px4_local_ned':
+                vehicle = self.vehicle.at(stamp_ns * 1e-9)
+                if vehicle is None:
+                    self._drop('no_vehicle_state',
+                               'no vehicle position/attitude at the image time')
+                    return
             fields = landing_target_fields(
-                v['profile'], [p.x, p.y, p.z], [o.x, o.y, o.z, o.w], int(round(stamp * 1e6)),
+                v['profile'], [p.x, p.y, p.z], [o.x, o.y, o.z, o.w], stamp_ns // 1000,
                 (v['marker.width'], v['marker.height']), v['target_num'], vehicle)
         except ValueError as err:
             self._drop('rejected', f'pose not sendable: {err}')
             return
         with self.link.lock:
             conn = self.link.conn
-            if conn is None:
-                self._drop('rejected', 'MAVLink link is down')
+            if conn is None or (isinstance(conn, PeerUdpServer) and conn.peer is None):
+                self._drop('rejected', 'MAVLink link is down (or no autopilot heard on udpin)')
                 return
             try:
                 conn.mav.landing_target_send(**fields)
             except Exception as err:  # noqa: BLE001 - the link thread reconnects
-                self.counts['link_errors'] += 1
+                self._count('link_errors')
                 self.last_drop = f'send failed: {err}'
                 return
         self._last_sent_wall = wall
-        self._last_sent_stamp = stamp
-        self.counts['sent'] += 1
+        self._last_sent_ns = stamp_ns
+        self._count('sent')
         self._sent_times.append(wall)
-        self._latencies.append((self.get_clock().now().nanoseconds * 1e-9 - stamp) * 1e3)
+        self._latencies.append((self.get_clock().now().nanoseconds - stamp_ns) * 1e-6)
 
-    # Diagnostics ----------------------------------------------------------------------------
+    # Diagnostics (executor) -----------------------------------------------------------------
+
+    def _link_status(self, now: float) -> tuple[bytes, str]:
+        """Level and message of the link, from down to healthy."""
+        conn = self.link.conn
+        if conn is None:
+            return DiagnosticStatus.ERROR, f'link down: {self.link.last_error}'
+        if self.link_up():
+            return DiagnosticStatus.OK, f'linked to system {self.autopilot[0]}'
+        silent = now - max(self.link.opened_at, self.last_heartbeat or 0.0)
+        if silent < self._values['heartbeat_timeout_s']:
+            return DiagnosticStatus.WARN, 'link open, waiting for the autopilot heartbeat'
+        if isinstance(conn, PeerUdpServer) and conn.peer is None:
+            return DiagnosticStatus.ERROR, (f'listening, no autopilot heartbeat for '
+                                            f'{silent:.0f} s')
+        hint = (' (PX4 answers only the first address it heard on a UDP link: a restarted '
+                'bridge on udpout: has a new port; use udpin:)'
+                if str(self._values['connection']).startswith('udpout:') else '')
+        return DiagnosticStatus.ERROR, (f'sending but no heartbeat from the autopilot for '
+                                        f'{silent:.0f} s{hint}')
 
     def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
         st = DiagnosticStatus()
         st.name = f'{self.get_name()}: MAVLink link'
         st.hardware_id = str(self._values['connection'])
-        hb_age = (time.monotonic() - self.last_heartbeat) if self.last_heartbeat else math.inf
-        if self.link.conn is None:
-            st.level, st.message = DiagnosticStatus.ERROR, f'link down: {self.link.last_error}'
-        elif not self.link_up():
-            st.level, st.message = DiagnosticStatus.WARN, 'no autopilot heartbeat'
-        else:
-            st.level, st.message = DiagnosticStatus.OK, f'linked to system {self.autopilot[0]}'
-        now = time.monotonic()
+        st.level, st.message = self._link_status(now)
+        hb_age = (now - self.last_heartbeat) if self.last_heartbeat else float('inf')
         rate = sum(1 for t in self._sent_times if now - t < 5.0) / 5.0
         lat = sorted(self._latencies)
-        median = lat[len(lat) // 2] if lat else math.nan
+        median = lat[len(lat) // 2] if lat else float('nan')
+        counts = self.counts
+        conn = self.link.conn
+        signing = getattr(getattr(conn, 'mav', None), 'signing', None)
+        refused = signing.reject_count if signing is not None and signing.secret_key else 0
+        peer = conn.peer if isinstance(conn, PeerUdpServer) else None
         st.values = [KeyValue(key=k, value=str(val)) for k, val in (
             ('profile', self._values['profile']),
+            ('autopilot', 'none yet' if self.autopilot is None else
+             f'system {self.autopilot[0]} component {self.autopilot[1]}'
+             + (f' at {peer[0]}:{peer[1]}' if peer else '')),
             ('autopilot heartbeat age (s)', f'{hb_age:.2f}'),
-            ('sent', self.counts['sent']), ('send rate (Hz)', f'{rate:.2f}'),
-            ('dropped stale', self.counts['stale']),
-            ('dropped rate limit', self.counts['rate_limited']),
-            ('dropped no vehicle state', self.counts['no_vehicle_state']),
-            ('rejected', self.counts['rejected']),
-            ('bad inbound messages', self.counts['bad_inbound']),
-            ('link errors', self.counts['link_errors']),
+            ('sent', counts['sent']), ('send rate (Hz)', f'{rate:.2f}'),
+            ('dropped stale', counts['stale']),
+            ('dropped future stamp', counts['future']),
+            ('dropped rate limit', counts['rate_limited']),
+            ('dropped no vehicle state', counts['no_vehicle_state']),
+            ('rejected', counts['rejected']),
+            ('bad inbound messages', counts['bad_inbound']),
+            ('vehicle-state samples refused', counts['bad_vehicle_state']),
+            ('other autopilots ignored', counts['other_autopilots']),
+            ('signatures refused', refused),
+            ('link errors', counts['link_errors']),
             ('reconnects', self.link.reconnects),
             ('last drop', self.last_drop),
             ('pipeline latency median (ms), image to send: set PLND_LAG', f'{median:.1f}'),

@@ -107,14 +107,12 @@ def run_demo(bag: Path, out: Path) -> int:
     # The stream against the bag's ground truth (the replay has read it, by image stamp).
     truth = {r.stamp_ns // 1000: r.truth_position for r in result.frames
              if r.truth_position is not None}
-    keys = np.array(sorted(truth))
     ext = PipelineConfig.default().extrinsics
     errs = []
     for m in targets:
-        # time_usec went through float seconds: match to the nearest truth stamp.
-        k = int(keys[np.argmin(np.abs(keys - m.time_usec))]) if len(keys) else None
-        if k is not None and abs(k - m.time_usec) <= 2:
-            true_frd = FLU_TO_FRD @ ext.point_to_vehicle(truth[k])
+        # The bridge sends the header stamp's integer nanoseconds // 1000: an exact key.
+        if m.time_usec in truth:
+            true_frd = FLU_TO_FRD @ ext.point_to_vehicle(truth[m.time_usec])
             errs.append(np.linalg.norm(np.array([m.x, m.y, m.z]) - true_frd)
                         / np.linalg.norm(true_frd))
     if targets:

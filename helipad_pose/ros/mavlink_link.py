@@ -1,0 +1,123 @@
+"""The bridge's MAVLink transport: pymavlink connections made safe for a link to a vehicle.
+
+No rclpy here. Two things pymavlink 2.4.50 does that a link to a flying vehicle must not:
+
+- **Signing.** Its ``check_signature`` stores a stream's timestamp *before* it verifies the
+  signature, so one packet signed with a wrong key but a timestamp far in the future (same link
+  id, system and component as the autopilot) makes every later genuine packet look like a
+  replay: the autopilot is locked out for good. :func:`verify_signature_first` replaces the
+  check on one connection: the signature is verified first, and only a verified packet's
+  timestamp is accepted (replays and unsigned packets stay refused).
+- **udpin.** Its UDP server sends every packet to every address that ever sent it one byte, and
+  that list never shrinks. :class:`PeerUdpServer` sends only to one peer, the autopilot's
+  address, which the bridge sets once it tracks the autopilot's heartbeat; before that it sends
+  nothing. Each message keeps the address it came from (``last_source``).
+"""
+
+from __future__ import annotations
+
+import errno
+import hashlib
+import hmac
+import os
+import types
+from collections import deque
+from typing import Any
+
+os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink 2 framing
+
+from pymavlink import mavutil  # noqa: E402
+
+#: pymavlink's rule for a stream it has not seen: accepted if at most one minute behind ours
+#: (signing timestamps count 10 µs).
+NEW_STREAM_SLACK = 6000 * 1000
+
+
+def _check_signature(mav: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+    """MAVLink 2 signature check that verifies the signature before trusting the timestamp.
+
+    The packet ends with link id (1 byte), timestamp (6 bytes, little-endian, 10 µs units)
+    and signature (6 bytes) = the first 48 bits of SHA-256(secret + packet up to the signature).
+    """
+    signing = mav.signing
+    digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
+    if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+        return False                      # forged or corrupt: nothing about it is remembered
+    tlow, thigh = mav.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+    timestamp = tlow + (thigh << 32)
+    stream = (msgbuf[-13], src_system, src_component)
+    last = signing.stream_timestamps.get(stream)
+    if last is not None:
+        if timestamp <= last:
+            return False                  # a replay (or a reordered duplicate)
+    elif timestamp + NEW_STREAM_SLACK < signing.timestamp:
+        return False                      # a new stream far in the past: a replay
+    signing.stream_timestamps[stream] = timestamp
+    signing.timestamp = max(signing.timestamp, timestamp)
+    return True
+
+
+def verify_signature_first(conn: Any) -> None:
+    """Replace pymavlink's signature check on ``conn`` (after ``setup_signing``)."""
+    conn.mav.check_signature = types.MethodType(_check_signature, conn.mav)
+
+
+class PeerUdpServer(mavutil.mavudp):
+    """A ``udpin:`` link that answers one peer (``peer``), not every address that wrote to it.
+
+    Reads one datagram at a time and parses all of it, so each message is known with the
+    address that sent it (``last_source`` after ``recv_msg``).
+    """
+
+    def __init__(self, address: str, source_system: int, source_component: int) -> None:
+        super().__init__(address, input=True, source_system=source_system,
+                         source_component=source_component)
+        self.peer: tuple[str, int] | None = None
+        self.last_source: tuple[str, int] | None = None
+        self._pending: deque[tuple[Any, tuple[str, int]]] = deque()
+
+    def recv_msg(self) -> Any:
+        """The next message, or None when nothing is waiting."""
+        self.pre_message()
+        if not self._pending:
+            try:
+                data, source = self.port.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+            except BlockingIOError:
+                return None
+            except OSError as err:
+                if err.errno == errno.ECONNREFUSED:
+                    return None
+                raise
+            for msg in self.mav.parse_buffer(data) or []:
+                self._pending.append((msg, source))
+            if not self._pending:
+                return None
+        msg, self.last_source = self._pending.popleft()
+        self.post_message(msg)
+        return msg
+
+    def write(self, buf: bytes) -> None:
+        """Send to the peer only; nothing before a peer is known."""
+        if self.peer is None:
+            return
+        try:
+            self.port.sendto(buf, self.peer)
+        except OSError:
+            pass   # as pymavlink's UDP links: a lost datagram, the heartbeat tells the rest
+
+
+def open_connection(connection: str, baud: int, source_system: int,
+                    source_component: int) -> Any:
+    """A pymavlink connection for the bridge's ``connection`` string (udpin: -> PeerUdpServer).
+
+    Raises:
+        OSError, ValueError, serial.SerialException: when it cannot be opened.
+    """
+    for prefix in ('udpin:', 'udp:'):   # pymavlink reads 'udp:' as udpin as well
+        if connection.startswith(prefix):
+            mavutil.set_dialect('common')
+            return PeerUdpServer(connection[len(prefix):], source_system, source_component)
+    return mavutil.mavlink_connection(connection, baud=baud, source_system=source_system,
+                                      source_component=source_component, dialect='common',
+                                      autoreconnect=False)
+
