@@ -33,6 +33,8 @@
     heading_hint: [0.0, -1.0, 0.0]   # marker +y toward the image top unless a recent estimate
     reference_timeout_s: 1.0
     no_detection_warn_s: 2.0
+    rectified: false           # true for image_rect input: P and no distortion
+    expected_rate_hz: 0.0      # camera rate to count lost frames; 0 = from the stamps; read-only
     qos_depth: 1               # read-only
     subscribe_compressed: false  # read-only
 

@@ -89,3 +89,69 @@ def test_rescaled_camera_keeps_geometry(camera):
     p = np.array([[0.2, 0.1, 5.0]])
     full_px = camera.project(p)[0]
     np.testing.assert_allclose(half.project(p)[0], (full_px + 0.5) / 2 - 0.5, atol=1e-9)
+
+
+def _info(cam, P=None, binning=(0, 0), roi=(0, 0, 0, 0)):
+    """A duck-typed CameraInfo of ``cam`` (full sensor) with optional P, binning and roi."""
+    P = np.hstack([cam.K, np.zeros((3, 1))]) if P is None else np.asarray(P)
+    return SimpleNamespace(
+        width=cam.width, height=cam.height, k=cam.K.ravel().tolist(), d=cam.D.tolist(),
+        distortion_model=cam.distortion_model, p=P.ravel().tolist(),
+        binning_x=binning[0], binning_y=binning[1],
+        roi=SimpleNamespace(x_offset=roi[0], y_offset=roi[1], width=roi[2], height=roi[3]))
+
+
+RAW = Camera.from_intrinsics(900.0, 905.0, 641.0, 479.0, 1280, 960,
+                             D=[-0.25, 0.08, 0.0005, -0.0004, 0.0])
+POINTS = np.array([[0.4, -0.3, 3.0], [-0.6, 0.5, 4.0], [0.05, 0.02, 2.0], [1.0, 0.7, 5.0]])
+
+
+def test_rectified_input_uses_P_without_distortion():
+    P = np.array([[850.0, 0, 630.0, 0], [0, 850.0, 470.0, 0], [0, 0, 1, 0]])
+    raw = Camera.from_camera_info(_info(RAW, P))
+    assert raw.has_distortion and raw.fx == 900.0            # image_raw: K and D
+    rect = Camera.from_camera_info(_info(RAW, P), rectified=True)
+    assert not rect.has_distortion
+    np.testing.assert_array_equal(rect.K, P[:, :3])
+    # A stereo right camera's P carries the baseline in its fourth column: the pose stays in
+    # this camera's own rectified frame, so the 3x3 part is all that is used.
+    P_right = P.copy()
+    P_right[0, 3] = -850.0 * 0.12
+    np.testing.assert_array_equal(Camera.from_camera_info(_info(RAW, P_right), True).K, P[:, :3])
+    with pytest.raises(CalibrationError, match='P = 0'):
+        Camera.from_camera_info(_info(RAW, np.zeros((3, 4))), rectified=True)
+
+
+@pytest.mark.parametrize('binning, roi', [
+    ((2, 2), (0, 0, 0, 0)), ((1, 1), (200, 120, 640, 480)), ((2, 2), (200, 120, 640, 480)),
+    ((4, 2), (0, 0, 1280, 960)), ((0, 0), (0, 0, 0, 0))],
+    ids=['binning2', 'roi', 'roi+binning2', 'binning4x2', 'none'])
+def test_binning_and_roi_follow_the_camera_info_conventions(binning, roi):
+    """A pixel of the delivered image is a window of sensor pixels: binned pixel u covers
+    sensor pixels roi_x + b*u ... roi_x + b*u + b - 1 (centres at integer coordinates)."""
+    cam = Camera.from_camera_info(_info(RAW, binning=binning, roi=roi))
+    bx, by = max(binning[0], 1), max(binning[1], 1)
+    rw, rh = (roi[2], roi[3]) if roi[2] else (RAW.width, RAW.height)
+    assert (cam.width, cam.height) == (rw // bx, rh // by)
+    full = RAW.project(POINTS)
+    expected = np.column_stack([(full[:, 0] - roi[0] - (bx - 1) / 2) / bx,
+                                (full[:, 1] - roi[1] - (by - 1) / 2) / by])
+    np.testing.assert_allclose(cam.project(POINTS), expected, atol=1e-9)
+    np.testing.assert_allclose(cam.pixels_to_normalized(expected),
+                               POINTS[:, :2] / POINTS[:, 2:], atol=1e-9)
+
+
+def test_roi_may_put_the_principal_point_outside_the_crop():
+    cam = Camera.from_camera_info(_info(RAW, roi=(700, 520, 400, 300)))
+    assert cam.K[0, 2] < 0 and cam.K[1, 2] < 0       # a corner crop: legitimate
+
+
+@pytest.mark.parametrize('binning, roi, message', [
+    ((-1, 1), (0, 0, 0, 0), 'binning'),
+    ((1, 1), (1000, 0, 640, 480), 'not inside'),
+    ((1, 1), (0, 0, 0, 480), 'not inside'),
+    ((2000, 1), (0, 0, 0, 0), 'empty'),
+])
+def test_invalid_binning_and_roi(binning, roi, message):
+    with pytest.raises(CalibrationError, match=message):
+        Camera.from_camera_info(_info(RAW, binning=binning, roi=roi))

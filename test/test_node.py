@@ -14,14 +14,16 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import CameraInfo, Image
+from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
-from helipad_pose import Camera, Extrinsics
+from helipad_pose import Camera, Extrinsics, HelipadError
 from helipad_pose.core.evaluation import orientation_error_deg
 from helipad_pose.core.frames import matrix_from_quaternion
 from helipad_pose.ros.node import HelipadPoseNode
 from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
+
+pytestmark = pytest.mark.ros
 
 CAMERA = Camera.from_intrinsics(520.0, 520.0, 319.5, 239.5, 640, 480)
 R_TRUE, T_TRUE = look_at_pose(14.0, 25.0, 15.0, roll_deg=5.0, offset=(0.05, 0.02))
@@ -30,9 +32,10 @@ FRAME = render(CAMERA, R_TRUE, T_TRUE, Scene(), Imaging(blur_sigma=0.7, noise_si
 EMPTY = render(CAMERA, R_TRUE, T_TRUE, Scene(show_h=False), Imaging(noise_sigma=2), seed=4)
 
 
-def info_msg(camera=CAMERA, frame_id='camera_optical'):
+def info_msg(camera=CAMERA, frame_id='camera_optical', stamp=(0, 0)):
     m = CameraInfo()
     m.header.frame_id = frame_id
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
     m.width, m.height = camera.width, camera.height
     m.k = [float(v) for v in camera.K.ravel()]
     m.d = [float(v) for v in camera.D]
@@ -96,16 +99,17 @@ class Harness:
 
     def send(self, image, info=True):
         if info:
-            msg = info if isinstance(info, CameraInfo) else info_msg()
-            key = (msg.width, msg.height)
-            deadline = time.monotonic() + 5.0
-            # Best-effort delivery: repeat the calibration until the node has it.
-            while time.monotonic() < deadline:
-                self.info_pub.publish(msg)
-                if self.spin_until(lambda: key in self.node._info
-                                   and list(self.node._info[key][0].k) == list(msg.k), 0.2):
-                    break
+            self.send_info(info if isinstance(info, CameraInfo) else info_msg())
         self.img_pub.publish(image)
+
+    def send_info(self, msg):
+        """Publish a calibration until the node has it (best-effort delivery)."""
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            self.info_pub.publish(msg)
+            if self.spin_until(lambda: self.node._infos.has(msg), 0.2):
+                return
+        raise AssertionError('the node did not receive the camera_info')
 
     def close(self):
         self.executor.shutdown()
@@ -219,8 +223,10 @@ def test_bad_input_is_rejected_and_the_node_survives(harness):
     h.send(good, info=bad_info)
     h.spin_until(lambda: 'camera_info' in h.node.stats.last_rejection
                  and h.node.stats.rejected >= 2, 3.0)
-    h.node._info.clear()
-    h.send(good, info=info_msg())   # valid calibration again
+    h.node._infos.clear()
+    h.send(good, info=info_msg())   # valid calibration again: a pose, before the bad frames
+    assert h.spin_until(lambda: h.poses)
+    h.poses.clear()
     broken = []
     m = image_msg(FRAME.image, 'bgr8')
     m.data = m.data[:1000]                                     # truncated
@@ -307,6 +313,7 @@ def test_parameter_updates_at_runtime(harness):
     assert len(h.poses) == n
 
 
+@pytest.mark.slow
 def test_sustained_60hz_load_keeps_latency_bounded():
     """60 Hz of 640x480 for 10 s: the node keeps up or drops old frames; latency stays
     bounded and memory flat."""
@@ -332,3 +339,224 @@ def test_sustained_60hz_load_keeps_latency_bounded():
         assert processed + h.node.stats.dropped + 5 >= sent * 0.5
     finally:
         h.close()
+
+
+# ROS conventions (issue 12) -----------------------------------------------------------------
+
+def _cam_pose_error(h, n=1):
+    """(relative position error, orientation error deg) of the n-th camera-frame pose."""
+    assert h.spin_until(lambda: len(h.cam_poses) >= n), h.node.stats.last_rejection
+    msg = h.cam_poses[n - 1]
+    p, o = msg.pose.position, msg.pose.orientation
+    err = np.linalg.norm(np.array([p.x, p.y, p.z]) - T_TRUE) / np.linalg.norm(T_TRUE)
+    return err, orientation_error_deg(matrix_from_quaternion([o.x, o.y, o.z, o.w]), R_TRUE)
+
+
+def test_rectified_input_uses_P_and_no_distortion():
+    """image_rect with its camera_info (K and D of the raw lens, P of the rectified image):
+    with ``rectified`` the node uses P and the pose is right; read as raw it is not."""
+    lens = Camera.from_intrinsics(560.0, 558.0, 322.0, 238.0, 640, 480,
+                                  D=[-0.28, 0.09, 0.0008, -0.0006, 0.0])
+    info = info_msg(lens)
+    info.p = [float(v) for v in np.hstack([CAMERA.K, np.zeros((3, 1))]).ravel()]  # P != K
+    h = Harness([Parameter('rectified', value=True)])
+    try:
+        h.connect()
+        h.send(image_msg(FRAME.image, 'bgr8', stamp=(50, 0)), info=info)
+        err, rot = _cam_pose_error(h)
+        assert err < 0.01 and rot < 0.7
+        # The same image read as raw (K and D): the distortion is applied a second time.
+        assert h.node.set_parameters([Parameter('rectified', value=False)])[0].successful
+        before = len(h.node.stats.processed)
+        h.send(image_msg(FRAME.image, 'bgr8', stamp=(51, 0)), info=info)
+        assert h.spin_until(lambda: len(h.node.stats.processed) > before)
+        h.spin_until(lambda: len(h.cam_poses) > 1, 0.5)
+        assert len(h.cam_poses) == 1 or _cam_pose_error(h, 2)[0] > 0.03   # none, or wrong
+    finally:
+        h.close()
+
+
+FULL = Camera.from_intrinsics(1040.0, 1040.0, 639.5, 479.5, 1280, 960)
+FULL_DISTORTED = Camera.from_intrinsics(1040.0, 1036.0, 645.0, 470.0, 1280, 960,
+                                        D=[-0.2, 0.05, 0.0005, -0.0004, 0.0])
+
+
+def _full_resolution_view(camera):
+    """The scene of FRAME rendered on the full 1280x960 sensor."""
+    return render(camera, R_TRUE, T_TRUE, Scene(), Imaging(blur_sigma=1.2, noise_sigma=2,
+                                                           colour=True), seed=3).image
+
+
+@pytest.mark.parametrize('case', ['binning2', 'roi', 'roi-distorted'])
+def test_binning_and_roi_give_the_right_pose(case):
+    """CameraInfo K/D/P describe the full sensor; a decimated or cropped image (what
+    image_proc's crop_decimate sends) carries binning_x/y and roi, and must give the pose."""
+    camera = FULL_DISTORTED if case == 'roi-distorted' else FULL
+    full = _full_resolution_view(camera)
+    info = info_msg(camera)
+    if case == 'binning2':
+        image = cv2.resize(full, (640, 480), interpolation=cv2.INTER_AREA)   # 2x2 means
+        info.binning_x = info.binning_y = 2
+    else:
+        square = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])   # metres
+        corners = camera.project((R_TRUE[:, :2] @ square.T).T + T_TRUE)
+        x0, y0 = (np.maximum(corners.min(axis=0) - 60, 0)).astype(int)
+        w, h_ = 720, 560
+        assert x0 + w <= 1280 and y0 + h_ <= 960 and corners.max(axis=0)[0] < x0 + w
+        image = np.ascontiguousarray(full[y0:y0 + h_, x0:x0 + w])
+        info.roi.x_offset, info.roi.y_offset = int(x0), int(y0)
+        info.roi.width, info.roi.height = w, h_
+    h = Harness()
+    try:
+        h.connect()
+        h.send(image_msg(image, 'bgr8', stamp=(60, 0)), info=info)
+        err, rot = _cam_pose_error(h)
+        assert err < 0.01 and rot < 0.7
+    finally:
+        h.close()
+
+
+def test_image_is_paired_with_the_camera_info_of_its_stamp(harness):
+    """Two calibrations of one size: the image takes the one with its own stamp, not the
+    latest; an image whose stamp has none takes the latest."""
+    h = harness
+    zoomed = Camera.from_intrinsics(572.0, 572.0, 319.5, 239.5, 640, 480)   # 10 % longer
+    h.send_info(info_msg(CAMERA, stamp=(70, 0)))
+    h.send_info(info_msg(zoomed, stamp=(71, 0)))                     # now the latest
+    h.img_pub.publish(image_msg(FRAME.image, 'bgr8', stamp=(70, 0)))
+    err, _ = _cam_pose_error(h)
+    assert err < 0.01
+    h.img_pub.publish(image_msg(FRAME.image, 'bgr8', stamp=(72, 0)))  # no info of its stamp
+    assert h.spin_until(lambda: len(h.cam_poses) >= 2), h.node.stats.last_rejection
+    z = h.cam_poses[1].pose.position.z
+    assert z == pytest.approx(1.1 * T_TRUE[2], rel=0.01)              # the latest, zoomed
+
+
+def test_camera_info_qos_can_be_overridden():
+    name = 'qos_overrides./camera_info.subscription.reliability'
+    h = Harness([Parameter(name, value='reliable')])
+    try:
+        infos = [i for i in h.node.get_subscriptions_info_by_topic('/camera_info')
+                 if i.node_name == 'helipad_pose_node']
+        assert len(infos) == 1
+        assert infos[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    finally:
+        h.close()
+
+
+# Hostile input (issue 10) -------------------------------------------------------------------
+
+def test_compressed_image_declaring_40000x40000_is_refused_in_one_line():
+    """Case 10: the declared size is read from the header before decoding; one line."""
+    from test_image import _png_declaring
+    h = Harness([Parameter('subscribe_compressed', value=True)])
+    try:
+        pub = h.peer.create_publisher(CompressedImage, 'image/compressed',
+                                      qos_profile_sensor_data)
+        assert h.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+        h.send_info(info_msg())
+        msg = CompressedImage(format='png', data=_png_declaring(40000, 40000))
+        msg.header.stamp.sec = 80
+        before = h.node.stats.rejected
+        pub.publish(msg)
+        assert h.spin_until(lambda: h.node.stats.rejected > before, 5.0)
+        reason = h.node.stats.last_rejection
+        assert '40000x40000' in reason and 'internal error' not in reason
+        assert '\n' not in reason and len(reason) < 160
+        good = CompressedImage(format='png', data=cv2.imencode('.png', FRAME.image)[1].tobytes())
+        good.header.stamp.sec = 81
+        pub.publish(good)
+        err, _ = _cam_pose_error(h)
+        assert err < 0.01
+    finally:
+        h.close()
+
+
+def test_camera_info_cache_is_bounded_and_messages_short(harness):
+    """Case 11: a peer cycling through 3000 image sizes costs little memory, and the
+    rejection and diagnostics texts stay short."""
+    import tracemalloc
+    h = harness
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        for n in range(3000):
+            cam = Camera.from_intrinsics(500.0, 500.0, 100.0, 80.0, 200 + n, 160 + n)
+            h.node._on_camera_info(info_msg(cam))        # what the executor calls
+        grown = tracemalloc.get_traced_memory()[0] - base
+    finally:
+        tracemalloc.stop()
+    assert grown < 1_000_000, f'{grown} bytes for 3000 camera_info sizes'
+    before = h.node.stats.rejected
+    h.img_pub.publish(image_msg(FRAME.image, 'bgr8'))
+    assert h.spin_until(lambda: h.node.stats.rejected > before, 5.0)
+    assert 'no camera_info for a 640x480' in h.node.stats.last_rejection
+    assert len(h.node.stats.last_rejection) < 160
+    h.diags.clear()
+    _, values = _diag(h)
+    assert max(len(v) for v in values.values()) < 160
+
+
+def test_frames_lost_before_the_node_are_counted(harness):
+    """Case 12: frames that never reach the callback show as gaps in the header stamps of a
+    30 Hz camera: diagnostics say received vs expected."""
+    h = harness
+    h.send_info(info_msg())
+    sent = [i for i in range(44) if i % 3 != 2]          # every third frame lost upstream
+    for i in sent:
+        before = h.node.stats.received
+        stamp = divmod(300 * 10**9 + round(i * 1e9 / 30), 10**9)
+        for _ in range(20):                              # best effort: until it arrives
+            h.img_pub.publish(image_msg(FRAME.image, 'bgr8', stamp=stamp))
+            if h.spin_until(lambda: h.node.stats.received > before, 0.25):
+                break
+    s = h.node.stats.snapshot()
+    assert s['received'] == len(sent) == 30
+    assert s['lost_upstream'] == 44 - 30
+    assert s['frame_period_ms'] == pytest.approx(1000 / 30, rel=1e-6)
+    assert (s['received_window'], s['expected_window']) == (30, 44)
+    h.diags.clear()
+    st, values = _diag(h)
+    assert values['frames lost before the node (from stamp gaps)'] == '14'
+    received, expected = (int(v) for v in
+                          values['frames received / expected (last 5 s)'].split(' / '))
+    assert expected - received == 14
+    assert st.level == DiagnosticStatus.WARN and 'lost before the node' in st.message
+
+
+def test_camera_info_inserts_race_with_the_worker(harness):
+    """Case 18: the executor thread stores camera_info while the worker pairs an image with
+    it. Before, the worker iterated the dict being inserted into ('dictionary changed size
+    during iteration', reported as an internal error)."""
+    import sys
+    import threading
+    from helipad_pose.ros import node as node_module
+    h = harness
+    odd = image_msg(np.zeros((48, 64), np.uint8), 'mono8')            # a size never calibrated
+    stop, errors = threading.Event(), []
+
+    def insert():
+        n = 0
+        while not stop.is_set():
+            h.node._on_camera_info(info_msg(Camera.from_intrinsics(
+                500.0, 500.0, 100.0, 80.0, 200 + n % 4000, 160)))
+            n += 1
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)
+    th = threading.Thread(target=insert)
+    th.start()
+    try:
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline and not errors:
+            try:
+                h.node._process(node_module._Frame(odd, time.monotonic()))
+            except HelipadError:
+                pass
+            except Exception as err:  # noqa: BLE001 - what the test looks for
+                errors.append(err)
+    finally:
+        stop.set()
+        th.join()
+        sys.setswitchinterval(old)
+    assert not errors, errors[0]

@@ -63,7 +63,7 @@ class Camera:
 
     def __post_init__(self) -> None:
         K = _as_matrix(self.K, (3, 3), 'camera matrix K')
-        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        fx, fy = K[0, 0], K[1, 1]
         if not (fx > 0 and fy > 0):
             raise CalibrationError(f'focal lengths must be > 0, got fx={fx}, fy={fy}')
         if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
@@ -86,15 +86,21 @@ class Camera:
         width, height = int(self.width), int(self.height)
         if width < 0 or height < 0:
             raise CalibrationError(f'image size must be >= 0, got {width}x{height}')
-        if width and height and not (0 <= cx <= width and 0 <= cy <= height):
-            raise CalibrationError(
-                f'principal point ({cx:.1f}, {cy:.1f}) outside the {width}x{height} image')
         K.setflags(write=False)
         D.setflags(write=False)
         object.__setattr__(self, 'K', K)
         object.__setattr__(self, 'D', D)
         object.__setattr__(self, 'width', width)
         object.__setattr__(self, 'height', height)
+
+    def _check_principal_point(self) -> 'Camera':
+        # A full-sensor calibration has its principal point on the sensor; a region of it (an
+        # ROI crop) need not, so only the constructors of full calibrations check this.
+        cx, cy, w, h = self.K[0, 2], self.K[1, 2], self.width, self.height
+        if w and h and not (0 <= cx <= w and 0 <= cy <= h):
+            raise CalibrationError(f'principal point ({cx:.1f}, {cy:.1f}) outside the {w}x{h} '
+                                   'image')
+        return self
 
     # Construction ---------------------------------------------------------------------------
 
@@ -105,7 +111,7 @@ class Camera:
         """Camera from focal lengths and principal point (pixels)."""
         K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
         return cls(K=K, D=np.asarray(D, dtype=float), distortion_model=distortion_model,
-                   width=width, height=height)
+                   width=width, height=height)._check_principal_point()
 
     @classmethod
     def from_fov(cls, width: int, height: int, hfov_deg: float, **kwargs: Any) -> 'Camera':
@@ -115,20 +121,59 @@ class Camera:
                                    **kwargs)
 
     @classmethod
-    def from_camera_info(cls, msg: Any) -> 'Camera':
-        """Camera from a ``sensor_msgs/CameraInfo`` (rclpy message or rosbags dataclass).
+    def from_camera_info(cls, msg: Any, rectified: bool = False) -> 'Camera':
+        """The camera of the images that come with a ``sensor_msgs/CameraInfo``.
+
+        Duck-typed: rclpy messages and rosbags dataclasses alike. Follows the CameraInfo
+        conventions (and image_geometry's PinholeCameraModel):
+
+        * ``rectified=False`` (``image_raw``): K and the distortion D.
+        * ``rectified=True`` (``image_rect``, image_proc's output): the left 3x3 of the
+          projection matrix P and no distortion: the image is already undistorted, and P is
+          the camera matrix of the rectified image (it may differ from K). P's fourth column
+          (a stereo baseline) is not used: the pose is in this camera's own rectified optical
+          frame, which is the image's ``frame_id`` by ROS convention; the rectification
+          rotation R (identity for a monocular camera) is not applied.
+        * K, D and P are for the full sensor; ``roi`` (a window of it, in full-resolution
+          pixels, all zero = the full sensor) and ``binning_x/y`` (0 or 1 = none) say which
+          part of it the image shows and how subsampled. The returned camera is that of the
+          delivered image, ``roi.width // binning_x`` x ``roi.height // binning_y`` pixels.
 
         Raises:
-            CalibrationError: on a zero/NaN K, wrong array sizes or an unknown model.
+            CalibrationError: a zero/NaN matrix, wrong array sizes, an unknown model, no P for
+                a rectified image, an ROI outside the sensor or an invalid binning.
         """
         try:
-            k, d, model = msg.k, msg.d, msg.distortion_model
-            width, height = msg.width, msg.height
+            width, height = int(msg.width), int(msg.height)
+            k, d, model = msg.k, msg.d, str(msg.distortion_model) or 'plumb_bob'
+            P = _as_matrix(msg.p, (3, 4), 'projection matrix P') if rectified else None
+            bx, by = int(getattr(msg, 'binning_x', 0)), int(getattr(msg, 'binning_y', 0))
+            roi = getattr(msg, 'roi', None)
+            x0, y0, rw, rh = ((0, 0, 0, 0) if roi is None else
+                              (int(roi.x_offset), int(roi.y_offset), int(roi.width),
+                               int(roi.height)))
         except AttributeError as err:
             raise CalibrationError(f'not a CameraInfo: {err}') from err
-        return cls(K=np.asarray(k, dtype=float), D=np.asarray(d, dtype=float),
-                   distortion_model=str(model) or 'plumb_bob', width=int(width),
-                   height=int(height))
+        except (TypeError, ValueError) as err:
+            raise CalibrationError(f'camera_info has a malformed field: {err}') from err
+        if rectified:
+            if not np.any(P[:, :3]):
+                raise CalibrationError('rectified input needs the projection matrix P, but '
+                                       'the camera_info has P = 0 (not calibrated)')
+            full = cls(K=P[:, :3], width=width, height=height)
+        else:
+            full = cls(K=np.asarray(k, dtype=float), D=np.asarray(d, dtype=float),
+                       distortion_model=model, width=width, height=height)
+        full._check_principal_point()
+        if bx < 0 or by < 0:
+            raise CalibrationError(f'binning must be >= 0, got {bx}x{by}')
+        if (x0, y0, rw, rh) == (0, 0, 0, 0):
+            rw, rh = width, height
+        if rw <= 0 or rh <= 0 or x0 < 0 or y0 < 0 or (width and x0 + rw > width) \
+                or (height and y0 + rh > height):
+            raise CalibrationError(f'roi {rw}x{rh}+{x0}+{y0} is not inside the {width}x{height} '
+                                   'sensor')
+        return full.region(x0, y0, rw, rh, max(bx, 1), max(by, 1))
 
     @classmethod
     def from_dict(cls, data: dict) -> 'Camera':
@@ -149,7 +194,8 @@ class Camera:
             if isinstance(err, CalibrationError):
                 raise
             raise CalibrationError(f'camera_info has a malformed value: {err}') from err
-        return cls(K=K, D=D, distortion_model=model, width=width, height=height)
+        return cls(K=K, D=D, distortion_model=model, width=width,
+                   height=height)._check_principal_point()
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> 'Camera':
@@ -213,6 +259,40 @@ class Camera:
         K[1, 2] += 0.5 * sy - 0.5
         return Camera(K=K, D=self.D, distortion_model=self.distortion_model, width=width,
                       height=height)
+
+    def region(self, x_offset: int, y_offset: int, width: int, height: int,
+               binning_x: int = 1, binning_y: int = 1) -> 'Camera':
+        """The camera of a window of this camera's image, optionally binned.
+
+        Args:
+            x_offset, y_offset, width, height: the window in this camera's pixels.
+            binning_x, binning_y: each output pixel averages this many pixels (>= 1).
+
+        Returns:
+            A camera of ``width // binning_x`` x ``height // binning_y`` pixels. Pixel centres
+            are at integer coordinates, so binned pixel u covers full pixels
+            ``b*u .. b*u + b - 1`` and its centre is at ``b*u + (b - 1) / 2``.
+
+        Raises:
+            CalibrationError: binning < 1 or an empty result.
+        """
+        if binning_x < 1 or binning_y < 1:
+            raise CalibrationError(f'binning must be >= 1, got {binning_x}x{binning_y}')
+        out_w, out_h = width // binning_x, height // binning_y
+        if out_w <= 0 or out_h <= 0:
+            raise CalibrationError(f'a {width}x{height} window binned {binning_x}x{binning_y} '
+                                   'is empty')
+        if (x_offset, y_offset, binning_x, binning_y) == (0, 0, 1, 1) \
+                and (width, height) == (self.width, self.height):
+            return self
+        K = self.K.copy()
+        K[0, 2] -= x_offset
+        K[1, 2] -= y_offset
+        for row, b in ((0, binning_x), (1, binning_y)):
+            K[row, :] /= b
+            K[row, 2] -= 0.5 * (b - 1) / b
+        return Camera(K=K, D=self.D, distortion_model=self.distortion_model, width=out_w,
+                      height=out_h)
 
     # Point mappings -------------------------------------------------------------------------
 

@@ -118,6 +118,11 @@ NODE_PARAMS = MARKER_PARAMS | _table(
           'resolves the 180 degree symmetry, seconds', (0.0, 60.0)),
     Param('no_detection_warn_s', 2.0, 'diagnostics warn after this long without a detection, '
           'seconds', (0.1, 3600.0)),
+    Param('rectified', False, 'the images are rectified (image_rect): use the camera_info '
+          'projection matrix P and no distortion, instead of K and D'),
+    Param('expected_rate_hz', 0.0, 'the camera frame rate, Hz, to count frames lost before '
+          'the node from gaps in the header stamps; 0 = estimate it from the stamps',
+          (0.0, 10000.0), read_only=True),
     Param('qos_depth', 1, 'image and camera_info subscription depth (sensor-data QoS)',
           (1, 100), read_only=True),
     Param('subscribe_compressed', False, 'also subscribe image/compressed', read_only=True),

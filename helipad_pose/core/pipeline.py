@@ -39,6 +39,7 @@ class PipelineConfig:
     heading_hint: tuple[float, float, float]
     reference_timeout_s: float
     no_detection_warn_s: float
+    rectified: bool
 
     @classmethod
     def default(cls) -> 'PipelineConfig':
@@ -76,7 +77,8 @@ class PipelineConfig:
                    min_marker_px=float(v['min_marker_px']),
                    max_reprojection_px=float(v['max_reprojection_px']), heading_hint=hint,
                    reference_timeout_s=float(v['reference_timeout_s']),
-                   no_detection_warn_s=float(v['no_detection_warn_s']))
+                   no_detection_warn_s=float(v['no_detection_warn_s']),
+                   rectified=bool(v['rectified']))
 
 
 @dataclass

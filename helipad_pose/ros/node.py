@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,76 +17,30 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from ..core.annotate import draw_detection
-from ..core.camera import Camera
-from ..core.errors import HelipadError, ImageFormatError
+from ..core.camera_info import CameraInfoStore
+from ..core.errors import HelipadError
 from ..core.image import message_to_array, to_gray
 from ..core.params import NODE_PARAMS
 from ..core.pipeline import Pipeline, PipelineConfig, Result
-from .common import declare_parameters, pose_msg, spin_node, stamp_to_seconds
+from .common import declare_parameters, pose_msg, spin_node, stamp_to_ns, stamp_to_seconds
+from .stats import NodeStats
+
+#: Diagnostics warn when more than this share of the frames expected from the stamps is lost
+#: before the node (over the diagnostics window, once at least 10 frames were expected).
+LOSS_WARN_RATIO = 0.2
 
 
 @dataclass
 class _Frame:
     msg: Any
     received: float   # monotonic time of receipt
-
-
-class _Stats:
-    """Counters for diagnostics over a sliding window (seconds of wall time)."""
-
-    def __init__(self, window: float = 5.0) -> None:
-        self.window = window
-        self.inputs: deque[float] = deque()
-        self.processed: deque[tuple[float, bool, float]] = deque()  # (t, detected, latency ms)
-        self.dropped = 0
-        self.rejected = 0
-        self.last_rejection = ''
-        self.last_detection_wall: float | None = None
-        self.started = time.monotonic()
-        self.lock = threading.Lock()
-
-    def _trim(self, now: float) -> None:
-        while self.inputs and now - self.inputs[0] > self.window:
-            self.inputs.popleft()
-        while self.processed and now - self.processed[0][0] > self.window:
-            self.processed.popleft()
-
-    def add_input(self) -> None:
-        with self.lock:
-            self.inputs.append(time.monotonic())
-
-    def add_result(self, detected: bool, latency_ms: float) -> None:
-        with self.lock:
-            now = time.monotonic()
-            self.processed.append((now, detected, latency_ms))
-            if detected:
-                self.last_detection_wall = now
-
-    def snapshot(self) -> dict:
-        with self.lock:
-            now = time.monotonic()
-            self._trim(now)
-            span = min(self.window, max(now - self.started, 1e-3))
-            lat = [p[2] for p in self.processed]
-            det = [p[1] for p in self.processed]
-            return {
-                'input_hz': len(self.inputs) / span,
-                'processed_hz': len(self.processed) / span,
-                'detection_ratio': (sum(det) / len(det)) if det else 0.0,
-                'latency_ms_median': float(np.median(lat)) if lat else float('nan'),
-                'latency_ms_max': float(np.max(lat)) if lat else float('nan'),
-                'dropped': self.dropped, 'rejected': self.rejected,
-                'last_rejection': self.last_rejection,
-                'since_detection_s': (now - self.last_detection_wall)
-                if self.last_detection_wall is not None else float('inf'),
-                'uptime_s': now - self.started,
-            }
 
 
 class HelipadPoseNode(Node):
@@ -107,14 +60,21 @@ class HelipadPoseNode(Node):
         depth = int(values['qos_depth'])
         sensor_qos = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                                 history=HistoryPolicy.KEEP_LAST, depth=depth)
-        overrides = QoSOverridingOptions.with_default_policies()
-        self._info: dict[tuple[int, int], tuple[Any, Camera | None, str]] = {}
+        self.stats = NodeStats(expected_rate_hz=float(values['expected_rate_hz']))
+        # The store has its own lock: the executor thread adds camera_info messages while the
+        # worker pairs images with them (iterating a plain dict there raced with inserts).
+        self._infos = CameraInfoStore(rectified=config.rectified)
+        # Every subscription's QoS can be overridden (qos_overrides.<topic>.subscription.*),
+        # e.g. reliable delivery from a reliable camera driver; see the README.
+        events = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
         self.create_subscription(Image, 'image', self._on_image, sensor_qos,
-                                 qos_overriding_options=overrides)
-        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, sensor_qos)
+                                 qos_overriding_options=_overridable(), event_callbacks=events)
+        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, sensor_qos,
+                                 qos_overriding_options=_overridable())
         if values['subscribe_compressed']:
             self.create_subscription(CompressedImage, 'image/compressed', self._on_image,
-                                     sensor_qos)
+                                     sensor_qos, qos_overriding_options=_overridable(),
+                                     event_callbacks=events)
         self.pose_pub = self.create_publisher(PoseStamped, 'landing_pad/pose', 10)
         self.pose_cov_pub = self.create_publisher(PoseWithCovarianceStamped,
                                                   'landing_pad/pose_with_covariance', 10)
@@ -123,7 +83,6 @@ class HelipadPoseNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
 
-        self.stats = _Stats()
         self._mailbox: _Frame | None = None
         self._cv = threading.Condition()
         self._running = True
@@ -146,6 +105,7 @@ class HelipadPoseNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         with self._lock:
             self._pipeline = Pipeline(config)
+        self._infos.set_rectified(config.rectified)
         return SetParametersResult(successful=True)
 
     @property
@@ -157,28 +117,26 @@ class HelipadPoseNode(Node):
     # Input ----------------------------------------------------------------------------------
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
-        key = (int(msg.width), int(msg.height))
-        prev = self._info.get(key)
-        if prev is not None and _same_info(prev[0], msg):
-            return
-        try:
-            self._info[key] = (msg, Camera.from_camera_info(msg), '')
-        except HelipadError as err:
-            self._info[key] = (msg, None, f'invalid camera_info: {err}')
-            self._reject(f'invalid camera_info: {err}')
+        calibration, new = self._infos.add(msg, stamp_to_ns(msg.header.stamp))
+        if new and calibration.problem:
+            self._reject(calibration.problem)
 
     def _on_image(self, msg: Any) -> None:
-        self.stats.add_input()
+        self.stats.add_input(stamp_to_ns(msg.header.stamp))
         with self._cv:
-            if self._mailbox is not None:
-                self.stats.dropped += 1
+            dropped = self._mailbox is not None
             self._mailbox = _Frame(msg, time.monotonic())
             self._cv.notify()
+        # Counted outside the mailbox lock, under the stats lock like every other counter
+        # (the diagnostics timer reads them all in one snapshot under that lock).
+        if dropped:
+            self.stats.add_drop()
+
+    def _on_message_lost(self, status: Any) -> None:
+        self.stats.add_lost_in_dds(int(status.total_count_change))
 
     def _reject(self, reason: str) -> None:
-        with self.stats.lock:
-            self.stats.rejected += 1
-            self.stats.last_rejection = reason
+        self.stats.add_rejection(reason)
         self.get_logger().warning(f'frame rejected: {reason}', throttle_duration_sec=2.0)
 
     # Processing -----------------------------------------------------------------------------
@@ -203,26 +161,15 @@ class HelipadPoseNode(Node):
     def _process(self, frame: _Frame) -> None:
         msg = frame.msg
         image, encoding = message_to_array(msg)
-        size = (int(image.shape[1]), int(image.shape[0]))
-        entry = self._info.get(size)
-        if entry is None:
-            if self._info:
-                sizes = ', '.join(f'{w}x{h}' for w, h in self._info)
-                raise ImageFormatError(f'no camera_info for a {size[0]}x{size[1]} image '
-                                       f'(have {sizes})')
-            raise ImageFormatError('no camera_info received yet')
-        _, camera, problem = entry
-        if camera is None:
-            raise ImageFormatError(problem)
+        camera = self._infos.lookup(stamp_to_ns(msg.header.stamp), int(image.shape[1]),
+                                    int(image.shape[0]))
         with self._lock:
             pipeline = self._pipeline
         stamp = stamp_to_seconds(msg.header.stamp)
         result = pipeline.process(image, camera, stamp, encoding)
         latency_ms = (time.monotonic() - frame.received) * 1e3
         if result is None:
-            with self.stats.lock:
-                self.stats.last_rejection = pipeline.last_rejection
-            self.stats.add_result(False, latency_ms)
+            self.stats.add_result(False, latency_ms, pipeline.last_rejection)
             return
         self._publish(msg.header, result, pipeline.config)
         self.stats.add_result(True, (time.monotonic() - frame.received) * 1e3)
@@ -270,12 +217,13 @@ class HelipadPoseNode(Node):
         status.name = f'{self.get_name()}: landing pad detector'
         status.hardware_id = 'camera'
         level, message = DiagnosticStatus.OK, 'detecting'
-        infos = list(self._info.values())
+        n_sizes, any_valid = self._infos.status()
+        expected, received = s['expected_window'], s['received_window']
         if s['input_hz'] == 0:
             level, message = DiagnosticStatus.WARN, 'no images received'
-        elif not infos:
+        elif not n_sizes:
             level, message = DiagnosticStatus.ERROR, 'no camera_info received'
-        elif not any(c for _, c, _ in infos):
+        elif not any_valid:
             level, message = DiagnosticStatus.ERROR, 'camera_info invalid'
         elif 'camera_info' in s['last_rejection'] and s['processed_hz'] == 0:
             level, message = DiagnosticStatus.ERROR, s['last_rejection']
@@ -283,6 +231,11 @@ class HelipadPoseNode(Node):
             level = DiagnosticStatus.WARN
             message = (f'no detection for {s["since_detection_s"]:.1f} s'
                        if np.isfinite(s['since_detection_s']) else 'no detection yet')
+        if level == DiagnosticStatus.OK and expected >= 10 \
+                and expected - received > LOSS_WARN_RATIO * expected:
+            level = DiagnosticStatus.WARN
+            message = (f'{received} of {expected} frames received: '
+                       f'{expected - received} lost before the node (see the README: transport)')
         status.level = level
         status.message = message
         status.values = [KeyValue(key=k, value=v) for k, v in (
@@ -291,6 +244,11 @@ class HelipadPoseNode(Node):
             ('detection ratio', f'{s["detection_ratio"]:.3f}'),
             ('processing latency median (ms)', f'{s["latency_ms_median"]:.2f}'),
             ('processing latency max (ms)', f'{s["latency_ms_max"]:.2f}'),
+            ('frames received / expected (last 5 s)', f'{received} / {expected}'),
+            ('frames lost before the node (from stamp gaps)', str(s['lost_upstream'])),
+            ('frames lost in the middleware (message_lost)', str(s['lost_in_dds'])),
+            ('frames received', str(s['received'])),
+            ('frame period from stamps (ms)', f'{s["frame_period_ms"]:.2f}'),
             ('dropped frames', str(s['dropped'])),
             ('rejected frames', str(s['rejected'])),
             ('last rejection', s['last_rejection']),
@@ -312,9 +270,8 @@ class HelipadPoseNode(Node):
         super().destroy_node()
 
 
-def _same_info(a: Any, b: Any) -> bool:
-    return (list(a.k) == list(b.k) and list(a.d) == list(b.d)
-            and a.distortion_model == b.distortion_model)
+def _overridable() -> QoSOverridingOptions:
+    return QoSOverridingOptions.with_default_policies()
 
 
 def main(args: list[str] | None = None) -> None:

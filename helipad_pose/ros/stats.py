@@ -1,0 +1,158 @@
+"""The node's counters for diagnostics: rates, latency, drops, and frames lost upstream.
+
+Frames lost before the callback (in DDS, or overwritten in a depth-1 queue) never reach the
+node, so they are inferred from the image stream itself: a camera stamps its frames at a
+steady rate, so a gap of n frame periods between two consecutive stamps means n - 1 frames
+are missing. The period is ``expected_rate_hz`` when given, else estimated from the stamps.
+
+Threads: the executor thread adds inputs and drops, the worker adds results and rejections,
+the diagnostics timer reads snapshots: every field is read and written under ``self.lock``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import numpy as np
+
+#: A stamp gap longer than this is a pause of the stream (or a restart), not lost frames.
+PAUSE_NS = 1_000_000_000
+
+
+class StampGaps:
+    """Frames missing from a stream, inferred from the gaps between consecutive header stamps.
+
+    Args:
+        expected_period_ns: the frame period, integer nanoseconds; None to estimate it from
+            the stamps (the median gap, each divided by its whole number of periods, over
+            the last ``history`` gaps; needs ``min_gaps`` of them).
+    """
+
+    def __init__(self, expected_period_ns: int | None = None, history: int = 64,
+                 min_gaps: int = 8) -> None:
+        self.expected_period_ns = expected_period_ns
+        self.min_gaps = min_gaps
+        self._gaps: deque[int] = deque(maxlen=history)
+        self._last: int | None = None
+
+    def add(self, stamp_ns: int) -> int | None:
+        """Record one frame's stamp; the gap to the previous one (ns), or None if it does not
+        count (the first frame, a repeated or earlier stamp, a pause)."""
+        last, self._last = self._last, stamp_ns
+        if last is None or stamp_ns <= last:
+            # An earlier stamp: a bag looped or a clock was reset; start again from it.
+            self._last = stamp_ns if last is None or stamp_ns < last else last
+            return None
+        gap = stamp_ns - last
+        if gap > PAUSE_NS:
+            return None
+        self._gaps.append(gap)
+        return gap
+
+    def period_ns(self) -> float | None:
+        """The frame period in force, ns (None while too few gaps are known)."""
+        if self.expected_period_ns:
+            return float(self.expected_period_ns)
+        if len(self._gaps) < self.min_gaps:
+            return None
+        gaps = np.asarray(self._gaps, float)
+        base = np.percentile(gaps, 10)      # most gaps are one period even with heavy loss
+        return float(np.median(gaps / np.maximum(np.rint(gaps / base), 1.0)))
+
+    def missing(self, gap_ns: int) -> int:
+        """Frames missing in one gap, with the period in force (0 while it is unknown)."""
+        period = self.period_ns()
+        return max(0, int(round(gap_ns / period)) - 1) if period else 0
+
+
+class NodeStats:
+    """Counters for diagnostics over a sliding window (seconds of wall time)."""
+
+    def __init__(self, window: float = 5.0, expected_rate_hz: float = 0.0) -> None:
+        self.window = window
+        self.lock = threading.Lock()
+        self.inputs: deque[float] = deque()
+        self.processed: deque[tuple[float, bool, float]] = deque()  # (t, detected, latency ms)
+        self.gaps: deque[tuple[float, int]] = deque()                # (t, stamp gap ns)
+        self.stamps = StampGaps(int(1e9 / expected_rate_hz) if expected_rate_hz > 0 else None)
+        self.received = 0
+        self.lost_settled = 0        # frames missing in gaps that have left the window
+        self.lost_in_dds = 0         # reported by the middleware (message_lost events)
+        self.dropped = 0
+        self.rejected = 0
+        self.last_rejection = ''
+        self.last_detection_wall: float | None = None
+        self.started = time.monotonic()
+
+    def _trim(self, now: float) -> None:
+        while self.inputs and now - self.inputs[0] > self.window:
+            self.inputs.popleft()
+        while self.processed and now - self.processed[0][0] > self.window:
+            self.processed.popleft()
+        while self.gaps and now - self.gaps[0][0] > self.window:
+            self.lost_settled += self.stamps.missing(self.gaps.popleft()[1])
+
+    def add_input(self, stamp_ns: int) -> None:
+        """One image received, with its header stamp (integer nanoseconds)."""
+        with self.lock:
+            now = time.monotonic()
+            self.inputs.append(now)
+            self.received += 1
+            gap = self.stamps.add(stamp_ns)
+            if gap is not None:
+                self.gaps.append((now, gap))
+            self._trim(now)
+
+    def add_drop(self) -> None:
+        """One frame replaced in the mailbox before the worker took it."""
+        with self.lock:
+            self.dropped += 1
+
+    def add_lost_in_dds(self, count: int) -> None:
+        """Samples the middleware reports lost (message_lost event)."""
+        with self.lock:
+            self.lost_in_dds += count
+
+    def add_rejection(self, reason: str) -> None:
+        with self.lock:
+            self.rejected += 1
+            self.last_rejection = reason
+
+    def add_result(self, detected: bool, latency_ms: float, rejection: str = '') -> None:
+        with self.lock:
+            now = time.monotonic()
+            self.processed.append((now, detected, latency_ms))
+            if detected:
+                self.last_detection_wall = now
+            else:
+                self.last_rejection = rejection
+
+    def snapshot(self) -> dict:
+        with self.lock:
+            now = time.monotonic()
+            self._trim(now)
+            span = min(self.window, max(now - self.started, 1e-3))
+            lat = [p[2] for p in self.processed]
+            det = [p[1] for p in self.processed]
+            lost_window = sum(self.stamps.missing(g) for _, g in self.gaps)
+            period = self.stamps.period_ns()
+            return {
+                'input_hz': len(self.inputs) / span,
+                'processed_hz': len(self.processed) / span,
+                'detection_ratio': (sum(det) / len(det)) if det else 0.0,
+                'latency_ms_median': float(np.median(lat)) if lat else float('nan'),
+                'latency_ms_max': float(np.max(lat)) if lat else float('nan'),
+                'received_window': len(self.inputs),
+                'expected_window': len(self.inputs) + lost_window,
+                'received': self.received,
+                'lost_upstream': self.lost_settled + lost_window,
+                'lost_in_dds': self.lost_in_dds,
+                'frame_period_ms': period / 1e6 if period else float('nan'),
+                'dropped': self.dropped, 'rejected': self.rejected,
+                'last_rejection': self.last_rejection,
+                'since_detection_s': (now - self.last_detection_wall)
+                if self.last_detection_wall is not None else float('inf'),
+                'uptime_s': now - self.started,
+            }
