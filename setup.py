@@ -1,8 +1,11 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """ament_python package setup for helipad_pose (also a plain pip-installable package)."""
 
 from glob import glob
 
 from setuptools import find_packages, setup
+
 
 package_name = 'helipad_pose'
 

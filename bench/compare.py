@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """helipad_pose against the paper it implements and the fiducials people print instead.
 
 Measures, in one run on one machine:
@@ -25,19 +27,19 @@ import argparse
 import datetime
 import json
 import os
+from pathlib import Path
 import platform
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import cv2
-import numpy as np
-
 from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.evaluation import orientation_error_deg, percentile, position_error
 from helipad_pose.core.pose import estimate_pose, grid_from_lines
-from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
+import numpy as np
+
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = {'640x480': (640, 480), '1280x720': (1280, 720), '1920x1080': (1920, 1080)}
@@ -72,7 +74,7 @@ def h_scene(size: str, seed: int, tilt: float = 25.0) -> tuple[np.ndarray, Camer
 
 
 def tag_scene(size: str, seed: int, family: int, tilt: float = 25.0):
-    """A printed square tag on the same ground, the same pixel size as the H."""
+    """Return a printed square tag on the same ground, the same pixel size as the H."""
     cam = camera_for(size)
     dictionary = cv2.aruco.getPredefinedDictionary(family)
     side = 400
@@ -111,7 +113,7 @@ def make_runner(name: str, size: str, seed: int = 0):
 
 
 def detector_on(name: str, size: str, img: np.ndarray):
-    """A callable running detector ``name`` (detection + pose) on ``img``."""
+    """Return a callable running detector ``name`` (detection + pose) on ``img``."""
     cam = camera_for(size)
     if name == 'helipad_pose':
         est = Estimator(cam)
@@ -162,16 +164,19 @@ def speed_table(repeats: int, sizes: list[str]) -> list[dict]:
                 if run is None:
                     continue
                 med, p95, ok = time_runner(run, repeats)
-                rows.append(dict(threads='1' if threads else 'default', size=size,
-                                 detector=name, median_ms=med, p95_ms=p95, detected=ok))
+                rows.append({'threads': '1' if threads else 'default', 'size': size,
+                             'detector': name, 'median_ms': med, 'p95_ms': p95, 'detected': ok})
     cv2.setNumThreads(-1)
     return rows
 
 
 def peak_memory(name: str, size: str) -> float | None:
-    """Peak RSS (MiB) that running one detector 20 times adds to a fresh process that has
-    already loaded the libraries and the frame and run the detector once (rendering happens
-    here, not there; the peak is reset through /proc/self/clear_refs before measuring)."""
+    """Measure the peak RSS (MiB) that running one detector 20 times adds.
+
+    In a fresh process that has already loaded the libraries and the frame and run the detector
+    once (rendering happens here, not there; the peak is reset through /proc/self/clear_refs
+    before measuring).
+    """
     import tempfile
     _, img = make_runner(name, size)
     if img is None:
@@ -194,7 +199,7 @@ def peak_memory(name: str, size: str) -> float | None:
 
 
 def proc_status(key: str) -> int:
-    """A /proc/self/status memory figure, KiB (Linux)."""
+    """Return a /proc/self/status memory figure, KiB (Linux)."""
     for line in Path('/proc/self/status').read_text().splitlines():
         if line.startswith(key + ':'):
             return int(line.split()[1])
@@ -219,7 +224,7 @@ def accuracy(n: int, seed0: int = 500) -> list[dict]:
         if not r.visible:
             continue
         det = Estimator(cam).process(r.image)
-        row = dict(dist=dist, tilt=tilt, span=r.span_px, found=det is not None)
+        row = {'dist': dist, 'tilt': tilt, 'span': r.span_px, 'found': det is not None}
         if det is not None:
             ests = {'robust': (det.rotation, det.position)}
             try:
@@ -261,7 +266,8 @@ def replay_throughput() -> list[dict]:
             t0 = time.perf_counter()
             r = replay_offline(bag, Path(d), params, progress=False)
             dt = time.perf_counter() - t0
-        out.append(dict(bag=name, frames=len(r.frames), seconds=dt, fps=len(r.frames) / dt))
+        out.append({'bag': name, 'frames': len(r.frames), 'seconds': dt,
+                    'fps': len(r.frames) / dt})
     return out
 
 
@@ -314,8 +320,8 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
         lines.append(f'| {name} | {100 * _med(found, name + "_pos"):.3f} | '
                      f'{100 * _p95(found, name + "_pos"):.3f} | {_med(found, name + "_rot"):.3f}'
                      f' | {_p95(found, name + "_rot"):.3f} |')
-    lines += ['', '## The paper\'s own measures (its Tables 1-2), by tilt', '',
-              'Orthogonality defect = |90° - angle between the recovered d_y\' and d_z\'| '
+    lines += ['', "## The paper's own measures (its Tables 1-2), by tilt", '',
+              "Orthogonality defect = |90° - angle between the recovered d_y' and d_z'| "
               '(paper: 3.6° mean on real images); centre error = pixel distance between the '
               'projected estimated centre and the true one (paper: 1.144 px mean).', '',
               '| tilt | frames | paper fails | paper defect ° | robust defect ° | '
@@ -334,7 +340,7 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
                      f'{_med(band, "robust_rot"):.2f} |')
     lines += ['', 'The robust estimator reports an orthonormal rotation (its defect column is '
                   'that of its raw vanishing directions, before the nearest-rotation step). '
-                  'With exact data and an exactly overhead view the paper\'s vanishing points '
+                  "With exact data and an exactly overhead view the paper's vanishing points "
                   'are at infinity and it raises (see the tests); with measured lines they are '
                   'nearly parallel instead, the pairwise intersections scatter far out, and its '
                   'averaged vanishing point, hence its orientation, degrades most near the '
@@ -349,8 +355,8 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
     for p in plots:
         lines += [f'![{p.stem}]({p.name})', '']
     text = '\n'.join(lines)
-    (out / 'results.json').write_text(json.dumps(dict(speed=speed, memory=memory, accuracy=acc,
-                                                      replay=replay), indent=1))
+    (out / 'results.json').write_text(json.dumps({'speed': speed, 'memory': memory,
+                                                  'accuracy': acc, 'replay': replay}, indent=1))
     return text
 
 

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Detector + pose benchmark on the project's renderer (fixed seeds).
 
 Positives and negatives across range 3-60 m, tilt 0-65°, 640×480 and 1920×1080, blur, noise,
@@ -14,16 +16,16 @@ Times are single-threaded (OpenCV pinned to one thread) wall-clock medians of de
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 import sys
 import time
-from dataclasses import dataclass
 
 import cv2
-import numpy as np
-
 from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.evaluation import orientation_error_deg, percentile, position_error
-from helipad_pose.tools.render import Imaging, Scene, random_view, render
+from helipad_pose.tools.render import Imaging, random_view, render, Scene
+import numpy as np
+
 
 RESOLUTIONS = {'640x480': (640, 480, 60.0), '1920x1080': (1920, 1080, 70.0)}
 
@@ -87,7 +89,7 @@ def make_case(seed: int, positive: bool) -> Case:
 def run(n_pos: int, n_neg: int, seed0: int = 1000) -> dict:
     cv2.setNumThreads(1)
     results = {m: [] for m in ('robust', 'paper')}
-    negatives = {m: 0 for m in results}
+    negatives = dict.fromkeys(results, 0)
     t0 = time.perf_counter()
     for k in range(n_pos + n_neg):
         case = make_case(seed0 + k, positive=k < n_pos)
@@ -99,9 +101,9 @@ def run(n_pos: int, n_neg: int, seed0: int = 1000) -> dict:
             if not case.positive:
                 negatives[method] += det is not None
                 continue
-            row = dict(res=case.resolution, dist=case.distance, tilt=case.tilt,
-                       span=case.span_px, ms=ms, found=det is not None, pos_err=np.nan,
-                       rot_err=np.nan)
+            row = {'res': case.resolution, 'dist': case.distance, 'tilt': case.tilt,
+                   'span': case.span_px, 'ms': ms, 'found': det is not None, 'pos_err': np.nan,
+                   'rot_err': np.nan}
             if det is not None:
                 row['pos_err'] = position_error(det.position, case.translation) / case.distance
                 row['rot_err'] = orientation_error_deg(det.rotation, case.rotation)

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """End-to-end latency of helipad_pose_node: image published -> PoseStamped received.
 
 At 30 Hz for 640×480 and 1920×1080, in-process (one executor) and across processes (the node
@@ -12,24 +14,23 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
-
-import numpy as np
-import rclpy
-from geometry_msgs.msg import PoseStamped
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import CameraInfo, Image
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT))   # the source tree's helipad_pose, not an installed copy
 
+from geometry_msgs.msg import PoseStamped  # noqa: E402
 from helipad_pose import Camera  # noqa: E402
-from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render  # noqa: E402
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
 
 def frame(size: tuple[int, int]):
@@ -51,7 +52,7 @@ def frame(size: tuple[int, int]):
 
 
 def spin_in_background(ctx, node):
-    """An executor for ``node`` spinning in a daemon thread: (executor, stop event, thread)."""
+    """Spin ``node`` in a daemon thread; return (executor, stop event, thread)."""
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     stop = threading.Event()
@@ -100,9 +101,9 @@ def measure(ctx, size, rate_hz: float | None, seconds: float) -> dict:
         ex.shutdown()
         peer.destroy_node()
     ms = np.array(lat) * 1e3
-    return dict(sent=sent, received=len(lat), rate=len(lat) / dur,
-                median_ms=float(np.median(ms)) if len(ms) else float('nan'),
-                p99_ms=float(np.percentile(ms, 99)) if len(ms) else float('nan'))
+    return {'sent': sent, 'received': len(lat), 'rate': len(lat) / dur,
+            'median_ms': float(np.median(ms)) if len(ms) else float('nan'),
+            'p99_ms': float(np.percentile(ms, 99)) if len(ms) else float('nan')}
 
 
 def _stamp(msg) -> None:

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """helipad_pose: single-image pose of a helipad H marking (Yang & Tsai 1998, made robust).
 
 The package has three floors, each importing only from the ones below it:
@@ -13,6 +15,7 @@ light part of the package (the bridge) does not load the detector or OpenCV.
 
 from importlib import import_module
 from typing import Any
+
 
 _EXPORTS = {
     'Camera': 'camera',

@@ -1,13 +1,15 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Regenerate the bundled sample frames in samples/ (deterministic)."""
 
 from pathlib import Path
 
 import cv2
+from helipad_pose import Camera
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 import yaml
 
-from helipad_pose import Camera
-from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
 
 OUT = Path(__file__).resolve().parent.parent / 'samples'
 

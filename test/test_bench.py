@@ -1,15 +1,19 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Smoke tests of the benchmark scripts (tiny sizes): they run and report real numbers."""
 
-import sys
+import importlib
 from pathlib import Path
+import sys
 
 import pytest
+
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'bench'))
 
-import compare  # noqa: E402
-import detector_benchmark  # noqa: E402
+compare = importlib.import_module('compare')
+detector_benchmark = importlib.import_module('detector_benchmark')
 
 
 def test_compare_quick(tmp_path):
@@ -39,12 +43,13 @@ def test_detector_benchmark_quick(capsys):
 
 @pytest.mark.parametrize('size', ['640x480', '1920x1080'])
 def test_scenes_have_the_same_marker_size(size):
-    """The speed comparison is fair only if the H and the tag cover the same pixels: measured
-    on the images, the H's leg length and the tag's side agree with each other and with
-    MARKER_PX (both foreshortened alike by the same tilt)."""
-    import numpy as np
+    """Check that the H and the tag cover the same pixels (a fair speed comparison).
 
+    Measured on the images, the H's leg length and the tag's side agree with each other and
+    with MARKER_PX (both foreshortened alike by the same tilt).
+    """
     from helipad_pose import Estimator
+    import numpy as np
 
     img_h, cam = compare.h_scene(size, 0)
     img_t, _, _, _ = compare.tag_scene(size, 0, compare.cv2.aruco.DICT_4X4_50)

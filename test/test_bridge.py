@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """mavlink_bridge against a real pymavlink peer acting as the autopilot, over UDP loopback."""
 
 import math
@@ -7,19 +9,17 @@ import time
 import tty
 import types
 
-import numpy as np
-import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
+from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix
+from helipad_pose.ros.bridge import load_signing_key, MavlinkBridge
+import numpy as np
+from pymavlink import mavutil
+import pytest
+import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-os.environ.setdefault('MAVLINK20', '1')
-from pymavlink import mavutil  # noqa: E402
-
-from helipad_pose.ros.bridge import MavlinkBridge, load_signing_key  # noqa: E402
-from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix  # noqa: E402
 
 mavlink = mavutil.mavlink
 pytestmark = pytest.mark.ros
@@ -119,7 +119,7 @@ class Rig:
             'bridge never heard the autopilot'
 
     def bridge_address(self):
-        """The bridge's UDP source address, as the autopilot (udpin) saw it."""
+        """Return the bridge's UDP source address, as the autopilot (udpin) saw it."""
         assert self.spin(5.0, until=lambda: bool(self.ap.conn.clients))
         return next(iter(self.ap.conn.clients))
 
@@ -215,7 +215,8 @@ P_NED = (20.0 - 1.5, 5.0 + 6.0, 0.0)
 @pytest.mark.parametrize('clock_rate', [1.0, 0.88, 1.02])
 def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
     """Also case 19: the autopilot's boot clock at 0.88x (PX4 SIH) and 1.02x ours. Min-offset
-    alignment put every query past the newest sample at 0.88x: all poses were dropped."""
+    alignment put every query past the newest sample at 0.88x: all poses were dropped.
+    """
     rig = Rig({'profile': 'px4_local_ned'}, clock_rate=clock_rate)
     try:
         rig.linked(state=STATE)
@@ -239,7 +240,7 @@ def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
 
 
 def _bad_state_sender(rig, kind):
-    """Every loop, one malformed vehicle-state message of ``kind`` from the autopilot."""
+    """Return every loop, one malformed vehicle-state message of ``kind`` from the autopilot."""
     nan = float('nan')
 
     def send():
@@ -261,7 +262,8 @@ def test_px4_local_ned_refuses_non_finite_vehicle_state(kind):
     """Cases 1 and 2: a NaN or zero quaternion, a NaN roll, a NaN position from the autopilot.
     The bridge exited on the next pose (the quaternion check raised outside the error
     handling), or stored x = NaN and sent it in every LANDING_TARGET. Now each sample is
-    refused and counted, and the bridge keeps sending targets from the good samples."""
+    refused and counted, and the bridge keeps sending targets from the good samples.
+    """
     rig = Rig({'profile': 'px4_local_ned'})
     try:
         rig.linked(state=STATE)
@@ -299,7 +301,8 @@ def test_huge_positions_are_refused_not_sent_as_inf(rig, big):
 
 def test_a_pose_from_the_future_does_not_block_fresh_ones(rig):
     """Case 7: a pose stamped 0.45 s ahead was sent, then fresh poses were dropped as 'not
-    newer than the last one sent' for 0.45 s."""
+    newer than the last one sent' for 0.45 s.
+    """
     rig.linked()
     future = rig.pose(P_FLU, age=-0.45)
     rig.spin(0.1)
@@ -334,7 +337,7 @@ def test_signing_on_both_ends():
 
 
 def _signed_heartbeat(key, timestamp, system=1, link_id=0):
-    """A HEARTBEAT packet signed with ``key`` at ``timestamp`` (10 µs units)."""
+    """Return a HEARTBEAT packet signed with ``key`` at ``timestamp`` (10 µs units)."""
     mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=1)
     mav.signing.secret_key = key
     mav.signing.sign_outgoing = True
@@ -349,7 +352,8 @@ def test_a_forged_future_timestamp_does_not_lock_the_autopilot_out():
     """Case 4: pymavlink 2.4.50 stored a stream's timestamp before verifying the signature, so
     one packet with a wrong key and a timestamp far ahead, on the autopilot's link id, system
     and component, made every genuine packet after it look like a replay. Now the forged
-    packet changes nothing; replays and unsigned packets are still refused."""
+    packet changes nothing; replays and unsigned packets are still refused.
+    """
     key = load_signing_key('correct horse battery staple', '')
     rig = Rig({'signing.key': 'correct horse battery staple', 'heartbeat_timeout_s': 1.0},
               key=key)
@@ -406,7 +410,8 @@ def _other_autopilot(rig, address):
 
 def test_target_system_0_locks_onto_the_first_autopilot():
     """Case 5: with target_system 0 the bridge followed whichever system sent the last
-    heartbeat, and composed poses with the other vehicle's position."""
+    heartbeat, and composed poses with the other vehicle's position.
+    """
     rig = Rig({'profile': 'px4_local_ned', 'target_system': 0})
     try:
         rig.linked(state=STATE)
@@ -446,7 +451,8 @@ def _drain(sock):
 def test_udpin_answers_the_autopilot_only():
     """Case 6: on udpin every socket that ever sent one byte received all LANDING_TARGET and
     HEARTBEAT traffic afterwards. Now only the tracked autopilot's address is answered; after
-    the autopilot restarts from a new port (and the old one is silent), the new one is."""
+    the autopilot restarts from a new port (and the old one is silent), the new one is.
+    """
     port = free_port()
     rig = Rig({'heartbeat_timeout_s': 1.0}, autopilot=False,
               connection=f'udpin:127.0.0.1:{port}')
@@ -478,7 +484,8 @@ def test_udpin_answers_the_autopilot_only():
 
 def test_sending_but_no_heartbeat_is_an_error():
     """Case 20: PX4 locks a UDP link onto the first address it heard; a bridge restarted on
-    udpout: keeps sending and hears nothing. That is an ERROR in diagnostics, not a WARN."""
+    udpout: keeps sending and hears nothing. That is an ERROR in diagnostics, not a WARN.
+    """
     rig = Rig({'heartbeat_timeout_s': 0.5}, autopilot=False)
     try:
         diags = rig.diagnostics()
@@ -543,7 +550,8 @@ def test_garbage_inbound_is_ignored(rig):
 
 class PtyAutopilot(Autopilot):
     """The autopilot at the far end of a serial line: the master side of a pty pair, reached
-    by the bridge through a stable symlink (as /dev/serial/by-id/... is)."""
+    by the bridge through a stable symlink (as /dev/serial/by-id/... is).
+    """
 
     def __init__(self, link_path):
         self.link_path = link_path
@@ -576,7 +584,7 @@ class PtyAutopilot(Autopilot):
                     self.received.append(m)
 
     def close(self):
-        """The device vanishes: both ends closed, the symlink gone."""
+        """Return the device vanishes: both ends closed, the symlink gone."""
         self.link_path.unlink()
         os.close(self.master)
         os.close(self.slave)
@@ -586,7 +594,8 @@ class PtyAutopilot(Autopilot):
 def test_serial_link_over_a_pty_vanishes_and_comes_back(tmp_path):
     """Case 8: pyserial was not installed, so every serial link failed with "No module named
     'serial'". A serial link end to end over a pty pair: heartbeats both ways, a target, the
-    device unplugged (the link goes down, the node stays up), plugged in again (it relinks)."""
+    device unplugged (the link goes down, the node stays up), plugged in again (it relinks).
+    """
     device = tmp_path / 'ttyFC'
     ap = PtyAutopilot(device)
     rig = Rig({}, autopilot=False, connection=str(device))
@@ -654,14 +663,15 @@ def test_signing_key_forms(tmp_path):
 
 
 def test_whole_chain_image_to_autopilot():
-    """Rendered image -> helipad_pose_node -> mavlink_bridge -> the autopilot decodes a target
-    within tolerance of the ground truth."""
-    from rclpy.qos import qos_profile_sensor_data
-    from sensor_msgs.msg import CameraInfo, Image
+    """Check the chain: rendered image -> node -> bridge -> autopilot.
 
+    The autopilot decodes a target within tolerance of the ground truth.
+    """
     from helipad_pose import Extrinsics
     from helipad_pose.ros.node import HelipadPoseNode
-    from test_node import FRAME, R_TRUE, T_TRUE, image_msg, info_msg
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image
+    from test_node import FRAME, image_msg, info_msg, R_TRUE, T_TRUE
 
     rpy, trans = (0.0, math.pi / 2, 0.0), (0.1, 0.0, -0.1)
     rig = Rig({'profile': 'ardupilot_body_frd'})

@@ -1,12 +1,13 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Camera model: YAML/CameraInfo loading, validation, distortion round trips."""
 
 from types import SimpleNamespace
 
+from helipad_pose import CalibrationError, Camera, DegenerateGeometryError
 import numpy as np
 import pytest
 import yaml
-
-from helipad_pose import CalibrationError, Camera, DegenerateGeometryError
 
 
 def _write(tmp_path, data):

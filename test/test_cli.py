@@ -1,30 +1,31 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """`helipad-pose detect` end to end on files."""
 
+from importlib import metadata
 import json
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from importlib import metadata
-from pathlib import Path
 
 import cv2
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 import pytest
 import yaml
 
-from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
-
 
 def _one_line(stderr):
-    """The one line a refusal prints: no traceback, no OpenCV/libpng/libjpeg chatter."""
+    """Return the one line a refusal prints: no traceback, no OpenCV/libpng/libjpeg chatter."""
     lines = stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith('helipad-pose'), stderr
     return lines[0]
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', *args], capture_output=True,
-                          text=True, timeout=120)
+    return subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', *args],
+                          capture_output=True, text=True, timeout=120)
 
 
 @pytest.fixture
@@ -105,12 +106,13 @@ def test_console_script_is_installed():
 # Issue 10 cases 14 and 16: hostile files, each one line on stderr and a non-zero exit.
 
 def _png_declaring(path, width, height):
-    """A valid greyscale PNG of ``width`` x ``height`` black pixels (small: it compresses)."""
+    """Return a valid greyscale PNG of ``width`` x ``height`` black pixels (it compresses)."""
     import struct
     import zlib
 
     def chunk(kind, body):
-        return struct.pack('>I', len(body)) + kind + body + struct.pack('>I', zlib.crc32(kind + body))
+        crc = struct.pack('>I', zlib.crc32(kind + body))
+        return struct.pack('>I', len(body)) + kind + body + crc
     z = zlib.compressobj(9)
     row = bytes(width + 1)                      # filter byte + pixels
     idat = b''.join(z.compress(row) for _ in range(height)) + z.flush()
@@ -130,8 +132,11 @@ def test_oversized_png_is_refused_from_its_header(files, tmp_path):
 
 
 def test_oversized_png_is_not_decoded_before_the_check(tmp_path, files):
-    """20000x20000 is under OpenCV's own limit: it used to be decoded in full (400 MB for
-    grey) before the size check. Now the header is read first: the process stays small."""
+    """Check that a 20000x20000 file is refused from its header.
+
+    It is under OpenCV's own limit: it used to be decoded in full (400 MB for grey) before the
+    size check. Now the header is read first: the process stays small.
+    """
     _, cam, _ = files
     big = _png_declaring(tmp_path / 'big.png', 20000, 20000)
     code = ('import resource, sys\n'

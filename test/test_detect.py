@@ -1,16 +1,18 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Detector + estimator on rendered images with exact ground truth, negatives and bad input."""
 
 import zlib
-
-import numpy as np
-import pytest
 
 from helipad_pose import Camera, Estimator, HMarker, ImageFormatError
 from helipad_pose.core.detection import DetectorConfig
 from helipad_pose.core.evaluation import orientation_error_deg, relative_position_error
 from helipad_pose.core.frames import rotation_angle
 from helipad_pose.core.marker import OUTLINE_GRID_INDEX
-from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
+import numpy as np
+import pytest
+
 
 def _errors(det, r):
     """Relative position error and orientation error (degrees, modulo the H's symmetry)."""
@@ -77,8 +79,11 @@ def test_detects_with_accuracy(name, cam, dist, tilt, az, scene, imaging, pos_to
 
 
 def test_raw_distorted_is_as_accurate_as_rectified(distorted_camera):
-    """The same view through a distorting lens, detected on the raw image with the
-    distortion model, is as accurate as through an ideal lens."""
+    """Check a distorting lens against an ideal one.
+
+    The same view, detected on the raw image with the distortion model, is as accurate as
+    through an ideal lens.
+    """
     R, t = look_at_pose(14.0, 30.0, 40.0, offset=(0.25, 0.2))  # off-centre: strong distortion
     ideal = distorted_camera.without_distortion()
     errs = {}

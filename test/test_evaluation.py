@@ -1,15 +1,15 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Errors against ground truth: the one definition replay, tests and benchmarks share."""
 
 import math
 
-import numpy as np
-import pytest
-
 from helipad_pose.core.evaluation import (HALF_TURN, orientation_error_deg, percentile,
-                                          position_error, relative_position_error,
-                                          view_tilt_deg)
+                                          position_error, relative_position_error, view_tilt_deg)
 from helipad_pose.core.frames import exp_so3
 from helipad_pose.tools.render import look_at_pose
+import numpy as np
+import pytest
 
 
 def test_position_errors():

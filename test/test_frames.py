@@ -1,12 +1,14 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Rotations, extrinsics and frame conventions."""
 
+from helipad_pose import CalibrationError, Extrinsics
+from helipad_pose.core.frames import (ENU_TO_NED, exp_so3, FLU_TO_FRD, flu_to_frd, log_so3,
+                                      matrix_from_quaternion, matrix_from_rpy,
+                                      pan_tilt_swing_matrix, quaternion_from_matrix,
+                                      rpy_from_matrix)
 import numpy as np
 import pytest
-
-from helipad_pose import CalibrationError, Extrinsics
-from helipad_pose.core.frames import (ENU_TO_NED, FLU_TO_FRD, exp_so3, flu_to_frd, log_so3,
-                                 matrix_from_quaternion, matrix_from_rpy, pan_tilt_swing_matrix,
-                                 quaternion_from_matrix, rpy_from_matrix)
 
 
 def _random_rotation(rng):

@@ -1,10 +1,11 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Raw image buffers to arrays: row padding, byte order, encodings, truncation."""
-
-import numpy as np
-import pytest
 
 from helipad_pose import ImageFormatError
 from helipad_pose.core.image import from_buffer, to_gray
+import numpy as np
+import pytest
 
 
 def _padded(arr, pad):
@@ -33,10 +34,10 @@ def test_big_endian_mono16():
 
 
 @pytest.mark.parametrize('kwargs, message', [
-    (dict(data=b'\0' * 10, width=4, height=3, encoding='mono8', step=4), 'truncated'),
-    (dict(data=b'\0' * 12, width=4, height=3, encoding='mono8', step=3), 'step'),
-    (dict(data=b'', width=0, height=0, encoding='mono8', step=0), 'zero size'),
-    (dict(data=b'\0' * 12, width=4, height=3, encoding='jpeg', step=4), 'unsupported'),
+    ({'data': b'\0' * 10, 'width': 4, 'height': 3, 'encoding': 'mono8', 'step': 4}, 'truncated'),
+    ({'data': b'\0' * 12, 'width': 4, 'height': 3, 'encoding': 'mono8', 'step': 3}, 'step'),
+    ({'data': b'', 'width': 0, 'height': 0, 'encoding': 'mono8', 'step': 0}, 'zero size'),
+    ({'data': b'\0' * 12, 'width': 4, 'height': 3, 'encoding': 'jpeg', 'step': 4}, 'unsupported'),
 ])
 def test_bad_buffers(kwargs, message):
     with pytest.raises(ImageFormatError, match=message):
@@ -60,8 +61,9 @@ def test_mono16_is_stretched_from_its_actual_range():
 
 
 def test_message_adapter_rclpy_and_rosbags_forms():
-    from types import SimpleNamespace
     import array
+    from types import SimpleNamespace
+
     import cv2
     from helipad_pose.core.image import message_to_array
     img = (np.arange(48, dtype=np.uint8).reshape(6, 8) * 5)
@@ -82,7 +84,7 @@ def test_message_adapter_rclpy_and_rosbags_forms():
 
 
 def _png_declaring(width, height):
-    """A well-formed PNG whose IHDR declares ``width`` x ``height`` (the data is a stub)."""
+    """Return a well-formed PNG whose IHDR declares ``width`` x ``height`` (the data is a stub)."""
     import struct
     import zlib
 
@@ -95,7 +97,7 @@ def _png_declaring(width, height):
 
 
 def _jpeg_declaring(width, height):
-    """A real JPEG with its frame header rewritten to declare ``width`` x ``height``."""
+    """Return a real JPEG with its frame header rewritten to declare ``width`` x ``height``."""
     import cv2
     data = bytearray(cv2.imencode('.jpg', np.zeros((16, 24), np.uint8))[1].tobytes())
     i = data.index(b'\xff\xc0')
@@ -110,10 +112,10 @@ def test_encoded_header_is_read_without_decoding(flags):
     from helipad_pose.core.image import read_encoded_header
     img = np.zeros((37, 53, 3), np.uint8)
     head = read_encoded_header(cv2.imencode('.jpg', img, flags)[1].tobytes())
-    assert (head.format, head.width, head.height, head.complete) == ('jpeg', 53, 37, True)
+    assert (head.codec, head.width, head.height, head.complete) == ('jpeg', 53, 37, True)
     png = cv2.imencode('.png', img)[1]
     head = read_encoded_header(png)          # numpy buffers too
-    assert (head.format, head.width, head.height, head.complete) == ('png', 53, 37, True)
+    assert (head.codec, head.width, head.height, head.complete) == ('png', 53, 37, True)
     assert read_encoded_header(_png_declaring(40000, 40000)).width == 40000
     assert read_encoded_header(_jpeg_declaring(40000, 30000)).height == 30000
 
@@ -127,9 +129,12 @@ def test_encoded_header_is_read_without_decoding(flags):
     (b'\xff\xd8\xff\xda' + b'\0' * 20, 'no frame header'),
 ], ids=['png-40000', 'jpeg-40000', 'zero', 'gif', 'png-no-ihdr', 'jpeg-no-sof'])
 def test_compressed_images_refused_from_the_header(data, message):
-    """Issue 10 case 10: the declared size is checked before anything is decoded (no
-    OpenCV assertion text, no multi-gigabyte allocation)."""
+    """Check the declared size before anything is decoded (issue 10 case 10).
+
+    No OpenCV assertion text, no multi-gigabyte allocation.
+    """
     from types import SimpleNamespace
+
     from helipad_pose.core.image import message_to_array
     with pytest.raises(ImageFormatError, match=message) as info:
         message_to_array(SimpleNamespace(data=data, format='png'))
@@ -139,8 +144,9 @@ def test_compressed_images_refused_from_the_header(data, message):
 
 @pytest.mark.parametrize('ext', ['.jpg', '.png'])
 def test_truncated_compressed_image_is_refused(ext):
-    import cv2
     from types import SimpleNamespace
+
+    import cv2
     from helipad_pose.core.image import message_to_array
     rng = np.random.default_rng(2)
     img = (rng.random((120, 160, 3)) * 255).astype(np.uint8)

@@ -1,10 +1,11 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Marker geometry: grid, corners, cross ratios, validation."""
 
+from helipad_pose import HMarker, MarkerError
+from helipad_pose.core.marker import cross_ratio, OUTLINE_CONVEX, OUTLINE_SIDE_LINE
 import numpy as np
 import pytest
-
-from helipad_pose import HMarker, MarkerError
-from helipad_pose.core.marker import OUTLINE_CONVEX, OUTLINE_SIDE_LINE, cross_ratio
 
 
 def test_icao_cross_ratios_match_the_paper():
@@ -48,8 +49,8 @@ def test_cross_ratio_is_projective_invariant():
 
 
 @pytest.mark.parametrize('dims', [
-    dict(height=0.0), dict(width=-1.0), dict(stroke=float('nan')),
-    dict(width=1.0, stroke=0.5), dict(height=1.0, crossbar=1.0)])
+    {'height': 0.0}, {'width': -1.0}, {'stroke': float('nan')},
+    {'width': 1.0, 'stroke': 0.5}, {'height': 1.0, 'crossbar': 1.0}])
 def test_invalid_dimensions_raise(dims):
     with pytest.raises(MarkerError):
         HMarker(**dims)

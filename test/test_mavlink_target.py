@@ -1,18 +1,20 @@
-"""LANDING_TARGET fields per profile, checked against independent computations and decoded
-through pymavlink (pack -> decode) the way the autopilot receives them."""
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""LANDING_TARGET fields per profile.
+
+Checked against independent computations and decoded through pymavlink (pack -> decode) the
+way the autopilot receives them.
+"""
 
 import math
-import os
 
+from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix
+from helipad_pose.core.mavlink_target import (landing_target_fields, PROFILES, VehicleSample,
+                                              VehicleState)
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
 import pytest
 
-os.environ.setdefault('MAVLINK20', '1')
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
-
-from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix  # noqa: E402
-from helipad_pose.core.mavlink_target import (PROFILES, VehicleSample, VehicleState,  # noqa: E402
-                                         landing_target_fields)
 
 # The H 8 m ahead, 2 m to the left, 12 m below the vehicle origin (body FLU), turned 30°.
 P_FLU = np.array([8.0, 2.0, -12.0])
@@ -29,7 +31,7 @@ def _roundtrip(fields):
 
 
 def _ardupilot_los(m):
-    """What AC_PrecLand_MAVLink::handle_msg makes of a message (independently written)."""
+    """Tell what AC_PrecLand_MAVLink::handle_msg makes of a message (independently written)."""
     if m.frame not in (mavlink.MAV_FRAME_BODY_FRD, mavlink.MAV_FRAME_LOCAL_FRD):
         return None
     if m.position_valid == 1:
@@ -147,8 +149,11 @@ def test_vehicle_state_time_alignment():
 
 
 def _feed(vs, rng, peer_rate, seconds, hz=50.0, start_wall=1.7e9, boot0=30.0):
-    """An autopilot whose boot clock runs at ``peer_rate`` x our wall clock, moving north at
-    2 m/s of its own time; each sample arrives 1..20 ms after it was taken (our clock)."""
+    """Return an autopilot whose boot clock runs at ``peer_rate`` x our wall clock.
+
+    It moves north at 2 m/s of its own time; each sample arrives 1..20 ms after it was taken
+    (our clock).
+    """
     for k in range(int(seconds * hz)):
         wall = start_wall + k / hz
         boot = boot0 + peer_rate * (k / hz)
@@ -160,9 +165,12 @@ def _feed(vs, rng, peer_rate, seconds, hz=50.0, start_wall=1.7e9, boot0=30.0):
 
 @pytest.mark.parametrize('peer_rate', [0.88, 1.0, 1.02])
 def test_vehicle_state_follows_a_peer_clock_at_another_rate(peer_rate):
-    """Case 19: PX4 SIH ran at 0.88x wall time; min-offset alignment then put every query past
-    the newest sample. Offset and rate are fitted, so poses from 30..300 ms ago find their state
-    (to the boot time within a few ms), and a query past the newest sample stays bounded."""
+    """Case 19: align an autopilot clock running at another rate.
+
+    PX4 SIH ran at 0.88x wall time; min-offset alignment then put every query past the newest
+    sample. Offset and rate are fitted, so poses from 30..300 ms ago find their state
+    (to the boot time within a few ms), and a query past the newest sample stays bounded.
+    """
     rng = np.random.default_rng(19)
     vs = VehicleState()
     newest_wall = _feed(vs, rng, peer_rate, seconds=12.0)
@@ -221,8 +229,11 @@ BAD_SAMPLES = [
 
 @pytest.mark.parametrize('method, args', BAD_SAMPLES)
 def test_vehicle_state_refuses_non_finite_samples(method, args):
-    """Cases 1 and 2: a NaN/zero quaternion, NaN Euler angles or a NaN position from the
-    autopilot is refused when it arrives, stores nothing, and the state stays queryable."""
+    """Cases 1 and 2: refuse non-finite vehicle state on arrival.
+
+    A NaN/zero quaternion, NaN Euler angles or a NaN position from the autopilot is refused
+    when it arrives, stores nothing, and the state stays queryable.
+    """
     vs = VehicleState()
     for k in range(10):
         vs.add_local_position(1000 + 20 * k, 1.0, 2.0, -3.0, 50.0 + 0.02 * k)
@@ -237,8 +248,11 @@ def test_vehicle_state_refuses_non_finite_samples(method, args):
 
 
 def test_vehicle_state_is_safe_across_threads():
-    """Case 18: the link thread appends while the pose callback interpolates. Unlocked, the
-    query's iteration over a deque raised 'deque mutated during iteration' within a second."""
+    """Case 18: the link thread appends while the pose callback interpolates.
+
+    Unlocked, the query's iteration over a deque raised 'deque mutated during iteration'
+    within a second.
+    """
     import sys
     import threading
 
@@ -300,9 +314,12 @@ def _random_number(rng):
 
 
 def test_no_landing_target_ever_carries_a_non_finite_number():
-    """Cases 2/3, as a property: over random poses (positions, quaternions) and random vehicle
-    states fed through VehicleState (which may refuse them), every message either is refused
-    with ValueError or decodes, as the autopilot reads it, to finite numbers only."""
+    """Cases 2/3, as a property: no message ever carries a non-finite number.
+
+    Over random poses (positions, quaternions) and random vehicle states fed through
+    VehicleState (which may refuse them), every message either is refused with ValueError or
+    decodes, as the autopilot reads it, to finite numbers only.
+    """
     rng = np.random.default_rng(2026)
     sent = refused = 0
     for trial in range(3000):

@@ -1,27 +1,29 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """helipad_pose_node in-process: real rclpy executors, rendered images with exact truth."""
 
 import math
+from pathlib import Path
 import resource
 import time
-from pathlib import Path
 
 import cv2
-import numpy as np
-import pytest
-import rclpy
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
-from sensor_msgs.msg import CameraInfo, CompressedImage, Image
-
 from helipad_pose import Camera, Extrinsics, HelipadError
 from helipad_pose.core.evaluation import orientation_error_deg
 from helipad_pose.core.frames import matrix_from_quaternion
 from helipad_pose.ros.node import HelipadPoseNode
-from helipad_pose.tools.render import Imaging, Scene, look_at_pose, render
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+import yaml
+
 
 pytestmark = pytest.mark.ros
 
@@ -316,7 +318,8 @@ def test_parameter_updates_at_runtime(harness):
 @pytest.mark.slow
 def test_sustained_60hz_load_keeps_latency_bounded():
     """60 Hz of 640x480 for 10 s: the node keeps up or drops old frames; latency stays
-    bounded and memory flat."""
+    bounded and memory flat.
+    """
     h = Harness()
     try:
         h.connect()
@@ -354,7 +357,8 @@ def _cam_pose_error(h, n=1):
 
 def test_rectified_input_uses_P_and_no_distortion():
     """image_rect with its camera_info (K and D of the raw lens, P of the rectified image):
-    with ``rectified`` the node uses P and the pose is right; read as raw it is not."""
+    with ``rectified`` the node uses P and the pose is right; read as raw it is not.
+    """
     lens = Camera.from_intrinsics(560.0, 558.0, 322.0, 238.0, 640, 480,
                                   D=[-0.28, 0.09, 0.0008, -0.0006, 0.0])
     info = info_msg(lens)
@@ -382,7 +386,7 @@ FULL_DISTORTED = Camera.from_intrinsics(1040.0, 1036.0, 645.0, 470.0, 1280, 960,
 
 
 def _full_resolution_view(camera):
-    """The scene of FRAME rendered on the full 1280x960 sensor."""
+    """Return the scene of FRAME rendered on the full 1280x960 sensor."""
     return render(camera, R_TRUE, T_TRUE, Scene(), Imaging(blur_sigma=1.2, noise_sigma=2,
                                                            colour=True), seed=3).image
 
@@ -390,7 +394,8 @@ def _full_resolution_view(camera):
 @pytest.mark.parametrize('case', ['binning2', 'roi', 'roi-distorted'])
 def test_binning_and_roi_give_the_right_pose(case):
     """CameraInfo K/D/P describe the full sensor; a decimated or cropped image (what
-    image_proc's crop_decimate sends) carries binning_x/y and roi, and must give the pose."""
+    image_proc's crop_decimate sends) carries binning_x/y and roi, and must give the pose.
+    """
     camera = FULL_DISTORTED if case == 'roi-distorted' else FULL
     full = _full_resolution_view(camera)
     info = info_msg(camera)
@@ -418,7 +423,8 @@ def test_binning_and_roi_give_the_right_pose(case):
 
 def test_image_is_paired_with_the_camera_info_of_its_stamp(harness):
     """Two calibrations of one size: the image takes the one with its own stamp, not the
-    latest; an image whose stamp has none takes the latest."""
+    latest; an image whose stamp has none takes the latest.
+    """
     h = harness
     zoomed = Camera.from_intrinsics(572.0, 572.0, 319.5, 239.5, 640, 480)   # 10 % longer
     h.send_info(info_msg(CAMERA, stamp=(70, 0)))
@@ -474,7 +480,8 @@ def test_compressed_image_declaring_40000x40000_is_refused_in_one_line():
 
 def test_camera_info_cache_is_bounded_and_messages_short(harness):
     """Case 11: a peer cycling through 3000 image sizes costs little memory, and the
-    rejection and diagnostics texts stay short."""
+    rejection and diagnostics texts stay short.
+    """
     import tracemalloc
     h = harness
     tracemalloc.start()
@@ -499,7 +506,8 @@ def test_camera_info_cache_is_bounded_and_messages_short(harness):
 
 def test_frames_lost_before_the_node_are_counted(harness):
     """Case 12: frames that never reach the callback show as gaps in the header stamps of a
-    30 Hz camera: diagnostics say received vs expected."""
+    30 Hz camera: diagnostics say received vs expected.
+    """
     h = harness
     h.send_info(info_msg())
     sent = [i for i in range(44) if i % 3 != 2]          # every third frame lost upstream
@@ -527,9 +535,11 @@ def test_frames_lost_before_the_node_are_counted(harness):
 def test_camera_info_inserts_race_with_the_worker(harness):
     """Case 18: the executor thread stores camera_info while the worker pairs an image with
     it. Before, the worker iterated the dict being inserted into ('dictionary changed size
-    during iteration', reported as an internal error)."""
+    during iteration', reported as an internal error).
+    """
     import sys
     import threading
+
     from helipad_pose.ros import node as node_module
     h = harness
     odd = image_msg(np.zeros((48, 64), np.uint8), 'mono8')            # a size never calibrated

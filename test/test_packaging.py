@@ -1,21 +1,26 @@
-"""The ament_python layout `ros2 run` relies on: build with colcon, resolve the executable
-through the ament index, start it as a process, and receive a pose from it."""
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The ament_python layout `ros2 run` relies on.
+
+Build with colcon, resolve the executable through the ament index, start it as a process,
+and receive a pose from it.
+"""
 
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 
+from geometry_msgs.msg import PoseStamped
 import pytest
 import rclpy
-from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
-
 from test_node import FRAME, image_msg, info_msg
+
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'helipad_pose', 'config',

@@ -1,16 +1,21 @@
-"""The one parameter table: its checks, the shipped parameter files, and one file for both
-executables (a ``/**`` section) in the node, the bridge and replay."""
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The one parameter table.
+
+Its checks, the shipped parameter files, and one file for both executables (a ``/**``
+section) in the node, the bridge and replay.
+"""
 
 import math
 from pathlib import Path
 
+from helipad_pose import HMarker, MarkerError
+from helipad_pose.core.params import (BRIDGE_PARAMS, checked_values, default_values,
+                                      marker_from_values, MARKER_PARAMS, NODE_PARAMS, Param,
+                                      unknown_names)
 import pytest
 import yaml
 
-from helipad_pose import HMarker, MarkerError
-from helipad_pose.core.params import (BRIDGE_PARAMS, MARKER_PARAMS, NODE_PARAMS, Param,
-                                      checked_values, default_values, marker_from_values,
-                                      unknown_names)
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -76,8 +81,8 @@ def test_every_number_has_a_range_and_every_string_choice_is_stated():
         for p in table.values():
             assert isinstance(p, Param) and p.description
             if isinstance(p.default, (int, float)) and not isinstance(p.default, bool):
-                assert p.range is not None, p.name
-                assert p.range[0] <= p.default <= p.range[1], p.name
+                assert p.bounds is not None, p.name
+                assert p.bounds[0] <= p.default <= p.bounds[1], p.name
             if p.choices is not None:
                 assert p.default in p.choices, p.name
 
@@ -95,7 +100,7 @@ def test_choices_are_the_cores_own():
 
 
 def test_replay_reads_the_shared_file_and_refuses_typos(tmp_path):
-    from helipad_pose.tools.replay import ReplayError, load_params_file
+    from helipad_pose.tools.replay import load_params_file, ReplayError
     params = load_params_file(CONFIG / 'helipad_pose.yaml')
     assert set(params) == set(NODE_PARAMS)
     assert load_params_file(CONFIG / 'helideck.yaml')['marker.width'] == 3.0
@@ -107,12 +112,13 @@ def test_replay_reads_the_shared_file_and_refuses_typos(tmp_path):
 
 @pytest.mark.ros
 def test_one_file_configures_the_node_and_the_bridge():
-    """config/helideck.yaml's /** section reaches both executables: the node measures and the
-    bridge reports the size of the same H."""
-    import rclpy
+    """Check that config/helideck.yaml's /** section reaches both executables.
 
+    The node measures and the bridge reports the size of the same H.
+    """
     from helipad_pose.ros.bridge import MavlinkBridge
     from helipad_pose.ros.node import HelipadPoseNode
+    import rclpy
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(CONFIG / 'helideck.yaml')])

@@ -1,13 +1,15 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Pose core: the paper's method and the robust default, against exact synthetic truth."""
 
+from helipad_pose import DegenerateGeometryError, estimate_pose, HMarker
+from helipad_pose.core.frames import log_so3, rotation_angle
+from helipad_pose.core.pose import (collinear_points_paper, flip_symmetric, line_through,
+                                    paper_orientation_angles, prefers_flip, vanishing_point_lsq)
+from helipad_pose.tools.render import look_at_pose
 import numpy as np
 import pytest
 
-from helipad_pose import DegenerateGeometryError, HMarker, estimate_pose
-from helipad_pose.core.frames import log_so3, rotation_angle
-from helipad_pose.core.pose import (collinear_points_paper, flip_symmetric, line_through,
-                               paper_orientation_angles, prefers_flip, vanishing_point_lsq)
-from helipad_pose.tools.render import look_at_pose
 
 F = 800.0  # focal length of the synthetic camera, pixels
 

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The detector on real photographs (../shared/real/): a printed dark H on a light pad.
 
 The phone's calibration and the print's size are unknown. The H's proportions were measured
@@ -11,10 +13,10 @@ import os
 from pathlib import Path
 
 import cv2
+from helipad_pose import Camera, Estimator, HMarker
 import numpy as np
 import pytest
 
-from helipad_pose import Camera, Estimator, HMarker
 
 REAL = Path(os.environ.get('HELIPAD_REAL_DIR') or
             Path(__file__).resolve().parents[2] / 'shared' / 'real' / 'yolo-mark-helipad')

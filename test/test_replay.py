@@ -1,24 +1,26 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Bag replay: the bundled recordings, output bag, CSV/report, realtime mode, bad bags."""
 
 import csv
 import dataclasses
+from pathlib import Path
 import subprocess
 import sys
 import time
-from pathlib import Path
 
+from geometry_msgs.msg import PoseStamped
+from helipad_pose.ros.node import HelipadPoseNode
+from helipad_pose.tools.recordings import (IMAGE_TOPIC, INFO_TOPIC, recordings, TRUTH_TOPIC,
+                                           write_bag)
+from helipad_pose.tools.replay import (CAMERA_POSE_TOPIC, load_params_file, POSE_COV_TOPIC,
+                                       POSE_TOPIC, replay_offline, replay_realtime, ReplayError)
 import numpy as np
 import pytest
 import rclpy
-from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from helipad_pose.ros.node import HelipadPoseNode
-from helipad_pose.tools.recordings import (IMAGE_TOPIC, INFO_TOPIC, TRUTH_TOPIC, recordings,
-                                     write_bag)
-from helipad_pose.tools.replay import (CAMERA_POSE_TOPIC, POSE_COV_TOPIC, POSE_TOPIC, ReplayError,
-                                 load_params_file, replay_offline, replay_realtime)
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / 'bags'
@@ -26,8 +28,11 @@ HELIDECK = ROOT / 'config' / 'helideck.yaml'
 
 
 def _visibility(result, camera, marker):
-    """Per frame: +1 whole H in the image, -1 far out of it (beyond 10 % of its size), 0 in
-    between (a few pixels clipped: a detection may or may not be possible)."""
+    """Return per frame +1 (whole H in the image), -1 (far out of it) or 0 (in between).
+
+    Far out is beyond 10 % of its size; in between, a few pixels are clipped and a detection
+    may or may not be possible.
+    """
     out = []
     for r in result.frames:
         Xc = marker.grid_points @ r.truth_rotation.T + r.truth_position
@@ -212,6 +217,7 @@ def test_no_camera_info_needs_a_fallback(tmp_path):
     r = replay_offline(dst, tmp_path / 'o', camera_info=cam_yaml, progress=False)
     assert r.summary()['detections'] == 2
     # The CLI reports the same with a non-zero exit.
-    p = subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', 'replay', str(dst), '--out',
-                        str(tmp_path / 'cli')], capture_output=True, text=True, timeout=120)
+    p = subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', 'replay', str(dst),
+                        '--out', str(tmp_path / 'cli')], capture_output=True, text=True,
+                       timeout=120)
     assert p.returncode == 2 and '--camera-info' in p.stderr

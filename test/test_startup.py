@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Both installed executables refuse bad start-up parameters with one FATAL line and exit 2.
 
 The package's own refusals and rclpy's (a value outside its descriptor's range, or of the wrong
@@ -5,12 +7,13 @@ type) end the same way: no traceback, a status a launch file or systemd can act 
 """
 
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+
 
 pytestmark = pytest.mark.ros
 

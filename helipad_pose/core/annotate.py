@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Drawing a detection onto its image (CLI --annotate, the node's debug image)."""
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ def draw_detection(image: np.ndarray, det: Detection, camera: Camera,
             cv2.line(out, tuple(map(int, a[0])), tuple(map(int, a[k])), colour, 2, cv2.LINE_AA,
                      sh)
     x, y, z = det.position
-    text = f'{det.distance:.2f} m  ({x:+.2f}, {y:+.2f}, {z:+.2f})  rms {det.reprojection_rms:.2f}px'
+    text = (f'{det.distance:.2f} m  ({x:+.2f}, {y:+.2f}, {z:+.2f})  '
+            f'rms {det.reprojection_rms:.2f}px')
     cv2.putText(out, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(out, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
                 cv2.LINE_AA)

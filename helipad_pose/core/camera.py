@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Pinhole camera with lens distortion, built from a ROS CameraInfo or a camera_info YAML file.
 
 Frames and units: the camera optical frame (REP 103: x right, y down, z forward), metres; pixel
@@ -19,7 +21,8 @@ import cv2
 import numpy as np
 
 from .errors import CalibrationError, DegenerateGeometryError
-from .yamlfile import YamlFileError, load_yaml_file
+from .yamlfile import load_yaml_file, YamlFileError
+
 
 #: Distortion models and the coefficient counts each accepts (an empty list means no distortion).
 DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
@@ -212,7 +215,7 @@ class Camera:
             raise CalibrationError(f'{path}: {err}') from err
 
     def to_dict(self, name: str = 'camera') -> dict:
-        """The camera_calibration YAML layout of this camera (monocular: R = I, P = [K | 0])."""
+        """Return the camera_calibration YAML layout (monocular: R = I, P = [K | 0])."""
         P = np.hstack([self.K, np.zeros((3, 1))])
         return {
             'image_width': self.width, 'image_height': self.height, 'camera_name': name,
@@ -242,12 +245,12 @@ class Camera:
         return bool(np.any(self.D != 0))
 
     def without_distortion(self) -> 'Camera':
-        """The same intrinsics with zero distortion (the camera of an undistorted image)."""
+        """Return the same intrinsics with zero distortion (the camera of an undistorted image)."""
         return Camera(K=self.K, D=np.zeros(0), distortion_model='plumb_bob', width=self.width,
                       height=self.height)
 
     def with_size(self, width: int, height: int) -> 'Camera':
-        """This calibration rescaled to another image size (binning, decimation)."""
+        """Return this calibration rescaled to another image size (binning, decimation)."""
         if width <= 0 or height <= 0 or not self.width or not self.height:
             raise CalibrationError('cannot rescale a camera without a known size')
         sx, sy = width / self.width, height / self.height

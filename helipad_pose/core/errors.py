@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Typed errors raised by the ROS-free core.
 
 Callers (the node, the CLI, replay) catch :class:`HelipadError` and its subclasses only; anything
@@ -22,4 +24,4 @@ class ImageFormatError(HelipadError, ValueError):
 
 
 class DegenerateGeometryError(HelipadError, ArithmeticError):
-    """The observations do not determine a pose (parallel/collinear lines, marker behind camera)."""
+    """The observations do not determine a pose (parallel lines, marker behind the camera)."""

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """From an image to the landing site's pose: detector + pose core + verification.
 
 The 180° symmetry of the H: both answers (R and R·Rz(π), same position) explain an image
@@ -9,20 +11,20 @@ grid are numbered for the reported answer.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
+import time
 
 import numpy as np
 
 from .camera import Camera
-from .detection import (Candidate, DetectorConfig, Rejection, StageTimes, find_candidates,
-                        grid_to_corners)
+from .detection import (Candidate, DetectorConfig, find_candidates, grid_to_corners, Rejection,
+                        StageTimes)
 from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
 from .marker import HMarker
-from .pose import (DEFAULT_HEADING_HINT, METHODS, PoseEstimate, estimate_pose, flip_symmetric,
-                   grid_from_lines, prefers_flip)
+from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
+                   PoseEstimate, prefers_flip)
 
 
 @dataclass
@@ -110,7 +112,7 @@ class Estimator:
 
     def process(self, image: np.ndarray, encoding: str | None = None,
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
-        """The best detection in ``image``, or None.
+        """Return the best detection in ``image``, or None.
 
         Raises:
             ImageFormatError: for images that cannot be interpreted.
@@ -120,12 +122,12 @@ class Estimator:
 
     def process_all(self, image: np.ndarray, encoding: str | None = None,
                     reference_rotation: np.ndarray | None = None) -> list[Detection]:
-        """Every H detected in ``image``, best first."""
+        """Return every H detected in ``image``, best first."""
         t0 = time.perf_counter()
         gray = to_gray(image, encoding)
         cam = self.camera
-        if cam.width and cam.height and (gray.shape[1], gray.shape[0]) != (cam.width,
-                                                                          cam.height):
+        size = (gray.shape[1], gray.shape[0])
+        if cam.width and cam.height and size != (cam.width, cam.height):
             raise ImageFormatError(
                 f'image is {gray.shape[1]}x{gray.shape[0]} but the camera calibration is for '
                 f'{cam.width}x{cam.height}')
@@ -143,7 +145,7 @@ class Estimator:
         return detections
 
     def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | Rejection:
-        """The detection a candidate gives, or why it is rejected."""
+        """Return the detection a candidate gives, or why it is rejected."""
         focal = (self.camera.fx, self.camera.fy)
         try:
             # The robust fit is the consistency check for either output method.

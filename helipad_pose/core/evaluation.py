@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Evaluation of an estimate against ground truth: the one place the errors are defined.
 
 Used by the replay report, the tests and the benchmarks, so that "position error" and
@@ -13,6 +15,7 @@ from typing import Iterable
 import numpy as np
 
 from .frames import rotation_angle
+
 
 #: The H's symmetry: a half turn about the marker z axis maps the marking onto itself, so R and
 #: R @ HALF_TURN are the same observation.
@@ -41,13 +44,15 @@ def orientation_error_deg(estimate: np.ndarray, truth: np.ndarray,
 
 
 def view_tilt_deg(rotation: np.ndarray) -> float:
-    """Angle between the camera's optical axis and the pad's downward normal, degrees
-    (0 = looking straight down at the pad); ``rotation`` is marker -> camera."""
+    """Return the angle between the optical axis and the pad's downward normal, degrees.
+
+    0 is looking straight down at the pad; ``rotation`` is marker -> camera.
+    """
     return math.degrees(math.acos(max(-1.0, min(1.0, -float(np.asarray(rotation)[2, 2])))))
 
 
 def percentile(values: Iterable[float], q: float) -> float:
-    """The ``q``-th percentile of the finite values; NaN when there are none."""
+    """Return the ``q``-th percentile of the finite values; NaN when there are none."""
     a = np.asarray(list(values), float)
     a = a[np.isfinite(a)]
     return float(np.percentile(a, q)) if a.size else math.nan

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Rotations, frame conventions and the camera-to-vehicle extrinsics.
 
 Conventions:
@@ -20,6 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import CalibrationError
+
 
 #: Orientation of the camera optical frame in the camera link frame: optical z = link x (forward),
 #: optical x = -link y (right), optical y = -link z (down).
@@ -144,7 +147,7 @@ def rpy_from_matrix(R: np.ndarray) -> tuple[float, float, float]:
 
 
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
-    """A vector (or (N, 3) vectors) from a FLU body frame to the FRD body frame (and back)."""
+    """Convert a vector (or (N, 3) vectors) between the FLU and FRD body frames."""
     return np.asarray(v, dtype=float) @ FLU_TO_FRD
 
 
@@ -224,7 +227,7 @@ class Extrinsics:
         return cls(pan_tilt_swing_matrix(*pts), np.asarray(translation, dtype=float))
 
     def paper_eq1(self) -> tuple[np.ndarray, np.ndarray]:
-        """The paper's Eq. (1) form: (R, d) with ``(x', y', z') = ((x, y, z) - d) · R``.
+        """Return the paper's Eq. (1) form: (R, d) with ``(x', y', z') = ((x, y, z) - d) · R``.
 
         (x, y, z) is a point in the camera frame (row vector), (x', y', z') the same point in the
         vehicle frame, d the vehicle origin in the camera frame.
@@ -242,7 +245,7 @@ class Extrinsics:
         return self.rotation @ rotation, self.point_to_vehicle(translation)
 
     def covariance_to_vehicle(self, covariance: np.ndarray) -> np.ndarray:
-        """A 6×6 [x y z rx ry rz] covariance from the camera frame to the vehicle frame.
+        """Return a 6×6 [x y z rx ry rz] covariance from the camera frame to the vehicle frame.
 
         Position and the small-angle rotation (expressed in the parent frame) both turn with the
         extrinsic rotation; the fixed lever arm adds no uncertainty.

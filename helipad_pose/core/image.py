@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Image buffers to the greyscale array the detector works on.
 
 One place for every conversion: numpy arrays of the supported encodings, and raw ROS image
@@ -15,6 +17,7 @@ import cv2
 import numpy as np
 
 from .errors import ImageFormatError
+
 
 #: encoding -> (channels, numpy dtype)
 ENCODINGS: dict[str, tuple[int, np.dtype]] = {
@@ -119,7 +122,7 @@ def _stretch(img: np.ndarray) -> np.ndarray:
 
 def from_buffer(data: Any, width: int, height: int, encoding: str, step: int,
                 is_bigendian: bool = False) -> np.ndarray:
-    """A numpy view/copy of a raw ROS image buffer, honouring row padding and byte order.
+    """Return a numpy view/copy of a raw ROS image buffer, honouring row padding and byte order.
 
     Args:
         data: the message's ``data`` (bytes, array.array, memoryview or numpy uint8 array).
@@ -159,13 +162,13 @@ class EncodedHeader:
     """What a PNG or JPEG byte string declares about itself, read without decoding it.
 
     Attributes:
-        format: ``png`` or ``jpeg``.
+        codec: ``png`` or ``jpeg``.
         width, height: the declared size, pixels.
         complete: whether the data ends as a whole file does (PNG: an IEND chunk; JPEG: an
             end-of-image marker). A truncated JPEG decodes "successfully" with grey rows.
     """
 
-    format: str
+    codec: str
     width: int
     height: int
     complete: bool
@@ -179,7 +182,7 @@ _JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 
 
 def read_encoded_header(data: bytes | memoryview | np.ndarray) -> EncodedHeader:
-    """The format and declared size of PNG or JPEG data, from its header alone.
+    """Return the format and declared size of PNG or JPEG data, from its header alone.
 
     OpenCV offers no cheap way to ask: ``cv2.imdecode`` allocates the declared size first (a
     header claiming 40000x40000 asks for 4.8 GB) and only then fails with an assertion. This
@@ -258,7 +261,7 @@ def decode_image(data: bytes | memoryview | np.ndarray, what: str = 'compressed 
         head = read_encoded_header(data)
     except ImageFormatError as err:
         raise ImageFormatError(f'cannot decode {what}: {err}') from err
-    size = f'{head.width}x{head.height} {head.format}'
+    size = f'{head.width}x{head.height} {head.codec}'
     if head.width == 0 or head.height == 0:
         raise ImageFormatError(f'cannot decode {what}: its header declares {size}')
     if head.width * head.height > MAX_PIXELS:
@@ -273,7 +276,7 @@ def decode_image(data: bytes | memoryview | np.ndarray, what: str = 'compressed 
 
 
 def message_to_array(msg: Any) -> tuple[np.ndarray, str | None]:
-    """A ``sensor_msgs/Image`` or ``CompressedImage`` as a numpy array and its encoding.
+    """Return a ``sensor_msgs/Image`` or ``CompressedImage`` as a numpy array and its encoding.
 
     The one adapter for rclpy messages and rosbags dataclasses alike (``data`` as bytes,
     array.array or a numpy array); honours ``step`` and ``is_bigendian``. The encoding is None

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Geometry of the helipad identification marking "H".
 
 Marker frame (a fixed contract, metres): origin at the centre of the H (the centre of the cross
@@ -17,6 +19,7 @@ from functools import cached_property
 import numpy as np
 
 from .errors import MarkerError
+
 
 #: How the H is painted: ``light`` (a bright H on a darker pad, ICAO), ``dark`` (a dark H on a
 #: light pad, e.g. printed), or ``auto`` (either).
@@ -86,18 +89,18 @@ class HMarker:
 
     @classmethod
     def helideck(cls) -> 'HMarker':
-        """The offshore helideck H: 4.0 m tall, 3.0 m wide, 0.75 m strokes."""
+        """Return the offshore helideck H: 4.0 m tall, 3.0 m wide, 0.75 m strokes."""
         return cls(height=4.0, width=3.0, stroke=0.75, crossbar=0.75)
 
     @cached_property
     def line_x(self) -> np.ndarray:
-        """x of the four B lines (increasing), metres."""
+        """Return the x of the four B lines (increasing), metres."""
         w, s = self.width / 2, self.stroke
         return np.array([-w, -w + s, w - s, w])
 
     @cached_property
     def line_y(self) -> np.ndarray:
-        """y of the four A lines (decreasing, the paper's order), metres."""
+        """Return the y of the four A lines (decreasing, the paper's order), metres."""
         h, c = self.height / 2, self.crossbar / 2
         return np.array([h, c, -c, -h])
 
@@ -134,7 +137,7 @@ class HMarker:
 
     @property
     def size(self) -> float:
-        """The larger outer dimension, metres."""
+        """Return the larger outer dimension, metres."""
         return max(self.height, self.width)
 
     def polygon(self) -> np.ndarray:

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """MAVLink ``LANDING_TARGET`` (id 149) fields from the landing site's pose, per autopilot.
 
 No ROS import and no link here: the values are computed from a pose in the vehicle body frame
@@ -25,15 +27,16 @@ What each autopilot reads (from their sources):
 
 from __future__ import annotations
 
-import math
-import threading
 from bisect import bisect_left
 from collections import deque
 from dataclasses import dataclass
+import math
+import threading
 
 import numpy as np
 
 from .frames import FLU_TO_FRD, matrix_from_quaternion, matrix_from_rpy, quaternion_from_matrix
+
 
 PROFILES = ('ardupilot_body_frd', 'ardupilot_angles', 'px4_local_ned', 'px4_angles')
 
@@ -135,7 +138,7 @@ class VehicleState:
 
     def add_local_position(self, time_boot_ms: int, x: float, y: float, z: float,
                            receipt_s: float) -> None:
-        """A LOCAL_POSITION_NED sample (metres, local NED)."""
+        """Return a LOCAL_POSITION_NED sample (metres, local NED)."""
         p = np.array([x, y, z], dtype=float)
         if not np.all(np.isfinite(p)) or np.max(np.abs(p)) > MAX_LOCAL_POSITION_M:
             raise ValueError(f'LOCAL_POSITION_NED ({x}, {y}, {z}) is not a finite local '
@@ -144,7 +147,7 @@ class VehicleState:
 
     def add_attitude_quaternion(self, time_boot_ms: int, q_wxyz: list[float],
                                 receipt_s: float) -> None:
-        """An ATTITUDE_QUATERNION sample (q1..q4 = w, x, y, z; FRD body to NED)."""
+        """Return an ATTITUDE_QUATERNION sample (q1..q4 = w, x, y, z; FRD body to NED)."""
         w, x, y, z = (float(v) for v in q_wxyz)
         q = np.array([x, y, z, w])
         n = math.hypot(x, y, z, w)
@@ -155,7 +158,7 @@ class VehicleState:
 
     def add_attitude(self, time_boot_ms: int, roll: float, pitch: float, yaw: float,
                      receipt_s: float) -> None:
-        """An ATTITUDE sample (radians, FRD body to NED, ZYX Euler)."""
+        """Return an ATTITUDE sample (radians, FRD body to NED, ZYX Euler)."""
         angles = np.array([roll, pitch, yaw], dtype=float)
         if not np.all(np.isfinite(angles)) or np.max(np.abs(angles)) > 4 * math.pi:
             raise ValueError(f'ATTITUDE ({roll}, {pitch}, {yaw}) is not finite radians')
@@ -187,7 +190,7 @@ class VehicleState:
 
     @property
     def clock(self) -> ClockFit | None:
-        """The current fit of our clock against the autopilot's (None before any sample)."""
+        """Return the current fit of our clock against the autopilot's (None before any sample)."""
         with self._lock:
             return self._clock_fit()
 
@@ -200,7 +203,7 @@ class VehicleState:
     # Queries --------------------------------------------------------------------------------
 
     def at(self, time_s: float) -> VehicleSample | None:
-        """The vehicle's state at ``time_s`` (our clock), or None if it is not known then."""
+        """Return the vehicle's state at ``time_s`` (our clock), or None if not known then."""
         with self._lock:
             fit = self._clock_fit()
             if fit is None or not self._pos or not self._att or not math.isfinite(time_s):
@@ -253,7 +256,7 @@ def _fit_clock(samples: deque, min_rate_span_s: float, bin_s: float = 0.25) -> C
 
 
 def _lowest_per_bin(bins: np.ndarray, residual: np.ndarray) -> np.ndarray:
-    """Indices of the smallest residual in each bin."""
+    """Return the indices of the smallest residual in each bin."""
     order = np.lexsort((residual, bins))
     first = np.ones(len(order), dtype=bool)
     first[1:] = bins[order][1:] != bins[order][:-1]
@@ -275,7 +278,7 @@ def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
 def landing_target_fields(profile: str, position_flu: np.ndarray, quaternion_flu,
                           stamp_us: int, marker_size: tuple[float, float] = (1.8, 3.0),
                           target_num: int = 0, vehicle: VehicleSample | None = None) -> dict:
-    """The LANDING_TARGET fields for one pose, as the chosen autopilot reads them.
+    """Return the LANDING_TARGET fields for one pose, as the chosen autopilot reads them.
 
     Args:
         profile: one of :data:`PROFILES`.
@@ -315,9 +318,9 @@ def landing_target_fields(profile: str, position_flu: np.ndarray, quaternion_flu
     width, height = marker_size
     size_x = _f32(2.0 * math.atan2(0.5 * width, distance))
     size_y = _f32(2.0 * math.atan2(0.5 * height, distance))
-    fields = dict(time_usec=int(stamp_us), target_num=int(target_num),
-                  frame=MAV_FRAME_BODY_FRD, distance=distance, size_x=size_x, size_y=size_y,
-                  type=LANDING_TARGET_TYPE_VISION_FIDUCIAL)
+    fields = {'time_usec': int(stamp_us), 'target_num': int(target_num),
+              'frame': MAV_FRAME_BODY_FRD, 'distance': distance, 'size_x': size_x,
+              'size_y': size_y, 'type': LANDING_TARGET_TYPE_VISION_FIDUCIAL}
     below = z > 1e-6
     if profile in ('ardupilot_angles', 'px4_angles') and not below:
         raise ValueError('target is not below the vehicle: no angles to send')

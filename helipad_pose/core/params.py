@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The one table of settings: every default, unit, range and choice, stated once.
 
 The node and the bridge declare their ROS parameters from these tables (descriptors, ranges,
@@ -11,32 +13,36 @@ No ROS import: the rclpy layers turn a :class:`Param` into a ``ParameterDescript
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Iterable, Mapping
 
-from .marker import POLARITIES, HMarker
+from .marker import HMarker, POLARITIES
 from .mavlink_target import PROFILES
 from .pose import DEFAULT_HEADING_HINT, METHODS
+
 
 ROTATION_FORMATS = ('rpy', 'quaternion', 'pan_tilt_swing')
 
 
 @dataclass(frozen=True)
 class Param:
-    """One setting: its name, default (which fixes its type), description with units, and the
-    values it may take (an inclusive numeric range, a set of choices, or an array length)."""
+    """One setting and the values it may take.
+
+    Its name, default (which fixes its type), description with units, and an inclusive
+    numeric range, a set of choices, or an array length.
+    """
 
     name: str
     default: Any
     description: str
-    range: tuple[float, float] | None = None
+    bounds: tuple[float, float] | None = None
     choices: tuple[str, ...] | None = None
     length: int | None = None
     read_only: bool = False
 
     def check(self, value: Any) -> Any:
-        """The value, normalised (lists of floats, ints, ...).
+        """Return the value, normalised (lists of floats, ints, ...).
 
         Raises:
             ValueError: saying which parameter and why, for a value of the wrong type, outside
@@ -66,7 +72,7 @@ class Param:
             raise ValueError(f'{name} must be a number, got {value!r}')
         if isinstance(default, int) and not isinstance(value, int):
             raise ValueError(f'{name} must be an integer, got {value!r}')
-        lo, hi = self.range if self.range is not None else (-math.inf, math.inf)
+        lo, hi = self.bounds if self.bounds is not None else (-math.inf, math.inf)
         if not (math.isfinite(value) and lo <= value <= hi):
             raise ValueError(f'{name} must be in [{lo:g}, {hi:g}], got {value!r}')
         return value
@@ -159,13 +165,13 @@ BRIDGE_PARAMS = MARKER_PARAMS | _table(
 
 
 def default_values(table: Mapping[str, Param]) -> dict[str, Any]:
-    """name -> default value (fresh lists)."""
+    """Return name -> default value (fresh lists)."""
     return {n: (list(p.default) if isinstance(p.default, list) else p.default)
             for n, p in table.items()}
 
 
 def checked_values(table: Mapping[str, Param], values: Mapping[str, Any]) -> dict[str, Any]:
-    """Every setting of ``table``: the defaults updated with ``values``, each checked.
+    """Return every setting of ``table``: the defaults updated with ``values``, each checked.
 
     Names not in the table are ignored (they belong to someone else, e.g. ``use_sim_time``).
 
@@ -178,7 +184,7 @@ def checked_values(table: Mapping[str, Param], values: Mapping[str, Any]) -> dic
 
 
 def marker_from_values(values: Mapping[str, Any]) -> HMarker:
-    """The H from the ``marker.*`` settings (defaults for missing ones).
+    """Return the H from the ``marker.*`` settings (defaults for missing ones).
 
     Raises:
         ValueError: for a bad value; MarkerError (a ValueError) for an inconsistent H
@@ -190,5 +196,5 @@ def marker_from_values(values: Mapping[str, Any]) -> HMarker:
 
 
 def unknown_names(values: Iterable[str]) -> list[str]:
-    """The names that neither executable declares (typos in a parameter file)."""
+    """Return the names that neither executable declares (typos in a parameter file)."""
     return sorted(set(values) - set(NODE_PARAMS) - set(BRIDGE_PARAMS) - {'use_sim_time'})

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The per-frame pipeline shared by the node and bag replay, and its validated settings.
 
 Image + calibration in, the landing site in the vehicle frame out. No ROS import: the node
@@ -10,8 +12,8 @@ test checks the two agree).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -22,7 +24,7 @@ from .errors import HelipadError
 from .estimator import Detection, Estimator
 from .frames import Extrinsics
 from .marker import HMarker
-from .params import NODE_PARAMS, checked_values, marker_from_values
+from .params import checked_values, marker_from_values, NODE_PARAMS
 
 
 @dataclass(frozen=True)
@@ -43,12 +45,12 @@ class PipelineConfig:
 
     @classmethod
     def default(cls) -> 'PipelineConfig':
-        """The settings with every default of the table."""
+        """Return the settings with every default of the table."""
         return cls.from_values({})
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> 'PipelineConfig':
-        """Settings from parameter values (names of ``NODE_PARAMS``; missing ones default).
+        """Build the settings from parameter values (``NODE_PARAMS`` names; others default).
 
         Raises:
             ValueError: with the reason, for a value of the wrong type, out of range, or
@@ -83,8 +85,11 @@ class PipelineConfig:
 
 @dataclass
 class Result:
-    """One frame's answer: the detection (camera frame) and the landing site in the vehicle
-    frame, with its covariance carried through the extrinsics."""
+    """One frame's answer.
+
+    The detection (camera frame) and the landing site in the vehicle frame, with its
+    covariance carried through the extrinsics.
+    """
 
     detection: Detection
     vehicle_rotation: np.ndarray      # vehicle_R_marker

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Pose of the H marking from the images of its two sets of four parallel lines.
 
 Inputs are in *normalized* image coordinates (undistorted rays (x/z, y/z)), so lens distortion
@@ -32,6 +34,7 @@ import numpy as np
 from .errors import DegenerateGeometryError
 from .frames import exp_so3
 from .marker import HMarker
+
 
 METHODS = ('robust', 'paper')
 
@@ -119,7 +122,7 @@ def vanishing_point_lsq(lines: np.ndarray) -> np.ndarray:
 
 
 def vanishing_point_paper(lines: np.ndarray) -> np.ndarray:
-    """The paper's vanishing point: the mean of the pairwise intersections, (u, v) inhomogeneous.
+    """Return the paper's vanishing point: the mean of the pairwise intersections, (u, v).
 
     Raises:
         DegenerateGeometryError: if a pair of lines is parallel in the image (a candidate at
@@ -155,7 +158,7 @@ def _orient(d: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
 
 
 def symmetric_bisector_rotation(da: np.ndarray, db: np.ndarray) -> np.ndarray:
-    """The rotation whose x and y axes are nearest to unit vectors ``da`` and ``db``.
+    """Return the rotation whose x and y axes are nearest to unit vectors ``da`` and ``db``.
 
     With a = unit(da + db) and b = unit(da - db) (orthogonal for unit inputs), x = (a + b)/√2 and
     y = (a - b)/√2 split the orthogonality defect evenly, which is the least-squares answer.
@@ -313,7 +316,7 @@ def paper_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = N
                lines_b: np.ndarray | None = None,
                focal: tuple[float, float] = (1.0, 1.0),
                sigma_floor_px: float = 0.1) -> PoseEstimate:
-    """The paper's estimator (see the module docstring).
+    """Return the paper's estimator (see the module docstring).
 
     Args:
         grid: (4, 4, 2) normalized image coordinates of ``A_i ∩ B_j``.
@@ -433,7 +436,7 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
                 focal: tuple[float, float] = (1.0, 1.0), weights: np.ndarray | None = None,
                 sigma_floor_px: float = 0.1, huber_px: float = 1.5,
                 max_iterations: int = 20) -> PoseEstimate:
-    """The default estimator (see the module docstring).
+    """Return the default estimator (see the module docstring).
 
     Args:
         grid: (4, 4, 2) normalized image coordinates of ``A_i ∩ B_j``.
@@ -507,7 +510,7 @@ def estimate_pose(grid: np.ndarray, marker: HMarker, method: str = 'robust',
 
 
 def flip_symmetric(estimate: PoseEstimate) -> PoseEstimate:
-    """The equivalent answer under the H's 180° symmetry about the marker z axis.
+    """Return the equivalent answer under the H's 180° symmetry about the marker z axis.
 
     Position and covariance are unchanged; the marker x and y axes change sign.
     """
@@ -521,7 +524,7 @@ def flip_symmetric(estimate: PoseEstimate) -> PoseEstimate:
 
 def prefers_flip(rotation: np.ndarray, reference: np.ndarray | None = None,
                  hint: np.ndarray | tuple = DEFAULT_HEADING_HINT) -> bool:
-    """Whether the 180°-turned answer should be reported instead of ``rotation``.
+    """Tell whether the 180°-turned answer should be reported instead of ``rotation``.
 
     With a ``reference`` rotation (e.g. the previous estimate), the answer closer to it wins.
     Otherwise the one whose marker +y axis points more along ``hint`` (camera frame; default the

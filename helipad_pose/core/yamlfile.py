@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Reading a YAML file with a one-line error for everything that can be wrong with it.
 
 Camera files and parameter files come from users: a missing file, binary junk, a YAML syntax
@@ -18,7 +20,7 @@ class YamlFileError(HelipadError):
 
 
 def load_yaml_file(path: str | Path) -> Any:
-    """The parsed content of a YAML file (None for an empty one).
+    """Return the parsed content of a YAML file (None for an empty one).
 
     Raises:
         YamlFileError: unreadable file, not UTF-8 text, or invalid YAML.

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """``mavlink_bridge``: forwards each fresh landing-site pose to the autopilot as LANDING_TARGET.
 
 A thin rclpy layer over :mod:`helipad_pose.mavlink_target` and pymavlink. It subscribes to the
@@ -16,13 +18,14 @@ defined, with how it is kept safe.
 
 from __future__ import annotations
 
+from collections import deque
 import hashlib
 import os
+from pathlib import Path
 import threading
 import time
-from collections import deque
-from pathlib import Path
 from typing import Any
+
 
 os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink 2 framing
 
@@ -32,10 +35,11 @@ from pymavlink import mavutil  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
-from ..core.mavlink_target import VehicleState, landing_target_fields  # noqa: E402
-from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
 from .common import declare_parameters, spin_node, stamp_to_ns  # noqa: E402
-from .mavlink_link import PeerUdpServer, open_connection, verify_signature_first  # noqa: E402
+from .mavlink_link import open_connection, PeerUdpServer, verify_signature_first  # noqa: E402
+from ..core.mavlink_target import landing_target_fields, VehicleState  # noqa: E402
+from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
+
 
 MSG_ID_ATTITUDE_QUATERNION = 31
 MSG_ID_LOCAL_POSITION_NED = 32
@@ -47,7 +51,7 @@ COUNTS = ('sent', 'stale', 'future', 'rate_limited', 'no_vehicle_state', 'reject
 
 
 def load_signing_key(key: str, key_file: str) -> bytes | None:
-    """The 32-byte signing secret from a parameter or a file, or None when neither is set.
+    """Return the 32-byte signing secret from a parameter or a file, or None when neither is set.
 
     Raises:
         ValueError: for an unreadable file or an empty secret in it.
@@ -136,7 +140,7 @@ class MavlinkBridge(Node):
 
     @property
     def counts(self) -> dict[str, int]:
-        """A snapshot of the counters (sent, dropped by reason, refused inbound, errors)."""
+        """Return a snapshot of the counters (sent, dropped by reason, refused inbound, errors)."""
         with self._stats_lock:
             return dict(self._counts)
 
@@ -144,7 +148,7 @@ class MavlinkBridge(Node):
 
     @staticmethod
     def _validate(values: dict) -> dict:
-        """The values checked against the table and each other; raises ValueError."""
+        """Return the values checked against the table and each other; raises ValueError."""
         v = checked_values(BRIDGE_PARAMS, values)
         marker_from_values(v)   # the same H the node is configured with: consistent sizes
         if not str(v['connection']).strip():
@@ -272,7 +276,7 @@ class MavlinkBridge(Node):
         return got
 
     def _handle_inbound(self, msg: Any, conn: Any, source: tuple[str, int] | None) -> None:
-        """One inbound message (link thread). ``source`` is its UDP address on udpin."""
+        """Return one inbound message (link thread). ``source`` is its UDP address on udpin."""
         kind = msg.get_type()
         if kind == 'BAD_DATA':
             self._count('bad_inbound')
@@ -310,7 +314,7 @@ class MavlinkBridge(Node):
 
     def _accept_autopilot(self, src: tuple[int, int], conn: Any,
                           source: tuple[str, int] | None) -> bool:
-        """Whether an autopilot heartbeat is the one we listen to; locks onto the first one.
+        """Tell whether an autopilot heartbeat is the one we listen to; locks onto the first one.
 
         With ``target_system`` 0 the first autopilot heard is locked onto for the node's life
         (or until ``target_system`` changes): with two systems on the link, following the last
@@ -359,7 +363,8 @@ class MavlinkBridge(Node):
 
     def link_up(self) -> bool:
         """True while the link is open and the autopilot's heartbeat, heard on this link (not
-        before it was reopened), is fresh."""
+        before it was reopened), is fresh.
+        """
         last = self.last_heartbeat
         return (self.link.conn is not None and last is not None
                 and last >= self.link.opened_at

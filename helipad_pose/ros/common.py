@@ -1,15 +1,18 @@
-"""Helpers shared by the rclpy layers: parameters from the table, the Jazzy main, time stamps,
-pose messages."""
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Helpers shared by the rclpy layers.
+
+Parameters from the table, the Jazzy main, time stamps, pose messages.
+"""
 
 from __future__ import annotations
 
 from typing import Any, Callable, Mapping
 
-import numpy as np
-import rclpy
 from geometry_msgs.msg import Pose
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -20,7 +23,7 @@ from ..core.params import Param
 
 
 def descriptor(param: Param) -> ParameterDescriptor:
-    """The ROS parameter descriptor of a table entry: type, description, range or choices."""
+    """Return the ROS parameter descriptor of a table entry (type, range or choices)."""
     d = ParameterDescriptor(name=param.name, description=param.description,
                             read_only=param.read_only)
     default = param.default
@@ -35,13 +38,13 @@ def descriptor(param: Param) -> ParameterDescriptor:
         d.additional_constraints = f'{param.length} finite numbers'
     elif isinstance(default, int):
         d.type = ParameterType.PARAMETER_INTEGER
-        if param.range is not None:
-            lo, hi = param.range
+        if param.bounds is not None:
+            lo, hi = param.bounds
             d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
     else:
         d.type = ParameterType.PARAMETER_DOUBLE
-        if param.range is not None:
-            lo, hi = param.range
+        if param.bounds is not None:
+            lo, hi = param.bounds
             d.floating_point_range = [FloatingPointRange(from_value=float(lo),
                                                          to_value=float(hi), step=0.0)]
     return d
@@ -60,8 +63,10 @@ def stamp_to_seconds(stamp: Any) -> float:
 
 
 def stamp_to_ns(stamp: Any) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds, exactly (a float of seconds since 1970
-    keeps only about 0.2 µs)."""
+    """Convert builtin_interfaces/Time to integer nanoseconds, exactly.
+
+    A float of seconds since 1970 keeps only about 0.2 µs.
+    """
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 

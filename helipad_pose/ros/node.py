@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """``helipad_pose_node``: Image + CameraInfo in, the landing site's PoseStamped out.
 
 A thin rclpy layer over :class:`helipad_pose.pipeline.Pipeline`. Topic names are relative, so
@@ -8,14 +10,14 @@ rather than queued, so latency never builds up.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -23,14 +25,15 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
+from .common import declare_parameters, pose_msg, spin_node, stamp_to_ns, stamp_to_seconds
+from .stats import NodeStats
 from ..core.annotate import draw_detection
 from ..core.camera_info import CameraInfoStore
 from ..core.errors import HelipadError
 from ..core.image import message_to_array, to_gray
 from ..core.params import NODE_PARAMS
 from ..core.pipeline import Pipeline, PipelineConfig, Result
-from .common import declare_parameters, pose_msg, spin_node, stamp_to_ns, stamp_to_seconds
-from .stats import NodeStats
+
 
 #: Diagnostics warn when more than this share of the frames expected from the stamps is lost
 #: before the node (over the diagnostics window, once at least 10 frames were expected).
@@ -110,7 +113,7 @@ class HelipadPoseNode(Node):
 
     @property
     def config(self) -> PipelineConfig:
-        """The configuration in force."""
+        """Return the configuration in force."""
         with self._lock:
             return self._pipeline.config
 

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The ``helipad-pose`` command line.
 
 - ``detect IMAGE [IMAGE ...] --camera-info CAMERA.yaml``: detect the H in image files and print
@@ -13,8 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
+import sys
 from typing import Sequence
 
 from ..core.annotate import draw_detection
@@ -22,7 +24,7 @@ from ..core.camera import Camera
 from ..core.errors import HelipadError
 from ..core.estimator import Detection, Estimator
 from ..core.marker import HMarker
-from ..core.params import MARKER_PARAMS, NODE_PARAMS, marker_from_values
+from ..core.params import marker_from_values, MARKER_PARAMS, NODE_PARAMS
 
 
 def _add_marker_args(p: argparse.ArgumentParser) -> None:
@@ -53,7 +55,7 @@ def _error(message: str) -> None:
 
 
 def _annotate_dir(path: str) -> Path:
-    """The --annotate folder, created; HelipadError (one line) when it cannot be written."""
+    """Return the --annotate folder, created; HelipadError (one line) when it cannot be written."""
     out = Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -81,8 +83,10 @@ def _write_annotated(out_dir: Path, path: str, image, det: Detection | None, cam
 
 
 def cmd_detect(args: argparse.Namespace) -> int:
-    """Run detection on image files; returns the exit status (0, 1 if an image failed, 2 for
-    bad arguments)."""
+    """Run detection on image files.
+
+    Returns the exit status: 0, 1 if an image failed, 2 for bad arguments.
+    """
     from .decoding import read_image_file
 
     try:
@@ -176,7 +180,7 @@ def cmd_make_bags(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The bundled default: the descent through the node and the bridge to a MAVLink peer."""
+    """Run the bundled default: the descent through the node and the bridge to a peer."""
     from .demo import run_demo
 
     try:
@@ -194,7 +198,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``helipad-pose``."""
+    """Return the argument parser of ``helipad-pose``."""
     parser = _Parser(prog='helipad-pose', description='Helipad H marking detection and pose.')
     sub = parser.add_subparsers(dest='command', required=True)
     p = sub.add_parser('detect', help='detect the H in image files')

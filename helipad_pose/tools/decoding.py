@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Decoding in the commands, with what the C decoders print turned into the package's message.
 
 A corrupt PNG makes libpng print ``libpng error: ...`` and libjpeg prints ``Corrupt JPEG data``
@@ -11,15 +13,16 @@ from __future__ import annotations
 
 import contextlib
 import os
+from pathlib import Path
 import sys
 import tempfile
-from pathlib import Path
 from typing import Callable, Iterator, TypeVar
 
 import numpy as np
 
 from ..core.errors import ImageFormatError
 from ..core.image import decode_image
+
 
 T = TypeVar('T')
 
@@ -31,7 +34,7 @@ class Captured:
 
     @property
     def first_line(self) -> str:
-        """The first non-empty line printed, '' if none."""
+        """Return the first non-empty line printed, '' if none."""
         return next((ln.strip() for ln in self.text.splitlines() if ln.strip()), '')
 
 
@@ -78,7 +81,7 @@ def decode_checked(decode: Callable[[], T], what: str) -> T:
 
 
 def read_image_file(path: str | Path) -> np.ndarray:
-    """A PNG or JPEG file as OpenCV decodes it (mono, BGR or BGRA; 8 or 16 bits).
+    """Return a PNG or JPEG file as OpenCV decodes it (mono, BGR or BGRA; 8 or 16 bits).
 
     The declared size is checked from the header before decoding and a file without its end
     marker (a truncated download or copy) is refused, as for compressed image messages

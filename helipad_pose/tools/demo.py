@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """``helipad-pose demo``: the bundled descent through the real node and MAVLink bridge.
 
 Everything runs in this process on the real ROS 2 graph: the bag is played with its recorded
@@ -10,12 +12,13 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 import socket
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
+
 
 os.environ.setdefault('MAVLINK20', '1')
 
@@ -28,16 +31,16 @@ def _free_port() -> int:
 
 def run_demo(bag: Path, out: Path) -> int:
     """Run the demo; returns the exit status."""
-    import rclpy
     from pymavlink import mavutil
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from ..ros.bridge import MavlinkBridge
+    from .replay import format_summary, replay_offline, replay_realtime, ReplayError
     from ..core.frames import FLU_TO_FRD
-    from ..ros.node import HelipadPoseNode
     from ..core.pipeline import PipelineConfig
-    from .replay import ReplayError, format_summary, replay_offline, replay_realtime
+    from ..ros.bridge import MavlinkBridge
+    from ..ros.node import HelipadPoseNode
 
     if not bag.exists():
         raise ReplayError(f'bag not found: {bag}')

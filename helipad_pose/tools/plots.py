@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Small PNG plots drawn with OpenCV (no plotting library needed at run time)."""
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ from typing import Sequence
 
 import cv2
 import numpy as np
+
 
 _COLOURS = [(200, 90, 20), (30, 120, 230), (40, 160, 40), (20, 20, 200)]
 

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The bundled rosbag2 recordings: rendered approaches written through the real message types.
 
 ``helipad-pose make-bags OUT_DIR`` regenerates ``bags/`` deterministically. Each bag holds
@@ -9,17 +11,18 @@ equivalent orientations, see ``bags/README.md``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
+from .render import Imaging, look_at_pose, render, Scene
 from ..core.camera import Camera
 from ..core.frames import quaternion_from_matrix
 from ..core.marker import HMarker
-from .render import Imaging, Scene, look_at_pose, render
+
 
 IMAGE_TOPIC = '/camera/image_raw'
 INFO_TOPIC = '/camera/camera_info'
@@ -83,7 +86,7 @@ def _rot_y(a: float) -> np.ndarray:
 
 
 def recordings() -> list[Recording]:
-    """The two bundled recordings."""
+    """Return the two bundled recordings."""
     descent_cam = Camera.from_intrinsics(580.0, 580.0, 239.5, 179.5, 480, 360)
     harder_cam = Camera.from_intrinsics(470.0, 468.0, 242.0, 178.0, 480, 360,
                                         D=[-0.24, 0.07, 0.0006, -0.0004, 0.0])
@@ -127,11 +130,13 @@ def _messages(rec: Recording, typestore) -> Iterator[tuple[str, int, object]]:
 
 
 def write_bag(rec: Recording, path: Path, storage: str = 'mcap', version: int = 9) -> Path:
-    """Render ``rec`` and write it as a rosbag2 (``storage`` 'mcap' or 'sqlite3', bag format
-    ``version`` 8 or 9)."""
+    """Render ``rec`` and write it as a rosbag2.
+
+    ``storage`` is 'mcap' or 'sqlite3', the bag format ``version`` 8 or 9.
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Synthetic images of an H marking on a helipad, with exact ground truth.
 
 The project's own renderer, for tests, bags and benchmarks. Everything is deterministic from a
@@ -20,7 +22,8 @@ import numpy as np
 
 from ..core.camera import Camera
 from ..core.frames import rot_x, rot_z
-from ..core.marker import OUTLINE_GRID_INDEX, HMarker
+from ..core.marker import HMarker, OUTLINE_GRID_INDEX
+
 
 _SUPERSAMPLE = 8
 
@@ -116,13 +119,15 @@ def _rect(x0, y0, x1, y1):
 
 
 def _ring(radius_in: float, radius_out: float, n: int = 180) -> list[np.ndarray]:
-    """An annulus as quadrilateral segments (each a convex polygon)."""
+    """Return an annulus as quadrilateral segments (each a convex polygon)."""
     a = np.linspace(0, 2 * np.pi, n + 1)
     polys = []
     for k in range(n):
         c0, s0, c1, s1 = np.cos(a[k]), np.sin(a[k]), np.cos(a[k + 1]), np.sin(a[k + 1])
-        polys.append(np.array([[radius_in * c0, radius_in * s0], [radius_out * c0, radius_out * s0],
-                               [radius_out * c1, radius_out * s1], [radius_in * c1, radius_in * s1]]))
+        polys.append(np.array([[radius_in * c0, radius_in * s0],
+                               [radius_out * c0, radius_out * s0],
+                               [radius_out * c1, radius_out * s1],
+                               [radius_in * c1, radius_in * s1]]))
     return polys
 
 
@@ -142,7 +147,8 @@ def _letters(marker: HMarker, pad: float, rng: np.random.Generator) -> list[np.n
     polys += [_rect(x1, y0, x1 + w, y0 + 2 * s), _rect(x1, y0, x1 + s, y0 + w)]
     # T
     y2 = pad + 0.6 * s
-    polys += [_rect(-s / 2, y2 + 2 * s - w, s / 2, y2 + 2 * s), _rect(-w / 2, y2, w / 2, y2 + 2 * s)]
+    polys += [_rect(-s / 2, y2 + 2 * s - w, s / 2, y2 + 2 * s),
+              _rect(-w / 2, y2, w / 2, y2 + 2 * s)]
     # parallel bars (like a runway threshold)
     for k in range(4):
         xb = -1.5 * s + k * 0.8 * s
@@ -151,13 +157,13 @@ def _letters(marker: HMarker, pad: float, rng: np.random.Generator) -> list[np.n
 
 
 def _texture(kind: str, rng: np.random.Generator, size: int = 512) -> np.ndarray:
-    """A tileable grey/colour ground texture (BGR float32, 0-255)."""
+    """Return a tileable grey/colour ground texture (BGR float32, 0-255)."""
     if kind == 'flat':
         return np.full((size, size, 3), (70, 110, 80), np.float32)
     base = (60, 120, 70) if kind == 'grass' else (95, 95, 100)
     tex = np.zeros((size, size), np.float32)
-    octaves = ((8, 40.0), (32, 22.0), (128, 12.0)) if kind != 'smooth' else ((8, 30.0),
-                                                                            (32, 10.0))
+    octaves = (((8, 40.0), (32, 22.0), (128, 12.0)) if kind != 'smooth'
+               else ((8, 30.0), (32, 10.0)))
     for octave, amp in octaves:
         coarse = rng.normal(0, 1, (octave, octave)).astype(np.float32)
         tiled = np.tile(coarse, (3, 3))
@@ -341,7 +347,7 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
 def random_view(rng: np.random.Generator, camera: Camera, distance: tuple[float, float],
                 tilt: tuple[float, float], margin: float = 0.1,
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """A random look-at pose with the H centre somewhere inside the central image area."""
+    """Return a random look-at pose with the H centre somewhere inside the central image area."""
     d = rng.uniform(*distance)
     tl = rng.uniform(*tilt)
     az = rng.uniform(-180, 180)
@@ -350,4 +356,3 @@ def random_view(rng: np.random.Generator, camera: Camera, distance: tuple[float,
     half_h = (camera.height / 2) / camera.fy * (1 - 2 * margin) * 0.5
     off = (rng.uniform(-half_w, half_w), rng.uniform(-half_h, half_h))
     return look_at_pose(d, tl, az, roll, off)
-

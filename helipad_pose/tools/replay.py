@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """``helipad-pose replay BAG``: run recorded bags through the node's pipeline.
 
 Offline (default): reads the bag with rosbags (MCAP or sqlite3, rosbag2 versions 8 and 9),
@@ -12,12 +14,12 @@ timing (and ``/clock``), so a running node and bridge process them unmodified.
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass, field
 import json
 import math
+from pathlib import Path
 import sys
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +32,7 @@ from ..core.frames import matrix_from_quaternion, quaternion_from_matrix
 from ..core.image import message_to_array
 from ..core.params import NODE_PARAMS, unknown_names
 from ..core.pipeline import Pipeline, PipelineConfig
+
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 POSE_TOPIC = '/landing_pad/pose'
@@ -106,7 +109,7 @@ class ReplayResult:
     out_dir: Path | None = None
 
     def summary(self) -> dict:
-        """Counts and error statistics (errors only where truth and estimate both exist)."""
+        """Return counts and error statistics (errors where truth and estimate both exist)."""
         f = self.frames
         det = [r for r in f if r.detected]
         rel = [relative_position_error(r.camera_position, r.truth_position)
@@ -127,7 +130,7 @@ class ReplayResult:
 
 def _open_reader(bag: Path):
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
 
     if not bag.exists():
         raise ReplayError(f'bag not found: {bag}')
@@ -262,7 +265,7 @@ class _OutputBag:
 
     def __init__(self, path: Path, reader) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import Stores, get_typestore
+        from rosbags.typesys import get_typestore, Stores
 
         if path.exists():
             import shutil
@@ -375,7 +378,7 @@ def write_report(result: ReplayResult, out_dir: Path) -> dict:
 
 
 def format_summary(s: dict) -> str:
-    """A readable table of a replay summary."""
+    """Return a readable table of a replay summary."""
     rows = [
         ('frames', f'{s["frames"]}'),
         ('detections', f'{s["detections"]} ({100 * s["detection_ratio"]:.1f} %)'),
@@ -403,6 +406,9 @@ def replay_realtime(bag: str | Path, rate: float = 1.0, loop: bool = False,
     """Publish the bag's messages with their recorded timing; returns messages published.
 
     Args:
+        bag: the rosbag2 folder.
+        rate: the speed factor (2 = twice as fast as recorded).
+        loop: start over at the end, until shutdown.
         node: an rclpy node to publish from (one is made in the default context otherwise).
         spin: called between messages with the time to wait (seconds), e.g. to spin an
             executor in-process; by default the process sleeps.

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Finding the H marking in an image: its 8 edge lines, 16 grid points and 12 corners.
 
 One module per stage, each callable on a window of the image (coordinates always in full-image

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Stage 4, checks: is a fitted candidate the configured marker?
 
 Polarity and contrast, then the paper's test: the cross ratios of the four intersections along

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The detector's settings: every threshold it uses, named and documented once."""
 
 from __future__ import annotations

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Stage 3a, edges: sub-pixel edge points across the 12 sides of an H outline.
 
 Intensity profiles across each side are read from the raw image at their distorted positions

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Stage 3b, lines: the 8 marker lines through the edge points, each set through one
 vanishing point (the lines are parallel on the ground)."""
 

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Stage 1, regions: bright and dark regions against a local mean, and their outlines.
 
 No fixed global threshold: the image (or a half-size copy, for large frames) is compared with

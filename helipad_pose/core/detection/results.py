@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """What the detector's stages hand each other: small dataclasses instead of tuples."""
 
 from __future__ import annotations

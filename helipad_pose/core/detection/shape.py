@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Stage 2, shape: is a traced region an H, and where are its 12 corners?
 
 Each outline is checked cheaply first (solidity, the two deep bays of an H facing each other
