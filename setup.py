@@ -18,7 +18,10 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'opencv-python-headless', 'PyYAML',
+    # What the code imports beyond the standard library and ROS itself (rclpy and the message
+    # packages come from the ROS install, or the ros-jazzy-* wheels in requirements.txt).
+    install_requires=['setuptools', 'numpy', 'opencv-python-headless', 'PyYAML', 'pymavlink',
+                      'rosbags',
                       'pyserial'],  # serial MAVLink links (pymavlink imports it lazily)
     extras_require={'bench': ['matplotlib', 'pupil-apriltags']},
     zip_safe=True,

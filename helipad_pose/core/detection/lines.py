@@ -8,30 +8,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import Camera
+from ..lines import fit_line, grid_from_lines
 from ..marker import OUTLINE_SIDE_LINE
-from ..pose import grid_from_lines
 from .config import DetectorConfig
 from .edges import edge_points
 from .results import MarkerLines, Rejection
-
-
-def fit_line(points: np.ndarray) -> tuple[np.ndarray, float, np.ndarray] | None:
-    """TLS line (a, b, c) through points with a 3-MAD outlier pass; also the RMS distance and
-    the points kept."""
-    if len(points) < 3:
-        return None
-    for _ in range(2):
-        c = points.mean(axis=0)
-        _, _, vt = np.linalg.svd(points - c, full_matrices=False)
-        n = vt[-1]
-        d = (points - c) @ n
-        mad = np.median(np.abs(d)) * 1.4826 + 0.05
-        keep = np.abs(d) <= 3 * mad
-        if keep.all() or keep.sum() < 3:
-            break
-        points = points[keep]
-    line = np.array([n[0], n[1], -n @ c])
-    return line, float(np.sqrt(np.mean(d ** 2))), points
 
 
 def fit_concurrent_lines(point_sets: list[np.ndarray],

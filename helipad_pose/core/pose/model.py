@@ -1,0 +1,155 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""What both pose methods share: the estimate, projection, its Jacobian, the covariance, and
+the H's 180° symmetry.
+
+Normalized image coordinates in, ``camera_R_marker`` / ``camera_t_marker`` (camera optical
+frame, metres) out; residuals and uncertainty in (ideal) pixels through the focal lengths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import DegenerateGeometryError
+
+#: Camera-frame direction the marker +y axis should take when nothing else resolves the H's 180°
+#: symmetry: the top of the image (-y optical).
+DEFAULT_HEADING_HINT = (0.0, -1.0, 0.0)
+
+
+@dataclass
+class PoseEstimate:
+    """A marker pose and what it rests on.
+
+    Attributes:
+        rotation: (3, 3) ``camera_R_marker``.
+        translation: (3,) H centre in the camera optical frame, metres.
+        covariance: (6, 6) of [x y z rx ry rz] in the camera frame (metres, radians; rotation as a
+            small rotation vector applied on the camera side).
+        reprojection_rms: RMS distance of the 16 reprojected grid points, ideal pixels.
+        method: ``robust`` or ``paper``.
+        orthogonality_defect_deg: |90° - angle between the two recovered line directions| before
+            any orthogonalisation (the paper's Table 1 measure).
+        directions: (3, 3) the raw recovered directions [d_A, d_B, d_A × d_B] as columns, camera
+            frame (the paper's d_y', d_z', d_x').
+        iterations: refinement iterations used (0 for ``paper``).
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    covariance: np.ndarray
+    reprojection_rms: float
+    method: str
+    orthogonality_defect_deg: float
+    directions: np.ndarray
+    residuals: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    iterations: int = 0
+
+
+def check_grid(grid: np.ndarray) -> np.ndarray:
+    """Return the grid as a (4, 4, 2) float array; raises DegenerateGeometryError otherwise."""
+    g = np.asarray(grid, dtype=float)
+    if g.shape != (4, 4, 2):
+        raise DegenerateGeometryError(f'expected a (4, 4, 2) grid of points, got {g.shape}')
+    if not np.all(np.isfinite(g)):
+        raise DegenerateGeometryError('grid points contain NaN or inf')
+    return g
+
+
+def project(R: np.ndarray, t: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    Xc = X @ R.T + t
+    if np.any(Xc[:, 2] <= 1e-9):
+        raise DegenerateGeometryError('marker behind the camera for this pose')
+    return Xc[:, :2] / Xc[:, 2:3], Xc
+
+
+def residuals_px(R, t, X, m, focal) -> np.ndarray:
+    proj, _ = project(R, t, X)
+    return ((proj - m) * focal).ravel()
+
+
+def jacobian_px(R, t, X, focal) -> np.ndarray:
+    """d(residuals in px)/d[t, ω] for the left perturbation R <- exp(ω) R."""
+    Xc = X @ R.T + t
+    x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
+    n = len(X)
+    dproj = np.zeros((n, 2, 3))
+    dproj[:, 0, 0] = focal[0] / z
+    dproj[:, 0, 2] = -focal[0] * x / z ** 2
+    dproj[:, 1, 1] = focal[1] / z
+    dproj[:, 1, 2] = -focal[1] * y / z ** 2
+    RX = Xc - t
+    # d(exp(ω) R X)/dω at 0 = -[R X]x
+    dXdw = np.zeros((n, 3, 3))
+    dXdw[:, 0, 1], dXdw[:, 0, 2] = RX[:, 2], -RX[:, 1]
+    dXdw[:, 1, 0], dXdw[:, 1, 2] = -RX[:, 2], RX[:, 0]
+    dXdw[:, 2, 0], dXdw[:, 2, 1] = RX[:, 1], -RX[:, 0]
+    J = np.zeros((n, 2, 6))
+    J[:, :, :3] = dproj
+    J[:, :, 3:] = dproj @ dXdw
+    return J.reshape(2 * n, 6)
+
+
+def covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
+                sigma_floor_px: float) -> np.ndarray:
+    """First-order covariance σ² (Jᵀ W J)⁻¹, σ² from the residuals with a floor (pixels²)."""
+    dof = max(int(np.count_nonzero(weights)) - 6, 1)
+    sigma2 = max(float(np.sum(weights * residuals ** 2)) / dof, sigma_floor_px ** 2)
+    JtJ = J.T @ (J * weights[:, None])
+    try:
+        return sigma2 * np.linalg.inv(JtJ)
+    except np.linalg.LinAlgError as err:
+        raise DegenerateGeometryError('pose is not determined by the points (singular)') from err
+
+
+def translation_lsq(R: np.ndarray, X: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Least-squares t with the rotation fixed: m × (R X + t) = 0 for every point."""
+    RX = X @ R.T
+    n = len(X)
+    A = np.zeros((2 * n, 3))
+    b = np.zeros(2 * n)
+    A[0::2, 0] = 1.0
+    A[0::2, 2] = -m[:, 0]
+    A[1::2, 1] = 1.0
+    A[1::2, 2] = -m[:, 1]
+    b[0::2] = -(RX[:, 0] - m[:, 0] * RX[:, 2])
+    b[1::2] = -(RX[:, 1] - m[:, 1] * RX[:, 2])
+    t, *_ = np.linalg.lstsq(A, b, rcond=None)
+    return t
+
+
+def orthogonality_defect_deg(da: np.ndarray, db: np.ndarray) -> float:
+    """Return |90° - the angle between two directions|, degrees (the paper's Table 1)."""
+    cosang = abs(float(da @ db)) / (np.linalg.norm(da) * np.linalg.norm(db))
+    return float(np.degrees(np.arcsin(min(1.0, cosang))))
+
+
+def flip_symmetric(estimate: PoseEstimate) -> PoseEstimate:
+    """Return the equivalent answer under the H's 180° symmetry about the marker z axis.
+
+    Position and covariance are unchanged; the marker x and y axes change sign.
+    """
+    Rz = np.diag([-1.0, -1.0, 1.0])
+    dirs = estimate.directions @ Rz
+    return PoseEstimate(estimate.rotation @ Rz, estimate.translation.copy(),
+                        estimate.covariance.copy(), estimate.reprojection_rms, estimate.method,
+                        estimate.orthogonality_defect_deg, dirs, estimate.residuals,
+                        estimate.iterations)
+
+
+def prefers_flip(rotation: np.ndarray, reference: np.ndarray | None = None,
+                 hint: np.ndarray | tuple = DEFAULT_HEADING_HINT) -> bool:
+    """Tell whether the 180°-turned answer should be reported instead of ``rotation``.
+
+    With a ``reference`` rotation (e.g. the previous estimate), the answer closer to it wins.
+    Otherwise the one whose marker +y axis points more along ``hint`` (camera frame; default the
+    image's up direction, -y optical) wins.
+    """
+    if reference is not None:
+        # trace(Rᵀ R_ref) is larger for the closer rotation; the flip negates columns 0 and 1.
+        M = rotation.T @ reference
+        return (M[0, 0] + M[1, 1]) < 0
+    return float(rotation[:, 1] @ np.asarray(hint, dtype=float)) < 0

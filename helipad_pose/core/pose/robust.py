@@ -1,0 +1,159 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The default estimator: robust, exact looking straight down, refined, with a covariance.
+
+Homogeneous least-squares vanishing points (valid at infinity), the nearest rotation to the two
+recovered directions (the symmetric bisector), the translation by linear least squares over the
+16 grid points, then Huber-weighted Gauss-Newton on the pixel reprojection error from both
+minima of the planar-pose ambiguity, and a first-order 6×6 covariance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import DegenerateGeometryError
+from ..frames import exp_so3
+from ..lines import lines_from_grid, vanishing_point_lsq
+from ..marker import HMarker
+from .model import (check_grid, covariance, jacobian_px, orthogonality_defect_deg, PoseEstimate,
+                    residuals_px, translation_lsq)
+
+
+def _orient(d: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Sign of a 3D direction so that it moves the image points from ``start`` toward ``end``.
+
+    A point at normalized position m moving along d has image velocity ∝ (d1 - mx d3, d2 - my d3)
+    (for positive depth), so the sign is fixed by the observed order of the points.
+    """
+    vel = d[None, :2] - start * d[2]
+    s = np.sum(vel * (end - start))
+    return d if s >= 0 else -d
+
+
+def symmetric_bisector_rotation(da: np.ndarray, db: np.ndarray) -> np.ndarray:
+    """Return the rotation whose x and y axes are nearest to unit vectors ``da`` and ``db``.
+
+    With a = unit(da + db) and b = unit(da - db) (orthogonal for unit inputs), x = (a + b)/√2 and
+    y = (a - b)/√2 split the orthogonality defect evenly, which is the least-squares answer.
+    """
+    da = da / np.linalg.norm(da)
+    db = db / np.linalg.norm(db)
+    a = da + db
+    b = da - db
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na < 1e-9 or nb < 1e-9:
+        raise DegenerateGeometryError('the two line directions are parallel')
+    a, b = a / na, b / nb
+    x = (a + b) / np.sqrt(2.0)
+    y = (a - b) / np.sqrt(2.0)
+    return np.column_stack([x, y, np.cross(x, y)])
+
+
+def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations):
+    """Huber-weighted Gauss-Newton on the pixel reprojection error; returns the final state."""
+    res = residuals_px(R, t, X, m, fvec)
+    w = w_prior
+    it = 0
+    for it in range(1, max_iterations + 1):
+        # Huber weights on the per-point distance (both coordinates share a weight).
+        dist = np.repeat(np.hypot(res[0::2], res[1::2]), 2)
+        w = w_prior * np.where(dist <= huber_px, 1.0, huber_px / np.maximum(dist, 1e-300))
+        J = jacobian_px(R, t, X, fvec)
+        JtW = J.T * w
+        try:
+            step = -np.linalg.solve(JtW @ J + 1e-12 * np.eye(6), JtW @ res)
+        except np.linalg.LinAlgError as err:
+            raise DegenerateGeometryError('pose refinement is singular') from err
+        t_new = t + step[:3]
+        R_new = exp_so3(step[3:]) @ R
+        try:
+            res_new = residuals_px(R_new, t_new, X, m, fvec)
+        except DegenerateGeometryError:
+            break
+        if np.sum(w * res_new ** 2) > np.sum(w * res ** 2) * (1 + 1e-12):
+            break
+        R, t, res = R_new, t_new, res_new
+        if np.linalg.norm(step[:3]) < 1e-12 * np.linalg.norm(t) and \
+                np.linalg.norm(step[3:]) < 1e-12:
+            break
+    cost = float(np.sum(w * res ** 2))
+    return R, t, res, w, it, cost
+
+
+def _reflect_normal_about_sight(R: np.ndarray, t: np.ndarray) -> np.ndarray | None:
+    """R turned so that the marker normal is mirrored about the line of sight to its centre."""
+    v = t / np.linalg.norm(t)
+    n = R[:, 2]
+    n_alt = 2.0 * (n @ v) * v - n
+    axis = np.cross(n, n_alt)
+    s = np.linalg.norm(axis)
+    if s < 1e-9:  # looking straight along the normal: both minima coincide
+        return None
+    angle = np.arctan2(s, n @ n_alt)
+    return exp_so3(axis / s * angle) @ R
+
+
+def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = None,
+                lines_b: np.ndarray | None = None,
+                focal: tuple[float, float] = (1.0, 1.0), weights: np.ndarray | None = None,
+                sigma_floor_px: float = 0.1, huber_px: float = 1.5,
+                max_iterations: int = 20) -> PoseEstimate:
+    """Return the default estimator (see the module docstring).
+
+    Args:
+        grid: (4, 4, 2) normalized image coordinates of ``A_i ∩ B_j``.
+        marker: the marking's dimensions.
+        lines_a, lines_b: (4, 3) homogeneous lines (normalized coordinates); fitted through the
+            grid points when omitted.
+        focal: (fx, fy) pixels: residuals are minimised in (ideal) pixels.
+        weights: optional (4, 4) relative confidence of each grid point.
+        sigma_floor_px: lower bound of the image noise assumed by the covariance.
+        huber_px: Huber threshold of the refinement, pixels.
+        max_iterations: Gauss-Newton iteration limit.
+
+    Raises:
+        DegenerateGeometryError: coincident or mutually parallel line sets, a marker seen from
+            behind, or behind the camera.
+    """
+    g = check_grid(grid)
+    if lines_a is None or lines_b is None:
+        lines_a, lines_b = lines_from_grid(g)
+    va = vanishing_point_lsq(lines_a)
+    vb = vanishing_point_lsq(lines_b)
+    d_a = _orient(va / np.linalg.norm(va), g[:, 0], g[:, 3])        # toward +x
+    d_b = _orient(vb / np.linalg.norm(vb), g[3, :], g[0, :])        # toward +y
+    directions = np.column_stack([d_a, d_b, np.cross(d_a, d_b)])
+    defect = orthogonality_defect_deg(d_a, d_b)
+    R = symmetric_bisector_rotation(d_a, d_b)
+
+    X = marker.grid_points
+    m = g.reshape(16, 2)
+    t = translation_lsq(R, X, m)
+    if t[2] <= 0:
+        raise DegenerateGeometryError('marker behind the camera')
+
+    fvec = np.asarray(focal, dtype=float)
+    w_prior = np.ones(32) if weights is None else np.repeat(
+        np.asarray(weights, dtype=float).reshape(16), 2)
+    # A plane seen small or nearly head-on has a second, mirror-like minimum (the normal
+    # reflected about the line of sight); refine from both and keep the better one that shows
+    # the marker's front (+z) to the camera.
+    starts = [R]
+    alt_R = _reflect_normal_about_sight(R, t)
+    if alt_R is not None:
+        starts.append(alt_R)
+    best = None
+    for R0 in starts:
+        cand = _refine(R0, t, X, m, fvec, w_prior, huber_px, max_iterations)
+        if cand[0][:, 2] @ cand[1] < 0 and cand[1][2] > 0 and (best is None or cand[5] < best[5]):
+            best = cand
+    if best is None:
+        raise DegenerateGeometryError('the marker is seen from behind (mirrored labelling)')
+    R, t, res, w, it, _ = best
+    U, _, Vt = np.linalg.svd(R)  # re-orthonormalise after the exponential updates
+    R = U @ Vt
+    J = jacobian_px(R, t, X, fvec)
+    cov = covariance(J, res, w, sigma_floor_px)
+    rms = float(np.sqrt(np.mean(res.reshape(-1, 2) ** 2) * 2))
+    return PoseEstimate(R, t, cov, rms, 'robust', defect, directions, res, it)
