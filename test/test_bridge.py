@@ -461,7 +461,10 @@ def test_udpin_answers_the_autopilot_only():
         intruder.sendto(b'\x00', ('127.0.0.1', port))      # before the autopilot
         rig.ap = Autopilot(None, connection=f'udpout:127.0.0.1:{port}')
         rig.linked()
-        intruder.sendto(b'\xfd', ('127.0.0.1', port))      # and after
+        # A lone start byte from anyone must not swallow the autopilot's next datagrams.
+        intruder.sendto(b'\xfd', ('127.0.0.1', port))
+        sent_at = time.monotonic()
+        assert rig.spin(3.0, until=lambda: rig.bridge.last_heartbeat > sent_at + 0.1)
         for _ in range(5):
             rig.pose(P_FLU)
             rig.spin(0.1)
@@ -505,21 +508,26 @@ def test_sending_but_no_heartbeat_is_an_error():
 def test_stale_poses_and_rate_limit(rig):
     rig.linked()
     rig.pose(P_FLU, age=1.0)                 # too old
-    rig.spin(0.5)
-    assert not rig.ap.of_type('LANDING_TARGET')
-    assert rig.bridge.counts['stale'] == 1
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 2.0:       # 50 Hz of fresh poses for 2 s
+    assert rig.spin(3.0, until=lambda: rig.bridge.counts['stale'] == 1)
+    # 100 fresh poses as fast as this machine publishes them (50 Hz when idle): whatever the
+    # load, the bridge never sends two within 1 / max_rate_hz, and drops the rest as such.
+    for _ in range(100):
         rig.pose(P_FLU)
         rig.spin(0.02)
-    rig.spin(0.3)
-    n = len(rig.ap.of_type('LANDING_TARGET'))
-    assert 6 <= n <= 12                      # 5 Hz for 2 s
-    assert rig.bridge.counts['rate_limited'] > 50
+    def all_handled():
+        c = rig.bridge.counts
+        return (c['sent'] + c['rate_limited'] + c['stale'] == 101
+                and len(rig.ap.of_type('LANDING_TARGET')) == c['sent'])
+    assert rig.spin(5.0, until=all_handled), rig.bridge.counts
+    counts = rig.bridge.counts
+    assert counts['sent'] >= 3 and counts['rate_limited'] >= 50
+    gaps = np.diff(list(rig.bridge._sent_times))
+    assert gaps.min() >= 1.0 / 5.0
     # No detections: heartbeats go on, targets stop.
-    rig.spin(2.0)
+    n = len(rig.ap.of_type('LANDING_TARGET'))
+    heartbeats = len(rig.ap.of_type('HEARTBEAT'))
+    assert rig.spin(10.0, until=lambda: len(rig.ap.of_type('HEARTBEAT')) >= heartbeats + 2)
     assert len(rig.ap.of_type('LANDING_TARGET')) == n
-    assert len(rig.ap.of_type('HEARTBEAT')) >= 3
 
 
 def test_peer_disappears_and_comes_back(rig):
@@ -674,7 +682,8 @@ def test_whole_chain_image_to_autopilot():
     from test_node import FRAME, image_msg, info_msg, R_TRUE, T_TRUE
 
     rpy, trans = (0.0, math.pi / 2, 0.0), (0.1, 0.0, -0.1)
-    rig = Rig({'profile': 'ardupilot_body_frd'})
+    # Geometry, not latency: a busy machine may take longer than the default 0.3 s per image.
+    rig = Rig({'profile': 'ardupilot_body_frd', 'max_age_s': 5.0})
     node = HelipadPoseNode(context=rig.ctx, parameter_overrides=[
         Parameter('camera.rpy', value=list(rpy)),
         Parameter('camera.translation', value=list(trans))])
@@ -683,7 +692,7 @@ def test_whole_chain_image_to_autopilot():
     info_pub = rig.peer.create_publisher(CameraInfo, 'camera_info', qos_profile_sensor_data)
     try:
         rig.linked()
-        end = time.monotonic() + 10.0
+        end = time.monotonic() + 30.0
         while time.monotonic() < end and not rig.ap.of_type('LANDING_TARGET'):
             info_pub.publish(info_msg())
             stamp = rig.bridge.get_clock().now().nanoseconds

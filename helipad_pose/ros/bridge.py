@@ -173,7 +173,9 @@ class MavlinkBridge(Node):
         if values['profile'] != self._values['profile']:
             self._requested_streams = False
         if values['target_system'] != self._values['target_system']:
-            self.autopilot = self.last_heartbeat = None   # lock onto the new choice
+            # Lock onto the new choice, with none of the old vehicle's state.
+            self.autopilot = self.last_heartbeat = None
+            self.vehicle = VehicleState()
         self._values = values
         if relink:
             self._close_link('parameters changed')

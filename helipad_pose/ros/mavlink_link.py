@@ -11,7 +11,8 @@ No rclpy here. Two things pymavlink 2.4.50 does that a link to a flying vehicle 
 - **udpin.** Its UDP server sends every packet to every address that ever sent it one byte, and
   that list never shrinks. :class:`PeerUdpServer` sends only to one peer, the autopilot's
   address, which the bridge sets once it tracks the autopilot's heartbeat; before that it sends
-  nothing. Each message keeps the address it came from (``last_source``).
+  nothing. Each message keeps the address it came from (``last_source``), and a datagram's
+  unfinished tail is dropped rather than joined to the next sender's bytes.
 """
 
 from __future__ import annotations
@@ -90,11 +91,27 @@ class PeerUdpServer(mavutil.mavudp):
                 raise
             for msg in self.mav.parse_buffer(data) or []:
                 self._pending.append((msg, source))
+            self._drop_partial(source)
             if not self._pending:
                 return None
         msg, self.last_source = self._pending.popleft()
         self.post_message(msg)
         return msg
+
+    def _drop_partial(self, source: tuple[str, int]) -> None:
+        """Forget the unfinished message a datagram ended with.
+
+        MAVLink over UDP never splits a message across datagrams, and datagrams from several
+        senders share one parser: a stray start byte from anyone would otherwise swallow the
+        autopilot's next few hundred bytes as the body of a bogus message.
+        """
+        mav = self.mav
+        if mav.buf_len() > 0:
+            partial = mav.buf[mav.buf_index:]
+            mav.buf, mav.buf_index = bytearray(), 0
+            mav.expected_length = mavutil.mavlink.HEADER_LEN_V1 + 2   # the parser's initial
+            self._pending.append((mavutil.mavlink.MAVLink_bad_data(partial, 'truncated'),
+                                  source))
 
     def write(self, buf: bytes) -> None:
         """Send to the peer only; nothing before a peer is known."""
