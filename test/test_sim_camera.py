@@ -1,25 +1,29 @@
-"""The simulated camera of the closed-loop flights: geometry from a true vehicle pose, pacing
-by the simulator's clock, and the published Image/CameraInfo as the node reads them."""
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The simulated camera of the closed-loop flights.
+
+Geometry from a true vehicle pose, pacing by the simulator's clock, and the published
+Image/CameraInfo as the node reads them.
+"""
 
 import math
 import time
 
+from helipad_pose.core.camera import Camera
+from helipad_pose.core.estimator import Estimator
+from helipad_pose.core.frames import Extrinsics, FLU_TO_FRD, matrix_from_rpy
+from helipad_pose.core.image import message_to_array
+from helipad_pose.core.marker import HMarker
+from helipad_pose.tools.render import render
+from helipad_pose.tools.sim_camera import (camera_view, down_extrinsics, IMAGE_TOPIC,
+                                           INFO_TOPIC, Pad, pad_in_body_frd, SimCamera,
+                                           VehiclePose, wide_camera)
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
-
-from helipad_pose.core.camera import Camera
-from helipad_pose.core.estimator import Estimator
-from helipad_pose.core.frames import FLU_TO_FRD, Extrinsics, matrix_from_rpy
-from helipad_pose.core.image import message_to_array
-from helipad_pose.core.marker import HMarker
-from helipad_pose.tools.render import render
-from helipad_pose.tools.sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, SimCamera, VehiclePose,
-                                           camera_view, down_extrinsics, pad_in_body_frd,
-                                           wide_camera)
 
 
 def pose(north=0.0, east=0.0, height=20.0, roll=0.0, pitch=0.0, yaw=0.0, t=0.0, stamp_ns=0):
@@ -52,8 +56,11 @@ def test_pad_yaw_turns_the_legs_clockwise_from_north():
 
 @pytest.mark.parametrize('seed', range(5))
 def test_node_extrinsics_map_the_view_back_to_the_true_target(seed):
-    """What the node computes (camera pose through the extrinsics, FLU -> FRD) is the true
-    pad position in the body frame, for any attitude and mounting."""
+    """Map the camera view through the node's extrinsics back to the true target.
+
+    What the node computes (camera pose through the extrinsics, FLU -> FRD) is the true pad
+    position in the body frame, for any attitude and mounting.
+    """
     rng = np.random.default_rng(seed)
     v = pose(*rng.uniform(-5, 5, 2), rng.uniform(3, 30), *rng.uniform(-0.3, 0.3, 2),
              rng.uniform(-math.pi, math.pi))
@@ -77,6 +84,7 @@ def test_the_detector_finds_the_pad_where_the_geometry_says():
 
 
 class _Listener:
+
     def __init__(self):
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)

@@ -8,6 +8,7 @@
   publish it in real time with ``--realtime``.
 - ``make-bags OUT_DIR``: regenerate the bundled recordings.
 - ``demo``: the bundled descent through the node and the MAVLink bridge.
+- ``sim``: a closed-loop precision landing with ArduCopter SITL (:mod:`.sim`).
 """
 
 from __future__ import annotations
@@ -237,6 +238,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument('--bag', default='bags/descent')
     d.add_argument('--out', default='out/demo')
     d.set_defaults(func=cmd_demo)
+
+    from . import sim  # the closed loop with ArduCopter SITL: its options live with it
+    s = sub.add_parser('sim', help='precision landing with ArduCopter SITL in the loop')
+    sim.add_arguments(s)
+    s.set_defaults(func=sim.cmd_sim)
     return parser
 
 

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 
-_COLOURS = [(200, 90, 20), (30, 120, 230), (40, 160, 40), (20, 20, 200)]
+_COLOURS = [(200, 90, 20), (30, 120, 230), (40, 160, 40), (20, 20, 200), (150, 150, 150)]
 
 
 def _nice_ticks(lo: float, hi: float, n: int = 5) -> np.ndarray:

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """A simulated downward camera for closed-loop flights: true vehicle pose in, Image out.
 
 Autopilot-independent: whatever simulator is flying (ArduPilot SITL, PX4 SIH) hands
@@ -15,16 +17,16 @@ as the node is configured.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
+from .render import Imaging, render, Scene
 from ..core.camera import Camera
-from ..core.frames import FLU_TO_FRD, Extrinsics, rot_z
-from .render import Imaging, Scene, render
+from ..core.frames import Extrinsics, FLU_TO_FRD, rot_z
 
 IMAGE_TOPIC = '/camera/image_raw'
 INFO_TOPIC = '/camera/camera_info'
@@ -32,7 +34,7 @@ OPTICAL_FRAME = 'camera_optical_frame'
 
 
 def wide_camera(width: int = 640, height: int = 480, hfov_deg: float = 100.0) -> Camera:
-    """The default simulated camera: 640x480, 100° horizontal field of view, no distortion.
+    """Make the default simulated camera: 640x480, 100° horizontal view, no distortion.
 
     (A pinhole: the renderer's lens distortion costs ~5x the render time per frame, which the
     closed loop cannot afford at 10-20 Hz on two cores.)
@@ -42,7 +44,7 @@ def wide_camera(width: int = 640, height: int = 480, hfov_deg: float = 100.0) ->
 
 def down_extrinsics(translation: tuple[float, float, float] = (0.0, 0.0, 0.0),
                     yaw: float = 0.0) -> Extrinsics:
-    """A camera looking straight down, image top toward the nose (yaw turns it, radians)."""
+    """Mount a camera looking straight down, image top to the nose (yaw turns it, radians)."""
     return Extrinsics.from_rpy(translation, 0.0, np.pi / 2, yaw)
 
 
@@ -99,7 +101,7 @@ def camera_view(vehicle: VehiclePose, pad: Pad,
 
 
 def pad_in_body_frd(vehicle: VehiclePose, pad: Pad) -> np.ndarray:
-    """The pad centre relative to the vehicle origin in body FRD, metres (the ideal target)."""
+    """Return the pad centre from the vehicle origin in body FRD, metres (the ideal target)."""
     return vehicle.rotation_ned_frd.T @ (pad.position_ned - vehicle.position_ned)
 
 
@@ -202,7 +204,7 @@ class SimCamera:
             self.stats.detections[stamp] = msg
 
     def due(self, pose: VehiclePose) -> bool:
-        """True when a frame is due at the pose's simulator time."""
+        """Tell whether a frame is due at the pose's simulator time."""
         # (a microsecond of slack: simulator times are sums of float steps)
         return self._next_due is None or pose.time_s >= self._next_due - 1e-6
 
