@@ -35,7 +35,7 @@
     no_detection_warn_s: 2.0
     rectified: false           # true for image_rect input: P and no distortion
     expected_rate_hz: 0.0      # camera rate to count lost frames; 0 = from the stamps; read-only
-    qos_depth: 1               # read-only
+    qos_depth: 5               # read-only; frames queued before the callback
     subscribe_compressed: false  # read-only
 
     # mavlink_bridge

@@ -1,13 +1,14 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Pairing images with CameraInfo messages: same stamp first, else the latest of the size;
 bounded memory and short messages whatever a peer sends."""
 
 import threading
 from types import SimpleNamespace
 
-import pytest
-
 from helipad_pose import ImageFormatError
 from helipad_pose.core.camera_info import CameraInfoStore
+import pytest
 
 
 def _info(fx, width=640, height=480, p_fx=None):

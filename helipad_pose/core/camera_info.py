@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """Pairing each image with its calibration, from the CameraInfo messages received.
 
 A camera driver publishes every image with a CameraInfo of the same stamp; crop and decimate
@@ -18,9 +20,9 @@ and builds any message text from that copy.
 
 from __future__ import annotations
 
-import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+import threading
 from typing import Any
 
 import numpy as np

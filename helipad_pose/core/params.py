@@ -129,8 +129,9 @@ NODE_PARAMS = MARKER_PARAMS | _table(
     Param('expected_rate_hz', 0.0, 'the camera frame rate, Hz, to count frames lost before '
           'the node from gaps in the header stamps; 0 = estimate it from the stamps',
           (0.0, 10000.0), read_only=True),
-    Param('qos_depth', 1, 'image and camera_info subscription depth (sensor-data QoS)',
-          (1, 100), read_only=True),
+    Param('qos_depth', 5, 'image and camera_info subscription depth (sensor-data QoS); a '
+          'few frames, so one late take does not lose a frame (the worker still processes '
+          'only the newest)', (1, 100), read_only=True),
     Param('subscribe_compressed', False, 'also subscribe image/compressed', read_only=True),
 )
 

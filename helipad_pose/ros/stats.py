@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The node's counters for diagnostics: rates, latency, drops, and frames lost upstream.
 
 Frames lost before the callback (in DDS, or overwritten in a depth-1 queue) never reach the
@@ -11,9 +13,9 @@ the diagnostics timer reads snapshots: every field is read and written under ``s
 
 from __future__ import annotations
 
+from collections import deque
 import threading
 import time
-from collections import deque
 
 import numpy as np
 
