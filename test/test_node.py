@@ -570,3 +570,27 @@ def test_camera_info_inserts_race_with_the_worker(harness):
         th.join()
         sys.setswitchinterval(old)
     assert not errors, errors[0]
+
+
+@pytest.mark.slow
+def test_large_images_across_processes_are_delivered():
+    """Case 13: with the shipped Fast DDS profile and the default qos_depth, 640x480 bgr8 at
+    30 Hz from another process reaches the node (the Jazzy defaults lost most of them). Both
+    sides run as their own processes, since Fast DDS reads the profile once per process."""
+    import importlib
+    import sys
+    import xml.etree.ElementTree as ET
+    root = Path(__file__).resolve().parents[1]
+    profile = root / 'config' / 'fastdds_large_images.xml'
+    segment = ET.parse(profile).getroot().find('.//{*}segment_size')
+    assert int(segment.text) >= 32 * 2**20
+    sys.path.insert(0, str(root / 'bench'))
+    try:
+        bench = importlib.import_module('node_benchmark')
+    finally:
+        sys.path.remove(str(root / 'bench'))
+    from helipad_pose.core.params import NODE_PARAMS
+    assert bench.SETUPS[bench.RECOMMENDED] == (profile, NODE_PARAMS['qos_depth'].default)
+    r = bench.cross_process((640, 480), 30.0, 3.0, bench.RECOMMENDED)
+    assert r['sent'] >= 60
+    assert r['node_received'] >= 0.8 * r['sent'], r
