@@ -35,6 +35,8 @@
     no_detection_warn_s: 2.0
     rectified: false           # true for image_rect input: P and no distortion
     expected_rate_hz: 0.0      # camera rate to count lost frames; 0 = from the stamps; read-only
+    tracking: true             # refine each frame from the previous pose (false: search each)
+    reverify_interval_s: 0.5   # full-frame search at least this often while tracking
     qos_depth: 5               # read-only; frames queued before the callback
     subscribe_compressed: false  # read-only
 

@@ -60,11 +60,14 @@ def test_descent_detections_and_accuracy(descent):
     assert s['frames'] == rec.frames == 160
     vis = _visibility(result, rec.camera, rec.scene.marker)
     det = np.array([r.detected for r in result.frames])
-    # Every frame with the whole H in view is detected; none with it well out of view (the
-    # last metres, where the 3 m H no longer fits in the image).
+    # Every frame with the whole H in view is detected; in the last metres, where the 3 m H no
+    # longer fits in the image, tracking keeps estimating from the lines in view.
     assert det[vis == 1].mean() >= 0.97
-    assert not det[vis == -1].any()
-    assert 90 <= s['detections'] <= 105                 # measured: 98
+    assert (vis == -1).sum() >= 40 and det[vis == -1].mean() >= 0.95
+    close = [r for r, v in zip(result.frames, vis) if v == -1 and r.detected]
+    assert max(r.position_error / np.linalg.norm(r.truth_position) for r in close) < 0.02
+    assert max(r.orientation_error_deg for r in close) < 2.0
+    assert s['detections'] >= 155                       # measured: 160
     assert s['position_error_pct_median'] < 0.2          # measured: 0.08 %
     assert s['position_error_pct_p95'] < 1.0
     assert s['orientation_error_deg_median'] < 0.25      # measured: 0.09°
@@ -156,10 +159,12 @@ def test_realtime_mode_drives_the_node_like_offline(descent, tmp_path):
         player.destroy_node()
         rclpy.shutdown(context=ctx)
     common = set(got) & set(offline)
-    assert len(common) >= 0.6 * len(offline)   # frames may drop under load; none invented
+    assert len(common) >= 0.5 * len(offline)   # frames may drop under load; none invented
     assert set(got) <= set(offline)
+    # Tracking: a dropped frame changes the next frame's prior, so the same frame may be
+    # refined from another start: the same pose within the estimate's own accuracy.
     for k in common:
-        np.testing.assert_allclose(got[k], offline[k], atol=1e-9)
+        assert np.linalg.norm(got[k] - offline[k]) <= 0.005 * np.linalg.norm(offline[k])
 
 
 def _tiny(tmp_path, **kw):

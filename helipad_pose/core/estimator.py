@@ -66,6 +66,14 @@ class Detection:
     lines_b: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
     free_lines_a: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
     free_lines_b: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((4, 3)))
+    #: Tracking (:mod:`helipad_pose.core.tracking`): whether the pose came from the lines
+    #: predicted by the previous frame (``tracked``), whether only part of the H was in view
+    #: (``partial``: fewer than its 8 lines or 12 sides; ``corners`` and ``grid`` are then the
+    #: fitted pose's projections, partly outside the image, and ``cross_ratios`` are NaN), and
+    #: which lines (A1..A4, B1..B4) were measured.
+    tracked: bool = False
+    partial: bool = False
+    visible_lines: tuple[str, ...] = ('A1', 'A2', 'A3', 'A4', 'B1', 'B2', 'B3', 'B4')
 
     @property
     def distance(self) -> float:
@@ -124,6 +132,17 @@ class Estimator:
                     reference_rotation: np.ndarray | None = None) -> list[Detection]:
         """Return every H detected in ``image``, best first."""
         t0 = time.perf_counter()
+        detections = self.find_all(self.prepare(image, encoding), reference_rotation)
+        self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
+        return detections
+
+    def prepare(self, image: np.ndarray, encoding: str | None = None) -> np.ndarray:
+        """The float32 grey image the detector works on, checked against the calibration.
+
+        Raises:
+            ImageFormatError: for images that cannot be interpreted or are not the
+                calibration's size.
+        """
         gray = to_gray(image, encoding)
         cam = self.camera
         size = (gray.shape[1], gray.shape[0])
@@ -131,9 +150,14 @@ class Estimator:
             raise ImageFormatError(
                 f'image is {gray.shape[1]}x{gray.shape[0]} but the camera calibration is for '
                 f'{cam.width}x{cam.height}')
+        return gray
+
+    def find_all(self, gray: np.ndarray,
+                 reference_rotation: np.ndarray | None = None) -> list[Detection]:
+        """Every H in a grey image from :meth:`prepare` (a full search), best first."""
         rejections: list[Rejection] = []
         self.last_times = StageTimes()
-        detections = find_candidates(gray, cam, self.marker, self.config, rejections,
+        detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
                                      lambda c: self._verify(c, reference_rotation),
                                      times=self.last_times)
         detections.sort(key=lambda d: -d.score)
@@ -141,7 +165,6 @@ class Estimator:
             self.last_rejection = ''
         else:
             self.last_rejection = str(rejections[0]) if rejections else 'no H-shaped outline'
-        self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
         return detections
 
     def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | Rejection:

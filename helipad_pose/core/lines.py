@@ -95,3 +95,103 @@ def vanishing_point_lsq(lines: np.ndarray) -> np.ndarray:
     if s[1] < 1e-9 * s[0]:
         raise DegenerateGeometryError('the lines of a set coincide: no vanishing point')
     return vt[-1]
+
+
+def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, passes: int = 2,
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Fit total-least-squares lines through labelled points, all lines at once (closed form).
+
+    Each line is the principal axis of its points (the angle of a 2×2 scatter matrix, no
+    eigen-solver); points farther than 3 RMS (+ 0.05) from their line are dropped and the line
+    re-fitted, ``passes`` times in all.
+
+    Args:
+        points: (N, 2) points (any planar units, e.g. ideal pixels).
+        labels: (N,) line index of each point, 0 .. n_lines - 1.
+        n_lines: number of lines.
+
+    Returns:
+        (lines (n_lines, 3) with a² + b² = 1, RMS point-line distance (n_lines,), points kept
+        (n_lines,), extent of the kept points along the line (n_lines,)); lines with fewer than
+        3 points are NaN.
+    """
+    p = np.asarray(points, dtype=float)
+    lab = np.asarray(labels)
+    keep = np.ones(len(p), bool)
+    lines = np.full((n_lines, 3), np.nan)
+    rms = np.full(n_lines, np.inf)
+    n = np.zeros(n_lines)
+    for _ in range(passes):
+        w = keep.astype(float)
+        n = np.bincount(lab, w, n_lines)
+        nn = np.maximum(n, 1.0)
+        cx = np.bincount(lab, w * p[:, 0], n_lines) / nn
+        cy = np.bincount(lab, w * p[:, 1], n_lines) / nn
+        dx, dy = p[:, 0] - cx[lab], p[:, 1] - cy[lab]
+        sxx = np.bincount(lab, w * dx * dx, n_lines)
+        syy = np.bincount(lab, w * dy * dy, n_lines)
+        sxy = np.bincount(lab, w * dx * dy, n_lines)
+        theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)          # direction of the major axis
+        nx, ny = -np.sin(theta), np.cos(theta)
+        lines = np.stack([nx, ny, -(nx * cx + ny * cy)], axis=1)
+        d = dx * nx[lab] + dy * ny[lab]
+        rms = np.sqrt(np.bincount(lab, w * d * d, n_lines) / nn)
+        keep = np.abs(d) <= 3.0 * rms[lab] + 0.05
+    along = (p[:, 0] * -lines[lab, 1] + p[:, 1] * lines[lab, 0])
+    hi = np.full(n_lines, -np.inf)
+    lo = np.full(n_lines, np.inf)
+    np.maximum.at(hi, lab[keep], along[keep])
+    np.minimum.at(lo, lab[keep], along[keep])
+    extent = np.where(n > 0, hi - np.where(n > 0, lo, 0.0), 0.0)
+    lines[n < 3] = np.nan
+    return lines, rms, n, extent
+
+
+def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: np.ndarray,
+                   count: np.ndarray, extent: np.ndarray, K: np.ndarray,
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Re-fit the lines of one set through their common vanishing point (closed form).
+
+    The lines of set A (or B) are parallel on the ground, so their images meet in one point;
+    fitting them through it lets the long, well-measured lines fix the direction of the short
+    ones (the leg ends). The point is the least-squares null vector of the free fits, each
+    weighted by how well its direction is measured (points × extent², normalized camera
+    coordinates); each line is then the total-least-squares line through it: the principal
+    axis of its points' scatter about the point (parallel lines when it is at infinity).
+
+    Args:
+        points: (N, 2) edge points, ideal pixels; labels: (N,) line index 0..len(lines)-1.
+        lines: (n, 3) the free fits (ideal pixels), count/extent: their points and extent.
+        K: the camera matrix.
+
+    Returns:
+        ((n, 3) concurrent lines, a² + b² = 1, ideal pixels; (n,) RMS point-line distances).
+    """
+    n = len(lines)
+    ln = lines @ K
+    ln /= np.hypot(ln[:, 0], ln[:, 1])[:, None]
+    w = np.sqrt(count * extent ** 2)
+    _, _, vt = np.linalg.svd(ln * (w / w.max())[:, None])
+    v = K @ vt[-1]                                    # the vanishing point, ideal pixels (hom.)
+    cnt = np.maximum(np.bincount(labels, minlength=n), 1)
+    cx = np.bincount(labels, points[:, 0], n) / cnt
+    cy = np.bincount(labels, points[:, 1], n) / cnt
+    dx, dy = points[:, 0] - cx[labels], points[:, 1] - cy[labels]
+    sxx = np.bincount(labels, dx * dx, n)
+    syy = np.bincount(labels, dy * dy, n)
+    sxy = np.bincount(labels, dx * dy, n)
+    if abs(v[2]) > 1e-12 * np.hypot(v[0], v[1]):
+        # Scatter about the point: S_c + N (c - v)(c - v)ᵀ.
+        ux, uy = cx - v[0] / v[2], cy - v[1] / v[2]
+        sxx, syy, sxy = sxx + cnt * ux * ux, syy + cnt * uy * uy, sxy + cnt * ux * uy
+        theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    else:
+        theta = np.full(n, np.arctan2(v[1], v[0]))    # at infinity: all along its direction
+    nx, ny = -np.sin(theta), np.cos(theta)
+    if abs(v[2]) > 1e-12 * np.hypot(v[0], v[1]):
+        c = -(nx * v[0] + ny * v[1]) / v[2]
+    else:
+        c = -(nx * cx + ny * cy)
+    d = points[:, 0] * nx[labels] + points[:, 1] * ny[labels] + c[labels]
+    rms = np.sqrt(np.bincount(labels, d * d, n) / cnt)
+    return np.stack([nx, ny, c], axis=1), rms

@@ -129,6 +129,10 @@ NODE_PARAMS = MARKER_PARAMS | _table(
     Param('expected_rate_hz', 0.0, 'the camera frame rate, Hz, to count frames lost before '
           'the node from gaps in the header stamps; 0 = estimate it from the stamps',
           (0.0, 10000.0), read_only=True),
+    Param('tracking', True, 'follow the H from frame to frame (refine from the lines the '
+          'previous pose predicts; keeps estimating when the H is larger than the frame)'),
+    Param('reverify_interval_s', 0.5, 'while tracking, search the whole frame at least this '
+          'often (image time), so that a wrong lock cannot persist, seconds', (0.0, 10.0)),
     Param('qos_depth', 5, 'image and camera_info subscription depth (sensor-data QoS); a '
           'few frames, so one late take does not lose a frame (the worker still processes '
           'only the newest)', (1, 100), read_only=True),

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import time
 from typing import Any, Mapping
 
 import numpy as np
@@ -25,6 +26,7 @@ from .estimator import Detection, Estimator
 from .frames import Extrinsics
 from .marker import HMarker
 from .params import checked_values, marker_from_values, NODE_PARAMS
+from .tracking import Tracker, TrackingConfig
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,8 @@ class PipelineConfig:
     reference_timeout_s: float
     no_detection_warn_s: float
     rectified: bool
+    tracking: bool
+    reverify_interval_s: float
 
     @classmethod
     def default(cls) -> 'PipelineConfig':
@@ -80,7 +84,9 @@ class PipelineConfig:
                    max_reprojection_px=float(v['max_reprojection_px']), heading_hint=hint,
                    reference_timeout_s=float(v['reference_timeout_s']),
                    no_detection_warn_s=float(v['no_detection_warn_s']),
-                   rectified=bool(v['rectified']))
+                   rectified=bool(v['rectified']),
+                   tracking=bool(v['tracking']),
+                   reverify_interval_s=float(v['reverify_interval_s']))
 
 
 @dataclass
@@ -101,7 +107,10 @@ class Pipeline:
     """Detection and pose for a stream of frames with one configuration.
 
     Keeps the last estimate to resolve the H's 180° symmetry consistently from frame to frame
-    (for ``reference_timeout_s`` of image time), and one estimator per calibration.
+    (for ``reference_timeout_s`` of image time), and one estimator per calibration. With
+    ``tracking`` (the default) frames are tracked (:class:`~helipad_pose.core.tracking.Tracker`):
+    each is refined from the lines the previous pose predicts, with a full search when that
+    fails and at least every ``reverify_interval_s``; frames must then come in time order.
     """
 
     def __init__(self, config: PipelineConfig) -> None:
@@ -109,9 +118,14 @@ class Pipeline:
         self._estimators: dict[tuple, Estimator] = {}
         self._last_rotation: np.ndarray | None = None
         self._last_stamp: float | None = None
+        self._tracker = Tracker(TrackingConfig(reverify_interval_s=config.reverify_interval_s))
+        self._tracked_estimator: Estimator | None = None
+        self._last_detection: Detection | None = None
         #: Why the last frame gave nothing, or '' after a detection.
         self.last_rejection = ''
         self.last_elapsed_ms = 0.0
+        #: How the last frame was processed ('full search', 'tracked', 'tracked (partial)', ...).
+        self.last_mode = ''
 
     def _estimator(self, camera: Camera) -> Estimator:
         key = (camera.K.tobytes(), camera.D.tobytes(), camera.distortion_model, camera.width,
@@ -136,7 +150,8 @@ class Pipeline:
         Args:
             image: the image array (see :func:`helipad_pose.image.to_gray` for encodings).
             camera: its calibration.
-            stamp: its acquisition time, seconds (used only to age the previous estimate).
+            stamp: its acquisition time, seconds (orders the frames of a track and ages the
+                previous estimate).
             encoding: the ROS encoding, if not inferable from the array.
 
         Raises:
@@ -148,15 +163,33 @@ class Pipeline:
         if (self._last_rotation is not None and self._last_stamp is not None
                 and 0.0 <= stamp - self._last_stamp <= self.config.reference_timeout_s):
             ref = self._last_rotation
+        t0 = time.perf_counter()
         try:
-            det = est.process(image, encoding=encoding, reference_rotation=ref)
+            if self.config.tracking:
+                if est is not self._tracked_estimator:     # a new calibration: a new track
+                    self._tracker.reset()
+                    self._tracked_estimator = est
+                det = self._tracker.process(est, est.prepare(image, encoding), stamp, ref)
+                rejection, self.last_mode = self._tracker.last_rejection, self._tracker.last_mode
+            else:
+                det = est.process(image, encoding=encoding, reference_rotation=ref)
+                rejection, self.last_mode = est.last_rejection, 'full search'
         finally:
-            self.last_elapsed_ms = est.last_elapsed_ms
+            self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
+        self._last_detection = det
         if det is None:
-            self.last_rejection = est.last_rejection
+            self.last_rejection = rejection
             return None
         self.last_rejection = ''
         self._last_rotation, self._last_stamp = det.rotation, stamp
         ext = self.config.extrinsics
         R_v, t_v = ext.pose_to_vehicle(det.rotation, det.position)
         return Result(det, R_v, t_v, ext.covariance_to_vehicle(det.covariance))
+
+    def status(self) -> dict[str, str]:
+        """Return how the last frame was processed, for diagnostics (name -> value)."""
+        det = self._last_detection
+        return {'tracking': self.last_mode or 'idle',
+                'partial view': ('yes' if det.partial else 'no') if det is not None else '',
+                'lines in view': ' '.join(det.visible_lines) if det is not None else '',
+                'locks dropped': str(self._tracker.locks_dropped)}

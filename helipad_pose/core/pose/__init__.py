@@ -34,14 +34,14 @@ from ..marker import HMarker
 from .model import DEFAULT_HEADING_HINT, flip_symmetric, PoseEstimate, prefers_flip
 from .paper import collinear_points_paper, paper_orientation_angles, paper_pose, \
     vanishing_point_paper
-from .robust import robust_pose, symmetric_bisector_rotation
+from .robust import refine_pose, robust_pose, symmetric_bisector_rotation
 
 METHODS = ('robust', 'paper')
 
 __all__ = [
     'DEFAULT_HEADING_HINT', 'METHODS', 'PoseEstimate', 'collinear_points_paper',
     'estimate_pose', 'flip_symmetric', 'grid_from_lines', 'line_through',
-    'paper_orientation_angles', 'paper_pose', 'prefers_flip', 'robust_pose',
+    'paper_orientation_angles', 'paper_pose', 'prefers_flip', 'refine_pose', 'robust_pose',
     'symmetric_bisector_rotation', 'vanishing_point_lsq', 'vanishing_point_paper',
 ]
 

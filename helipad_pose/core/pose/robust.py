@@ -157,3 +157,48 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
     cov = covariance(J, res, w, sigma_floor_px)
     rms = float(np.sqrt(np.mean(res.reshape(-1, 2) ** 2) * 2))
     return PoseEstimate(R, t, cov, rms, 'robust', defect, directions, res, it)
+
+
+def refine_pose(grid: np.ndarray, marker: HMarker, rotation: np.ndarray,
+                translation: np.ndarray, focal: tuple[float, float] = (1.0, 1.0),
+                weights: np.ndarray | None = None, sigma_floor_px: float = 0.1,
+                huber_px: float = 1.5, max_iterations: int = 10) -> PoseEstimate:
+    """Refine a given pose (e.g. the one tracking predicts) with the robust refinement alone.
+
+    Unlike :func:`robust_pose` it starts from one pose instead of the vanishing points and the
+    planar ambiguity's two minima, so it needs a start in the right basin; grid points of zero
+    weight (lines not seen) take no part in the fit, the covariance or ``reprojection_rms``.
+
+    Args:
+        grid: (4, 4, 2) normalized image coordinates of ``A_i ∩ B_j`` (finite).
+        marker: the marking's dimensions.
+        rotation: the starting ``camera_R_marker``.
+        translation: the starting ``camera_t_marker``, metres.
+        focal: (fx, fy) pixels: residuals are minimised in (ideal) pixels.
+        weights: optional (4, 4) relative confidence of each grid point; 0 leaves it out.
+        sigma_floor_px: lower bound of the image noise assumed by the covariance.
+        huber_px: Huber threshold of the refinement, pixels.
+        max_iterations: Gauss-Newton iteration limit.
+
+    Raises:
+        DegenerateGeometryError: fewer than 4 weighted points, the marker behind the camera or
+            seen from behind.
+    """
+    g = check_grid(grid)
+    w_pts = np.ones(16) if weights is None else np.asarray(weights, dtype=float).reshape(16)
+    used = w_pts > 0
+    if used.sum() < 4:
+        raise DegenerateGeometryError('fewer than 4 grid points to refine the pose from')
+    X = marker.grid_points[used]
+    m = g.reshape(16, 2)[used]
+    fvec = np.asarray(focal, dtype=float)
+    R, t, res, w, it, _ = _refine(np.asarray(rotation, dtype=float),
+                                  np.asarray(translation, dtype=float), X, m, fvec,
+                                  np.repeat(w_pts[used], 2), huber_px, max_iterations)
+    if not (R[:, 2] @ t < 0 and t[2] > 0):
+        raise DegenerateGeometryError('the marker is seen from behind')
+    U, _, Vt = np.linalg.svd(R)
+    R = U @ Vt
+    cov = covariance(jacobian_px(R, t, X, fvec), res, w, sigma_floor_px)
+    rms = float(np.sqrt(np.mean(res.reshape(-1, 2) ** 2) * 2))
+    return PoseEstimate(R, t, cov, rms, 'robust', 0.0, R.copy(), res, it)

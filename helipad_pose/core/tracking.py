@@ -1,0 +1,631 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Frame-to-frame tracking of the H, and poses from a partly visible H in the final metres.
+
+With the previous frame's pose as a prior, the H is not searched for again: its pose is
+predicted for the new frame (constant velocity over the last two estimates), the 12 outline
+sides are projected with it, and each side's edge is measured to sub-pixel precision on
+intensity profiles across the predicted side (one image lookup for all profiles). The lines the
+edges lie on are re-fitted and the pose re-estimated from their intersections. Lines are
+identified by the prediction alone, never by their appearance, so the same step keeps working
+when the H is larger than the frame or partly out of view: whatever lines of sets A and B are in
+view (at least two of each, e.g. only the cross arm and the inner edges of both legs) give the
+pose, reported as *partial* with the covariance of the evidence actually used.
+
+A wrong association must not give a pose. Every predicted side in view must show its edge, with
+the H's polarity on the predicted side (inside vs outside), on most of its profiles; the fitted
+pose must reproject the measured grid points within the estimator's limit; and it must stay
+within the capture range of the prediction. Anything else falls back to a search of a window
+around the predicted H, then to the full-frame search. A full search also runs at least every
+``reverify_interval_s`` of image time (a bounded interval) even while tracking succeeds: if it
+finds the H, its answer replaces the track; if it finds nothing although the whole H should be
+in view, the lock is dropped. (A full search cannot see an H larger than the frame; partial
+poses rest on the per-frame checks above.)
+
+Frames: poses are ``camera_R_marker`` / ``camera_t_marker`` as everywhere; pixels are raw
+(distorted) image pixels unless named ideal (undistorted, through K alone).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .detection import Candidate, find_candidates, Rejection
+from .errors import DegenerateGeometryError
+from .frames import exp_so3, log_so3
+from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
+                    vanishing_point_lsq)
+from .marker import HMarker, OUTLINE_GRID_INDEX, OUTLINE_SIDE_LINE
+from .pose import refine_pose
+
+#: Names of the 8 marker lines (README numbering, 1-based): A1..A4, B1..B4.
+LINE_NAMES: tuple[str, ...] = tuple(f'{s}{i + 1}' for s in 'AB' for i in range(4))
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Settings of the tracker.
+
+    Attributes:
+        reverify_interval_s: a full-frame search runs at least this often (image time) while
+            tracking, seconds; it bounds how long a wrong lock could last.
+        max_prior_age_s: a prior older than this (image time) is not used, seconds.
+        capture_px: the largest distance between a predicted and a measured edge, pixels (the
+            profiles reach this far at most, and less than half a stroke).
+        min_side_support: fraction of a predicted in-view side's profiles that must find its
+            edge with the right polarity.
+        min_profiles_in_view: a side with fewer profiles inside the image is not in view.
+        min_line_extent_px: a line counts as measured when its edge points span this, pixels.
+        window_margin: the window searched around the predicted H, as a fraction of its size.
+    """
+
+    reverify_interval_s: float = 0.5
+    max_prior_age_s: float = 0.5
+    capture_px: float = 12.0
+    min_side_support: float = 0.6
+    min_profiles_in_view: int = 4
+    min_line_extent_px: float = 10.0
+    window_margin: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ('reverify_interval_s', 'max_prior_age_s', 'capture_px',
+                     'min_line_extent_px', 'window_margin'):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f'{name} must be finite and >= 0, got {v}')
+        if not 0 < self.min_side_support <= 1:
+            raise ValueError('min_side_support must be in (0, 1]')
+
+
+# Edge measurement along the predicted outline ------------------------------------------------
+
+#: Outline sides (HMarker.corners order) by kind: the leg ends, the cross arm's two sides, the
+#: legs' inner sides (facing a bay) and their outer sides.
+_LEG_ENDS, _CROSS_ARM, _INNER, _OUTER = (0, 4, 6, 10), (2, 8), (1, 3, 7, 9), (5, 11)
+_N_PROFILE = 21
+_OUTLINE_I, _OUTLINE_J = np.array(OUTLINE_GRID_INDEX).T
+#: The marker line (0-3: A1-A4, 4-7: B1-B4) of each outline side.
+_LINE_OF_SIDE = np.array([i if name == 'A' else 4 + i for name, i in OUTLINE_SIDE_LINE])
+
+
+def _side_reach(marker: HMarker) -> tuple[np.ndarray, np.ndarray]:
+    """How far (metres, in the marker plane) each side's profiles may reach into the H and out
+    of it before they could meet another edge of the H: under half of the stroke, cross arm,
+    bay or leg they cross. Outside the H only under half a stroke (other markings)."""
+    bay_w = marker.width - 2 * marker.stroke
+    bay_d = 0.5 * (marker.height - marker.crossbar)
+    r_in, r_out = np.empty(12), np.empty(12)
+    for k in range(12):
+        if k in _LEG_ENDS:
+            r_in[k], r_out[k] = bay_d, marker.stroke
+        elif k in _CROSS_ARM:
+            r_in[k], r_out[k] = marker.crossbar, bay_d
+        elif k in _INNER:
+            r_in[k], r_out[k] = marker.stroke, bay_w
+        else:
+            r_in[k], r_out[k] = marker.stroke, marker.stroke
+    return 0.45 * r_in, 0.45 * r_out
+
+
+@dataclass
+class SideEdges:
+    """Edge points measured along the 12 predicted outline sides.
+
+    Attributes:
+        points: (N, 2) edge points, ideal pixels, ordered by side.
+        side: (N,) the outline side (0-11) of each.
+        steps: (N,) their H-to-background steps, grey levels.
+        in_view: (12,) number of each side's profiles that lie inside the image.
+        found: (12,) how many of those found the edge.
+    """
+
+    points: np.ndarray
+    side: np.ndarray
+    steps: np.ndarray
+    in_view: np.ndarray
+    found: np.ndarray
+
+
+@lru_cache(maxsize=8)
+def _outline_geometry(marker: HMarker) -> tuple[np.ndarray, ...]:
+    """Per outline side (marker plane, metres): start corner, side vector, outward normal,
+    reach into and out of the H."""
+    corners = marker.corners
+    seg = np.roll(corners, -1, axis=0) - corners
+    tangent = seg / np.linalg.norm(seg, axis=1, keepdims=True)
+    # Counter-clockwise outline seen from +z: the outward normal is the tangent turned by -90°.
+    normal = np.stack([tangent[:, 1], -tangent[:, 0], np.zeros(12)], axis=1)
+    return (corners, seg, normal, *_side_reach(marker))
+
+
+def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: np.ndarray,
+                  translation: np.ndarray, polarity: str, min_contrast: float,
+                  capture_px: float) -> SideEdges:
+    """Sub-pixel edges across the 12 outline sides as the pose (rotation, translation) places
+    them in ``gray`` (raw image).
+
+    Each profile runs along the image of the side's normal in the marker plane (so a leg end is
+    read along the leg, as in perspective it should be), from inside the H to outside, within
+    the reach of :func:`_side_reach` and at most ``capture_px``. The edge is where the profile
+    crosses halfway between its inside and outside levels, next to its steepest change of the
+    H's polarity (bright inside for ``light``); it counts only with a step of at least
+    ``min_contrast`` and no change of the opposite sign half as steep in the profile (which
+    would mean another edge within reach).
+    """
+    corners, seg, normal, r_in, r_out = _outline_geometry(marker)
+    K = camera.K
+    fx, fy = K[0, 0], K[1, 1]
+    h, w = gray.shape
+    Rt = rotation.T
+    # Where each side is in view: a coarse pass over its base points. Profiles are then spread
+    # over the part in view only (in the final metres most of a side is outside the frame).
+    nc = 33
+    s_coarse = np.linspace(0.08, 0.92, nc)
+    cb = (corners[:, None, :] + s_coarse[None, :, None] * seg[:, None, :]) @ Rt + translation
+    zc = cb[..., 2]
+    front_c = zc > 1e-3
+    cpx = camera.normalized_to_pixels(
+        (cb[..., :2] / np.where(front_c, zc, 1.0)[..., None]).reshape(-1, 2)).reshape(12, nc, 2)
+    m = 3.0
+    vis = front_c & (cpx[..., 0] >= m) & (cpx[..., 0] <= w - 1 - m) & (cpx[..., 1] >= m) \
+        & (cpx[..., 1] <= h - 1 - m)
+    any_vis = vis.any(axis=1)
+    first = np.argmax(vis, axis=1)
+    last = nc - 1 - np.argmax(vis[:, ::-1], axis=1)
+    s_lo = s_coarse[np.maximum(first - 1, 0)]
+    s_hi = s_coarse[np.minimum(last + 1, nc - 1)]
+    k12 = np.arange(12)
+    len_px = np.linalg.norm(cpx[k12, last] - cpx[k12, first], axis=1)
+    n_side = np.where(any_vis, np.clip((len_px / 1.5).astype(int), 4, 24), 0)
+    side = np.repeat(k12, n_side)
+    P = len(side)
+    empty = SideEdges(np.zeros((0, 2)), np.zeros(0, int), np.zeros(0), np.zeros(12, int),
+                      np.zeros(12, int))
+    if P == 0:
+        return empty
+    start = np.cumsum(n_side) - n_side
+    frac = (np.arange(P) - start[side]) / np.maximum(n_side[side] - 1, 1)
+    s = s_lo[side] + frac * (s_hi - s_lo)[side]
+    # Profiles in the camera frame: base point + offset along the imaged normal.
+    bc = (corners[side] + s[:, None] * seg[side]) @ Rt + translation      # (P, 3)
+    nrm_c = normal[side] @ Rt                                               # (P, 3)
+    front = bc[:, 2] > 1e-3
+    bz = np.where(front, bc[:, 2], 1.0)
+    # Local scale (ideal px per metre along the normal) bounds the reach in pixels.
+    dx = fx * (nrm_c[:, 0] - bc[:, 0] / bz * nrm_c[:, 2]) / bz
+    dy = fy * (nrm_c[:, 1] - bc[:, 1] / bz * nrm_c[:, 2]) / bz
+    scale = np.maximum(np.hypot(dx, dy), 1e-9)
+    hi_px = max(float(capture_px), 2.5)
+    reach_in = np.clip(r_in[side] * scale, 2.5, hi_px) / scale
+    reach_out = np.clip(r_out[side] * scale, 2.5, hi_px) / scale
+    u = np.linspace(0.0, 1.0, _N_PROFILE)
+    offs = -reach_in[:, None] + u[None, :] * (reach_in + reach_out)[:, None]   # (P, n) metres
+    pc = bc[:, None, :] + offs[..., None] * nrm_c[:, None, :]                  # (P, n, 3)
+    z = pc[..., 2]
+    zpos = z > 1e-3
+    raw = camera.normalized_to_pixels(
+        (pc[..., :2] / np.where(zpos, z, 1.0)[..., None]).reshape(-1, 2))
+    raw = raw.astype(np.float32).reshape(P, _N_PROFILE, 2)
+    # One lookup for all profiles; a profile leaving the image reads NaN and is not in view.
+    vals = cv2.remap(gray, raw[..., 0], raw[..., 1], cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    inside = front & zpos.all(axis=1) & np.isfinite(vals).all(axis=1)
+    in_view = np.bincount(side[inside], minlength=12)
+    if not inside.any():
+        empty.in_view = in_view
+        return empty
+    sel = np.flatnonzero(inside)
+    vals = vals[sel]
+    pol = 1.0 if polarity == 'light' else -1.0
+    # Brightness drop from inside to outside (positive at the H's edge), lightly smoothed.
+    g = pol * (vals[:, :-1] - vals[:, 1:])
+    gs = g.copy()
+    gs[:, 1:-1] = 0.25 * g[:, :-2] + 0.5 * g[:, 1:-1] + 0.25 * g[:, 2:]
+    k = np.argmax(gs[:, 1:-1], axis=1) + 1
+    g1 = gs[np.arange(len(sel)), k]
+    step = pol * (vals[:, :3].mean(axis=1) - vals[:, -3:].mean(axis=1))
+    good = (step >= min_contrast) & (g1 > 0) & (-gs.min(axis=1) < 0.5 * g1)
+    # The edge: where the profile crosses halfway between the two sides' levels, searched in
+    # the steepest stretch around the gradient peak (sub-pixel by linear interpolation).
+    level = pol * 0.5 * (vals[:, :3].mean(axis=1) + vals[:, -3:].mean(axis=1))
+    above = pol * vals > level[:, None]                       # the inside's side of the level
+    near = np.abs(np.arange(_N_PROFILE)[None, :] - (k[:, None] + 0.5)) <= 3
+    # The last inside-like sample before the first outside-like one within reach of the peak.
+    cross = above[:, :-1] & ~above[:, 1:] & near[:, :-1] & near[:, 1:]
+    has = cross.any(axis=1)
+    good &= has
+    i = np.argmax(cross, axis=1)[good]
+    vg = pol * vals[good]
+    lg = level[good]
+    rr = np.arange(len(i))
+    v0, v1 = vg[rr, i], vg[rr, i + 1]
+    pos = (i + np.clip((v0 - lg) / np.maximum(v0 - v1, 1e-9), 0.0, 1.0)) / (_N_PROFILE - 1)
+    # The edge point: the profile's camera-frame point at that position, imaged (ideal px).
+    gi = sel[good]
+    off = -reach_in[gi] + pos * (reach_in + reach_out)[gi]
+    ec = bc[gi] + off[:, None] * nrm_c[gi]
+    xn, yn = ec[:, 0] / ec[:, 2], ec[:, 1] / ec[:, 2]
+    edge = np.stack([fx * xn + K[0, 1] * yn + K[0, 2], fy * yn + K[1, 2]], axis=1)
+    sides = side[gi]
+    return SideEdges(edge, sides, step[good], in_view, np.bincount(sides, minlength=12))
+
+
+# Pose from the measured lines ------------------------------------------------------------------
+
+@dataclass
+class TrackedCandidate:
+    """The lines measured around a prediction, ready for the pose step.
+
+    ``candidate`` uses the detector's conventions (normalized coordinates); for a partial view
+    its unmeasured lines are the predicted ones and carry no weight. ``measured`` says which of
+    the 8 lines (A1..A4, B1..B4) were measured; ``span_px`` is the extent of the measured edge
+    points.
+    """
+
+    candidate: Candidate
+    measured: np.ndarray
+    partial: bool
+    span_px: float
+    side_support: float
+
+
+def _predicted_lines(marker: HMarker, rotation: np.ndarray, translation: np.ndarray,
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The 8 marker lines imaged by a pose, normalized coordinates (4, 3) each.
+
+    The image of the marker line through point P with direction d is the normal of the plane
+    through the camera centre and the line: (R P + t) × (R d).
+    """
+    ex, ey = rotation[:, 0], rotation[:, 1]
+    la = np.cross(marker.line_y[:, None] * ey + translation, ex)
+    lb = np.cross(marker.line_x[:, None] * ex + translation, ey)
+    la /= np.linalg.norm(la[:, :2], axis=1, keepdims=True)
+    lb /= np.linalg.norm(lb[:, :2], axis=1, keepdims=True)
+    return la, lb
+
+
+def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
+                          rotation: np.ndarray, translation: np.ndarray, polarity: str,
+                          min_contrast: float, cfg: TrackingConfig,
+                          ) -> TrackedCandidate | str:
+    """Measure the H's lines around a predicted pose; the candidate, or why it failed."""
+    edges = measure_sides(gray, camera, marker, rotation, translation, polarity, min_contrast,
+                          cfg.capture_px)
+    visible = edges.in_view >= cfg.min_profiles_in_view
+    if not visible.any():
+        return 'tracking: the predicted H is out of view'
+    support = edges.found[visible] / edges.in_view[visible]
+    if support.min() < cfg.min_side_support:
+        worst = int(np.flatnonzero(visible)[np.argmin(support)])
+        return (f'tracking: predicted side {worst} shows its edge on {support.min():.0%} of '
+                f'its profiles (wrong or lost association)')
+    # Edge points of the sides in view, labelled by their marker line (0-3: A, 4-7: B).
+    keep = visible[edges.side]
+    pts = edges.points[keep]
+    lab = _LINE_OF_SIDE[edges.side[keep]]
+    fitted, rms, count, extent = fit_labelled_lines(pts, lab, 8)
+    measured = (count >= 5) & (extent >= cfg.min_line_extent_px)
+    if measured[:4].sum() < 2 or measured[4:].sum() < 2:
+        return (f'tracking: too few lines in view to fix the pose '
+                f'({" ".join(n for n, m in zip(LINE_NAMES, measured) if m) or "none"})')
+    used = measured[lab]
+    span = float(np.max(np.ptp(pts[used], axis=0)))
+    contrast = float(np.median(edges.steps[keep]))
+    K = camera.K
+    partial = not (measured.all() and visible.all())
+    # Lines not measured (partial view) stay as predicted and carry no weight.
+    lines = np.empty((8, 3))
+    if partial:
+        lines[:4], lines[4:] = _predicted_lines(marker, rotation, translation)
+    for k0 in (0, 4):
+        if measured[k0:k0 + 4].all():
+            # A whole set in view: its lines through one vanishing point.
+            in_set = (lab >= k0) & (lab < k0 + 4)
+            fitted[k0:k0 + 4], rms[k0:k0 + 4] = fit_through_vanishing_point(
+                pts[in_set], lab[in_set] - k0, fitted[k0:k0 + 4], count[k0:k0 + 4],
+                extent[k0:k0 + 4], K)
+    ln = fitted[measured] @ K          # ideal -> normalized: l_n = Kᵀ l_i (row form)
+    lines[measured] = ln / np.hypot(ln[:, 0], ln[:, 1])[:, None]
+    lines_a, lines_b = lines[:4], lines[4:]
+    try:
+        grid = grid_from_lines(lines_a, lines_b)
+    except ArithmeticError:
+        return 'tracking: fitted lines do not intersect'
+    ra, rb = np.where(measured[:4], rms[:4], 0.0), np.where(measured[4:], rms[4:], 0.0)
+    weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
+    weights *= measured[:4, None] & measured[None, 4:]
+    if not partial:
+        # As in the full search: the 4 non-corner points re-use the cross-arm lines.
+        weights[1:3, 0] = weights[1:3, 3] = 0.0
+    weights /= weights[weights > 0].mean()
+    cr = _cross_ratios(grid) if not partial else (float('nan'), float('nan'))
+    corners_px = camera.normalized_to_pixels(grid[_OUTLINE_I, _OUTLINE_J])
+    cand = Candidate(lines_a, lines_b, grid, weights, polarity, contrast,
+                     float(edges.found[visible].sum() / edges.in_view[visible].sum()), cr,
+                     corners_px, lines_a, lines_b)
+    return TrackedCandidate(cand, measured, partial, span, float(support.min()))
+
+
+def _cross_ratios(grid: np.ndarray) -> tuple[float, float]:
+    """Mean cross ratios of the grid points along the A lines and along the B lines."""
+    def cr(p):                       # p: (4 rows, 4 points along each, 2)
+        d = lambda a, b: np.hypot(*(p[:, b] - p[:, a]).T)   # noqa: E731
+        return float(np.mean(d(0, 1) * d(2, 3) / (d(0, 2) * d(1, 3))))
+    return cr(grid), cr(grid.transpose(1, 0, 2))
+
+
+# The tracker ----------------------------------------------------------------------------------
+
+@dataclass
+class _State:
+    stamp: float
+    rotation: np.ndarray
+    translation: np.ndarray
+
+
+@dataclass
+class Tracker:
+    """Tracking state of one image stream (one camera), and the per-frame policy.
+
+    Use :meth:`process` for every frame of the stream, in order; it falls back to the
+    estimator's full search whenever there is nothing to track or tracking fails.
+    """
+
+    config: TrackingConfig = field(default_factory=TrackingConfig)
+    #: How the last frame was processed: 'full search', 're-verification', 'tracked',
+    #: 'tracked (partial)', 'window search', or '' before the first frame.
+    last_mode: str = ''
+    #: Why the last frame gave nothing, or '' after a detection.
+    last_rejection: str = ''
+    #: Locks dropped by a re-verification that contradicted them (since construction).
+    locks_dropped: int = 0
+    _history: list[_State] = field(default_factory=list)
+    _verified_stamp: float = -np.inf
+    _polarity: str = 'light'
+
+    def reset(self) -> None:
+        """Forget the track (the next frame is searched in full)."""
+        self._history.clear()
+        self._verified_stamp = -np.inf
+
+    def predict(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The pose predicted for image time ``stamp`` (constant velocity over the last two
+        estimates, or the last one), or None without a recent enough prior."""
+        if not self._history:
+            return None
+        last = self._history[-1]
+        dt = stamp - last.stamp
+        if not 0.0 <= dt <= self.config.max_prior_age_s:
+            return None
+        if len(self._history) < 2:
+            return last.rotation, last.translation
+        prev = self._history[-2]
+        dt_prev = last.stamp - prev.stamp
+        if dt_prev <= 1e-6 or dt_prev > self.config.max_prior_age_s:
+            return last.rotation, last.translation
+        a = min(dt / dt_prev, 2.0)
+        t = last.translation + a * (last.translation - prev.translation)
+        R = exp_so3(a * log_so3(last.rotation @ prev.rotation.T)) @ last.rotation
+        if t[2] <= 0:
+            return last.rotation, last.translation
+        return R, t
+
+    def start(self, rotation: np.ndarray, translation: np.ndarray, stamp: float,
+              polarity: str = 'light') -> None:
+        """Start a track from a known pose at image time ``stamp`` (e.g. from another sensor).
+
+        The next frames are tracked from it, and the re-verification interval counts from
+        ``stamp``: a wrong start is refused by the per-frame checks or dropped by the first
+        full search.
+        """
+        self.reset()
+        self._history = [_State(stamp, np.asarray(rotation, float),
+                                np.asarray(translation, float))]
+        self._polarity = polarity
+        self._verified_stamp = stamp
+
+    def _accept(self, det, stamp: float, verified: bool):
+        if self._history and stamp < self._history[-1].stamp:
+            self.reset()
+        self._history = (self._history + [_State(stamp, det.rotation, det.position)])[-2:]
+        self._polarity = det.polarity
+        if verified:
+            self._verified_stamp = stamp
+        self.last_rejection = ''
+        return det
+
+    def process(self, estimator, gray: np.ndarray, stamp: float,
+                reference: np.ndarray | None = None):
+        """The detection in one frame (``gray`` from :meth:`Estimator.prepare`), or None.
+
+        Args:
+            estimator: the :class:`~helipad_pose.core.estimator.Estimator` of this camera.
+            gray: the frame, float32 grey levels.
+            stamp: its acquisition time, seconds (orders frames and ages the prior).
+            reference: rotation that resolves the 180° symmetry of a full search.
+        """
+        cfg = self.config
+        if self._history and stamp < self._history[-1].stamp:
+            self.reset()            # time went backwards (a bag restarted): start afresh
+        prediction = self.predict(stamp)
+        if prediction is None:
+            self.reset()
+            return self._full_search(estimator, gray, stamp, reference, 'full search')
+        R_p, t_p = prediction
+        def in_frame() -> bool:
+            return _fits_frame(estimator.camera, estimator.marker, R_p, t_p, gray.shape)
+        if stamp - self._verified_stamp >= cfg.reverify_interval_s:
+            found = self._full_search(estimator, gray, stamp, R_p, 're-verification')
+            if found is not None:
+                if not _same_pose(found, R_p, t_p, estimator.marker):
+                    self.locks_dropped += 1
+                return found
+            if in_frame():
+                # The whole H should be in view and a full search does not see it: whatever
+                # the track follows, it is not trusted any longer.
+                self.locks_dropped += 1
+                self.reset()
+                self.last_rejection = ('re-verification: no H where the track predicts one '
+                                       f'({self.last_rejection}); lock dropped')
+                return None
+            # The H is larger than the frame: the full search cannot confirm it. Try again
+            # after another interval; until then the per-frame checks decide.
+            self._verified_stamp = stamp
+        det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg)
+        if not isinstance(det, str):
+            self.last_mode = 'tracked (partial)' if det.partial else 'tracked'
+            return self._accept(det, stamp, verified=False)
+        reason = det
+        if in_frame():
+            found = window_search(estimator, gray, R_p, t_p, cfg)
+            if found is not None:
+                self.last_mode = 'window search'
+                return self._accept(found, stamp, verified=False)
+        found = self._full_search(estimator, gray, stamp, R_p, 'full search')
+        if found is None:
+            self.reset()
+            self.last_rejection = f'{reason}; full search: {self.last_rejection}'
+        return found
+
+    def _full_search(self, estimator, gray, stamp, reference, mode):
+        self.last_mode = mode
+        found = estimator.find_all(gray, reference)
+        if not found:
+            self.last_rejection = estimator.last_rejection
+            return None
+        return self._accept(found[0], stamp, verified=True)
+
+
+def _fits_frame(camera: Camera, marker: HMarker, R: np.ndarray, t: np.ndarray,
+                shape: tuple[int, int], margin_px: float = 2.0) -> bool:
+    """Whether the whole outline of the H, at this pose, lies inside the image."""
+    pc = marker.corners @ R.T + t
+    if np.any(pc[:, 2] <= 1e-6):
+        return False
+    px = camera.project(pc)
+    h, w = shape
+    return bool(np.all((px >= margin_px) & (px <= (w - 1 - margin_px, h - 1 - margin_px))))
+
+
+def _same_pose(det, R: np.ndarray, t: np.ndarray, marker: HMarker) -> bool:
+    """Whether a detection is the predicted H (its grid within a stroke of the prediction),
+    either way round (the 180° symmetry)."""
+    X = marker.grid_points
+    a = X @ det.rotation.T + det.position
+    b = X @ R.T + t
+    tol = 0.5 * min(marker.stroke, marker.crossbar)
+    flip = X * (-1, -1, 1)
+    c = flip @ R.T + t
+    return bool(min(np.abs(a - b).max(), np.abs(a - c).max()) < tol)
+
+
+def track_frame(estimator, gray: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
+                polarity: str, cfg: TrackingConfig):
+    """The detection around a predicted pose, or why there is none (a string).
+
+    The pose is refined from the prediction to the measured lines' intersections (the grid
+    points of the lines in view); it must reproject them within the estimator's limit and land
+    within the capture range of the prediction. With the ``paper`` method and the whole H in
+    view, the paper's estimator gives the reported pose (as in a full search); a partial view
+    always uses the robust fit (the paper's needs all 8 lines).
+    """
+    cam, marker = estimator.camera, estimator.marker
+    tc = lines_from_prediction(gray, cam, marker, rotation, translation, polarity,
+                               estimator.config.min_contrast, cfg)
+    if isinstance(tc, str):
+        return tc
+    cand = tc.candidate
+    try:
+        # From a prediction this close, Gauss-Newton converges in two or three steps.
+        est = refine_pose(cand.grid, marker, rotation, translation, (cam.fx, cam.fy),
+                          cand.weights, max_iterations=3)
+    except DegenerateGeometryError as err:
+        return f'tracking: pose: {err}'
+    limit = estimator.max_reprojection_px + 0.005 * tc.span_px
+    if est.reprojection_rms > limit:
+        return (f'tracking: reprojection RMS {est.reprojection_rms:.2f} px > {limit:.2f} px '
+                '(wrong or lost association)')
+    est.orthogonality_defect_deg = _defect_deg(cand, tc.measured)
+    Xc = marker.grid_points @ est.rotation.T + est.translation
+    if np.any(Xc[:, 2] <= 1e-6):
+        return 'tracking: part of the H behind the camera'
+    if tc.partial:
+        grid_px = cam.project(Xc).reshape(4, 4, 2)
+    else:
+        grid_px = cam.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
+    if estimator.method != 'robust' and not tc.partial:
+        det = estimator._verify(cand, rotation)
+        if isinstance(det, Rejection):
+            return f'tracking: {det}'
+    else:
+        det = estimator._make_detection(est, cand, grid_px, tc.span_px, rotation)
+    # The answer must be the predicted H, moved by no more than the profiles could see.
+    moved = _image_motion(cam, marker, rotation, translation, det.rotation, det.position,
+                          gray.shape)
+    if moved > 1.5 * cfg.capture_px:
+        return f'tracking: the fitted H moved {moved:.1f} px from the prediction'
+    det.partial = tc.partial
+    det.visible_lines = tuple(n for n, m in zip(LINE_NAMES, tc.measured) if m)
+    det.tracked = True
+    return det
+
+
+def _defect_deg(cand: Candidate, measured: np.ndarray) -> float:
+    """Orthogonality defect (degrees) of the vanishing directions of the measured lines."""
+    try:
+        va = vanishing_point_lsq(cand.lines_a[measured[:4]])
+        vb = vanishing_point_lsq(cand.lines_b[measured[4:]])
+    except DegenerateGeometryError:
+        return float('nan')
+    c = abs(float(va @ vb)) / (np.linalg.norm(va) * np.linalg.norm(vb))
+    return float(np.degrees(np.arcsin(min(1.0, c))))
+
+
+def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> float:
+    """Largest image displacement (ideal px) of the grid points in view between two poses,
+    either way round (the 180° symmetry)."""
+    X = marker.grid_points
+    f = np.array([camera.fx, camera.fy])
+    c = camera.K[:2, 2]
+    a = X @ R0.T + t0
+    if np.any(a[:, 2] <= 1e-6):
+        return np.inf
+    pa = a[:, :2] / a[:, 2:3] * f + c
+    h, w = shape
+    vis = (pa[:, 0] >= 0) & (pa[:, 0] < w) & (pa[:, 1] >= 0) & (pa[:, 1] < h)
+    if not vis.any():
+        vis[:] = True
+    out = np.inf
+    for Xf in (X, X * (-1, -1, 1)):
+        b = Xf @ R1.T + t1
+        if np.any(b[vis, 2] <= 1e-6):
+            continue
+        pb = b[vis, :2] / b[vis, 2:3] * f + c
+        out = min(out, float(np.max(np.hypot(*(pa[vis] - pb).T))))
+    return out
+
+
+def window_search(estimator, gray: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
+                  cfg: TrackingConfig):
+    """The full search run on a window around the predicted H only, or None."""
+    cam = estimator.camera
+    px = cam.project(estimator.marker.corners @ rotation.T + translation)
+    lo, hi = px.min(axis=0), px.max(axis=0)
+    m = cfg.window_margin * float(np.max(hi - lo)) + 8.0
+    h, w = gray.shape
+    x0, y0 = int(max(lo[0] - m, 0)), int(max(lo[1] - m, 0))
+    x1, y1 = int(min(hi[0] + m + 1, w)), int(min(hi[1] + m + 1, h))
+    if (x1 - x0) * (y1 - y0) > 0.6 * w * h:
+        return None                     # as costly as the full search, which follows
+    found = find_candidates(gray, cam, estimator.marker, estimator.config, None,
+                            lambda c: estimator._verify(c, rotation), roi=(x0, y0, x1, y1))
+    if not found:
+        return None
+    found.sort(key=lambda d: -d.score)
+    return found[0]
+

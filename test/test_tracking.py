@@ -1,0 +1,240 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Tracking: predicted lines, partial views, fallback, re-verification, wrong associations.
+
+Refinement from the lines the previous pose predicts, partial views in the final metres, the
+fallback to a full search, re-verification at a bounded interval, and the refusal of wrong
+associations.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from helipad_pose import Camera, Estimator, HMarker
+from helipad_pose.core.frames import rot_z, rotation_angle
+from helipad_pose.core.lines import fit_labelled_lines
+from helipad_pose.core.pipeline import Pipeline, PipelineConfig
+from helipad_pose.core.tracking import track_frame, Tracker, TrackingConfig
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
+
+#: The final-descent camera of the issue: 640x480, f = 400 px, straight down.
+CAM = Camera.from_intrinsics(400.0, 400.0, 319.5, 239.5, 640, 480)
+SCENE = Scene(texture='smooth')
+IMAGING = Imaging(blur_sigma=0.7, noise_sigma=1.0)
+FLIP = np.diag([-1.0, -1.0, 1.0])
+
+
+def _overhead(height: float, offset_x: float = 0.0, yaw_deg: float = 20.0):
+    """Camera straight down at ``height`` above the marker point (offset_x, 0): (R, t)."""
+    R, _ = look_at_pose(height, 0.0, yaw_deg)
+    return R, -R @ np.array([offset_x, 0.0, height])
+
+
+def _errors(det, R, t):
+    """(position error as % of range, orientation error in degrees, modulo the 180° turn)."""
+    pos = 100 * np.linalg.norm(det.position - t) / np.linalg.norm(t)
+    rot = np.degrees(min(rotation_angle(det.rotation.T @ R),
+                         rotation_angle((det.rotation @ FLIP).T @ R)))
+    return pos, rot
+
+
+def _frame(R, t, seed=0, scene=SCENE):
+    return render(CAM, R, t, scene, IMAGING, seed=seed)
+
+
+def test_fit_labelled_lines_closed_form():
+    rng = np.random.default_rng(3)
+    truth = np.array([[0.6, 0.8, -5.0], [1.0, 0.0, 2.0], [0.0, 1.0, -1.0]])
+    pts, lab = [], []
+    for k, (a, b, c) in enumerate(truth):
+        s = rng.uniform(-40, 40, 30)
+        p0 = -c * np.array([a, b])
+        p = p0 + s[:, None] * np.array([-b, a]) + rng.normal(0, 0.05, (30, 1)) * [a, b]
+        p[0] += 5 * np.array([a, b])                   # one outlier per line
+        pts.append(p)
+        lab.append(np.full(30, k))
+    lines, rms, n, extent = fit_labelled_lines(np.vstack(pts), np.concatenate(lab), 4)
+    for k in range(3):
+        ln = lines[k] * np.sign(lines[k] @ truth[k])
+        assert np.allclose(ln[:2], truth[k, :2], atol=2e-3)
+        assert abs(ln[2] - truth[k, 2]) < 0.05
+        assert rms[k] < 0.1 and n[k] == 29 and 60 < extent[k] <= 80
+    assert np.all(np.isnan(lines[3])) and n[3] == 0
+
+
+def _descent(offset_x: float, low: float, frames: int):
+    """A straight-down descent from 6 m to ``low`` through the node's pipeline (15 Hz):
+    per frame (height, truth, result)."""
+    pipe = Pipeline(PipelineConfig.from_values({}))
+    out = []
+    for k in range(frames):
+        h = 6.0 * (low / 6.0) ** (k / (frames - 1))
+        R, t = _overhead(h, offset_x, yaw_deg=20.0 + 15.0 * k / frames)
+        res = pipe.process(_frame(R, t, seed=k).image, CAM, k / 15.0)
+        out.append((h, R, t, res, pipe.last_mode))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('offset_x, low', [(0.0, 1.0), (0.5, 1.5)])
+def test_final_descent_keeps_estimating(offset_x, low):
+    """The issue's target: poses down to 1.0 m (1.5 m with the camera 0.5 m sideways), within
+    2 % of range and 2°, reported partial once the H no longer fits the frame."""
+    runs = _descent(offset_x, low, 45)
+    for h, R, t, res, mode in runs:
+        assert res is not None, f'no pose at {h:.2f} m ({mode})'
+        pos, rot = _errors(res.detection, R, t)
+        assert pos <= 2.0 and rot <= 2.0, (h, pos, rot)
+        # Measured: at most 0.35 % and 0.25°.
+        assert pos <= 0.6 and rot <= 0.5, (h, pos, rot)
+    modes = [m for *_, m in runs]
+    assert modes[0] == 'full search'
+    assert modes.count('tracked') + modes.count('tracked (partial)') >= 0.75 * len(runs)
+    last = runs[-1][3].detection
+    assert last.partial and last.tracked
+    # Only part of the lines is in view at the bottom, and both sets are represented.
+    assert 4 <= len(last.visible_lines) < 8
+    assert any(n.startswith('A') for n in last.visible_lines)
+    # The full search alone cannot see an H larger than the frame.
+    assert Estimator(CAM).process(_frame(runs[-1][1], runs[-1][2]).image) is None
+
+
+def test_partial_view_is_flagged_and_less_certain():
+    """At the same range, an H cut by the image border gives a partial pose whose covariance
+    (from the evidence used) is larger than that of the whole H."""
+    est = Estimator(CAM)
+    cfg = TrackingConfig()
+    R, t = _overhead(3.2, yaw_deg=0.0)
+    full = track_frame(est, est.prepare(_frame(R, t).image), R, t, 'light', cfg)
+    R2, t2 = _overhead(3.2, offset_x=2.0, yaw_deg=0.0)     # the left leg's outer edge cut off
+    gray = est.prepare(_frame(R2, t2).image)
+    part = track_frame(est, gray, R2, t2, 'light', cfg)
+    assert not isinstance(full, str) and not isinstance(part, str), (full, part)
+    assert not full.partial and part.partial
+    assert 'B1' not in part.visible_lines and 'B4' in part.visible_lines
+    assert np.all(np.isnan(part.cross_ratios))
+    pos, rot = _errors(part, R2, t2)
+    assert pos < 0.5 and rot < 0.5
+    assert np.trace(part.covariance[:3, :3]) > 1.5 * np.trace(full.covariance[:3, :3])
+    assert np.trace(part.covariance[3:, 3:]) > 1.5 * np.trace(full.covariance[3:, 3:])
+
+
+WRONG_PRIORS = {
+    'a stroke sideways': lambda R, t: (R, t + R @ [0.4, 0, 0]),
+    'a bay sideways': lambda R, t: (R, t + R @ [1.0, 0, 0]),
+    'legs swapped (1.4 m)': lambda R, t: (R, t + R @ [1.4, 0, 0]),
+    'along the legs': lambda R, t: (R, t + R @ [0, 0.4, 0]),
+    'a leg length along': lambda R, t: (R, t + R @ [0, 1.3, 0]),
+    'turned 90 degrees': lambda R, t: (R @ rot_z(np.pi / 2), t),
+    'turned 10 degrees': lambda R, t: (R @ rot_z(np.radians(10)), t),
+    'range 30 % long': lambda R, t: (R, 1.3 * t),
+    'range 30 % short': lambda R, t: (R, 0.7 * t),
+}
+
+
+@pytest.mark.parametrize('height, offset_x', [(1.0, 0.0), (1.5, 0.5), (2.0, 0.0)])
+def test_wrong_prior_never_gives_a_pose(height, offset_x):
+    """A deliberately wrong prior must fail the association checks: no pose from the tracker,
+    and through the tracker's fallback none either (the full search cannot see a partial H)."""
+    R, t = _overhead(height, offset_x)
+    est = Estimator(CAM)
+    gray = est.prepare(_frame(R, t, seed=5).image)
+    for name, wrong in WRONG_PRIORS.items():
+        Rw, tw = wrong(R, t)
+        out = track_frame(est, gray, Rw, tw, 'light', TrackingConfig())
+        assert isinstance(out, str), f'{name}: a pose from a wrong prior'
+        tracker = Tracker()
+        tracker.start(Rw, tw, 0.0)
+        assert tracker.process(est, gray, 1 / 15) is None, name
+        assert tracker.last_rejection
+    # The right prior, and the same one turned by 180° (the H's symmetry), do give the pose.
+    for Rp in (R, R @ rot_z(np.pi)):
+        det = track_frame(est, gray, Rp, t, 'light', TrackingConfig())
+        assert not isinstance(det, str), det
+        assert max(_errors(det, R, t)) < 0.5
+
+
+def test_lost_prior_falls_back_to_a_full_search():
+    """When the H is not where the prior predicts (a jump), the full search finds it."""
+    R, t = look_at_pose(12.0, 20.0, 30.0, 0.0, (0.05, 0.02))
+    est = Estimator(CAM)
+    tracker = Tracker()
+    first = tracker.process(est, est.prepare(_frame(R, t).image), 0.0)
+    assert first is not None and tracker.last_mode == 'full search'
+    second = tracker.process(est, est.prepare(_frame(R, t, seed=1).image), 1 / 15)
+    assert second is not None and tracker.last_mode == 'tracked'
+    # The camera jumps: the H is now elsewhere in the image, smaller and turned.
+    R2, t2 = look_at_pose(16.0, 30.0, 80.0, 10.0, (-0.25, -0.15))
+    third = tracker.process(est, est.prepare(_frame(R2, t2, seed=2).image), 2 / 15)
+    assert third is not None and tracker.last_mode in ('window search', 'full search')
+    assert max(_errors(third, R2, t2)) < 0.5
+    # Nothing in view: nothing reported, and the track is gone.
+    empty = render(CAM, R2, t2, Scene(texture='smooth', show_h=False), IMAGING).image
+    assert tracker.process(est, est.prepare(empty), 3 / 15) is None
+    assert tracker.predict(4 / 15) is None
+
+
+def _occluded(R, t, seed):
+    """The H with a dark bar across its lower left leg: the tracker still sees most of every
+    side, the full search no longer sees an H (the leg is cut short)."""
+    r = _frame(R, t, seed=seed)
+    img = r.image.copy()
+    bar = np.array([[-1.2, -1.1, 0], [-0.2, -1.1, 0], [-0.2, -0.75, 0], [-1.2, -0.75, 0]])
+    px = CAM.project(bar @ R.T + t)
+    cv2.fillPoly(img, [np.round(px).astype(np.int32)], 60)
+    return img
+
+
+def test_reverification_drops_an_unconfirmed_lock():
+    """While tracking succeeds, a full search still runs within reverify_interval_s; when it
+    does not confirm an H that should be wholly in view, the lock is dropped (no pose)."""
+    interval = 0.5
+    est = Estimator(CAM)
+    tracker = Tracker(TrackingConfig(reverify_interval_s=interval))
+    R, t = _overhead(5.0)
+    assert tracker.process(est, est.prepare(_frame(R, t).image), 0.0) is not None
+    assert tracker.last_mode == 'full search'
+    assert Estimator(CAM).process(_occluded(R, t, 1)) is None      # the full search: no H
+    results, modes = [], []
+    for k in range(1, 12):
+        stamp = k / 15
+        det = tracker.process(est, est.prepare(_occluded(R, t, k)), stamp)
+        results.append((stamp, det))
+        modes.append(tracker.last_mode)
+    tracked = [s for s, d in results if d is not None]
+    dropped = [s for s, d in results if d is None]
+    assert tracked and tracked[0] == 1 / 15            # the tracker alone would follow it
+    # ... but not past the first frame at or after the interval (15 Hz frames)
+    assert dropped and dropped[0] <= interval + 1 / 15 + 1e-9
+    assert all(d is None for s, d in results if s >= dropped[0])
+    assert tracker.locks_dropped >= 1
+    assert 're-verification' in modes
+
+
+def test_reverification_confirms_a_good_lock():
+    """A full search that finds the tracked H keeps the track (and counts no dropped lock)."""
+    est = Estimator(CAM)
+    tracker = Tracker(TrackingConfig(reverify_interval_s=0.2))
+    modes = []
+    for k in range(8):
+        R, t = _overhead(5.0 - 0.05 * k)
+        assert tracker.process(est, est.prepare(_frame(R, t, seed=k).image), k / 15) is not None
+        modes.append(tracker.last_mode)
+    assert modes.count('re-verification') >= 2 and modes.count('tracked') >= 3
+    assert tracker.locks_dropped == 0
+
+
+def test_pipeline_tracks_by_default_and_can_search_every_frame():
+    R, t = _overhead(5.0)
+    frames = [_frame(R, t, seed=k).image for k in range(3)]
+    on = Pipeline(PipelineConfig.from_values({}))
+    off = Pipeline(PipelineConfig.from_values({'tracking': False}))
+    for k, img in enumerate(frames):
+        a, b = on.process(img, CAM, k / 15), off.process(img, CAM, k / 15)
+        assert a is not None and b is not None
+        assert np.linalg.norm(a.vehicle_position - b.vehicle_position) < 0.01
+    assert on.last_mode == 'tracked' and off.last_mode == 'full search'
+    assert on.status()['tracking'] == 'tracked' and on.status()['partial view'] == 'no'
+    with pytest.raises(ValueError):
+        PipelineConfig.from_values({'reverify_interval_s': -1.0})
