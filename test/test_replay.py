@@ -76,6 +76,25 @@ def test_descent_detections_and_accuracy(descent):
         assert (out / name).stat().st_size > 100, name
 
 
+def test_final_descent_bag(tmp_path):
+    """bags/final: straight down from 6 m to 1 m over the ICAO H (640x480, f = 400): a pose on
+    every frame, also the half where the H no longer fits the frame, within 2 % and 2°."""
+    result = replay_offline(BAGS / 'final', tmp_path, progress=False, write_bag=False)
+    rec = next(r for r in recordings() if r.name == 'final')
+    assert len(result.frames) == rec.frames == 90
+    vis = _visibility(result, rec.camera, rec.scene.marker)
+    assert (vis == -1).sum() >= 35
+    assert all(r.detected for r in result.frames), [r.rejection for r in result.frames]
+    for r in result.frames:
+        assert r.position_error <= 0.02 * np.linalg.norm(r.truth_position)
+        assert r.orientation_error_deg <= 2.0
+    s = result.summary()
+    assert s['position_error_pct_p95'] < 0.2             # measured: 0.05 %
+    assert s['orientation_error_deg_p95'] < 0.3          # measured: 0.09°
+    assert min(np.linalg.norm(r.truth_position) for r in result.frames) == pytest.approx(1.0,
+                                                                                      abs=0.02)
+
+
 def test_sqlite3_copy_gives_the_same_answers(descent):
     result, _ = descent
     other = replay_offline(BAGS / 'descent_sqlite3', Path(descent[1]) / 'sqlite3',

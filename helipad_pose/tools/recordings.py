@@ -58,6 +58,15 @@ class Recording:
             roll = 6.0 * math.sin(5 * s)
             off = (0.04 * math.sin(7 * s) * (1 - s), 0.05 * math.cos(5 * s) * (1 - s))
             return look_at_pose(dist, tilt, az, roll, off)
+        if self.name == 'final':
+            # The final metres straight down: 6 m to 1 m above the H, which stops fitting the
+            # frame below about 2.5 m; a slow drift and turn, a small attitude wobble.
+            h = 6.0 * (1.0 / 6.0) ** s
+            R, _ = look_at_pose(h, 0.0, 30.0 + 20.0 * s)
+            centre = np.array([0.3 * math.sin(2.5 * s) * (1 - s) + 0.05 * math.sin(9 * s),
+                               0.15 * math.cos(3 * s) * (1 - s), h])   # camera, marker frame
+            wobble = _rot_y(math.radians(1.5 * math.sin(11 * s)))
+            return wobble @ R, wobble @ (-R @ centre)
         # 'harder': a shaky 30 -> 8 m approach over the helideck; the camera pans off the pad
         # (marking partly out of view, then absent) and back.
         dist = 30.0 * (8.0 / 30.0) ** s
@@ -73,7 +82,7 @@ class Recording:
         return Rp @ R, Rp @ t
 
     def _imaging(self, k: int, s: float, rng) -> Imaging:
-        if self.name == 'descent':
+        if self.name in ('descent', 'final'):
             return Imaging(blur_sigma=0.7, noise_sigma=0.8, gain=1.0 + 0.05 * math.sin(3 * s))
         motion = 6.0 if k % 17 in (5, 6) else 0.0        # a few motion-blurred frames
         return Imaging(blur_sigma=0.8, noise_sigma=1.0, motion_blur=motion,
@@ -86,8 +95,9 @@ def _rot_y(a: float) -> np.ndarray:
 
 
 def recordings() -> list[Recording]:
-    """Return the two bundled recordings."""
+    """Return the bundled recordings."""
     descent_cam = Camera.from_intrinsics(580.0, 580.0, 239.5, 179.5, 480, 360)
+    final_cam = Camera.from_intrinsics(400.0, 400.0, 319.5, 239.5, 640, 480)
     harder_cam = Camera.from_intrinsics(470.0, 468.0, 242.0, 178.0, 480, 360,
                                         D=[-0.24, 0.07, 0.0006, -0.0004, 0.0])
     return [
@@ -95,6 +105,7 @@ def recordings() -> list[Recording]:
         Recording('harder', harder_cam,
                   Scene(marker=HMarker.helideck(), texture='grass', letters=True), 20.0, 100,
                   12),
+        Recording('final', final_cam, Scene(texture='smooth'), 15.0, 90, 13),
     ]
 
 
