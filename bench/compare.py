@@ -36,7 +36,9 @@ import time
 import cv2
 from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.evaluation import orientation_error_deg, percentile, position_error
+from helipad_pose.core.frames import exp_so3
 from helipad_pose.core.pose import estimate_pose, grid_from_lines
+from helipad_pose.core.tracking import Tracker
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 
@@ -104,7 +106,7 @@ def make_runner(name: str, size: str, seed: int = 0):
     """(callable that detects + estimates pose on its frame, frame) for one detector."""
     if name.startswith('apriltag') and pupil_apriltags is None:
         return None, None
-    if name == 'helipad_pose':
+    if name.startswith('helipad_pose'):
         img, _ = h_scene(size, seed)
     else:
         family = cv2.aruco.DICT_4X4_50 if name == 'aruco' else cv2.aruco.DICT_APRILTAG_36h11
@@ -118,6 +120,8 @@ def detector_on(name: str, size: str, img: np.ndarray):
     if name == 'helipad_pose':
         est = Estimator(cam)
         return lambda: est.process(img)
+    if name == 'helipad_pose_tracking':
+        return tracking_on(cam, img)
     if name == 'aruco':
         det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                       cv2.aruco.DetectorParameters())
@@ -140,7 +144,25 @@ def detector_on(name: str, size: str, img: np.ndarray):
     raise ValueError(name)
 
 
-DETECTORS = ('helipad_pose', 'aruco', 'apriltag', 'apriltag_decimate2')
+def tracking_on(cam: Camera, img: np.ndarray):
+    """A callable tracking the H in ``img`` from the previous frame's pose (one tracked frame
+    of a 30 Hz stream: the prior is this frame's pose moved by 0.3°, 1 % in range and 2 cm)."""
+    est = Estimator(cam)
+    det = est.process(img)
+    if det is None:
+        return lambda: None
+    R0 = exp_so3(np.radians([0.2, -0.1, 0.2])) @ det.rotation
+    t0 = det.position * 1.01 + [0.02, -0.01, 0.0]
+    tracker = Tracker()
+
+    def run():
+        tracker.start(R0, t0, 0.0, det.polarity)
+        found = tracker.process(est, est.prepare(img), 1 / 30)
+        return found if tracker.last_mode == 'tracked' else None
+    return run
+
+
+DETECTORS = ('helipad_pose', 'helipad_pose_tracking', 'aruco', 'apriltag', 'apriltag_decimate2')
 
 
 def time_runner(run, repeats: int) -> tuple[float, float, bool]:
@@ -303,7 +325,18 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
                      f'| {r["p95_ms"]:.2f} | {"yes" if r["detected"] else "NO"} | '
                      f'{"1.00" if r["detector"] == "helipad_pose" else f"{ratio:.2f}"} |')
     lines += ['', '"ratio" = helipad_pose time / that detector\'s time (≤ 1 means '
-                  'helipad_pose is faster).', '']
+                  'helipad_pose is faster). helipad_pose_tracking is one tracked frame: refined '
+                  'from the lines the previous pose predicts (what the node and replay do '
+                  'between full-frame re-verifications, every 0.5 s by default).', '']
+    aruco = {(r['threads'], r['size']): r['median_ms'] for r in speed
+             if r['detector'] == 'aruco'}
+    for r in speed:
+        key = (r['threads'], r['size'])
+        if r['detector'] == 'helipad_pose_tracking' and key in aruco:
+            lines.append(f'- threads {key[0]}, {key[1]}: tracking / ArUco = '
+                         f'{r["median_ms"] / aruco[key]:.2f} (target ≤ 0.25 at 640×480), '
+                         f'full search / ArUco = {base[key] / aruco[key]:.2f}')
+    lines.append('')
     if memory:
         lines += ['Peak memory a detector adds (resident set, MiB) while running at 1920×1080, '
                   'over a process that has already loaded the libraries and the frame:', '',
