@@ -25,7 +25,9 @@ def draw_detection(image: np.ndarray, det: Detection, camera: Camera,
     cv2.polylines(out, [pts.reshape(-1, 1, 2)], True, (0, 255, 0), 1, cv2.LINE_AA, sh)
     for p in pts:
         cv2.circle(out, tuple(int(v) for v in p), 3 << sh, (0, 0, 255), 1, cv2.LINE_AA, sh)
-    axes = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * marker.size / 2
+    # Axes half the H long, shorter close up (the z axis must stay in front of the camera).
+    length = min(marker.size / 2, 0.4 * det.distance)
+    axes = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * length
     cam_pts = axes @ det.rotation.T + det.position
     if np.all(cam_pts[:, 2] > 0):
         a = np.round(camera.project(cam_pts) * (1 << sh)).astype(np.int32)
@@ -35,7 +37,13 @@ def draw_detection(image: np.ndarray, det: Detection, camera: Camera,
     x, y, z = det.position
     text = (f'{det.distance:.2f} m  ({x:+.2f}, {y:+.2f}, {z:+.2f})  '
             f'rms {det.reprojection_rms:.2f}px')
-    cv2.putText(out, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(out, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
-                cv2.LINE_AA)
+    lines = [text]
+    if det.partial:
+        # Tracked from part of the H: say which of its lines the pose rests on.
+        lines.append('partial view, lines in view: ' + ' '.join(det.visible_lines))
+    for k, t in enumerate(lines):
+        org = (8, 20 + 20 * k)
+        cv2.putText(out, t, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(out, t, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                    cv2.LINE_AA)
     return out
