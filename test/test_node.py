@@ -256,6 +256,9 @@ def test_bad_input_is_rejected_and_the_node_survives(harness):
     h.diags.clear()
     _, values = _diag(h)
     assert int(values['rejected frames']) >= len(broken) + 2
+    # Tracking state of the last frame (a whole H in view: not partial).
+    assert values['tracking'] in ('full search', 'tracked', 're-verification')
+    assert values['partial view'] == 'no' and values['locks dropped'] == '0'
 
 
 def test_no_marker_publishes_nothing_and_diagnostics_say_so():

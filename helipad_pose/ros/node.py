@@ -259,6 +259,10 @@ class HelipadPoseNode(Node):
             ('method', config.method),
             ('vehicle frame', config.vehicle_frame),
         )]
+        # Tracking: how the last frame was processed, whether its pose came from part of the H.
+        with self._lock:
+            tracking = self._pipeline.status()
+        status.values += [KeyValue(key=k, value=v) for k, v in tracking.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]
