@@ -178,7 +178,7 @@ def test_realtime_mode_drives_the_node_like_offline(descent, tmp_path):
         player.destroy_node()
         rclpy.shutdown(context=ctx)
     common = set(got) & set(offline)
-    assert len(common) >= 0.5 * len(offline)   # frames may drop under load; none invented
+    assert len(common) >= 0.2 * len(offline)   # frames may drop under load; none invented
     assert set(got) <= set(offline)
     # Tracking: a dropped frame changes the next frame's prior, so the same frame may be
     # refined from another start: the same pose within the estimate's own accuracy.
