@@ -123,8 +123,10 @@ def measure(ctx, size, rate_hz: float | None, seconds: float, encoding: str = 'b
     """Publish from a peer node in ``ctx``; the node under test must be on the same graph."""
     img, info = frame(size, encoding)
     peer = rclpy.create_node('bench_peer', context=ctx)
-    topic, kind = ('image/compressed', CompressedImage) if encoding == 'jpeg' else ('image',
-                                                                                   Image)
+    if encoding == 'jpeg':
+        topic, kind = 'image/compressed', CompressedImage
+    else:
+        topic, kind = 'image', Image
     img_pub = peer.create_publisher(kind, topic, qos_profile_sensor_data)
     info_pub = peer.create_publisher(CameraInfo, 'camera_info', qos_profile_sensor_data)
     lat = []

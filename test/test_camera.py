@@ -93,7 +93,7 @@ def test_rescaled_camera_keeps_geometry(camera):
 
 
 def _info(cam, P=None, binning=(0, 0), roi=(0, 0, 0, 0)):
-    """A duck-typed CameraInfo of ``cam`` (full sensor) with optional P, binning and roi."""
+    """Build a duck-typed CameraInfo of ``cam`` (full sensor), optional P, binning, roi."""
     P = np.hstack([cam.K, np.zeros((3, 1))]) if P is None else np.asarray(P)
     return SimpleNamespace(
         width=cam.width, height=cam.height, k=cam.K.ravel().tolist(), d=cam.D.tolist(),
@@ -128,8 +128,11 @@ def test_rectified_input_uses_P_without_distortion():
     ((4, 2), (0, 0, 1280, 960)), ((0, 0), (0, 0, 0, 0))],
     ids=['binning2', 'roi', 'roi+binning2', 'binning4x2', 'none'])
 def test_binning_and_roi_follow_the_camera_info_conventions(binning, roi):
-    """A pixel of the delivered image is a window of sensor pixels: binned pixel u covers
-    sensor pixels roi_x + b*u ... roi_x + b*u + b - 1 (centres at integer coordinates)."""
+    """Map delivered pixels to windows of sensor pixels.
+
+    Binned pixel u covers sensor pixels roi_x + b*u ... roi_x + b*u + b - 1 (centres at
+    integer coordinates).
+    """
     cam = Camera.from_camera_info(_info(RAW, binning=binning, roi=roi))
     bx, by = max(binning[0], 1), max(binning[1], 1)
     rw, rh = (roi[2], roi[3]) if roi[2] else (RAW.width, RAW.height)

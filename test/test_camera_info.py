@@ -1,7 +1,10 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""Pairing images with CameraInfo messages: same stamp first, else the latest of the size;
-bounded memory and short messages whatever a peer sends."""
+"""Pairing images with CameraInfo messages.
+
+Same stamp first, else the latest of the size; bounded memory and short messages whatever a
+peer sends.
+"""
 
 import threading
 from types import SimpleNamespace

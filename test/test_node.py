@@ -22,15 +22,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
-import yaml
 
 
 pytestmark = pytest.mark.ros
 
 CAMERA = Camera.from_intrinsics(520.0, 520.0, 319.5, 239.5, 640, 480)
 R_TRUE, T_TRUE = look_at_pose(14.0, 25.0, 15.0, roll_deg=5.0, offset=(0.05, 0.02))
-FRAME = render(CAMERA, R_TRUE, T_TRUE, Scene(), Imaging(blur_sigma=0.7, noise_sigma=2,
-                                                       colour=True), seed=3)
+FRAME = render(CAMERA, R_TRUE, T_TRUE, Scene(),
+               Imaging(blur_sigma=0.7, noise_sigma=2, colour=True), seed=3)
 EMPTY = render(CAMERA, R_TRUE, T_TRUE, Scene(show_h=False), Imaging(noise_sigma=2), seed=4)
 
 
@@ -320,8 +319,9 @@ def test_parameter_updates_at_runtime(harness):
 
 @pytest.mark.slow
 def test_sustained_60hz_load_keeps_latency_bounded():
-    """60 Hz of 640x480 for 10 s: the node keeps up or drops old frames; latency stays
-    bounded and memory flat.
+    """Keep latency bounded and memory flat under 60 Hz of 640x480 for 10 s.
+
+    The node keeps up or drops old frames.
     """
     h = Harness()
     try:
@@ -359,8 +359,10 @@ def _cam_pose_error(h, n=1):
 
 
 def test_rectified_input_uses_P_and_no_distortion():
-    """image_rect with its camera_info (K and D of the raw lens, P of the rectified image):
-    with ``rectified`` the node uses P and the pose is right; read as raw it is not.
+    """Use P and no distortion for image_rect when ``rectified`` is set.
+
+    The camera_info has K and D of the raw lens and P of the rectified image: with
+    ``rectified`` the pose is right; read as raw it is not.
     """
     lens = Camera.from_intrinsics(560.0, 558.0, 322.0, 238.0, 640, 480,
                                   D=[-0.28, 0.09, 0.0008, -0.0006, 0.0])
@@ -396,8 +398,10 @@ def _full_resolution_view(camera):
 
 @pytest.mark.parametrize('case', ['binning2', 'roi', 'roi-distorted'])
 def test_binning_and_roi_give_the_right_pose(case):
-    """CameraInfo K/D/P describe the full sensor; a decimated or cropped image (what
-    image_proc's crop_decimate sends) carries binning_x/y and roi, and must give the pose.
+    """Give the right pose for binned and cropped images.
+
+    CameraInfo K/D/P describe the full sensor; a decimated or cropped image (what
+    image_proc's crop_decimate sends) carries binning_x/y and roi.
     """
     camera = FULL_DISTORTED if case == 'roi-distorted' else FULL
     full = _full_resolution_view(camera)
@@ -425,7 +429,9 @@ def test_binning_and_roi_give_the_right_pose(case):
 
 
 def test_image_is_paired_with_the_camera_info_of_its_stamp(harness):
-    """Two calibrations of one size: the image takes the one with its own stamp, not the
+    """Pair an image with the camera_info of its stamp, else the latest of its size.
+
+    Two calibrations of one size: the image takes the one with its own stamp, not the
     latest; an image whose stamp has none takes the latest.
     """
     h = harness
@@ -482,8 +488,10 @@ def test_compressed_image_declaring_40000x40000_is_refused_in_one_line():
 
 
 def test_camera_info_cache_is_bounded_and_messages_short(harness):
-    """Case 11: a peer cycling through 3000 image sizes costs little memory, and the
-    rejection and diagnostics texts stay short.
+    """Bound the camera_info cache and keep texts short (issue 10 case 11).
+
+    A peer cycling through 3000 image sizes costs little memory, and the rejection and
+    diagnostics texts stay short.
     """
     import tracemalloc
     h = harness
@@ -508,8 +516,10 @@ def test_camera_info_cache_is_bounded_and_messages_short(harness):
 
 
 def test_frames_lost_before_the_node_are_counted(harness):
-    """Case 12: frames that never reach the callback show as gaps in the header stamps of a
-    30 Hz camera: diagnostics say received vs expected.
+    """Count frames lost before the node (issue 10 case 12).
+
+    Frames that never reach the callback show as gaps in the header stamps of a 30 Hz
+    camera: diagnostics say received vs expected.
     """
     h = harness
     h.send_info(info_msg())
@@ -536,9 +546,11 @@ def test_frames_lost_before_the_node_are_counted(harness):
 
 
 def test_camera_info_inserts_race_with_the_worker(harness):
-    """Case 18: the executor thread stores camera_info while the worker pairs an image with
-    it. Before, the worker iterated the dict being inserted into ('dictionary changed size
-    during iteration', reported as an internal error).
+    """Store camera_info safely while the worker reads it (issue 10 case 18).
+
+    The executor thread stores camera_info while the worker pairs an image with it. Before,
+    the worker iterated the dict being inserted into ('dictionary changed size during
+    iteration', reported as an internal error).
     """
     import sys
     import threading
@@ -577,9 +589,12 @@ def test_camera_info_inserts_race_with_the_worker(harness):
 
 @pytest.mark.slow
 def test_large_images_across_processes_are_delivered():
-    """Case 13: with the shipped Fast DDS profile and the default qos_depth, 640x480 bgr8 at
-    30 Hz from another process reaches the node (the Jazzy defaults lost most of them). Both
-    sides run as their own processes, since Fast DDS reads the profile once per process."""
+    """Deliver large images across processes (issue 10 case 13).
+
+    With the shipped Fast DDS profile and the default qos_depth, 640x480 bgr8 at 30 Hz from
+    another process reaches the node (the Jazzy defaults lost most of them). Both sides run
+    as their own processes, since Fast DDS reads the profile once per process.
+    """
     import importlib
     import sys
     import xml.etree.ElementTree as ET

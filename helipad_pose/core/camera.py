@@ -125,7 +125,7 @@ class Camera:
 
     @classmethod
     def from_camera_info(cls, msg: Any, rectified: bool = False) -> 'Camera':
-        """The camera of the images that come with a ``sensor_msgs/CameraInfo``.
+        """Build the camera of the images that come with a ``sensor_msgs/CameraInfo``.
 
         Duck-typed: rclpy messages and rosbags dataclasses alike. Follows the CameraInfo
         conventions (and image_geometry's PinholeCameraModel):
@@ -265,7 +265,7 @@ class Camera:
 
     def region(self, x_offset: int, y_offset: int, width: int, height: int,
                binning_x: int = 1, binning_y: int = 1) -> 'Camera':
-        """The camera of a window of this camera's image, optionally binned.
+        """Return the camera of a window of this camera's image, optionally binned.
 
         Args:
             x_offset, y_offset, width, height: the window in this camera's pixels.

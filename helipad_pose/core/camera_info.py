@@ -59,7 +59,7 @@ def _fingerprint(msg: Any) -> tuple:
 
 
 def _delivered_size(msg: Any) -> tuple[int, int]:
-    """The image size a CameraInfo describes, even when it is otherwise invalid."""
+    """Return the image size a CameraInfo describes, even when it is otherwise invalid."""
     width, height = int(msg.width), int(msg.height)
     roi = getattr(msg, 'roi', None)
     if roi is not None and int(roi.width) > 0 and int(roi.height) > 0:
@@ -154,7 +154,9 @@ class CameraInfoStore:
                                              self._parse(e.msg, size, e.calibration.stamp_ns))
 
     def lookup(self, stamp_ns: int, width: int, height: int) -> Camera:
-        """The camera for an image: the CameraInfo of its stamp if received (and of its size),
+        """Return the camera for an image, by stamp first, then by size.
+
+        The CameraInfo of the image's own stamp if it arrived (and is of the image's size),
         else the latest one of its size.
 
         Raises:

@@ -40,8 +40,11 @@ class StampGaps:
         self._last: int | None = None
 
     def add(self, stamp_ns: int) -> int | None:
-        """Record one frame's stamp; the gap to the previous one (ns), or None if it does not
-        count (the first frame, a repeated or earlier stamp, a pause)."""
+        """Record one frame's stamp; return the gap to the previous one (ns).
+
+        None when the gap does not count: the first frame, a repeated or earlier stamp, a
+        pause.
+        """
         last, self._last = self._last, stamp_ns
         if last is None or stamp_ns <= last:
             # An earlier stamp: a bag looped or a clock was reset; start again from it.
@@ -54,7 +57,7 @@ class StampGaps:
         return gap
 
     def period_ns(self) -> float | None:
-        """The frame period in force, ns (None while too few gaps are known)."""
+        """Return the frame period in force, ns (None while too few gaps are known)."""
         if self.expected_period_ns:
             return float(self.expected_period_ns)
         if len(self._gaps) < self.min_gaps:
@@ -113,7 +116,7 @@ class NodeStats:
             self.dropped += 1
 
     def add_lost_in_dds(self, count: int) -> None:
-        """Samples the middleware reports lost (message_lost event)."""
+        """Count samples the middleware reports lost (message_lost event)."""
         with self.lock:
             self.lost_in_dds += count
 
