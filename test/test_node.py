@@ -222,8 +222,10 @@ def test_bad_input_is_rejected_and_the_node_survives(harness):
     bad_info = info_msg()
     bad_info.k = [0.0] * 9
     h.send(good, info=bad_info)
-    h.spin_until(lambda: 'camera_info' in h.node.stats.last_rejection
-                 and h.node.stats.rejected >= 2, 3.0)
+    # Three verdicts by now: the first image, the bad camera_info (on receipt), and the image
+    # paired with it; waiting for two let that image be judged with the next calibration.
+    assert h.spin_until(lambda: 'camera_info' in h.node.stats.last_rejection
+                        and h.node.stats.rejected >= 3, 30.0)
     h.node._infos.clear()
     h.send(good, info=info_msg())   # valid calibration again: a pose, before the bad frames
     assert h.spin_until(lambda: h.poses)
