@@ -278,7 +278,7 @@ class MavlinkBridge(Node):
         return got
 
     def _handle_inbound(self, msg: Any, conn: Any, source: tuple[str, int] | None) -> None:
-        """Return one inbound message (link thread). ``source`` is its UDP address on udpin."""
+        """Handle one inbound message (link thread); ``source`` is its UDP address on udpin."""
         kind = msg.get_type()
         if kind == 'BAD_DATA':
             self._count('bad_inbound')
