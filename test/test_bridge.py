@@ -80,6 +80,7 @@ class Autopilot:
 
 
 class Rig:
+
     def __init__(self, overrides, autopilot=True, key=None, connection=None, clock_rate=1.0):
         self.port = free_port()
         self.ap = Autopilot(self.port, key, clock_rate=clock_rate) if autopilot else None
@@ -214,8 +215,10 @@ P_NED = (20.0 - 1.5, 5.0 + 6.0, 0.0)
 @pytest.mark.slow
 @pytest.mark.parametrize('clock_rate', [1.0, 0.88, 1.02])
 def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
-    """Also case 19: the autopilot's boot clock at 0.88x (PX4 SIH) and 1.02x ours. Min-offset
-    alignment put every query past the newest sample at 0.88x: all poses were dropped.
+    """Compose with the vehicle state, also with the autopilot's clock at 0.88x and 1.02x.
+
+    Case 19: min-offset alignment put every query past the newest sample at 0.88x (PX4 SIH):
+    all poses were dropped.
     """
     rig = Rig({'profile': 'px4_local_ned'}, clock_rate=clock_rate)
     try:
@@ -260,6 +263,7 @@ def _bad_state_sender(rig, kind):
                                   'position nan x'])
 def test_px4_local_ned_refuses_non_finite_vehicle_state(kind):
     """Cases 1 and 2: a NaN or zero quaternion, a NaN roll, a NaN position from the autopilot.
+
     The bridge exited on the next pose (the quaternion check raised outside the error
     handling), or stored x = NaN and sent it in every LANDING_TARGET. Now each sample is
     refused and counted, and the bridge keeps sending targets from the good samples.
@@ -300,8 +304,10 @@ def test_huge_positions_are_refused_not_sent_as_inf(rig, big):
 
 
 def test_a_pose_from_the_future_does_not_block_fresh_ones(rig):
-    """Case 7: a pose stamped 0.45 s ahead was sent, then fresh poses were dropped as 'not
-    newer than the last one sent' for 0.45 s.
+    """Case 7: refuse a pose from the future, and send the fresh ones after it.
+
+    A pose stamped 0.45 s ahead was sent, then fresh poses were dropped as 'not newer than the
+    last one sent' for 0.45 s.
     """
     rig.linked()
     future = rig.pose(P_FLU, age=-0.45)
@@ -349,10 +355,11 @@ def _signed_heartbeat(key, timestamp, system=1, link_id=0):
 
 
 def test_a_forged_future_timestamp_does_not_lock_the_autopilot_out():
-    """Case 4: pymavlink 2.4.50 stored a stream's timestamp before verifying the signature, so
-    one packet with a wrong key and a timestamp far ahead, on the autopilot's link id, system
-    and component, made every genuine packet after it look like a replay. Now the forged
-    packet changes nothing; replays and unsigned packets are still refused.
+    """Case 4: a forged packet changes nothing; replays and unsigned packets stay refused.
+
+    pymavlink 2.4.50 stored a stream's timestamp before verifying the signature, so one packet
+    with a wrong key and a timestamp far ahead, on the autopilot's link id, system and
+    component, made every genuine packet after it look like a replay.
     """
     key = load_signing_key('correct horse battery staple', '')
     rig = Rig({'signing.key': 'correct horse battery staple', 'heartbeat_timeout_s': 1.0},
@@ -409,8 +416,10 @@ def _other_autopilot(rig, address):
 
 
 def test_target_system_0_locks_onto_the_first_autopilot():
-    """Case 5: with target_system 0 the bridge followed whichever system sent the last
-    heartbeat, and composed poses with the other vehicle's position.
+    """Case 5: with target_system 0, lock onto the first autopilot and ignore the others.
+
+    The bridge followed whichever system sent the last heartbeat, and composed poses with the
+    other vehicle's position.
     """
     rig = Rig({'profile': 'px4_local_ned', 'target_system': 0})
     try:
@@ -449,8 +458,10 @@ def _drain(sock):
 
 @pytest.mark.slow
 def test_udpin_answers_the_autopilot_only():
-    """Case 6: on udpin every socket that ever sent one byte received all LANDING_TARGET and
-    HEARTBEAT traffic afterwards. Now only the tracked autopilot's address is answered; after
+    """Case 6: on udpin, answer the autopilot's address only.
+
+    Every socket that ever sent one byte received all LANDING_TARGET and HEARTBEAT traffic
+    afterwards. Now only the tracked autopilot's address is answered; after
     the autopilot restarts from a new port (and the old one is silent), the new one is.
     """
     port = free_port()
@@ -486,8 +497,10 @@ def test_udpin_answers_the_autopilot_only():
 
 
 def test_sending_but_no_heartbeat_is_an_error():
-    """Case 20: PX4 locks a UDP link onto the first address it heard; a bridge restarted on
-    udpout: keeps sending and hears nothing. That is an ERROR in diagnostics, not a WARN.
+    """Case 20: sending but hearing no heartbeat is an ERROR in diagnostics, not a WARN.
+
+    PX4 locks a UDP link onto the first address it heard; a bridge restarted on udpout: keeps
+    sending and hears nothing.
     """
     rig = Rig({'heartbeat_timeout_s': 0.5}, autopilot=False)
     try:
@@ -514,6 +527,7 @@ def test_stale_poses_and_rate_limit(rig):
     for _ in range(100):
         rig.pose(P_FLU)
         rig.spin(0.02)
+
     def all_handled():
         c = rig.bridge.counts
         return (c['sent'] + c['rate_limited'] + c['stale'] == 101
@@ -557,8 +571,9 @@ def test_garbage_inbound_is_ignored(rig):
 
 
 class PtyAutopilot(Autopilot):
-    """The autopilot at the far end of a serial line: the master side of a pty pair, reached
-    by the bridge through a stable symlink (as /dev/serial/by-id/... is).
+    """The autopilot at the far end of a serial line: the master side of a pty pair.
+
+    The bridge reaches it through a stable symlink (as /dev/serial/by-id/... is).
     """
 
     def __init__(self, link_path):
@@ -570,6 +585,7 @@ class PtyAutopilot(Autopilot):
         master = self.master
 
         class _Port:
+
             def write(self, buf):
                 os.write(master, bytes(buf))
         self.mav = mavlink.MAVLink(_Port(), srcSystem=1, srcComponent=1)
@@ -600,8 +616,10 @@ class PtyAutopilot(Autopilot):
 
 @pytest.mark.slow
 def test_serial_link_over_a_pty_vanishes_and_comes_back(tmp_path):
-    """Case 8: pyserial was not installed, so every serial link failed with "No module named
-    'serial'". A serial link end to end over a pty pair: heartbeats both ways, a target, the
+    """Case 8: a serial link over a pty pair, unplugged and plugged in again.
+
+    pyserial was not installed, so every serial link failed with "No module named 'serial'".
+    A serial link end to end over a pty pair: heartbeats both ways, a target, the
     device unplugged (the link goes down, the node stays up), plugged in again (it relinks).
     """
     device = tmp_path / 'ttyFC'

@@ -364,8 +364,9 @@ class MavlinkBridge(Node):
         self._requested_streams = True
 
     def link_up(self) -> bool:
-        """True while the link is open and the autopilot's heartbeat, heard on this link (not
-        before it was reopened), is fresh.
+        """Tell whether the link is open and the autopilot's heartbeat on it is fresh.
+
+        A heartbeat heard before the link was reopened does not count.
         """
         last = self.last_heartbeat
         return (self.link.conn is not None and last is not None
@@ -434,7 +435,7 @@ class MavlinkBridge(Node):
     # Diagnostics (executor) -----------------------------------------------------------------
 
     def _link_status(self, now: float) -> tuple[bytes, str]:
-        """Level and message of the link, from down to healthy."""
+        """Return the link's level and message, from down to healthy."""
         conn = self.link.conn
         if conn is None:
             return DiagnosticStatus.ERROR, f'link down: {self.link.last_error}'

@@ -1,3 +1,5 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
 """The bridge's MAVLink transport: pymavlink connections made safe for a link to a vehicle.
 
 No rclpy here. Two things pymavlink 2.4.50 does that a link to a flying vehicle must not:
@@ -17,13 +19,14 @@ No rclpy here. Two things pymavlink 2.4.50 does that a link to a flying vehicle 
 
 from __future__ import annotations
 
+from collections import deque
 import errno
 import hashlib
 import hmac
 import os
 import types
-from collections import deque
 from typing import Any
+
 
 os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink 2 framing
 
@@ -35,7 +38,7 @@ NEW_STREAM_SLACK = 6000 * 1000
 
 
 def _check_signature(mav: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
-    """MAVLink 2 signature check that verifies the signature before trusting the timestamp.
+    """Check a MAVLink 2 signature, verifying it before trusting the timestamp.
 
     The packet ends with link id (1 byte), timestamp (6 bytes, little-endian, 10 µs units)
     and signature (6 bytes) = the first 48 bits of SHA-256(secret + packet up to the signature).
@@ -78,7 +81,7 @@ class PeerUdpServer(mavutil.mavudp):
         self._pending: deque[tuple[Any, tuple[str, int]]] = deque()
 
     def recv_msg(self) -> Any:
-        """The next message, or None when nothing is waiting."""
+        """Return the next message, or None when nothing is waiting."""
         self.pre_message()
         if not self._pending:
             try:
@@ -125,7 +128,7 @@ class PeerUdpServer(mavutil.mavudp):
 
 def open_connection(connection: str, baud: int, source_system: int,
                     source_component: int) -> Any:
-    """A pymavlink connection for the bridge's ``connection`` string (udpin: -> PeerUdpServer).
+    """Open a pymavlink connection for a ``connection`` string (udpin: -> PeerUdpServer).
 
     Raises:
         OSError, ValueError, serial.SerialException: when it cannot be opened.
@@ -137,4 +140,3 @@ def open_connection(connection: str, baud: int, source_system: int,
     return mavutil.mavlink_connection(connection, baud=baud, source_system=source_system,
                                       source_component=source_component, dialect='common',
                                       autoreconnect=False)
-
