@@ -54,7 +54,7 @@ def _fingerprint(msg: Any) -> tuple:
     roi_t = None if roi is None else (roi.x_offset, roi.y_offset, roi.width, roi.height)
     return (int(msg.width), int(msg.height), str(msg.distortion_model),
             tuple(np.asarray(msg.k, float).ravel()), tuple(np.asarray(msg.d, float).ravel()),
-            tuple(np.asarray(msg.p, float).ravel()), getattr(msg, 'binning_x', 0),
+            tuple(np.asarray(getattr(msg, 'p', ()), float).ravel()), getattr(msg, 'binning_x', 0),
             getattr(msg, 'binning_y', 0), roi_t)
 
 
