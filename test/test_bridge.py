@@ -515,6 +515,17 @@ def test_sending_but_no_heartbeat_is_an_error():
         assert rig.bridge.link.conn is not None     # the link is open: it is sending
     finally:
         rig.close()
+    # On udpin with nobody heard, it says so: listening, nothing to send to.
+    rig = Rig({'heartbeat_timeout_s': 0.5}, autopilot=False,
+              connection=f'udpin:127.0.0.1:{free_port()}')
+    try:
+        diags = rig.diagnostics()
+        assert rig.spin(8.0, until=lambda: any(
+            d.status[0].level == DiagnosticStatus.ERROR for d in diags))
+        st = next(d.status[0] for d in diags if d.status[0].level == DiagnosticStatus.ERROR)
+        assert st.message.startswith('listening, no autopilot heartbeat'), st.message
+    finally:
+        rig.close()
 
 
 @pytest.mark.parametrize('rig', [{'max_age_s': 0.2, 'max_rate_hz': 5.0}], indirect=True)
