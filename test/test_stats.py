@@ -1,0 +1,54 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Frames lost before the node, from the gaps in the header stamps."""
+
+import numpy as np
+import pytest
+
+from helipad_pose.ros.stats import NodeStats, StampGaps
+
+PERIOD = round(1e9 / 30)
+
+
+def _lost(stamps, gaps=None):
+    gaps = gaps or StampGaps()
+    counted = [g for g in (gaps.add(s) for s in stamps) if g is not None]
+    return sum(gaps.missing(g) for g in counted), gaps
+
+
+@pytest.mark.parametrize('keep', [0.9, 0.5, 0.3])
+def test_random_loss_is_counted_from_the_estimated_period(keep):
+    rng = np.random.default_rng(7)
+    frames = np.flatnonzero(rng.random(600) < keep)
+    jitter = rng.normal(0, 0.5e6, frames.size).astype(int)        # 0.5 ms stamp jitter
+    lost, gaps = _lost(10**12 + frames * PERIOD + jitter)
+    assert gaps.period_ns() == pytest.approx(PERIOD, rel=0.01)
+    assert lost == frames[-1] - frames[0] + 1 - frames.size
+
+
+def test_expected_rate_pause_and_earlier_stamps():
+    gaps = StampGaps(expected_period_ns=PERIOD)
+    assert gaps.period_ns() == PERIOD
+    stamps = [0, PERIOD, 3 * PERIOD]                               # one lost
+    stamps += [3 * PERIOD + 2 * 10**9]                             # a 2 s pause: not lost
+    stamps += [10 * PERIOD]                                        # earlier: a restart
+    stamps += [11 * PERIOD, 11 * PERIOD, 14 * PERIOD]              # a repeat; two lost
+    lost, _ = _lost(stamps, gaps)
+    assert lost == 3
+
+
+def test_too_few_gaps_count_nothing_until_the_period_is_known():
+    gaps = StampGaps()
+    assert gaps.period_ns() is None and gaps.missing(5 * PERIOD) == 0
+
+
+def test_window_and_totals():
+    stats = NodeStats(window=60.0, expected_rate_hz=30.0)
+    for i in [0, 1, 2, 5, 6, 9]:
+        stats.add_input(i * PERIOD)
+    stats.add_drop()
+    stats.add_lost_in_dds(2)
+    s = stats.snapshot()
+    assert (s['received_window'], s['expected_window'], s['lost_upstream']) == (6, 10, 4)
+    assert (s['received'], s['dropped'], s['lost_in_dds']) == (6, 1, 2)
+    assert s['frame_period_ms'] == pytest.approx(1000 / 30, rel=1e-6)
