@@ -2,10 +2,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """Frames lost before the node, from the gaps in the header stamps."""
 
+from helipad_pose.ros.stats import NodeStats, StampGaps
 import numpy as np
 import pytest
-
-from helipad_pose.ros.stats import NodeStats, StampGaps
 
 PERIOD = round(1e9 / 30)
 
