@@ -145,8 +145,11 @@ def detector_on(name: str, size: str, img: np.ndarray):
 
 
 def tracking_on(cam: Camera, img: np.ndarray):
-    """A callable tracking the H in ``img`` from the previous frame's pose (one tracked frame
-    of a 30 Hz stream: the prior is this frame's pose moved by 0.3°, 1 % in range and 2 cm)."""
+    """Return a callable tracking the H in ``img`` from the previous frame's pose.
+
+    One tracked frame of a 30 Hz stream: the prior is this frame's pose moved by 0.3°, 1 % in
+    range and 2 cm.
+    """
     est = Estimator(cam)
     det = est.process(img)
     if det is None:

@@ -77,8 +77,11 @@ def test_descent_detections_and_accuracy(descent):
 
 
 def test_final_descent_bag(tmp_path):
-    """bags/final: straight down from 6 m to 1 m over the ICAO H (640x480, f = 400): a pose on
-    every frame, also the half where the H no longer fits the frame, within 2 % and 2°."""
+    """Replay bags/final: straight down from 6 m to 1 m over the ICAO H (640x480, f = 400).
+
+    A pose on every frame, also in the half where the H no longer fits the frame, within 2 %
+    and 2°.
+    """
     result = replay_offline(BAGS / 'final', tmp_path, progress=False, write_bag=False)
     rec = next(r for r in recordings() if r.name == 'final')
     assert len(result.frames) == rec.frames == 90
@@ -91,8 +94,8 @@ def test_final_descent_bag(tmp_path):
     s = result.summary()
     assert s['position_error_pct_p95'] < 0.2             # measured: 0.05 %
     assert s['orientation_error_deg_p95'] < 0.3          # measured: 0.09°
-    assert min(np.linalg.norm(r.truth_position) for r in result.frames) == pytest.approx(1.0,
-                                                                                      abs=0.02)
+    lowest = min(np.linalg.norm(r.truth_position) for r in result.frames)
+    assert lowest == pytest.approx(1.0, abs=0.02)
 
 
 def test_sqlite3_copy_gives_the_same_answers(descent):

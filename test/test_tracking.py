@@ -8,15 +8,14 @@ associations.
 """
 
 import cv2
-import numpy as np
-import pytest
-
-from helipad_pose import Camera, Estimator, HMarker
+from helipad_pose import Camera, Estimator
 from helipad_pose.core.frames import rot_z, rotation_angle
 from helipad_pose.core.lines import fit_labelled_lines
 from helipad_pose.core.pipeline import Pipeline, PipelineConfig
 from helipad_pose.core.tracking import track_frame, Tracker, TrackingConfig
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
+import numpy as np
+import pytest
 
 #: The final-descent camera of the issue: 640x480, f = 400 px, straight down.
 CAM = Camera.from_intrinsics(400.0, 400.0, 319.5, 239.5, 640, 480)
@@ -64,8 +63,10 @@ def test_fit_labelled_lines_closed_form():
 
 
 def _descent(offset_x: float, low: float, frames: int):
-    """A straight-down descent from 6 m to ``low`` through the node's pipeline (15 Hz):
-    per frame (height, truth, result)."""
+    """Run a straight-down descent from 6 m to ``low`` through the node's pipeline (15 Hz).
+
+    Returns per frame (height, true R, true t, result, mode).
+    """
     pipe = Pipeline(PipelineConfig.from_values({}))
     out = []
     for k in range(frames):
@@ -79,8 +80,10 @@ def _descent(offset_x: float, low: float, frames: int):
 @pytest.mark.slow
 @pytest.mark.parametrize('offset_x, low', [(0.0, 1.0), (0.5, 1.5)])
 def test_final_descent_keeps_estimating(offset_x, low):
-    """The issue's target: poses down to 1.0 m (1.5 m with the camera 0.5 m sideways), within
-    2 % of range and 2°, reported partial once the H no longer fits the frame."""
+    """Keep estimating down to 1.0 m (1.5 m with the camera 0.5 m sideways): the issue's target.
+
+    Within 2 % of range and 2°, reported partial once the H no longer fits the frame.
+    """
     runs = _descent(offset_x, low, 45)
     for h, R, t, res, mode in runs:
         assert res is not None, f'no pose at {h:.2f} m ({mode})'
@@ -101,8 +104,10 @@ def test_final_descent_keeps_estimating(offset_x, low):
 
 
 def test_partial_view_is_flagged_and_less_certain():
-    """At the same range, an H cut by the image border gives a partial pose whose covariance
-    (from the evidence used) is larger than that of the whole H."""
+    """Flag an H cut by the image border as partial, with a larger covariance.
+
+    At the same range, the covariance (from the evidence used) is larger than the whole H's.
+    """
     est = Estimator(CAM)
     cfg = TrackingConfig()
     R, t = _overhead(3.2, yaw_deg=0.0)
@@ -135,8 +140,11 @@ WRONG_PRIORS = {
 
 @pytest.mark.parametrize('height, offset_x', [(1.0, 0.0), (1.5, 0.5), (2.0, 0.0)])
 def test_wrong_prior_never_gives_a_pose(height, offset_x):
-    """A deliberately wrong prior must fail the association checks: no pose from the tracker,
-    and through the tracker's fallback none either (the full search cannot see a partial H)."""
+    """Refuse every deliberately wrong prior: no pose from the tracker or its fallback.
+
+    A wrong association must fail the checks; the fallback's full search cannot see a partial
+    H, so nothing at all is reported.
+    """
     R, t = _overhead(height, offset_x)
     est = Estimator(CAM)
     gray = est.prepare(_frame(R, t, seed=5).image)
@@ -156,7 +164,7 @@ def test_wrong_prior_never_gives_a_pose(height, offset_x):
 
 
 def test_lost_prior_falls_back_to_a_full_search():
-    """When the H is not where the prior predicts (a jump), the full search finds it."""
+    """Find the H by a full search when it is not where the prior predicts (a jump)."""
     R, t = look_at_pose(12.0, 20.0, 30.0, 0.0, (0.05, 0.02))
     est = Estimator(CAM)
     tracker = Tracker()
@@ -176,8 +184,11 @@ def test_lost_prior_falls_back_to_a_full_search():
 
 
 def _occluded(R, t, seed):
-    """The H with a dark bar across its lower left leg: the tracker still sees most of every
-    side, the full search no longer sees an H (the leg is cut short)."""
+    """Render the H with a dark bar across its lower left leg.
+
+    The tracker still sees most of every side; the full search no longer sees an H (the leg is
+    cut short).
+    """
     r = _frame(R, t, seed=seed)
     img = r.image.copy()
     bar = np.array([[-1.2, -1.1, 0], [-0.2, -1.1, 0], [-0.2, -0.75, 0], [-1.2, -0.75, 0]])
@@ -187,8 +198,11 @@ def _occluded(R, t, seed):
 
 
 def test_reverification_drops_an_unconfirmed_lock():
-    """While tracking succeeds, a full search still runs within reverify_interval_s; when it
-    does not confirm an H that should be wholly in view, the lock is dropped (no pose)."""
+    """Drop a lock that the full search does not confirm, within the re-verification interval.
+
+    While tracking succeeds, a full search still runs every reverify_interval_s; when it does
+    not confirm an H that should be wholly in view, the lock is dropped (no pose).
+    """
     interval = 0.5
     est = Estimator(CAM)
     tracker = Tracker(TrackingConfig(reverify_interval_s=interval))
@@ -213,7 +227,7 @@ def test_reverification_drops_an_unconfirmed_lock():
 
 
 def test_reverification_confirms_a_good_lock():
-    """A full search that finds the tracked H keeps the track (and counts no dropped lock)."""
+    """Keep the track when the full search finds the tracked H (no dropped lock)."""
     est = Estimator(CAM)
     tracker = Tracker(TrackingConfig(reverify_interval_s=0.2))
     modes = []

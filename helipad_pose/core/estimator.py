@@ -137,7 +137,7 @@ class Estimator:
         return detections
 
     def prepare(self, image: np.ndarray, encoding: str | None = None) -> np.ndarray:
-        """The float32 grey image the detector works on, checked against the calibration.
+        """Convert an image to the float32 grey levels the detector works on, size-checked.
 
         Raises:
             ImageFormatError: for images that cannot be interpreted or are not the

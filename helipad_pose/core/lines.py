@@ -98,7 +98,7 @@ def vanishing_point_lsq(lines: np.ndarray) -> np.ndarray:
 
 
 def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, passes: int = 2,
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Fit total-least-squares lines through labelled points, all lines at once (closed form).
 
     Each line is the principal axis of its points (the angle of a 2×2 scatter matrix, no
@@ -148,8 +148,8 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
 
 
 def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: np.ndarray,
-                   count: np.ndarray, extent: np.ndarray, K: np.ndarray,
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                                count: np.ndarray, extent: np.ndarray, K: np.ndarray,
+                                ) -> tuple[np.ndarray, np.ndarray]:
     """Re-fit the lines of one set through their common vanishing point (closed form).
 
     The lines of set A (or B) are parallel on the ground, so their images meet in one point;

@@ -94,9 +94,12 @@ _LINE_OF_SIDE = np.array([i if name == 'A' else 4 + i for name, i in OUTLINE_SID
 
 
 def _side_reach(marker: HMarker) -> tuple[np.ndarray, np.ndarray]:
-    """How far (metres, in the marker plane) each side's profiles may reach into the H and out
-    of it before they could meet another edge of the H: under half of the stroke, cross arm,
-    bay or leg they cross. Outside the H only under half a stroke (other markings)."""
+    """Return how far each side's profiles may reach into and out of the H, metres.
+
+    In the marker plane, before they could meet another edge of the H: under half of the
+    stroke, cross arm, bay or leg they cross; outside the H only under half a stroke (other
+    markings may be near).
+    """
     bay_w = marker.width - 2 * marker.stroke
     bay_d = 0.5 * (marker.height - marker.crossbar)
     r_in, r_out = np.empty(12), np.empty(12)
@@ -133,8 +136,10 @@ class SideEdges:
 
 @lru_cache(maxsize=8)
 def _outline_geometry(marker: HMarker) -> tuple[np.ndarray, ...]:
-    """Per outline side (marker plane, metres): start corner, side vector, outward normal,
-    reach into and out of the H."""
+    """Return, per outline side: start corner, side vector, outward normal, reaches (metres).
+
+    All in the marker plane; the reaches are :func:`_side_reach`'s.
+    """
     corners = marker.corners
     seg = np.roll(corners, -1, axis=0) - corners
     tangent = seg / np.linalg.norm(seg, axis=1, keepdims=True)
@@ -146,8 +151,9 @@ def _outline_geometry(marker: HMarker) -> tuple[np.ndarray, ...]:
 def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: np.ndarray,
                   translation: np.ndarray, polarity: str, min_contrast: float,
                   capture_px: float) -> SideEdges:
-    """Sub-pixel edges across the 12 outline sides as the pose (rotation, translation) places
-    them in ``gray`` (raw image).
+    """Measure sub-pixel edges across the 12 outline sides where a pose places them.
+
+    ``rotation`` and ``translation`` place the sides in ``gray`` (the raw image).
 
     Each profile runs along the image of the side's normal in the marker plane (so a leg end is
     read along the leg, as in perspective it should be), from inside the H to outside, within
@@ -276,7 +282,7 @@ class TrackedCandidate:
 
 def _predicted_lines(marker: HMarker, rotation: np.ndarray, translation: np.ndarray,
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """The 8 marker lines imaged by a pose, normalized coordinates (4, 3) each.
+    """Return the 8 marker lines imaged by a pose, normalized coordinates (4, 3) each.
 
     The image of the marker line through point P with direction d is the normal of the plane
     through the camera centre and the line: (R P + t) × (R d).
@@ -394,8 +400,10 @@ class Tracker:
         self._verified_stamp = -np.inf
 
     def predict(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """The pose predicted for image time ``stamp`` (constant velocity over the last two
-        estimates, or the last one), or None without a recent enough prior."""
+        """Predict the pose at image time ``stamp``, or None without a recent enough prior.
+
+        Constant velocity over the last two estimates, or the last one alone.
+        """
         if not self._history:
             return None
         last = self._history[-1]
@@ -441,7 +449,7 @@ class Tracker:
 
     def process(self, estimator, gray: np.ndarray, stamp: float,
                 reference: np.ndarray | None = None):
-        """The detection in one frame (``gray`` from :meth:`Estimator.prepare`), or None.
+        """Detect the H in one frame (``gray`` from :meth:`Estimator.prepare`), or None.
 
         Args:
             estimator: the :class:`~helipad_pose.core.estimator.Estimator` of this camera.
@@ -457,6 +465,7 @@ class Tracker:
             self.reset()
             return self._full_search(estimator, gray, stamp, reference, 'full search')
         R_p, t_p = prediction
+
         def in_frame() -> bool:
             return _fits_frame(estimator.camera, estimator.marker, R_p, t_p, gray.shape)
         if stamp - self._verified_stamp >= cfg.reverify_interval_s:
@@ -513,8 +522,10 @@ def _fits_frame(camera: Camera, marker: HMarker, R: np.ndarray, t: np.ndarray,
 
 
 def _same_pose(det, R: np.ndarray, t: np.ndarray, marker: HMarker) -> bool:
-    """Whether a detection is the predicted H (its grid within a stroke of the prediction),
-    either way round (the 180° symmetry)."""
+    """Tell whether a detection is the predicted H (its grid within half a stroke of it).
+
+    Either way round (the 180° symmetry).
+    """
     X = marker.grid_points
     a = X @ det.rotation.T + det.position
     b = X @ R.T + t
@@ -526,7 +537,7 @@ def _same_pose(det, R: np.ndarray, t: np.ndarray, marker: HMarker) -> bool:
 
 def track_frame(estimator, gray: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
                 polarity: str, cfg: TrackingConfig):
-    """The detection around a predicted pose, or why there is none (a string).
+    """Detect the H around a predicted pose; the detection, or why there is none (a string).
 
     The pose is refined from the prediction to the measured lines' intersections (the grid
     points of the lines in view); it must reproject them within the estimator's limit and land
@@ -587,8 +598,10 @@ def _defect_deg(cand: Candidate, measured: np.ndarray) -> float:
 
 
 def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> float:
-    """Largest image displacement (ideal px) of the grid points in view between two poses,
-    either way round (the 180° symmetry)."""
+    """Return the largest image motion (ideal px) of the grid points in view between poses.
+
+    Either way round (the 180° symmetry).
+    """
     X = marker.grid_points
     f = np.array([camera.fx, camera.fy])
     c = camera.K[:2, 2]
@@ -612,7 +625,7 @@ def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> flo
 
 def window_search(estimator, gray: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
                   cfg: TrackingConfig):
-    """The full search run on a window around the predicted H only, or None."""
+    """Run the full search on a window around the predicted H only; the detection or None."""
     cam = estimator.camera
     px = cam.project(estimator.marker.corners @ rotation.T + translation)
     lo, hi = px.min(axis=0), px.max(axis=0)
@@ -628,4 +641,3 @@ def window_search(estimator, gray: np.ndarray, rotation: np.ndarray, translation
         return None
     found.sort(key=lambda d: -d.score)
     return found[0]
-
