@@ -168,25 +168,38 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     fx, fy = K[0, 0], K[1, 1]
     h, w = gray.shape
     Rt = rotation.T
-    # Where each side is in view: a coarse pass over its base points. Profiles are then spread
-    # over the part in view only (in the final metres most of a side is outside the frame).
-    nc = 33
-    s_coarse = np.linspace(0.08, 0.92, nc)
-    cb = (corners[:, None, :] + s_coarse[None, :, None] * seg[:, None, :]) @ Rt + translation
-    zc = cb[..., 2]
-    front_c = zc > 1e-3
-    cpx = camera.normalized_to_pixels(
-        (cb[..., :2] / np.where(front_c, zc, 1.0)[..., None]).reshape(-1, 2)).reshape(12, nc, 2)
     m = 3.0
-    vis = front_c & (cpx[..., 0] >= m) & (cpx[..., 0] <= w - 1 - m) & (cpx[..., 1] >= m) \
-        & (cpx[..., 1] <= h - 1 - m)
-    any_vis = vis.any(axis=1)
-    first = np.argmax(vis, axis=1)
-    last = nc - 1 - np.argmax(vis[:, ::-1], axis=1)
-    s_lo = s_coarse[np.maximum(first - 1, 0)]
-    s_hi = s_coarse[np.minimum(last + 1, nc - 1)]
     k12 = np.arange(12)
-    len_px = np.linalg.norm(cpx[k12, last] - cpx[k12, first], axis=1)
+    cc = corners @ Rt + translation
+    if np.all(cc[:, 2] > 1e-3):
+        cpx = camera.normalized_to_pixels(cc[:, :2] / cc[:, 2:3])
+        whole = bool(np.all((cpx >= m) & (cpx <= (w - 1 - m, h - 1 - m))))
+    else:
+        whole = False
+    if whole:
+        # The whole outline in view (the usual case): every side over its full length.
+        any_vis = np.ones(12, bool)
+        s_lo, s_hi = np.full(12, 0.08), np.full(12, 0.92)
+        len_px = 0.84 * np.hypot(*(np.roll(cpx, -1, axis=0) - cpx).T)
+    else:
+        # Where each side is in view: a coarse pass over its base points. Profiles are then
+        # spread over the part in view only (in the final metres most of a side is outside).
+        nc = 33
+        s_coarse = np.linspace(0.08, 0.92, nc)
+        cb = (corners[:, None, :] + s_coarse[None, :, None] * seg[:, None, :]) @ Rt \
+            + translation
+        zc = cb[..., 2]
+        front_c = zc > 1e-3
+        cpx = camera.normalized_to_pixels((cb[..., :2] / np.where(front_c, zc, 1.0)[..., None])
+                                          .reshape(-1, 2)).reshape(12, nc, 2)
+        vis = front_c & (cpx[..., 0] >= m) & (cpx[..., 0] <= w - 1 - m) \
+            & (cpx[..., 1] >= m) & (cpx[..., 1] <= h - 1 - m)
+        any_vis = vis.any(axis=1)
+        first = np.argmax(vis, axis=1)
+        last = nc - 1 - np.argmax(vis[:, ::-1], axis=1)
+        s_lo = s_coarse[np.maximum(first - 1, 0)]
+        s_hi = s_coarse[np.minimum(last + 1, nc - 1)]
+        len_px = np.hypot(*(cpx[k12, last] - cpx[k12, first]).T)
     n_side = np.where(any_vis, np.clip((len_px / 1.5).astype(int), 4, 24), 0)
     side = np.repeat(k12, n_side)
     P = len(side)
@@ -209,18 +222,26 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     hi_px = max(float(capture_px), 2.5)
     reach_in = np.clip(r_in[side] * scale, 2.5, hi_px) / scale
     reach_out = np.clip(r_out[side] * scale, 2.5, hi_px) / scale
+    # The profile's two ends, imaged; a line in the plane images to a line, so the samples
+    # are spread evenly between the ends in ideal pixels (then distorted for the lookup).
+    ends = []
+    for off in (-reach_in, reach_out):
+        ec = bc + off[:, None] * nrm_c
+        front &= ec[:, 2] > 1e-3
+        ez = np.where(front, ec[:, 2], 1.0)
+        xn, yn = ec[:, 0] / ez, ec[:, 1] / ez
+        ends.append(np.stack([fx * xn + K[0, 1] * yn + K[0, 2], fy * yn + K[1, 2]], axis=1))
+    e_in, span = ends[0], ends[1] - ends[0]
     u = np.linspace(0.0, 1.0, _N_PROFILE)
-    offs = -reach_in[:, None] + u[None, :] * (reach_in + reach_out)[:, None]   # (P, n) metres
-    pc = bc[:, None, :] + offs[..., None] * nrm_c[:, None, :]                  # (P, n, 3)
-    z = pc[..., 2]
-    zpos = z > 1e-3
-    raw = camera.normalized_to_pixels(
-        (pc[..., :2] / np.where(zpos, z, 1.0)[..., None]).reshape(-1, 2))
+    ideal = e_in[:, None, :] + u[None, :, None] * span[:, None, :]              # (P, n, 2)
+    raw = ideal.reshape(-1, 2)
+    if camera.has_distortion:
+        raw = camera.ideal_to_pixels(raw)
     raw = raw.astype(np.float32).reshape(P, _N_PROFILE, 2)
     # One lookup for all profiles; a profile leaving the image reads NaN and is not in view.
     vals = cv2.remap(gray, raw[..., 0], raw[..., 1], cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    inside = front & zpos.all(axis=1) & np.isfinite(vals).all(axis=1)
+    inside = front & np.isfinite(vals).all(axis=1)
     in_view = np.bincount(side[inside], minlength=12)
     if not inside.any():
         empty.in_view = in_view
@@ -251,12 +272,9 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     rr = np.arange(len(i))
     v0, v1 = vg[rr, i], vg[rr, i + 1]
     pos = (i + np.clip((v0 - lg) / np.maximum(v0 - v1, 1e-9), 0.0, 1.0)) / (_N_PROFILE - 1)
-    # The edge point: the profile's camera-frame point at that position, imaged (ideal px).
+    # The edge point, on the profile's line in ideal pixels.
     gi = sel[good]
-    off = -reach_in[gi] + pos * (reach_in + reach_out)[gi]
-    ec = bc[gi] + off[:, None] * nrm_c[gi]
-    xn, yn = ec[:, 0] / ec[:, 2], ec[:, 1] / ec[:, 2]
-    edge = np.stack([fx * xn + K[0, 1] * yn + K[0, 2], fy * yn + K[1, 2]], axis=1)
+    edge = e_in[gi] + pos[:, None] * span[gi]
     sides = side[gi]
     return SideEdges(edge, sides, step[good], in_view, np.bincount(sides, minlength=12))
 
@@ -552,9 +570,10 @@ def track_frame(estimator, gray: np.ndarray, rotation: np.ndarray, translation: 
         return tc
     cand = tc.candidate
     try:
-        # From a prediction this close, Gauss-Newton converges in two or three steps.
+        # From a prediction this close Gauss-Newton converges in two steps (its error squared
+        # after the first: 1 % off -> 0.01 %, below the measurement noise).
         est = refine_pose(cand.grid, marker, rotation, translation, (cam.fx, cam.fy),
-                          cand.weights, max_iterations=3)
+                          cand.weights, max_iterations=2)
     except DegenerateGeometryError as err:
         return f'tracking: pose: {err}'
     limit = estimator.max_reprojection_px + 0.005 * tc.span_px
