@@ -51,3 +51,12 @@ def test_window_and_totals():
     assert (s['received_window'], s['expected_window'], s['lost_upstream']) == (6, 10, 4)
     assert (s['received'], s['dropped'], s['lost_in_dds']) == (6, 1, 2)
     assert s['frame_period_ms'] == pytest.approx(1000 / 30, rel=1e-6)
+
+
+def test_rejection_reasons_are_one_short_line():
+    stats = NodeStats()
+    stats.add_rejection('internal error: ' + 'x' * 5000 + '\nsecond line')
+    s = stats.snapshot()
+    assert len(s['last_rejection']) <= 160 and '\n' not in s['last_rejection']
+    stats.add_result(False, 1.0, 'no H-shaped outline')
+    assert stats.snapshot()['last_rejection'] == 'no H-shaped outline'

@@ -22,6 +22,14 @@ import numpy as np
 #: A stamp gap longer than this is a pause of the stream (or a restart), not lost frames.
 PAUSE_NS = 1_000_000_000
 
+#: Longest 'last rejection' kept for diagnostics, characters (one line, whatever the cause).
+MAX_REASON = 160
+
+
+def _short(reason: str) -> str:
+    line = ' '.join(str(reason).split())
+    return line if len(line) <= MAX_REASON else line[:MAX_REASON - 3] + '...'
+
 
 class StampGaps:
     """Frames missing from a stream, inferred from the gaps between consecutive header stamps.
@@ -121,18 +129,20 @@ class NodeStats:
             self.lost_in_dds += count
 
     def add_rejection(self, reason: str) -> None:
+        """Count one rejected frame or camera_info and keep its reason (one short line)."""
         with self.lock:
             self.rejected += 1
-            self.last_rejection = reason
+            self.last_rejection = _short(reason)
 
     def add_result(self, detected: bool, latency_ms: float, rejection: str = '') -> None:
+        """Record one processed frame: detected or not (and why not), its latency."""
         with self.lock:
             now = time.monotonic()
             self.processed.append((now, detected, latency_ms))
             if detected:
                 self.last_detection_wall = now
             else:
-                self.last_rejection = rejection
+                self.last_rejection = _short(rejection)
 
     def snapshot(self) -> dict:
         with self.lock:
