@@ -295,7 +295,6 @@ class TrackedCandidate:
     measured: np.ndarray
     partial: bool
     span_px: float
-    side_support: float
 
 
 def _predicted_lines(marker: HMarker, rotation: np.ndarray, translation: np.ndarray,
@@ -372,7 +371,7 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     cand = Candidate(lines_a, lines_b, grid, weights, polarity, contrast,
                      float(edges.found[visible].sum() / edges.in_view[visible].sum()), cr,
                      corners_px, lines_a, lines_b)
-    return TrackedCandidate(cand, measured, partial, span, float(support.min()))
+    return TrackedCandidate(cand, measured, partial, span)
 
 
 def _cross_ratios(grid: np.ndarray) -> tuple[float, float]:
@@ -408,9 +407,9 @@ class Tracker:
     last_rejection: str = ''
     #: Locks dropped by a re-verification that contradicted them (since construction).
     locks_dropped: int = 0
-    _history: list[_State] = field(default_factory=list)
-    _verified_stamp: float = -np.inf
-    _polarity: str = 'light'
+    _history: list[_State] = field(default_factory=list, init=False, repr=False)
+    _verified_stamp: float = field(default=-np.inf, init=False, repr=False)
+    _polarity: str = field(default='light', init=False, repr=False)
 
     def reset(self) -> None:
         """Forget the track (the next frame is searched in full)."""
