@@ -243,6 +243,11 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser('sim', help='precision landing with ArduCopter SITL in the loop')
     sim.add_arguments(s)
     s.set_defaults(func=sim.cmd_sim)
+
+    from . import px4_sim  # the closed loop with PX4 SITL (SIH)
+    x = sub.add_parser('sim-px4', help='precision landing with PX4 SITL (SIH) in the loop')
+    px4_sim.add_arguments(x)
+    x.set_defaults(func=px4_sim.cmd_sim_px4)
     return parser
 
 
