@@ -4,15 +4,14 @@
 
 from __future__ import annotations
 
-import socket
 from pathlib import Path
-
-import numpy as np
-import pytest
+import socket
 
 from helipad_pose.tools import px4_sim
 from helipad_pose.tools.px4_sim import (_project, _unproject, find_px4, instance_ports,
                                         parse_listener)
+import numpy as np
+import pytest
 
 # What px4-listener prints (PX4 main, 2025), trimmed.
 LISTENER_LANDING_TARGET = """

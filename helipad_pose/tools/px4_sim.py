@@ -23,17 +23,17 @@ links to ``bin/px4`` in the scratch folder, so both kinds work.
 
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import dataclass, field
 import math
 import os
+from pathlib import Path
 import re
 import signal
 import socket
 import subprocess
 import threading
 import time
-from collections import deque
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -53,7 +53,7 @@ class Px4Error(HelipadError):
 
 
 def find_px4(path: str | os.PathLike | None = None) -> Path | None:
-    """The PX4 SITL install (the folder holding ``bin/px4`` and ``etc/``), or None.
+    """Return the PX4 SITL install (the folder with ``bin/px4`` and ``etc/``), or None.
 
     Looked up in this order: ``path``, ``$HELIPAD_PX4``, ``../shared/px4`` beside the repository.
     """
@@ -87,7 +87,7 @@ def _udp_free(port: int) -> bool:
 
 
 def instance_ports(instance: int) -> dict[str, int]:
-    """The UDP ports PX4's start-up scripts give instance ``instance``."""
+    """Return the UDP ports PX4's start-up scripts give instance ``instance``."""
     i = instance
     return {'onboard_local': 14580 + i, 'onboard_remote': 14540 + i, 'gcs_local': 18570 + i,
             'payload_local': 14280 + i, 'gimbal_local': 13030 + i, 'sih_local': 19450 + i,
@@ -95,7 +95,7 @@ def instance_ports(instance: int) -> dict[str, int]:
 
 
 def free_instance(first: int = 0, last: int = 9) -> int:
-    """The lowest PX4 instance whose ports are all free (PX4 and our listening side)."""
+    """Return the lowest PX4 instance whose ports are all free (PX4's and ours)."""
     for i in range(first, last + 1):
         if all(_udp_free(p) for p in instance_ports(i).values()):
             return i
@@ -283,9 +283,11 @@ class Px4Sitl:
             raise Px4Error(f'cannot read parameter {name}: {out!r}') from err
 
     def listen(self, topic: str, timeout: float = 10.0) -> dict | None:
-        """The latest sample of a uORB topic (``px4-listener``) as a dict, None if never
-        published. Numbers become floats, ``[a, b]`` lists; ``timestamp_age_s`` is how old the
-        sample was when read (PX4 clock)."""
+        """Return the latest sample of a uORB topic (``px4-listener``), None if unpublished.
+
+        Numbers become floats, ``[a, b]`` lists; ``timestamp_age_s`` is how old the sample was
+        when read (PX4 clock).
+        """
         out = self.command('listener', topic, '-n', '1', timeout=timeout, check=False)
         return parse_listener(out)
 
@@ -339,7 +341,7 @@ class Px4Sitl:
         self.wait_for(at_altitude, max(5.0, end - time.monotonic()), 'take-off altitude')
 
     def landed(self) -> bool:
-        """True once PX4 detects the vehicle landed (``vehicle_land_detected.landed``)."""
+        """Tell whether PX4's land detector says the vehicle is on the ground."""
         ld = self.listen('vehicle_land_detected')
         return bool(ld) and bool(ld.get('landed'))
 
@@ -467,8 +469,10 @@ class TruthLink:
                 np.array([msg.vx, msg.vy, msg.vz]) * 1e-2))
 
     def clock_rate(self) -> float | None:
-        """PX4's clock rate relative to our wall clock, least squares over the
-        LOCAL_POSITION_NED samples kept (None with fewer than 50)."""
+        """Return PX4's clock rate relative to our wall clock (None before 50 samples).
+
+        A least-squares fit over the LOCAL_POSITION_NED samples kept.
+        """
         with self._lock:
             est = list(self.estimates)
         if len(est) < 50:
@@ -519,8 +523,10 @@ class TruthLink:
 
     def reposition(self, north: float, east: float, height: float,
                    speed: float = -1.0) -> None:
-        """Fly to (north, east) metres from the start point, ``height`` m above it
-        (MAV_CMD_DO_REPOSITION, switching PX4 to hold mode there; ``speed`` m/s, -1 = default).
+        """Fly to (north, east) metres from the start point, ``height`` m above it.
+
+        MAV_CMD_DO_REPOSITION, which switches PX4 to hold mode there; ``speed`` m/s, -1 = the
+        default.
         """
         from pymavlink import mavutil
         if self.ref is None:
@@ -565,7 +571,7 @@ def _unproject(lat0: float, lon0: float, north: float, east: float) -> tuple[flo
 # Companion processes and the closed loop ---------------------------------------------------
 
 def _executable(name: str) -> str:
-    """An installed executable: on PATH, or beside this Python (a venv not on PATH)."""
+    """Return an installed executable: on PATH, or beside this Python (a venv not on PATH)."""
     import shutil
     import sys
     found = shutil.which(name) or shutil.which(name, path=str(Path(sys.executable).parent))
@@ -575,8 +581,10 @@ def _executable(name: str) -> str:
 
 
 def start_process(cmd: list[str], log_path: Path, env: dict | None = None) -> subprocess.Popen:
-    """Start an installed executable (``cmd[0]``) in its own session, so that it alone is
-    signalled; its output goes to ``log_path``."""
+    """Start an installed executable (``cmd[0]``) in its own session, output to a file.
+
+    Its own session: stopping it signals it alone.
+    """
     cmd = [_executable(cmd[0]), *cmd[1:]]
     log = open(log_path, 'wb')
     try:
@@ -611,8 +619,10 @@ def bridge_command(connection: str, profile: str, extra: dict | None = None) -> 
 
 
 def node_command(extrinsics: Any, marker: Any, image_topic: str, info_topic: str) -> list[str]:
-    """``helipad_pose_node`` as ``ros2 run`` starts it, on the simulated camera's topics and
-    with its mounting (optical-frame quaternion and translation in the body FLU frame)."""
+    """Return ``helipad_pose_node`` as ``ros2 run`` starts it, for the simulated camera.
+
+    Its topics, and its mounting as the optical-frame quaternion and translation in body FLU.
+    """
     from ..core.frames import quaternion_from_matrix
     q = quaternion_from_matrix(extrinsics.rotation)
     t = extrinsics.translation
@@ -626,8 +636,9 @@ def node_command(extrinsics: Any, marker: Any, image_topic: str, info_topic: str
 
 
 class CameraLoop:
-    """Plays the camera (:class:`~helipad_pose.tools.sim_camera.SimCamera`) from SIH's TRUE
-    state: each HIL_STATE_QUATERNION becomes a vehicle pose stamped with its arrival time on
+    """Play the camera (:class:`~helipad_pose.tools.sim_camera.SimCamera`) from SIH's truth.
+
+    Each HIL_STATE_QUATERNION becomes a vehicle pose stamped with its arrival time on
     our clock (= ROS time; SIH leaves the message's own time at 0, and its clock runs at the
     wall-clock rate), paced on that clock. The camera also counts the node's detections.
 
@@ -689,8 +700,10 @@ class CameraLoop:
                 if self.camera.detected(f.stamp_ns)]
 
     def detection_errors(self) -> list[tuple[float, float]]:
-        """(true height m, |node's pose - true pad position| m, body frame) per detection: the
-        camera-and-node error alone, before any autopilot state enters."""
+        """Return (true height m, |node's pose - true pad position| m) per detection.
+
+        Body frame: the camera-and-node error alone, before any autopilot state enters.
+        """
         from ..core.frames import FLU_TO_FRD
         from .sim_camera import pad_in_body_frd
         with self.truth._lock:
@@ -740,8 +753,10 @@ class LandingResult:
 
 def precision_land(sim: Px4Sitl, truth: TruthLink, loop: CameraLoop,
                    acquire_timeout: float = 30.0, land_timeout: float = 120.0) -> LandingResult:
-    """Switch an airborne PX4 to ``auto:precland`` once the bridge's targets arrive, and wait
-    for touchdown (PX4's land detector, then the vehicle at rest)."""
+    """Switch an airborne PX4 to ``auto:precland`` once targets arrive; wait for touchdown.
+
+    Touchdown: PX4's land detector says landed and the vehicle is at rest.
+    """
     n0 = len(loop.detections())
     sim.wait_for(lambda: len(loop.detections()) > n0 + 5, acquire_timeout,
                  'detections of the pad before precision landing')
@@ -796,8 +811,10 @@ class FlightOptions:
 
 
 def fly(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None) -> dict:
-    """Start PX4, the bridge and the node, take off, precision-land on the rendered camera;
-    write ``summary.json``, ``track.csv``, ``top_view.png`` and ``altitude.png`` into ``out``.
+    """Take off and precision-land PX4 on the rendered camera, node and bridge.
+
+    Starts PX4, the bridge and the node; writes ``summary.json``, ``track.csv``,
+    ``top_view.png`` and ``altitude.png`` into ``out``.
 
     Raises:
         Px4Error: PX4 missing, refusing, or a phase not reached in time.
