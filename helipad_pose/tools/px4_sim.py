@@ -229,26 +229,10 @@ class Px4Sitl:
     def stop(self, timeout: float = 10.0) -> None:
         """Stop PX4 (SIGTERM to its session, then SIGKILL)."""
         proc, self.proc = self.proc, None
-        if proc is not None and proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGTERM)
-                proc.wait(timeout=timeout)
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                try:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                proc.wait(timeout=timeout)
+        stop_process(proc, timeout, signal.SIGTERM)
         if self._log_file is not None:
             self._log_file.close()
             self._log_file = None
-
-    def __enter__(self) -> 'Px4Sitl':
-        self.start()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.stop()
 
     # Client commands ------------------------------------------------------------------------
 
@@ -274,13 +258,6 @@ class Px4Sitl:
 
     def param_set(self, name: str, value: float | int) -> None:
         self.command('param', 'set', name, f'{value:g}' if isinstance(value, float) else value)
-
-    def param_get(self, name: str) -> float:
-        out = self.command('param', 'show', '-q', name).strip()
-        try:
-            return float(out.split()[-1])
-        except (IndexError, ValueError) as err:
-            raise Px4Error(f'cannot read parameter {name}: {out!r}') from err
 
     def listen(self, topic: str, timeout: float = 10.0) -> dict | None:
         """Return the latest sample of a uORB topic (``px4-listener``), None if unpublished.
@@ -310,11 +287,6 @@ class Px4Sitl:
             time.sleep(poll)
 
     # Flight ---------------------------------------------------------------------------------
-
-    def set_params(self, params: FlightParams | dict) -> None:
-        values = params.values if isinstance(params, FlightParams) else params
-        for k, v in values.items():
-            self.param_set(k, v)
 
     def arm_and_take_off(self, altitude: float, timeout: float = 60.0) -> None:
         """Arm, take off to ``altitude`` m (``MIS_TAKEOFF_ALT``) and wait until it holds there.
@@ -397,14 +369,11 @@ class TruthSample:
     velocity_ned: np.ndarray  # m/s
 
 
-def _quat_wxyz_to_matrix(q: Any) -> np.ndarray:
+def _matrix_wxyz(q: Any) -> np.ndarray:
+    """Rotation matrix of a MAVLink (w, x, y, z) quaternion."""
+    from ..core.frames import matrix_from_quaternion
     w, x, y, z = (float(v) for v in q)
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return matrix_from_quaternion((x, y, z, w))
 
 
 class TruthLink:
@@ -452,7 +421,7 @@ class TruthLink:
                                            np.array([msg.x, msg.y, msg.z])))
             elif kind == 'ATTITUDE_QUATERNION':
                 with self._lock:
-                    self.attitudes.append((msg.time_boot_ms / 1e3, now, _quat_wxyz_to_matrix(
+                    self.attitudes.append((msg.time_boot_ms / 1e3, now, _matrix_wxyz(
                         [msg.q1, msg.q2, msg.q3, msg.q4])))
             elif kind == 'STATUSTEXT':
                 self.statustexts.append((now, msg.text))
@@ -465,7 +434,7 @@ class TruthLink:
         pos = np.array([*_project(lat0, lon0, lat, lon), -(alt - alt0)])
         with self._lock:
             self.samples.append(TruthSample(
-                now, pos, _quat_wxyz_to_matrix(msg.attitude_quaternion),
+                now, pos, _matrix_wxyz(msg.attitude_quaternion),
                 np.array([msg.vx, msg.vy, msg.vz]) * 1e-2))
 
     def clock_rate(self) -> float | None:
@@ -486,6 +455,11 @@ class TruthLink:
         """Our wall clock minus PX4's boot clock (seconds), from the least-delayed sample."""
         with self._lock:
             return min(self._offsets) if self._offsets else None
+
+    def history(self) -> list[TruthSample]:
+        """Return the true states kept (the last 160 s at 25 Hz), oldest first."""
+        with self._lock:
+            return list(self.samples)
 
     def latest(self) -> TruthSample | None:
         with self._lock:
@@ -594,12 +568,16 @@ def start_process(cmd: list[str], log_path: Path, env: dict | None = None) -> su
         log.close()
 
 
-def stop_process(proc: subprocess.Popen | None, timeout: float = 10.0) -> None:
-    """SIGINT (a ROS node shuts down cleanly), then SIGKILL."""
+def stop_process(proc: subprocess.Popen | None, timeout: float = 10.0,
+                 sig: int = signal.SIGINT) -> None:
+    """Signal a process started in its own session (SIGINT: a ROS node shuts down cleanly).
+
+    SIGKILL follows after ``timeout`` seconds.
+    """
     if proc is None or proc.poll() is not None:
         return
     try:
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, sig)
         proc.wait(timeout=timeout)
     except (ProcessLookupError, subprocess.TimeoutExpired):
         try:
@@ -706,10 +684,8 @@ class CameraLoop:
         """
         from ..core.frames import FLU_TO_FRD
         from .sim_camera import pad_in_body_frd
-        with self.truth._lock:
-            by_stamp = {int(s.receipt_s * 1e9): s for s in self.truth.samples}
-        with self.camera._lock:
-            poses = dict(self.camera.stats.detections)
+        by_stamp = {int(s.receipt_s * 1e9): s for s in self.truth.history()}
+        poses = dict(self.camera.stats.detections)  # one C-level copy: atomic under the GIL
         out = []
         for stamp, msg in sorted(poses.items()):
             s = by_stamp.get(stamp)
