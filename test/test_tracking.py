@@ -163,6 +163,24 @@ def test_wrong_prior_never_gives_a_pose(height, offset_x):
         assert max(_errors(det, R, t)) < 0.5
 
 
+def test_a_jolt_in_the_final_metres_is_followed():
+    """Follow a jolt between frames when only part of the H is in view.
+
+    No full search could take over there, so the tracker looks again with twice the capture
+    range (the same checks) and re-measures around a fit that moved far.
+    """
+    R, t = _overhead(1.0)
+    est = Estimator(CAM)
+    gray = est.prepare(_frame(R, t, seed=2).image)
+    for Rp, tp in ((R, t + R @ [0.05, 0, 0]),                       # 20 px sideways
+                   (R @ rot_z(np.radians(2.0)), t)):                 # 2° turn
+        tracker = Tracker()
+        tracker.start(Rp, tp, 0.0)
+        det = tracker.process(est, gray, 1 / 15)
+        assert det is not None and det.partial, tracker.last_rejection
+        assert max(_errors(det, R, t)) < 0.2
+
+
 def test_lost_prior_falls_back_to_a_full_search():
     """Find the H by a full search when it is not where the prior predicts (a jump)."""
     R, t = look_at_pose(12.0, 20.0, 30.0, 0.0, (0.05, 0.02))

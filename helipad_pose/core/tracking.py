@@ -28,7 +28,7 @@ Frames: poses are ``camera_R_marker`` / ``camera_t_marker`` as everywhere; pixel
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import cv2
@@ -503,11 +503,17 @@ class Tracker:
             # after another interval; until then the per-frame checks decide.
             self._verified_stamp = stamp
         det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg)
+        whole = in_frame()
+        if isinstance(det, str) and not whole:
+            # Part of the H: no full search can take over, so look once more with twice the
+            # capture range (a jolt between frames), the same checks.
+            det = track_frame(estimator, gray, R_p, t_p, self._polarity,
+                              replace(cfg, capture_px=2 * cfg.capture_px))
         if not isinstance(det, str):
             self.last_mode = 'tracked (partial)' if det.partial else 'tracked'
             return self._accept(det, stamp, verified=False)
         reason = det
-        if in_frame():
+        if whole:
             found = window_search(estimator, gray, R_p, t_p, cfg)
             if found is not None:
                 self.last_mode = 'window search'
@@ -558,10 +564,25 @@ def track_frame(estimator, gray: np.ndarray, rotation: np.ndarray, translation: 
 
     The pose is refined from the prediction to the measured lines' intersections (the grid
     points of the lines in view); it must reproject them within the estimator's limit and land
-    within the capture range of the prediction. With the ``paper`` method and the whole H in
-    view, the paper's estimator gives the reported pose (as in a full search); a partial view
-    always uses the robust fit (the paper's needs all 8 lines).
+    within the capture range of the prediction. When it moved more than half that range, the
+    edges are measured again around it (edges near the end of a profile are read from a
+    clipped plateau). With the ``paper`` method and the whole H in view, the paper's estimator
+    gives the reported pose (as in a full search); a partial view always uses the robust fit
+    (the paper's needs all 8 lines).
     """
+    out = _track_once(estimator, gray, rotation, translation, polarity, cfg)
+    if isinstance(out, str):
+        return out
+    det, moved = out
+    if moved > 0.5 * cfg.capture_px:
+        again = _track_once(estimator, gray, det.rotation, det.position, polarity, cfg)
+        if not isinstance(again, str):
+            det = again[0]
+    return det
+
+
+def _track_once(estimator, gray, rotation, translation, polarity, cfg):
+    """Run one pass of :func:`track_frame`: (detection, image motion px) or a reason."""
     cam, marker = estimator.camera, estimator.marker
     tc = lines_from_prediction(gray, cam, marker, rotation, translation, polarity,
                                estimator.config.min_contrast, cfg)
@@ -601,7 +622,7 @@ def track_frame(estimator, gray: np.ndarray, rotation: np.ndarray, translation: 
     det.partial = tc.partial
     det.visible_lines = tuple(n for n, m in zip(LINE_NAMES, tc.measured) if m)
     det.tracked = True
-    return det
+    return det, moved
 
 
 def _defect_deg(cand: Candidate, measured: np.ndarray) -> float:
