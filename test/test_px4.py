@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-import os
 import threading
 import time
 
@@ -38,6 +37,8 @@ if PX4_DIR is None:
 #: ``max_age_s`` that allows for the renderer's 40-250 ms a frame on two loaded cores.
 FLIGHT = FlightOptions()
 ALTITUDE = FLIGHT.altitude
+#: landing_target_estimator's filter settles from a metre off in 5-15 s.
+SETTLE_S = 15.0
 
 
 @dataclass
@@ -102,7 +103,6 @@ class Probe:
 
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
-    os.environ.setdefault('ROS_DOMAIN_ID', '0')
     work = tmp_path_factory.mktemp('px4')
     params = {**FlightParams.defaults(ALTITUDE).values,
               'PLD_FAPPR_ALT': FLIGHT.final_approach_alt}
@@ -174,10 +174,13 @@ def test_px4_angles_irlock_and_landing_target_estimator(run):
         pad = np.array([start[0] + 3.0, start[1] - 2.0, 0.0])
         # PX4 rotates the ray with its own attitude estimate and scales it by its range to
         # the ground: that geometry is the reference (the truth one is printed; the estimate's
-        # tilt error, 1-2°, moves it by 0.2-0.4 m at 12 m).
-        errors, truth_errors = [], []
-        end = time.monotonic() + 40.0
-        while time.monotonic() < end and not (len(errors) >= 8 and max(errors[-3:]) < 0.1):
+        # tilt error, 1-2°, moves it by 0.2-0.4 m at 12 m). Each sample reads the estimator,
+        # the range and the attitude one after the other, so single samples scatter by the
+        # hover's wobble (±0.2 m at 12 m); the means over the settled samples are compared.
+        got, want, truth_rel, times = [], [], [], []
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60.0 and \
+                sum(t > t0 + SETTLE_S for t in times) < 15:
             for _ in range(3):
                 s = run.truth.latest()
                 ray_frd = s.ned_R_frd.T @ (pad - s.position_ned)
@@ -188,15 +191,19 @@ def test_px4_angles_irlock_and_landing_target_estimator(run):
             est = run.truth.estimate_at(run.truth.estimates[-1][0])
             if lt and lp and est and lt.get('rel_pos_valid') and lt['timestamp_age_s'] < 0.5:
                 ray_ned = est[1] @ ray_frd
-                want = ray_ned * lp['dist_bottom'] / ray_ned[2]
-                errors.append(np.hypot(lt['x_rel'] - want[0], lt['y_rel'] - want[1]))
-                s = run.truth.latest()
-                truth_errors.append(np.hypot(lt['x_rel'] - (pad[0] - s.position_ned[0]),
-                                             lt['y_rel'] - (pad[1] - s.position_ned[1])))
-        print(f'landing_target_estimator horizontal error vs its own geometry (m): '
-              f'{np.round(errors, 3)}; vs the true geometry: {np.round(truth_errors, 3)}')
-        # Its filter settles (from a metre off) in 5-15 s; then it agrees within 10 cm.
-        assert len(errors) >= 8 and max(errors[-3:]) < 0.1, errors
+                got.append([lt['x_rel'], lt['y_rel']])
+                want.append((ray_ned * lp['dist_bottom'] / ray_ned[2])[:2])
+                truth_rel.append((pad - run.truth.latest().position_ned)[:2])
+                times.append(time.monotonic())
+        settled = np.array(times) > t0 + SETTLE_S
+        assert settled.sum() >= 15, f'{settled.sum()} settled estimator fixes'
+        got, want, truth_rel = (np.array(a)[settled] for a in (got, want, truth_rel))
+        error = np.linalg.norm(got.mean(axis=0) - want.mean(axis=0))
+        print(f'landing_target_estimator (mean of {len(got)}): {got.mean(axis=0).round(3)}; '
+              f'its own geometry {want.mean(axis=0).round(3)} (error {error:.3f} m, single '
+              f'samples {np.percentile(np.linalg.norm(got - want, axis=1), 90):.2f} m at 90%); '
+              f'the truth {truth_rel.mean(axis=0).round(3)}')
+        assert error < 0.1
     finally:
         sim.command('landing_target_estimator', 'stop', check=False)
 
