@@ -57,10 +57,12 @@ def test_options_that_cannot_fly_are_refused(changes, message):
 def test_command_line_options():
     args = build_parser().parse_args([
         'sim', '--profile', 'baseline', '--pad-offset', '7', '-2', '--pad-yaw', '45',
+        '--heading', '120',
         '--wind', '5', '90', '--speedup', '0.5', '--camera-translation', '0.1', '0', '-0.05',
         '--camera-rpy', '0', '80', '0', '--hide-at', '8', '--param', 'LAND_SPEED=40'])
     o = options_from_args(args)
     assert o.profile is None and o.pad_offset == (7.0, -2.0) and o.pad_yaw_deg == 45.0
+    assert o.heading_deg == 120.0
     assert (o.wind_speed, o.wind_dir_deg, o.speedup, o.hide_at) == (5.0, 90.0, 0.5, 8.0)
     assert o.extra_params == {'LAND_SPEED': 40.0}
     np.testing.assert_allclose(o.extrinsics.translation, [0.1, 0.0, -0.05])

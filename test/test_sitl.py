@@ -41,8 +41,9 @@ def executables():
 _FLIGHTS = {
     'body_frd_hidden': SimOptions(profile='ardupilot_body_frd', pad_offset=(6.0, 3.0),
                                   pad_yaw_deg=30.0, rate_hz=RATE_HZ, hide_at=10.0, hide_for=3.0),
+    # Nose 120 deg from north: body and world axes differ (a frame mix-up cannot land here).
     'angles': SimOptions(profile='ardupilot_angles', pad_offset=(-4.5, -5.0), pad_yaw_deg=-75.0,
-                         rate_hz=RATE_HZ),
+                         heading_deg=120.0, rate_hz=RATE_HZ),
     'wind': SimOptions(profile='ardupilot_body_frd', pad_offset=(-5.0, 4.0), pad_yaw_deg=-60.0,
                        wind_speed=5.0, wind_dir_deg=45.0, rate_hz=RATE_HZ),
     'baseline': SimOptions(profile=None, pad_offset=(6.0, 3.0)),

@@ -57,7 +57,7 @@ from ..core.frames import Extrinsics, matrix_from_quaternion  # noqa: E402
 MODE_GUIDED, MODE_LAND = 4, 9
 #: Metres per 1e-7 degree of latitude (ArduPilot's LATLON_TO_M).
 LATLON_TO_M = 0.011131884502145034
-HOME = (-35.363261, 149.165230, 584.0, 0.0)   # lat, lon (deg), ground altitude (m AMSL), hdg
+HOME = (-35.363261, 149.165230, 584.0)   # lat, lon (deg), ground altitude (m AMSL)
 ARDUPILOT_PROFILES = ('ardupilot_body_frd', 'ardupilot_angles')
 PRECLAND_TEXTS = ('PrecLand: Target Found', 'PrecLand: Init Complete', 'PrecLand: Target Lost')
 
@@ -103,6 +103,7 @@ class SimOptions:
     pad_offset: tuple[float, float] = (6.0, 3.0)    # pad north, east of the take-off point
     pad_yaw_deg: float = 30.0                      # heading of the H's legs, from north
     altitude: float = 20.0                         # take-off height above the pad
+    heading_deg: float = 0.0                       # the vehicle's yaw at take-off (SITL home)
     wind_speed: float = 0.0                        # SIM_WIND_SPD, m/s
     wind_dir_deg: float = 0.0                      # SIM_WIND_DIR: where it blows from
     wind_turbulence: float = 0.0                   # SIM_WIND_TURB, m/s
@@ -309,7 +310,7 @@ class GroundStation:
     handed to ``on_clock`` in nanoseconds), heartbeats and STATUSTEXT.
     """
 
-    def __init__(self, port: int, home: tuple[float, float, float, float], deadline: float,
+    def __init__(self, port: int, home: tuple[float, float, float], deadline: float,
                  on_clock: Callable[[int], None] | None = None):
         from pymavlink import mavutil
 
@@ -534,7 +535,7 @@ def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = 
         (scratch / 'helipad.parm').write_text(''.join(f'{k} {v}\n' for k, v in params.items()))
         defaults = f'{binary.parent / "copter.parm"},helipad.parm' \
             if (binary.parent / 'copter.parm').exists() else 'helipad.parm'
-        home = ','.join(str(v) for v in HOME)
+        home = ','.join(str(v) for v in (*HOME, options.heading_deg))
         argv = [str(binary), '--model', '+', '--speedup', str(options.boot_speedup),
                 '--defaults', defaults, '--home', home, '-I', str(instance),
                 '--serial0', 'tcp:0']
@@ -944,7 +945,7 @@ def plot_altitude(r: FlightResult, path: Path) -> Path:
                    ('frame: H hidden', ph[hid, 0], ph[hid, 1], 'o', 1)]
     events = [(t, h, s) for t, h, s in r.statustexts if s.startswith('PrecLand')]
     for k, (t, h, s) in enumerate(events):   # grey lines, one legend row for all
-        label = 'PrecLand: Found / Init Complete / Lost' if k == 0 else ''
+        label = 'PrecLand events' if k == 0 else ''
         series.append((label, [t, t], [0, max(tr[:, 3])], '-', 4))
     return plot(path, series, 'descent: height and detection phases', 'time since LAND (s)',
                 'height (m)', size=(800, 480))
@@ -966,6 +967,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--pad-yaw', type=float, default=d.pad_yaw_deg, metavar='DEG',
                    help='heading of the H legs, degrees from north')
     p.add_argument('--altitude', type=float, default=d.altitude, help='start height, m')
+    p.add_argument('--heading', type=float, default=d.heading_deg, metavar='DEG',
+                   help='vehicle yaw at take-off, degrees from north')
     p.add_argument('--wind', type=float, nargs=2, default=(d.wind_speed, d.wind_dir_deg),
                    metavar=('SPEED', 'FROM_DEG'), help='SIM_WIND_SPD (m/s), SIM_WIND_DIR')
     p.add_argument('--turbulence', type=float, default=d.wind_turbulence,
@@ -1013,6 +1016,7 @@ def options_from_args(args: argparse.Namespace) -> SimOptions:
     return SimOptions(
         profile=None if args.profile == 'baseline' else args.profile,
         pad_offset=tuple(args.pad_offset), pad_yaw_deg=args.pad_yaw, altitude=args.altitude,
+        heading_deg=args.heading,
         wind_speed=args.wind[0], wind_dir_deg=args.wind[1], wind_turbulence=args.turbulence,
         camera_translation=tuple(args.camera_translation), camera_rpy=tuple(args.camera_rpy),
         rate_hz=args.rate, speedup=speedup, max_speedup=args.max_speedup,
