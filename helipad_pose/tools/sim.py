@@ -59,7 +59,6 @@ MODE_GUIDED, MODE_LAND = 4, 9
 LATLON_TO_M = 0.011131884502145034
 HOME = (-35.363261, 149.165230, 584.0)   # lat, lon (deg), ground altitude (m AMSL)
 ARDUPILOT_PROFILES = ('ardupilot_body_frd', 'ardupilot_angles')
-PRECLAND_TEXTS = ('PrecLand: Target Found', 'PrecLand: Init Complete', 'PrecLand: Target Lost')
 
 
 class SimError(HelipadError):
@@ -341,7 +340,6 @@ class GroundStation:
         self.heartbeat = threading.Event()
         self.gps_fix = 0
         self.params: dict[str, float] = {}
-        self.acks: dict[int, int] = {}
         self._running = True
         self._lat0 = int(round(home[0] * 1e7))
         self._lon0 = int(round(home[1] * 1e7))
@@ -387,9 +385,6 @@ class GroundStation:
             elif kind == 'PARAM_VALUE':
                 with self.lock:
                     self.params[msg.param_id] = msg.param_value
-            elif kind == 'COMMAND_ACK':
-                with self.lock:
-                    self.acks[msg.command] = msg.result
 
     def _on_sim_state(self, msg: Any) -> None:
         north = (msg.lat_int - self._lat0) * LATLON_TO_M
@@ -428,13 +423,7 @@ class GroundStation:
 
     def command(self, cmd: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
-        with self.lock:
-            self.acks.pop(cmd, None)
         self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
-
-    def ack(self, cmd: int) -> int | None:
-        with self.lock:
-            return self.acks.get(cmd)
 
     def message_interval(self, msg_id: int, hz: float) -> None:
         self.command(self.mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
