@@ -859,7 +859,8 @@ def format_result(r: FlightResult) -> str:
     """Summarise a flight in a few human-readable lines."""
     o = r.options
     lines = [f'profile: {o["profile"] or "baseline (no camera, no bridge)"}; pad at '
-             f'{tuple(o["pad_offset"])} m N/E, yaw {o["pad_yaw_deg"]:g} deg; wind '
+             f'{tuple(o["pad_offset"])} m N/E, yaw {o["pad_yaw_deg"]:g} deg; vehicle heading '
+             f'{o.get("heading_deg", 0.0):g} deg; wind '
              f'{o["wind_speed"]:g} m/s from {o["wind_dir_deg"]:g} deg',
              f'LAND from {r.land_start.get("height", math.nan):.1f} m, pad '
              f'{r.land_start.get("horizontal_offset_m", math.nan):.2f} m off the vertical',
