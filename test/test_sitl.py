@@ -125,7 +125,10 @@ def test_the_loop_delay_and_the_height_the_target_is_lost_are_measured(flights):
     assert 0.0 < lat['median'] <= lat['p90'] <= lat['max']
     # The bridge never sends a pose older than its max_age_s (0.3 s, simulated time).
     assert lat['max'] < 300.0 + 25.0
-    # The H (3 m) stops fitting the 100 x 84 degree view at about 2 m; the autopilot says
-    # "Target Lost" 2 s after the last LANDING_TARGET.
-    assert 1.2 < r.last_detection_height < 3.0
-    assert r.target_lost_height is not None and r.target_lost_height < r.last_detection_height
+    # The whole H (3 m) stops fitting the 100 x 84 degree view below about 2 m (tracking on
+    # partial views goes lower); the autopilot says "Target Lost" 2 s after the last
+    # LANDING_TARGET, lower still, unless it touched down first.
+    assert 0.0 < r.last_detection_height < 3.0
+    assert r.last_target_height <= r.last_detection_height + 1e-9
+    if r.target_lost_height is not None:
+        assert r.target_lost_height < r.last_detection_height

@@ -614,7 +614,7 @@ def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = 
         lost = [h for _, h, s in result.statustexts if 'Target Lost' in s]
         result.target_lost_height = round(lost[-1], 2) if lost else None
         if camera is not None:
-            _camera_report(result, camera, tap, land_t0, gcs)
+            _camera_report(result, camera, tap, land_t0)
     finally:
         if camera is not None:
             camera.stop()
@@ -780,7 +780,7 @@ def _start_camera(options: SimOptions, ros: _RosSide, gcs: GroundStation) -> _Ca
 
 
 def _camera_report(result: FlightResult, camera: _Camera, tap: LandingTargetTap,
-                   land_t0: float, gcs: GroundStation) -> None:
+                   land_t0: float) -> None:
     stats = camera.cam.stats
     frames = list(stats.frames)
     detected = set(stats.detections)
