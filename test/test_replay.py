@@ -11,16 +11,18 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from helipad_pose.ros.node import HelipadPoseNode
+from helipad_pose.ros.player import replay_realtime
+from helipad_pose.tools import bags
+from helipad_pose.tools.bags import BagError
 from helipad_pose.tools.recordings import (IMAGE_TOPIC, INFO_TOPIC, recordings, TRUTH_TOPIC,
                                            write_bag)
 from helipad_pose.tools.replay import (CAMERA_POSE_TOPIC, load_params_file, POSE_COV_TOPIC,
-                                       POSE_TOPIC, replay_offline, replay_realtime, ReplayError)
+                                       POSE_TOPIC, replay_offline, ReplayError)
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / 'bags'
@@ -35,7 +37,7 @@ def _visibility(result, camera, marker):
     """
     out = []
     for r in result.frames:
-        Xc = marker.grid_points @ r.truth_rotation.T + r.truth_position
+        Xc = marker.grid_points @ r.truth.rotation.T + r.truth.position
         if not np.all(Xc[:, 2] > 0):
             out.append(-1)
             continue
@@ -126,11 +128,9 @@ def test_harder_bag(tmp_path):
 
 
 def test_output_bag_rereads(descent):
-    from rosbags.highlevel import AnyReader
-
     result, out = descent
     detected = {r.stamp_ns for r in result.frames if r.detected}
-    with AnyReader([out / 'replay_bag']) as reader:
+    with bags.open_reader(out / 'replay_bag') as reader:
         topics = {c.topic: c.msgtype for c in reader.connections}
         assert topics[POSE_TOPIC] == 'geometry_msgs/msg/PoseStamped'
         assert topics[POSE_COV_TOPIC] == 'geometry_msgs/msg/PoseWithCovarianceStamped'
@@ -149,9 +149,11 @@ def test_output_bag_rereads(descent):
     assert len(rows) == 160 and sum(int(r['detected']) for r in rows) == len(detected)
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_realtime_mode_drives_the_node_like_offline(descent, tmp_path):
     result, _ = descent
-    offline = {r.stamp_ns: r.vehicle_position for r in result.frames if r.detected}
+    offline = {r.stamp_ns: r.estimate.vehicle_position for r in result.frames if r.detected}
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = HelipadPoseNode(context=ctx, parameter_overrides=[
@@ -166,14 +168,36 @@ def test_realtime_mode_drives_the_node_like_offline(descent, tmp_path):
     ex.add_node(node)
     ex.add_node(player)
 
-    def spin(wait):
-        end = time.monotonic() + wait
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=max(0.0, min(0.01, end - time.monotonic())))
+    def spin_until(done, timeout):
+        end = time.monotonic() + timeout
+        while not done() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        return done()
+
+    # Paced by conditions, not by the clock: before each message the player is due to send,
+    # the pose of the last image the offline replay detected must have arrived (bounded), so
+    # a busy machine slows the playback down instead of making the node drop frames.
+    with bags.open_reader(BAGS / 'descent') as reader:
+        order = [(c.topic, ts) for c, ts, _ in bags.messages(reader)]
+    stamps = iter(r.stamp_ns for r in result.frames)
+    sent = []
+
+    def matched():
+        pubs = [p for p in player.publishers if p.topic_name in (IMAGE_TOPIC, INFO_TOPIC)]
+        return len(pubs) == 2 and all(p.get_subscription_count() > 0 for p in pubs)
+
+    def pace(delay):
+        if not sent:  # the node's subscriptions match the player's new publishers first
+            assert spin_until(matched, 10.0)
+        if sent and sent[-1] in offline:
+            spin_until(lambda: sent[-1] in got, 5.0)
+        spin_until(lambda: False, max(delay, 0.0))
+        topic, _ = order[len(sent)]
+        sent.append(next(stamps) if topic == IMAGE_TOPIC else None)
     try:
-        spin(0.5)
-        n = replay_realtime(BAGS / 'descent', rate=2.0, node=player, spin=spin)
-        spin(1.0)
+        n = replay_realtime(BAGS / 'descent', rate=2.0, node=player, spin=pace)
+        if sent[-1] in offline:
+            spin_until(lambda: sent[-1] in got, 5.0)
         assert n == 3 * 160
     finally:
         ex.shutdown()
@@ -181,7 +205,7 @@ def test_realtime_mode_drives_the_node_like_offline(descent, tmp_path):
         player.destroy_node()
         rclpy.shutdown(context=ctx)
     common = set(got) & set(offline)
-    assert len(common) >= 0.2 * len(offline)   # frames may drop under load; none invented
+    assert len(common) >= 0.95 * len(offline)  # paced: a lost best-effort frame is tolerated
     assert set(got) <= set(offline)
     # Tracking: a dropped frame changes the next frame's prior, so the same frame may be
     # refined from another start: the same pose within the estimate's own accuracy.
@@ -203,18 +227,18 @@ def test_bag_formats(tmp_path, storage, version):
 
 
 def test_bad_bags_give_clear_errors(tmp_path):
-    with pytest.raises(ReplayError, match='not found'):
+    with pytest.raises(BagError, match='not found'):
         replay_offline(tmp_path / 'nope', tmp_path / 'o', progress=False)
     broken = tmp_path / 'broken'
     broken.mkdir()
     (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9')
-    with pytest.raises(ReplayError, match='cannot open'):
+    with pytest.raises(BagError, match='cannot open'):
         replay_offline(broken, tmp_path / 'o', progress=False)
     # A bag cut short: the storage file truncated.
     bag = _tiny(tmp_path)
     data = next(bag.glob('*.mcap'))
     data.write_bytes(data.read_bytes()[:2000])
-    with pytest.raises(ReplayError):
+    with pytest.raises(BagError):
         replay_offline(bag, tmp_path / 'o', progress=False)
     with pytest.raises(ReplayError, match='image topic /nope'):
         replay_offline(BAGS / 'descent', tmp_path / 'o', progress=False, image_topic='/nope')
@@ -224,18 +248,35 @@ def test_bad_bags_give_clear_errors(tmp_path):
         load_params_file(bad_params)
 
 
-def test_no_camera_info_needs_a_fallback(tmp_path):
-    from rosbags.rosbag2 import Reader, Writer
+def _rewrite(src, dst, edit):
+    """Copy bag ``src`` to ``dst``, every message passed through ``edit(topic, k, msg)``.
 
+    k is the message's index on its topic; ``edit`` returns [(topic, msgtype, msg or raw
+    bytes)] to write instead.
+    """
+    conns = {}
+    with bags.open_reader(src) as reader, bags.BagWriter(dst) as writer:
+        counts = {}
+        for c, ts, raw in bags.messages(reader):
+            k = counts[c.topic] = counts.get(c.topic, -1) + 1
+            for topic, msgtype, out in edit(c.topic, k, reader.deserialize(raw, c.msgtype)):
+                if topic not in conns:
+                    conns[topic] = writer.add(topic, msgtype)
+                if isinstance(out, bytes):
+                    writer.write_raw(conns[topic], ts, out)
+                else:
+                    writer.write(conns[topic], ts, out)
+    return dst
+
+
+def _same(topic, msg):
+    return [(topic, msg.__msgtype__, msg)]
+
+
+def test_no_camera_info_needs_a_fallback(tmp_path):
     src = _tiny(tmp_path)
-    dst = tmp_path / 'noinfo'
-    with Reader(src) as reader, Writer(dst, version=9) as writer:
-        conns = {c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
-                                             rihs01=c.digest)
-                 for c in reader.connections if c.topic != INFO_TOPIC}
-        for c, ts, raw in reader.messages():
-            if c.id in conns:
-                writer.write(conns[c.id], ts, raw)
+    dst = _rewrite(src, tmp_path / 'noinfo',
+                   lambda topic, k, m: [] if topic == INFO_TOPIC else _same(topic, m))
     with pytest.raises(ReplayError, match='camera_info'):
         replay_offline(dst, tmp_path / 'o', progress=False)
     cam_yaml = tmp_path / 'cam.yaml'
@@ -244,7 +285,127 @@ def test_no_camera_info_needs_a_fallback(tmp_path):
     r = replay_offline(dst, tmp_path / 'o', camera_info=cam_yaml, progress=False)
     assert r.summary()['detections'] == 2
     # The CLI reports the same with a non-zero exit.
-    p = subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', 'replay', str(dst),
-                        '--out', str(tmp_path / 'cli')], capture_output=True, text=True,
-                       timeout=120)
+    p = _replay_cli(str(dst), '--out', str(tmp_path / 'cli'))
     assert p.returncode == 2 and '--camera-info' in p.stderr
+
+
+# Issue 10 case 15: hostile bags and arguments. One bad message is one row of frames.csv (or one
+# skipped message), never the end of the replay; a bad argument is one line and exit 2.
+
+def _png_declaring(width, height):
+    import struct
+    import zlib
+
+    def chunk(kind, body):
+        return (struct.pack('>I', len(body)) + kind + body
+                + struct.pack('>I', zlib.crc32(kind + body)))
+    ihdr = struct.pack('>IIBBBBB', width, height, 8, 0, 0, 0, 0)
+    return (b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', ihdr)
+            + chunk(b'IDAT', zlib.compress(bytes(4096))) + chunk(b'IEND', b''))
+
+
+def test_one_bad_message_is_one_row(tmp_path):
+    import cv2
+
+    T = bags.typestore().types
+    compressed = '/camera/image_raw/compressed'
+
+    def edit(topic, k, m):
+        if topic == IMAGE_TOPIC:
+            img = np.asarray(m.data, np.uint8).reshape(m.height, m.width)
+            data = cv2.imencode('.png', img)[1].ravel()
+            if k == 1:  # declares 40000x40000: used to abort the replay with a traceback
+                data = np.frombuffer(_png_declaring(40000, 40000), np.uint8)
+            out = [(compressed, 'sensor_msgs/msg/CompressedImage',
+                    T['sensor_msgs/msg/CompressedImage'](header=m.header, format='png',
+                                                         data=data))]
+            if k == 3:  # CDR that does not deserialise
+                out = [(compressed, out[0][1], b'\x00\x01\x00\x00\xff')]
+            return out
+        if topic == TRUTH_TOPIC and k == 0:  # a zero quaternion: used to abort everything
+            m.pose.orientation.x = m.pose.orientation.y = 0.0
+            m.pose.orientation.z = m.pose.orientation.w = 0.0
+        return _same(topic, m)
+    rec = dataclasses.replace(recordings()[0], frames=8)   # 40, 25, 16, 10 m ... out
+    src = write_bag(rec, tmp_path / 'eight')
+    bag = _rewrite(src, tmp_path / 'hostile', edit)
+    result = replay_offline(bag, tmp_path / 'out', progress=False)
+    rows = result.frames
+    assert len(rows) == 8
+    assert rows[0].detected and rows[0].truth is None
+    assert 'zero' in rows[0].truth_rejection.reason
+    assert rows[1].rejection.stage == 'image' and '40000x40000' in rows[1].rejection.reason
+    assert rows[2].detected and rows[2].truth is not None and rows[2].position_error < 0.05
+    assert rows[3].rejection.stage == 'message'
+    with open(tmp_path / 'out' / 'frames.csv') as fh:
+        csv_rows = list(csv.DictReader(fh))
+    assert [r['detected'] for r in csv_rows[:4]] == ['1', '0', '1', '0']
+    assert '40000x40000' in csv_rows[1]['rejection'] and 'zero' in csv_rows[0]['truth_rejection']
+    assert result.summary()['messages_skipped'] == 1
+    assert (tmp_path / 'out' / 'summary.txt').exists()
+
+
+def test_version_8_bag_without_type_hashes_and_a_bare_mcap(tmp_path):
+    """Both used to end in rosbags' WriterError when the output bag copied their topics."""
+    import shutil
+
+    import yaml
+
+    bag = _tiny(tmp_path, version=8)
+    meta = bag / 'metadata.yaml'
+    info = yaml.safe_load(meta.read_text())
+    for t in info['rosbag2_bagfile_information']['topics_with_message_count']:
+        t['topic_metadata'].pop('type_description_hash', None)   # as older writers leave it
+    meta.write_text(yaml.safe_dump(info))
+    # A bare .mcap (no metadata.yaml): the storage file of an uncompressed bag.
+    plain = _rewrite(_tiny(tmp_path / 'plain'), tmp_path / 'plain_bag',
+                     lambda topic, k, m: _same(topic, m))
+    bare = tmp_path / 'bare.mcap'
+    shutil.copy(next(plain.glob('*.mcap')), bare)
+    for source in (bag, bare):
+        out = tmp_path / f'out_{source.name}'
+        result = replay_offline(source, out, progress=False)
+        assert result.summary()['detections'] == 2
+        with bags.open_reader(out / 'replay_bag') as reader:
+            topics = {c.topic for c in reader.connections}
+            assert {IMAGE_TOPIC, INFO_TOPIC, TRUTH_TOPIC, POSE_TOPIC} <= topics
+            assert all(c.digest.startswith('RIHS01') for c in reader.connections)
+
+
+def _replay_cli(*args):
+    return subprocess.run([sys.executable, '-m', 'helipad_pose.tools.cli', 'replay', *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_bad_replay_arguments_are_one_line_and_exit_2(tmp_path):
+    bag = _tiny(tmp_path)
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(bytes(range(256)) * 4)
+    listed = tmp_path / 'listed.yaml'
+    listed.write_text('helipad_pose_node:\n  ros__parameters:\n    - marker.height\n')
+    a_file = tmp_path / 'a_file'
+    a_file.write_text('')
+    cases = [
+        (['--params-file', str(binary)], 'binary.yaml'),
+        (['--params-file', str(listed)], 'ros__parameters'),
+        (['--params-file', str(tmp_path / 'missing.yaml')], 'missing.yaml'),
+        (['--out', str(a_file)], 'a_file'),
+        (['--realtime', '--rate', '-1'], '--rate'),
+        (['--rate', 'fast'], '--rate'),
+    ]
+    for extra, says in cases:
+        p = _replay_cli(str(bag), '--out', str(tmp_path / 'o'), *extra)
+        lines = p.stderr.splitlines()
+        assert p.returncode == 2 and len(lines) == 1 and says in lines[0], (extra, p.stderr)
+    # The bad message and the bad argument are both reported, the good one still works.
+    p = _replay_cli(str(bag), '--out', str(tmp_path / 'o'), '--quiet')
+    assert p.returncode == 0 and 'detections' in p.stdout
+
+
+def test_params_file_sections_and_nesting(tmp_path):
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    marker:\n      height: 4.0\n      width: 3.0\n'
+                 '    connection: udpout:127.0.0.1:14550\n'
+                 'helipad_pose_node:\n  ros__parameters:\n    method: paper\n')
+    assert load_params_file(f) == {'marker.height': 4.0, 'marker.width': 3.0,
+                                   'method': 'paper'}

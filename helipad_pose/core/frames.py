@@ -129,6 +129,25 @@ def matrix_from_quaternion(q: Sequence[float]) -> np.ndarray:
     ])
 
 
+@dataclass(frozen=True)
+class PoseFields:
+    """A pose laid out as ``geometry_msgs/Pose``, in plain floats.
+
+    ``position`` (x, y, z), metres, and ``orientation`` (x, y, z, w). The one source both
+    message kinds are filled from: rclpy messages (the node) and rosbags dataclasses (replay's
+    bag, the recordings).
+    """
+
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+
+    @classmethod
+    def from_matrix(cls, rotation: np.ndarray, position: np.ndarray) -> 'PoseFields':
+        """From a rotation matrix (frame of the pose -> parent frame) and a position."""
+        x, y, z = (float(v) for v in np.asarray(position, float).reshape(3))
+        return cls((x, y, z), tuple(float(v) for v in quaternion_from_matrix(rotation)))
+
+
 def matrix_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) · Ry(pitch) · Rx(roll), radians (ROS fixed-axis roll/pitch/yaw)."""
     return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)

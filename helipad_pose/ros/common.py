@@ -18,7 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ..core.errors import HelipadError
-from ..core.frames import quaternion_from_matrix
+from ..core.frames import PoseFields
 from ..core.params import Param
 
 
@@ -72,10 +72,10 @@ def stamp_to_ns(stamp: Any) -> int:
 
 def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
     """geometry_msgs/Pose from a rotation matrix and a position."""
+    fields = PoseFields.from_matrix(rotation, position)
     p = Pose()
-    p.position.x, p.position.y, p.position.z = (float(v) for v in position)
-    q = quaternion_from_matrix(rotation)
-    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
+    p.position.x, p.position.y, p.position.z = fields.position
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = fields.orientation
     return p
 
 

@@ -140,8 +140,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         result = replay_offline(args.bag, args.out, params, camera_info=args.camera_info,
                                 image_topic=args.image_topic, truth_topic=args.truth_topic,
                                 progress=not args.quiet)
-    except HelipadError as err:  # ReplayError and calibration errors
-        print(f'helipad-pose: error: {err}', file=sys.stderr)
+    except HelipadError as err:  # ReplayError, BagError, calibration errors
+        _error(str(err))
         return 2
     s = result.summary()
     print(f'replayed {args.bag} ({result.image_topic}) -> {args.out}')
@@ -154,10 +154,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _replay_realtime(args: argparse.Namespace) -> int:
+    import math
+
     import rclpy
 
-    from .replay import replay_realtime
+    from ..ros.player import replay_realtime
 
+    if not (args.rate > 0 and math.isfinite(args.rate)):
+        raise HelipadError(f'--rate must be a positive number, got {args.rate}')
     rclpy.init()
     node = rclpy.create_node('helipad_pose_replay')
     try:

@@ -36,14 +36,16 @@ def run_demo(bag: Path, out: Path) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from .replay import format_summary, replay_offline, replay_realtime, ReplayError
+    from .bags import BagError
+    from .replay import format_summary, replay_offline
     from ..core.frames import FLU_TO_FRD
     from ..core.pipeline import PipelineConfig
     from ..ros.bridge import MavlinkBridge
     from ..ros.node import HelipadPoseNode
+    from ..ros.player import replay_realtime
 
     if not bag.exists():
-        raise ReplayError(f'bag not found: {bag}')
+        raise BagError(f'bag not found: {bag}')
     port = _free_port()
     listener = mavutil.mavlink_connection(f'udpin:127.0.0.1:{port}', source_system=1,
                                           source_component=1, dialect='common')
@@ -108,8 +110,8 @@ def run_demo(bag: Path, out: Path) -> int:
     print(f'== offline replay of {bag} for the report')
     result = replay_offline(bag, out, progress=True)
     # The stream against the bag's ground truth (the replay has read it, by image stamp).
-    truth = {r.stamp_ns // 1000: r.truth_position for r in result.frames
-             if r.truth_position is not None}
+    truth = {r.stamp_ns // 1000: r.truth.position for r in result.frames
+             if r.truth is not None}
     ext = PipelineConfig.default().extrinsics
     errs = []
     for m in targets:

@@ -18,11 +18,11 @@ from typing import Iterator
 
 import numpy as np
 
+from . import bags
 from .render import Imaging, look_at_pose, render, Scene
 from ..core.camera import Camera
-from ..core.frames import quaternion_from_matrix
+from ..core.frames import PoseFields
 from ..core.marker import HMarker
-
 
 IMAGE_TOPIC = '/camera/image_raw'
 INFO_TOPIC = '/camera/camera_info'
@@ -109,14 +109,12 @@ def recordings() -> list[Recording]:
     ]
 
 
-def _messages(rec: Recording, typestore) -> Iterator[tuple[str, int, object]]:
-    T = typestore.types
-    Header, Time = T['std_msgs/msg/Header'], T['builtin_interfaces/msg/Time']
+def _messages(rec: Recording) -> Iterator[tuple[str, int, object]]:
+    T = bags.typestore().types
     cam = rec.camera
     for k, R, t, imaging in rec.poses():
         stamp_ns = T0_NS + int(round(k * 1e9 / rec.rate_hz))
-        sec, nsec = divmod(stamp_ns, 1_000_000_000)
-        header = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=OPTICAL_FRAME)
+        header = bags.header(stamp_ns, OPTICAL_FRAME)
         r = render(cam, R, t, rec.scene, imaging, seed=rec.seed * 1000 + k)
         img = T['sensor_msgs/msg/Image'](
             header=header, height=cam.height, width=cam.width, encoding='mono8',
@@ -129,15 +127,9 @@ def _messages(rec: Recording, typestore) -> Iterator[tuple[str, int, object]]:
             r=np.eye(3).ravel(), p=P.ravel().astype(np.float64), binning_x=0, binning_y=0,
             roi=T['sensor_msgs/msg/RegionOfInterest'](x_offset=0, y_offset=0, height=0,
                                                       width=0, do_rectify=False))
-        qx, qy, qz, qw = quaternion_from_matrix(R)
-        pose = T['geometry_msgs/msg/PoseStamped'](
-            header=header, pose=T['geometry_msgs/msg/Pose'](
-                position=T['geometry_msgs/msg/Point'](x=float(t[0]), y=float(t[1]),
-                                                      z=float(t[2])),
-                orientation=T['geometry_msgs/msg/Quaternion'](x=qx, y=qy, z=qz, w=qw)))
         yield INFO_TOPIC, stamp_ns, info
         yield IMAGE_TOPIC, stamp_ns, img
-        yield TRUTH_TOPIC, stamp_ns, pose
+        yield TRUTH_TOPIC, stamp_ns, bags.pose_stamped(header, PoseFields.from_matrix(R, t))
 
 
 def write_bag(rec: Recording, path: Path, storage: str = 'mcap', version: int = 9) -> Path:
@@ -145,21 +137,12 @@ def write_bag(rec: Recording, path: Path, storage: str = 'mcap', version: int = 
 
     ``storage`` is 'mcap' or 'sqlite3', the bag format ``version`` 8 or 9.
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-    from rosbags.typesys import get_typestore, Stores
-
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     types = {IMAGE_TOPIC: 'sensor_msgs/msg/Image', INFO_TOPIC: 'sensor_msgs/msg/CameraInfo',
              TRUTH_TOPIC: 'geometry_msgs/msg/PoseStamped'}
-    writer = Writer(path, version=version, storage_plugin=plugin)
-    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
-    with writer:
-        conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
-                 for topic, msgtype in types.items()}
-        for topic, stamp, msg in _messages(rec, typestore):
-            writer.write(conns[topic], stamp, typestore.serialize_cdr(msg, types[topic]))
+    with bags.BagWriter(path, storage, version, compress=True) as writer:
+        conns = {topic: writer.add(topic, msgtype) for topic, msgtype in types.items()}
+        for topic, stamp, msg in _messages(rec):
+            writer.write(conns[topic], stamp, msg)
     return path
 
 

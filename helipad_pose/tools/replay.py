@@ -1,104 +1,192 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""``helipad-pose replay BAG``: run recorded bags through the node's pipeline.
+"""``helipad-pose replay BAG``: run a recorded bag through the node's pipeline, offline.
 
-Offline (default): reads the bag with rosbags (MCAP or sqlite3, rosbag2 versions 8 and 9),
-processes every image with the same :class:`~helipad_pose.pipeline.Pipeline` and parameters
-as the node, and writes an output bag (the input plus the node's pose topics), a CSV of
-per-frame results, and, when the bag has a ground-truth topic, an evaluation report with plots.
+Reads the bag (:mod:`.bags`: MCAP or sqlite3, rosbag2 versions 8 and 9, or a bare ``.mcap``),
+processes every image with the same :class:`~helipad_pose.core.pipeline.Pipeline` and
+parameters as the node, and writes an output bag (the input plus the node's pose topics), a CSV
+of per-frame results, and, when the bag has a ground-truth topic, an evaluation report with
+plots (:mod:`helipad_pose.core.evaluation`).
 
-Realtime (``--realtime``): publishes the bag's messages on the ROS graph with their recorded
-timing (and ``/clock``), so a running node and bridge process them unmodified.
+One bad message is one row (an image that does not decode, declares 40000x40000 pixels, has no
+calibration, ...) or one skipped message (a camera_info or ground truth that cannot be used),
+never the end of the replay. Only what makes the whole replay impossible raises
+:class:`ReplayError` (or :class:`~.bags.BagError`). Publishing a bag onto the ROS graph with its
+recorded timing is :mod:`helipad_pose.ros.player`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 from dataclasses import dataclass, field
 import json
 import math
 from pathlib import Path
+import shutil
 import sys
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
+from . import bags
+from .decoding import decode_checked
 from ..core.camera import Camera
-from ..core.errors import HelipadError
+from ..core.errors import HelipadError, ImageFormatError
 from ..core.evaluation import (orientation_error_deg, percentile, position_error,
                                relative_position_error, view_tilt_deg)
-from ..core.frames import matrix_from_quaternion, quaternion_from_matrix
+from ..core.frames import matrix_from_quaternion, PoseFields, quaternion_from_matrix
 from ..core.image import message_to_array
 from ..core.params import NODE_PARAMS, unknown_names
-from ..core.pipeline import Pipeline, PipelineConfig
-
+from ..core.pipeline import Pipeline, PipelineConfig, Result
+from ..core.yamlfile import load_yaml_file, YamlFileError
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
+TRUTH_TYPE = 'geometry_msgs/msg/PoseStamped'
 POSE_TOPIC = '/landing_pad/pose'
 POSE_COV_TOPIC = '/landing_pad/pose_with_covariance'
 CAMERA_POSE_TOPIC = '/landing_pad/camera_pose'
+OUTPUT_TOPICS = (POSE_TOPIC, POSE_COV_TOPIC, CAMERA_POSE_TOPIC)
 
 
 class ReplayError(HelipadError):
-    """A bag cannot be replayed (missing, corrupt, lacking topics or calibration)."""
+    """A replay cannot be done (bad parameters, output folder, missing topics or calibration)."""
 
+
+# Parameters -----------------------------------------------------------------------------------
 
 def load_params_file(path: str | Path | None, node_name: str = 'helipad_pose_node') -> dict:
-    """Node parameters from a ROS 2 ``--params-file`` YAML (the node's section or ``/**``).
+    """Read the node's parameters from a ROS 2 ``--params-file`` YAML.
 
-    A ``/**`` section may also hold the bridge's parameters (one file for both executables):
-    those are skipped here; a name that neither executable declares is an error (a typo).
+    The ``/**`` section, then the node's own (``helipad_pose_node`` or ``/helipad_pose_node``),
+    as ``ros2 run`` applies them.
+
+    Nested mappings are dotted names (``marker: {height: 4.0}`` is ``marker.height``), as in
+    ROS 2. A ``/**`` section may also hold the bridge's parameters (one file for both
+    executables): those are skipped here; a name neither executable declares is an error.
+
+    Raises:
+        ReplayError: an unreadable or binary file, invalid YAML, a layout that is not
+            ``{node: {ros__parameters: {name: value}}}``, or unknown names.
     """
     if path is None:
         return {}
-    import yaml
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as err:
-        raise ReplayError(f'cannot read parameters file {path}: {err}') from err
+        data = load_yaml_file(path)
+    except YamlFileError as err:
+        raise ReplayError(f'parameters file: {err}') from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ReplayError(f'parameters file {path}: expected node names mapping to '
+                          f'ros__parameters, got a {type(data).__name__}')
     out: dict = {}
     for key in ('/**', node_name, '/' + node_name):
-        section = data.get(key) if isinstance(data, dict) else None
-        if isinstance(section, dict):
-            out.update(section.get('ros__parameters') or {})
+        if key not in data:
+            continue
+        section = data[key]
+        params = section.get('ros__parameters') if isinstance(section, dict) else None
+        if not isinstance(params, dict):
+            raise ReplayError(f'parameters file {path}: {key}: ros__parameters must map names '
+                              f'to values, got {type(params).__name__}')
+        out.update(_flatten(params))
     unknown = unknown_names(out)
     if unknown:
         raise ReplayError(f'{path}: unknown parameters {", ".join(unknown)}')
     return {k: v for k, v in out.items() if k in NODE_PARAMS}
 
 
+def _flatten(params: dict, prefix: str = '') -> dict:
+    out: dict = {}
+    for name, value in params.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f'{prefix}{name}.'))
+        else:
+            out[f'{prefix}{name}'] = value
+    return out
+
+
+# Results --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Rejection:
+    """Why a message gave no pose (or no ground truth): the stage and a one-line reason.
+
+    Stages: ``message`` (its CDR data does not deserialise), ``image`` (does not decode, too
+    large, truncated), ``calibration`` (no usable camera_info), ``detection`` (the pipeline's
+    verdict), ``truth`` (a ground-truth pose that is not a pose), ``camera_info``.
+    """
+
+    stage: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f'{self.stage}: {self.reason}'
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One frame's answer: the H in the camera optical frame and in the vehicle frame (FLU)."""
+
+    camera_position: np.ndarray
+    camera_rotation: np.ndarray
+    vehicle_position: np.ndarray
+    vehicle_rotation: np.ndarray
+    vehicle_covariance: np.ndarray
+    rms_px: float
+
+    @classmethod
+    def from_result(cls, result: Result) -> 'Estimate':
+        d = result.detection
+        return cls(d.position, d.rotation, result.vehicle_position, result.vehicle_rotation,
+                   result.vehicle_covariance, float(d.reprojection_rms))
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The recorded true pose of the H (camera optical frame), stamped like its image."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+
+
 @dataclass
 class FrameResult:
-    """One processed image."""
+    """One image of the bag: an estimate or the rejection, and the ground truth if any."""
 
     stamp_ns: int
-    detected: bool
-    elapsed_ms: float
-    rejection: str = ''
-    camera_position: np.ndarray | None = None
-    camera_rotation: np.ndarray | None = None
-    vehicle_position: np.ndarray | None = None
-    vehicle_rotation: np.ndarray | None = None
-    vehicle_covariance: np.ndarray | None = None
-    rms_px: float = math.nan
-    truth_position: np.ndarray | None = None
-    truth_rotation: np.ndarray | None = None
-    truth_visible: bool = True
+    elapsed_ms: float = 0.0
+    estimate: Estimate | None = None
+    rejection: Rejection | None = None
+    truth: Truth | None = None
+    truth_rejection: Rejection | None = None
+
+    @property
+    def detected(self) -> bool:
+        return self.estimate is not None
 
     @property
     def position_error(self) -> float:
-        """|estimate - truth|, metres (camera frame)."""
-        if self.camera_position is None or self.truth_position is None:
+        """|estimate - truth|, metres (camera frame); NaN without both."""
+        if self.estimate is None or self.truth is None:
             return math.nan
-        return position_error(self.camera_position, self.truth_position)
+        return position_error(self.estimate.camera_position, self.truth.position)
+
+    @property
+    def relative_position_error(self) -> float:
+        """|estimate - truth| / range; NaN without both."""
+        if self.estimate is None or self.truth is None:
+            return math.nan
+        return relative_position_error(self.estimate.camera_position, self.truth.position)
 
     @property
     def orientation_error_deg(self) -> float:
         """Angle between estimate and truth modulo the H's 180° symmetry, degrees."""
-        if self.camera_rotation is None or self.truth_rotation is None:
+        if self.estimate is None or self.truth is None:
             return math.nan
-        return orientation_error_deg(self.camera_rotation, self.truth_rotation)
+        return orientation_error_deg(self.estimate.camera_rotation, self.truth.rotation)
 
 
 @dataclass
@@ -107,53 +195,38 @@ class ReplayResult:
     image_topic: str = ''
     truth_topic: str | None = None
     out_dir: Path | None = None
+    #: Messages that could not be used and belong to no frame (a damaged camera_info, a
+    #: ground truth without a readable stamp).
+    skipped: list[Rejection] = field(default_factory=list)
 
     def summary(self) -> dict:
         """Return counts and error statistics (errors where truth and estimate both exist)."""
         f = self.frames
         det = [r for r in f if r.detected]
-        rel = [relative_position_error(r.camera_position, r.truth_position)
-               for r in det if r.truth_position is not None]
-        rot = [r.orientation_error_deg for r in det if r.truth_rotation is not None]
         ms = [r.elapsed_ms for r in f] or [0.0]
-        pct = percentile
         return {
             'frames': len(f), 'detections': len(det),
             'detection_ratio': len(det) / len(f) if f else 0.0,
-            'position_error_pct_median': 100 * pct(rel, 50),
-            'position_error_pct_p95': 100 * pct(rel, 95),
-            'orientation_error_deg_median': pct(rot, 50),
-            'orientation_error_deg_p95': pct(rot, 95),
-            'ms_per_frame_median': pct(ms, 50), 'ms_per_frame_p95': pct(ms, 95),
+            'position_error_pct_median': 100 * percentile(
+                (r.relative_position_error for r in det), 50),
+            'position_error_pct_p95': 100 * percentile(
+                (r.relative_position_error for r in det), 95),
+            'orientation_error_deg_median': percentile(
+                (r.orientation_error_deg for r in det), 50),
+            'orientation_error_deg_p95': percentile((r.orientation_error_deg for r in det), 95),
+            'ms_per_frame_median': percentile(ms, 50), 'ms_per_frame_p95': percentile(ms, 95),
+            'messages_skipped': len(self.skipped) + sum(r.truth_rejection is not None
+                                                        for r in f),
         }
 
 
-def _open_reader(bag: Path):
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
+# The replay -------------------------------------------------------------------------------
 
-    if not bag.exists():
-        raise ReplayError(f'bag not found: {bag}')
-    try:
-        reader = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-        reader.open()
-    except Exception as err:  # rosbags raises several unrelated types for damaged bags
-        raise ReplayError(f'cannot open bag {bag}: {err}') from err
-    return reader
-
-
-def _pick_topic(reader, wanted: str | None, types: tuple[str, ...], what: str) -> str | None:
-    topics = {c.topic: c.msgtype for c in reader.connections}
-    if wanted:
-        if wanted not in topics:
-            raise ReplayError(f'{what} topic {wanted} not in the bag (has {", ".join(topics)})')
-        return wanted
-    found = [t for t, ty in topics.items() if ty in types]
-    return found[0] if found else None
-
-
-def _stamp_ns(header) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+@dataclass(frozen=True)
+class _Topics:
+    image: str
+    info: str | None
+    truth: str | None
 
 
 def replay_offline(bag: str | Path, out_dir: str | Path, params: dict | None = None,
@@ -163,94 +236,181 @@ def replay_offline(bag: str | Path, out_dir: str | Path, params: dict | None = N
     """Process every image of ``bag`` and write the outputs into ``out_dir``.
 
     Raises:
-        ReplayError: missing/corrupt bag, missing topics, no calibration.
+        ReplayError, BagError: bad parameters or output folder, a missing/damaged bag, missing
+            topics, no calibration at all.
     """
-    bag, out_dir = Path(bag), Path(out_dir)
+    bag = Path(bag)
     try:
         config = PipelineConfig.from_values(params or {})
     except ValueError as err:
-        raise ReplayError(f'invalid parameters: {err}') from err
-    pipeline = Pipeline(config)
+        raise ReplayError(f'invalid parameters: {err}') from None
     fallback = Camera.from_yaml(camera_info) if camera_info else None
-    reader = _open_reader(bag)
-    try:
-        img_topic = _pick_topic(reader, image_topic, IMAGE_TYPES, 'image')
-        if img_topic is None:
-            raise ReplayError(f'{bag} has no sensor_msgs/Image topic')
-        info_topic = _pick_topic(reader, None, ('sensor_msgs/msg/CameraInfo',), 'camera_info')
-        gt_topic = _pick_topic(reader, truth_topic, ('geometry_msgs/msg/PoseStamped',), 'truth')
-        if gt_topic is not None and gt_topic.startswith('/landing_pad'):
-            gt_topic = None  # an earlier replay's output is not ground truth
-        if info_topic is None and fallback is None:
-            raise ReplayError(f'{bag} has no camera_info topic; pass --camera-info CAMERA.yaml')
-        result = ReplayResult(image_topic=img_topic, truth_topic=gt_topic, out_dir=out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        writer = _OutputBag(out_dir / 'replay_bag', reader) if write_bag else None
-        truths: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        cameras: dict[tuple[int, int], Camera] = {}
-        n_images = sum(c.msgcount for c in reader.connections if c.topic == img_topic)
-        done = 0
-        t_start = time.monotonic()
-        for conn, timestamp, raw in reader.messages():
-            if writer is not None:
-                writer.copy(conn, timestamp, raw)
-            if conn.topic == gt_topic:
-                m = reader.deserialize(raw, conn.msgtype)
-                p, o = m.pose.position, m.pose.orientation
-                truths[_stamp_ns(m.header)] = (np.array([p.x, p.y, p.z]),
-                                               matrix_from_quaternion([o.x, o.y, o.z, o.w]))
-                continue
-            if conn.topic == info_topic:
-                m = reader.deserialize(raw, conn.msgtype)
-                try:
-                    cameras[(int(m.width), int(m.height))] = Camera.from_camera_info(m)
-                except HelipadError:
-                    pass  # the frames it would have calibrated are rejected below
-                continue
-            if conn.topic != img_topic:
-                continue
-            msg = reader.deserialize(raw, conn.msgtype)
-            stamp = _stamp_ns(msg.header)
-            res = FrameResult(stamp, False, 0.0)
-            try:
-                image, encoding = message_to_array(msg)
-                cam = cameras.get((image.shape[1], image.shape[0]), fallback)
-                if cam is None:
-                    raise HelipadError('no valid camera_info for this image size')
-                out = pipeline.process(image, cam, stamp * 1e-9, encoding)
-                res.elapsed_ms = pipeline.last_elapsed_ms
-                if out is None:
-                    res.rejection = pipeline.last_rejection
-                else:
-                    d = out.detection
-                    res.detected = True
-                    res.camera_position, res.camera_rotation = d.position, d.rotation
-                    res.vehicle_position = out.vehicle_position
-                    res.vehicle_rotation = out.vehicle_rotation
-                    res.vehicle_covariance = out.vehicle_covariance
-                    res.rms_px = d.reprojection_rms
-                    if writer is not None:
-                        writer.poses(timestamp, msg.header, out, config)
-            except HelipadError as err:
-                res.rejection = str(err)
-            result.frames.append(res)
-            done += 1
-            if progress and (done % 10 == 0 or done == n_images):
-                _progress(done, n_images, t_start)
-        for r in result.frames:
-            if r.stamp_ns in truths:
-                r.truth_position, r.truth_rotation = truths[r.stamp_ns]
-        if writer is not None:
-            writer.close()
-    finally:
-        reader.close()
+    out_dir = _output_dir(Path(out_dir))
+    with bags.open_reader(bag) as reader:
+        topics = _pick_topics(reader, bag, image_topic, truth_topic, fallback is not None)
+        with _output_bag(out_dir / 'replay_bag', reader, write_bag) as writer:
+            result = _replay(reader, topics, Pipeline(config), fallback, writer, progress)
+    result.out_dir = out_dir
     _write_csv(result, out_dir / 'frames.csv')
-    if gt_topic is not None:
+    if topics.truth is not None:
         write_report(result, out_dir)
     return result
 
 
+def _output_dir(path: Path) -> Path:
+    if path.exists() and not path.is_dir():
+        raise ReplayError(f'--out {path}: exists and is not a folder')
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ReplayError(f'--out {path}: cannot create it ({err.strerror})') from None
+    return path
+
+
+def _pick_topics(reader: Any, bag: Path, image_topic: str | None, truth_topic: str | None,
+                 have_fallback: bool) -> _Topics:
+    topics = {c.topic: c.msgtype for c in reader.connections}
+
+    def pick(wanted: str | None, types: tuple[str, ...], what: str) -> str | None:
+        if wanted:
+            if wanted not in topics:
+                raise ReplayError(f'{what} topic {wanted} not in the bag '
+                                  f'(has {", ".join(topics) or "no topics"})')
+            if topics[wanted] not in types:
+                raise ReplayError(f'{what} topic {wanted} is {topics[wanted]}, not '
+                                  f'{" or ".join(types)}')
+            return wanted
+        found = [t for t, ty in topics.items() if ty in types and t not in OUTPUT_TOPICS]
+        return found[0] if found else None
+
+    image = pick(image_topic, IMAGE_TYPES, 'image')
+    if image is None:
+        raise ReplayError(f'{bag} has no sensor_msgs/Image or CompressedImage topic')
+    info = pick(None, (INFO_TYPE,), 'camera_info')
+    if info is None and not have_fallback:
+        raise ReplayError(f'{bag} has no camera_info topic; pass --camera-info CAMERA.yaml')
+    # An earlier replay's output is not ground truth (pick() skips OUTPUT_TOPICS).
+    return _Topics(image, info, pick(truth_topic, (TRUTH_TYPE,), 'truth'))
+
+
+@contextlib.contextmanager
+def _output_bag(path: Path, reader: Any, enabled: bool) -> Iterator['_OutputBag | None']:
+    if not enabled:
+        yield None
+        return
+    out = _OutputBag(path, reader)
+    try:
+        yield out
+    finally:
+        out.close()
+
+
+def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, fallback: Camera | None,
+            writer: '_OutputBag | None', progress: bool) -> ReplayResult:
+    """Every message in time order: copied, and images processed as they come."""
+    result = ReplayResult(image_topic=topics.image, truth_topic=topics.truth)
+    truths: dict[int, Truth | Rejection] = {}
+    cameras: dict[tuple[int, int], Camera] = {}
+    n_images = sum(c.msgcount for c in reader.connections if c.topic == topics.image)
+    t_start = time.monotonic()
+    for conn, timestamp, raw in bags.messages(reader):
+        if writer is not None:
+            writer.copy(conn, timestamp, raw)
+        if conn.topic == topics.truth:
+            _read_truth(reader, conn, raw, truths, result.skipped)
+        elif conn.topic == topics.info:
+            _read_camera_info(reader, conn, raw, cameras, result.skipped)
+        elif conn.topic == topics.image:
+            frame, msg = _process_image(reader, conn, timestamp, raw, pipeline, cameras,
+                                        fallback)
+            if frame.estimate is not None and writer is not None:
+                writer.poses(timestamp, msg.header, frame.estimate, pipeline.config)
+            result.frames.append(frame)
+            if progress:
+                _progress(len(result.frames), n_images, t_start)
+    for frame in result.frames:
+        truth = truths.get(frame.stamp_ns)
+        if isinstance(truth, Truth):
+            frame.truth = truth
+        elif truth is not None:
+            frame.truth_rejection = truth
+    return result
+
+
+def _deserialize(reader: Any, conn: Any, raw: bytes) -> Any:
+    try:
+        return reader.deserialize(raw, conn.msgtype)
+    except Exception as err:  # rosbags raises struct/index/value errors for damaged CDR
+        raise _Undecodable(f'{conn.topic}: {conn.msgtype} data does not deserialise '
+                           f'({type(err).__name__})') from None
+
+
+class _Undecodable(HelipadError):
+    pass
+
+
+def _read_truth(reader: Any, conn: Any, raw: bytes, truths: dict, skipped: list) -> None:
+    try:
+        m = _deserialize(reader, conn, raw)
+    except _Undecodable as err:
+        skipped.append(Rejection('truth', str(err)))
+        return
+    stamp = bags.stamp_ns(m.header)
+    p, o = m.pose.position, m.pose.orientation
+    position = np.array([p.x, p.y, p.z], float)
+    try:
+        if not np.all(np.isfinite(position)):
+            raise HelipadError(f'position {tuple(position)} is not finite')
+        truths[stamp] = Truth(position, matrix_from_quaternion([o.x, o.y, o.z, o.w]))
+    except HelipadError as err:
+        truths[stamp] = Rejection('truth', f'{conn.topic} at {stamp} ns: {err}')
+
+
+def _read_camera_info(reader: Any, conn: Any, raw: bytes, cameras: dict,
+                      skipped: list) -> None:
+    try:
+        m = _deserialize(reader, conn, raw)
+        cameras[(int(m.width), int(m.height))] = Camera.from_camera_info(m)
+    except HelipadError as err:
+        # The frames it would have calibrated are rejected for want of a calibration.
+        skipped.append(Rejection('camera_info', str(err)))
+
+
+def _process_image(reader: Any, conn: Any, timestamp: int, raw: bytes, pipeline: Pipeline,
+                   cameras: dict, fallback: Camera | None) -> tuple[FrameResult, Any]:
+    """One image message -> its row (and the message, for the output poses' header)."""
+    try:
+        msg = _deserialize(reader, conn, raw)
+    except _Undecodable as err:  # no header: the row carries the bag's receive time
+        return FrameResult(timestamp, rejection=Rejection('message', str(err))), None
+    frame = FrameResult(bags.stamp_ns(msg.header))
+    try:
+        image, encoding = decode_checked(lambda: message_to_array(msg), 'image')
+    except ImageFormatError as err:
+        frame.rejection = Rejection('image', str(err))
+        return frame, msg
+    camera = cameras.get((image.shape[1], image.shape[0]), fallback)
+    if camera is None:
+        frame.rejection = Rejection('calibration', f'no valid camera_info for '
+                                                   f'{image.shape[1]}x{image.shape[0]} images')
+        return frame, msg
+    try:
+        out = pipeline.process(image, camera, frame.stamp_ns * 1e-9, encoding)
+    except HelipadError as err:
+        out, reason = None, str(err)
+    else:
+        reason = pipeline.last_rejection
+    frame.elapsed_ms = pipeline.last_elapsed_ms
+    if out is None:
+        frame.rejection = Rejection('detection', reason)
+    else:
+        frame.estimate = Estimate.from_result(out)
+    return frame, msg
+
+
 def _progress(done: int, total: int, t0: float) -> None:
+    if done % 10 and done != total:
+        return
     width = 30
     frac = done / max(total, 1)
     bar = '#' * int(frac * width) + '-' * (width - int(frac * width))
@@ -261,87 +421,70 @@ def _progress(done: int, total: int, t0: float) -> None:
 
 
 class _OutputBag:
-    """The input bag's messages plus the node's pose topics, same storage format."""
+    """The input bag's messages plus the node's pose topics (MCAP, rosbag2 version 9)."""
 
-    def __init__(self, path: Path, reader) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import get_typestore, Stores
-
-        if path.exists():
-            import shutil
+    def __init__(self, path: Path, reader: Any) -> None:
+        if path.is_dir():
             shutil.rmtree(path)
-        self.typestore = get_typestore(Stores.ROS2_JAZZY)
-        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self.writer.open()
-        self.conns: dict = {}
-        for c in reader.connections:
-            if c.topic in (POSE_TOPIC, POSE_COV_TOPIC, CAMERA_POSE_TOPIC):
-                continue
-            self.conns[c.id] = self.writer.add_connection(
-                c.topic, c.msgtype, msgdef=c.msgdef.data if c.msgdef else None,
-                rihs01=c.digest if getattr(c, 'digest', '').startswith('RIHS01') else None,
-                typestore=None if c.msgdef else self.typestore)
-        T = 'geometry_msgs/msg/'
-        self.pose = self.writer.add_connection(POSE_TOPIC, T + 'PoseStamped',
-                                               typestore=self.typestore)
-        self.cov = self.writer.add_connection(POSE_COV_TOPIC, T + 'PoseWithCovarianceStamped',
-                                              typestore=self.typestore)
-        self.cam = self.writer.add_connection(CAMERA_POSE_TOPIC, T + 'PoseStamped',
-                                              typestore=self.typestore)
+        elif path.exists():
+            raise ReplayError(f'{path} exists and is not a bag folder')
+        self.bag = bags.BagWriter(path)
+        try:
+            self.conns = {c.id: self.bag.add_like(c, reader) for c in reader.connections
+                          if c.topic not in OUTPUT_TOPICS}
+            T = 'geometry_msgs/msg/'
+            self.pose = self.bag.add(POSE_TOPIC, T + 'PoseStamped')
+            self.cov = self.bag.add(POSE_COV_TOPIC, T + 'PoseWithCovarianceStamped')
+            self.cam = self.bag.add(CAMERA_POSE_TOPIC, T + 'PoseStamped')
+        except Exception:
+            self.bag.close()
+            raise
 
-    def copy(self, conn, timestamp: int, raw: bytes) -> None:
+    def copy(self, conn: Any, timestamp: int, raw: bytes) -> None:
         out = self.conns.get(conn.id)
         if out is not None:
-            self.writer.write(out, timestamp, raw)
+            self.bag.write_raw(out, timestamp, raw)
 
-    def poses(self, timestamp: int, header, result, config: PipelineConfig) -> None:
-        T = self.typestore.types
-        Header = T['std_msgs/msg/Header']
-        vehicle_header = Header(stamp=header.stamp, frame_id=config.vehicle_frame)
-
-        def pose(R, t):
-            qx, qy, qz, qw = quaternion_from_matrix(R)
-            return T['geometry_msgs/msg/Pose'](
-                position=T['geometry_msgs/msg/Point'](x=float(t[0]), y=float(t[1]),
-                                                      z=float(t[2])),
-                orientation=T['geometry_msgs/msg/Quaternion'](x=qx, y=qy, z=qz, w=qw))
-        vp = pose(result.vehicle_rotation, result.vehicle_position)
-        msgs = [
-            (self.pose, T['geometry_msgs/msg/PoseStamped'](header=vehicle_header, pose=vp),
-             'geometry_msgs/msg/PoseStamped'),
-            (self.cov, T['geometry_msgs/msg/PoseWithCovarianceStamped'](
-                header=vehicle_header, pose=T['geometry_msgs/msg/PoseWithCovariance'](
-                    pose=vp, covariance=result.vehicle_covariance.ravel().astype(np.float64))),
-             'geometry_msgs/msg/PoseWithCovarianceStamped'),
-            (self.cam, T['geometry_msgs/msg/PoseStamped'](
-                header=Header(stamp=header.stamp, frame_id=header.frame_id),
-                pose=pose(result.detection.rotation, result.detection.position)),
-             'geometry_msgs/msg/PoseStamped'),
-        ]
-        for conn, msg, kind in msgs:
-            self.writer.write(conn, timestamp, self.typestore.serialize_cdr(msg, kind))
+    def poses(self, timestamp: int, header: Any, est: Estimate, config: PipelineConfig) -> None:
+        """Write the node's three pose messages for one frame, stamped like its image."""
+        stamp = bags.stamp_ns(header)
+        vehicle = bags.header(stamp, config.vehicle_frame)
+        fields = PoseFields.from_matrix(est.vehicle_rotation, est.vehicle_position)
+        self.bag.write(self.pose, timestamp, bags.pose_stamped(vehicle, fields))
+        self.bag.write(self.cov, timestamp, bags.pose_with_covariance_stamped(
+            vehicle, fields, est.vehicle_covariance))
+        self.bag.write(self.cam, timestamp, bags.pose_stamped(
+            bags.header(stamp, header.frame_id),
+            PoseFields.from_matrix(est.camera_rotation, est.camera_position)))
 
     def close(self) -> None:
-        self.writer.close()
+        self.bag.close()
+
+
+# Reporting ------------------------------------------------------------------------------------
+
+CSV_COLUMNS = ['stamp_ns', 'detected', 'elapsed_ms', 'rms_px', 'cam_x', 'cam_y', 'cam_z',
+               'veh_x', 'veh_y', 'veh_z', 'veh_qx', 'veh_qy', 'veh_qz', 'veh_qw', 'true_x',
+               'true_y', 'true_z', 'position_error_m', 'orientation_error_deg', 'rejection',
+               'truth_rejection']
 
 
 def _write_csv(result: ReplayResult, path: Path) -> None:
-    cols = ['stamp_ns', 'detected', 'elapsed_ms', 'rms_px', 'cam_x', 'cam_y', 'cam_z',
-            'veh_x', 'veh_y', 'veh_z', 'veh_qx', 'veh_qy', 'veh_qz', 'veh_qw', 'true_x',
-            'true_y', 'true_z', 'position_error_m', 'orientation_error_deg', 'rejection']
+    nan3, nan4 = [math.nan] * 3, [math.nan] * 4
     with open(path, 'w', newline='') as fh:
         w = csv.writer(fh)
-        w.writerow(cols)
+        w.writerow(CSV_COLUMNS)
         for r in result.frames:
-            cam = r.camera_position if r.camera_position is not None else [math.nan] * 3
-            veh = r.vehicle_position if r.vehicle_position is not None else [math.nan] * 3
-            q = quaternion_from_matrix(r.vehicle_rotation) if r.vehicle_rotation is not None \
-                else [math.nan] * 4
-            tru = r.truth_position if r.truth_position is not None else [math.nan] * 3
-            w.writerow([r.stamp_ns, int(r.detected), f'{r.elapsed_ms:.3f}', f'{r.rms_px:.4f}',
+            e = r.estimate
+            cam = e.camera_position if e is not None else nan3
+            veh = e.vehicle_position if e is not None else nan3
+            q = quaternion_from_matrix(e.vehicle_rotation) if e is not None else nan4
+            tru = r.truth.position if r.truth is not None else nan3
+            rms = e.rms_px if e is not None else math.nan
+            w.writerow([r.stamp_ns, int(r.detected), f'{r.elapsed_ms:.3f}', f'{rms:.4f}',
                         *[f'{v:.5f}' for v in (*cam, *veh, *q, *tru)],
                         f'{r.position_error:.5f}', f'{r.orientation_error_deg:.4f}',
-                        r.rejection])
+                        str(r.rejection or ''), str(r.truth_rejection or '')])
 
 
 def write_report(result: ReplayResult, out_dir: Path) -> dict:
@@ -351,34 +494,33 @@ def write_report(result: ReplayResult, out_dir: Path) -> dict:
     s = result.summary()
     (out_dir / 'summary.json').write_text(json.dumps(s, indent=2))
     (out_dir / 'summary.txt').write_text(format_summary(s))
-    det = [r for r in result.frames if r.detected and r.truth_position is not None]
-    rng = np.array([np.linalg.norm(r.truth_position) for r in det])
-    perr = np.array([100 * relative_position_error(r.camera_position, r.truth_position)
-                     for r in det])
-    tilt = np.array([view_tilt_deg(r.truth_rotation) for r in det])
+    det = [r for r in result.frames if r.detected and r.truth is not None]
+    rng = np.array([np.linalg.norm(r.truth.position) for r in det])
+    perr = np.array([100 * r.relative_position_error for r in det])
+    tilt = np.array([view_tilt_deg(r.truth.rotation) for r in det])
     oerr = np.array([r.orientation_error_deg for r in det])
     plot(out_dir / 'position_error_vs_range.png', [('estimate', rng, perr, 'o')],
          'Position error vs range', 'range (m)', 'position error (% of range)')
     plot(out_dir / 'orientation_error_vs_tilt.png', [('estimate', tilt, oerr, 'o')],
          'Orientation error vs tilt (modulo 180 deg)', 'tilt (deg)', 'orientation error (deg)')
     t0 = result.frames[0].stamp_ns if result.frames else 0
-    all_truth = [r for r in result.frames if r.truth_position is not None]
+    all_truth = [r for r in result.frames if r.truth is not None]
     tt = np.array([(r.stamp_ns - t0) * 1e-9 for r in all_truth])
     te = np.array([(r.stamp_ns - t0) * 1e-9 for r in det])
     series = []
     for k, axis in enumerate('xyz'):
-        series.append((f'true {axis}', tt, np.array([r.truth_position[k] for r in all_truth]),
+        series.append((f'true {axis}', tt, np.array([r.truth.position[k] for r in all_truth]),
                        '-', k))
     for k, axis in enumerate('xyz'):
-        series.append((f'estimated {axis}', te, np.array([r.camera_position[k] for r in det]),
-                       'o', k))
+        series.append((f'estimated {axis}', te,
+                       np.array([r.estimate.camera_position[k] for r in det]), 'o', k))
     plot(out_dir / 'trajectory.png', series, 'Landing site in the camera frame',
          'time (s)', 'position (m)', size=(820, 460))
     return s
 
 
 def format_summary(s: dict) -> str:
-    """Return a readable table of a replay summary."""
+    """Format a replay summary as a readable table."""
     rows = [
         ('frames', f'{s["frames"]}'),
         ('detections', f'{s["detections"]} ({100 * s["detection_ratio"]:.1f} %)'),
@@ -389,69 +531,7 @@ def format_summary(s: dict) -> str:
         ('time per frame, median / p95', f'{s["ms_per_frame_median"]:.1f} / '
                                          f'{s["ms_per_frame_p95"]:.1f} ms'),
     ]
+    if s.get('messages_skipped'):
+        rows.append(('messages skipped', f'{s["messages_skipped"]} (see frames.csv)'))
     w = max(len(k) for k, _ in rows)
     return '\n'.join(f'{k:<{w}}  {v}' for k, v in rows) + '\n'
-
-
-# Realtime ---------------------------------------------------------------------------------------
-
-def _ros_type(msgtype: str):
-    import importlib
-    pkg, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
-
-
-def replay_realtime(bag: str | Path, rate: float = 1.0, loop: bool = False,
-                    node: Any = None, spin: Any = None, clock: bool = True) -> int:
-    """Publish the bag's messages with their recorded timing; returns messages published.
-
-    Args:
-        bag: the rosbag2 folder.
-        rate: the speed factor (2 = twice as fast as recorded).
-        loop: start over at the end, until shutdown.
-        node: an rclpy node to publish from (one is made in the default context otherwise).
-        spin: called between messages with the time to wait (seconds), e.g. to spin an
-            executor in-process; by default the process sleeps.
-        clock: also publish ``/clock`` with the recorded time (for ``use_sim_time``).
-    """
-    from rclpy.qos import qos_profile_sensor_data
-    from rclpy.serialization import deserialize_message
-    from rosgraph_msgs.msg import Clock
-
-    if rate <= 0:
-        raise ReplayError('--rate must be > 0')
-    reader = _open_reader(Path(bag))
-    pubs = {}
-    clock_pub = node.create_publisher(Clock, '/clock', 10) if clock else None
-    sent = 0
-    try:
-        for c in reader.connections:
-            qos = qos_profile_sensor_data if c.msgtype.startswith('sensor_msgs') else 10
-            pubs[c.id] = (node.create_publisher(_ros_type(c.msgtype), c.topic, qos),
-                          _ros_type(c.msgtype))
-        wait = spin or time.sleep
-        while True:
-            first = None
-            start = time.monotonic()
-            for conn, timestamp, raw in reader.messages():
-                if first is None:
-                    first = timestamp
-                due = start + (timestamp - first) * 1e-9 / rate
-                while (delay := due - time.monotonic()) > 0:
-                    wait(min(delay, 0.05))
-                if clock_pub is not None:
-                    msg = Clock()
-                    msg.clock.sec, msg.clock.nanosec = divmod(timestamp, 1_000_000_000)
-                    clock_pub.publish(msg)
-                pub, cls = pubs[conn.id]
-                pub.publish(deserialize_message(bytes(raw), cls))
-                sent += 1
-            if not loop:
-                break
-    finally:
-        reader.close()
-        for pub, _ in pubs.values():
-            node.destroy_publisher(pub)
-        if clock_pub is not None:
-            node.destroy_publisher(clock_pub)
-    return sent
