@@ -139,10 +139,13 @@ def test_oversized_png_is_not_decoded_before_the_check(tmp_path, files):
     """
     _, cam, _ = files
     big = _png_declaring(tmp_path / 'big.png', 20000, 20000)
-    code = ('import resource, sys\n'
+    # VmHWM: this process's own peak (getrusage's ru_maxrss would include the parent's RSS
+    # at fork time: Linux keeps it across exec).
+    code = ('import sys\n'
             'from helipad_pose.tools.cli import main\n'
             'rc = main(sys.argv[1:])\n'
-            'print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n'
+            'status = open("/proc/self/status").read()\n'
+            'print(status.split("VmHWM:")[1].split()[0])\n'
             'sys.exit(rc)\n')
     p = subprocess.run([sys.executable, '-c', code, 'detect', str(big), '--camera-info',
                         str(cam), '--json'], capture_output=True, text=True, timeout=120)
