@@ -115,6 +115,24 @@ class Rig:
                 return True
         return False
 
+    def targets_from_poses(self, n, p_flu=None, age=0.0, state=None, attempts=None):
+        """Publish poses one at a time until ``n`` LANDING_TARGETs have arrived; returns them.
+
+        Each pose waits (bounded) for its target rather than for a fixed time, and the next
+        is at least 60 ms later (the default 20 Hz rate limit). On a busy machine a pose can
+        age past ``max_age_s`` before it is handled: it is dropped (counted) and another is
+        sent, up to ``attempts`` (3 n) poses in all.
+        """
+        targets = lambda: self.ap.of_type('LANDING_TARGET')  # noqa: E731
+        for _ in range(attempts or 3 * n):
+            if len(targets()) >= n:
+                break
+            before, sent_at = len(targets()), time.monotonic()
+            self.pose(P_FLU if p_flu is None else p_flu, age=age)
+            self.spin(3.0, until=lambda: len(targets()) > before, state=state)
+            self.spin(max(0.0, 0.06 - (time.monotonic() - sent_at)), state=state)
+        return targets()
+
     def linked(self, state=None):
         assert self.spin(10.0, until=self.bridge.link_up, state=state), \
             'bridge never heard the autopilot'
@@ -227,12 +245,16 @@ def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
         cmds = [c for c in rig.ap.of_type('COMMAND_LONG')
                 if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
         assert sorted(int(c.param1) for c in cmds) == [31, 32]
-        rig.spin(3.0, state=STATE)      # enough history for the rate to be fitted
-        for _ in range(10):             # images 100 ms old, as from a real pipeline
-            rig.pose(P_FLU, age=0.1)
-            rig.spin(0.1, state=STATE)
-        targets = rig.ap.of_type('LANDING_TARGET')
-        assert len(targets) >= 8, rig.bridge.counts
+
+        # Enough history for the rate to be fitted: a condition, bounded (a loaded machine
+        # delays samples, and the fit needs a few least-delayed ones).
+        def fitted():
+            fit = rig.bridge.vehicle.clock
+            return fit is not None and abs(fit.rate * clock_rate - 1.0) < 0.015
+        assert rig.spin(30.0, until=fitted, state=STATE), rig.bridge.vehicle.clock
+        # Images 100 ms old, as from a real pipeline.
+        targets = rig.targets_from_poses(10, age=0.1, state=STATE)
+        assert len(targets) >= 10, rig.bridge.counts
         for m in targets:
             assert m.frame == mavlink.MAV_FRAME_LOCAL_NED and m.position_valid == 1
             assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
@@ -272,11 +294,9 @@ def test_px4_local_ned_refuses_non_finite_vehicle_state(kind):
     try:
         rig.linked(state=STATE)
         rig.each_spin = _bad_state_sender(rig, kind)
-        rig.spin(0.5, state=STATE)
-        for _ in range(5):
-            rig.pose(P_FLU, age=0.05)
-            rig.spin(0.1, state=STATE)
-        targets = rig.ap.of_type('LANDING_TARGET')
+        assert rig.spin(10.0, until=lambda: rig.bridge.counts['bad_vehicle_state'] >= 5,
+                        state=STATE)
+        targets = rig.targets_from_poses(3, age=0.05, state=STATE)
         assert len(targets) >= 3, rig.bridge.counts
         for m in targets:
             assert all(math.isfinite(v) for v in (m.x, m.y, m.z, *m.q))
@@ -311,12 +331,13 @@ def test_a_pose_from_the_future_does_not_block_fresh_ones(rig):
     """
     rig.linked()
     future = rig.pose(P_FLU, age=-0.45)
-    rig.spin(0.1)
+    assert rig.spin(5.0, until=lambda: rig.bridge.counts['future'] == 1)
     stamps = []
-    for _ in range(5):
+    for k in range(5):
+        sent_at = time.monotonic()
         stamps.append(rig.pose(P_FLU))
-        rig.spin(0.08)
-    assert rig.spin(3.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET')) == 5)
+        assert rig.spin(5.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET')) > k)
+        rig.spin(max(0.0, 0.06 - (time.monotonic() - sent_at)))   # the 20 Hz rate limit
     sent = [m.time_usec for m in rig.ap.of_type('LANDING_TARGET')]
     assert future // 1000 not in sent
     assert sent == [s // 1000 for s in stamps]     # exact integer microseconds, in order
@@ -425,13 +446,10 @@ def test_target_system_0_locks_onto_the_first_autopilot():
     try:
         rig.linked(state=STATE)
         rig.each_spin, sock = _other_autopilot(rig, rig.bridge_address())
-        rig.spin(1.0, state=STATE)
-        for _ in range(5):
-            rig.pose(P_FLU, age=0.05)
-            rig.spin(0.1, state=STATE)
+        assert rig.spin(10.0, until=lambda: rig.bridge.counts['other_autopilots'] > 10,
+                        state=STATE)
+        targets = rig.targets_from_poses(3, age=0.05, state=STATE)
         assert rig.bridge.autopilot == (1, 1)
-        assert rig.bridge.counts['other_autopilots'] > 10
-        targets = rig.ap.of_type('LANDING_TARGET')
         assert len(targets) >= 3, rig.bridge.counts
         for m in targets:
             assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
@@ -476,12 +494,9 @@ def test_udpin_answers_the_autopilot_only():
         intruder.sendto(b'\xfd', ('127.0.0.1', port))
         sent_at = time.monotonic()
         assert rig.spin(3.0, until=lambda: rig.bridge.last_heartbeat > sent_at + 0.1)
-        for _ in range(5):
-            rig.pose(P_FLU)
-            rig.spin(0.1)
-        assert rig.spin(3.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET')) >= 3)
-        rig.spin(1.2)        # at least one more heartbeat from the bridge
-        assert rig.ap.of_type('HEARTBEAT')
+        assert len(rig.targets_from_poses(3)) >= 3
+        heartbeats = len(rig.ap.of_type('HEARTBEAT'))   # at least one more from the bridge
+        assert rig.spin(10.0, until=lambda: len(rig.ap.of_type('HEARTBEAT')) > heartbeats)
         assert _drain(intruder) == []
         # The autopilot restarts: a new source port. Once the old address has been silent
         # for heartbeat_timeout_s, the new one is answered.
@@ -559,8 +574,7 @@ def test_peer_disappears_and_comes_back(rig):
     rig.linked()
     rig.ap.close()
     rig.ap = None
-    rig.spin(4.0)
-    assert not rig.bridge.link_up()
+    assert rig.spin(15.0, until=lambda: not rig.bridge.link_up())
     rig.ap = Autopilot(rig.port)
     assert rig.spin(6.0, until=rig.bridge.link_up)
     rig.pose(P_FLU)
@@ -575,8 +589,7 @@ def test_garbage_inbound_is_ignored(rig):
         rng = np.random.default_rng(0)
         for _ in range(50):
             s.sendto(rng.integers(0, 256, 64).astype(np.uint8).tobytes(), addr)
-    rig.spin(1.0)
-    assert rig.bridge.counts['bad_inbound'] > 0
+    assert rig.spin(10.0, until=lambda: rig.bridge.counts['bad_inbound'] > 0)
     rig.pose(P_FLU)
     _wait_target(rig)
 
