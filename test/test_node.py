@@ -203,19 +203,22 @@ def test_every_encoding_and_padding(harness, encoding, pad, big_endian):
 
 
 def _diag(h):
-    assert h.spin_until(lambda: h.diags, 3.0)
+    assert h.spin_until(lambda: h.diags, 15.0)
     st = h.diags[-1].status[0]
     return st, {kv.key: kv.value for kv in st.values}
 
 
 def test_bad_input_is_rejected_and_the_node_survives(harness):
     h = harness
-    good = image_msg(FRAME.image, 'bgr8')
-    # Every frame's verdict is awaited (bounded) before the next phase: on a busy machine a
-    # frame still in the worker would otherwise be judged with the next phase's calibration
-    # and its late pose land among the bad frames.
+
+    def stamp_of(m):
+        return m.header.stamp.sec
+
+    # Each phase's frames have their own stamps (seconds 1, 2, 3, 10.., 20), and the checks
+    # are on the stamps of the poses: on a busy machine a frame of one phase may still be in
+    # the worker when the next phase starts (its late pose is not a bad frame's pose).
     # No camera_info yet.
-    h.send(good, info=False)
+    h.send(image_msg(FRAME.image, 'bgr8', stamp=(1, 0)), info=False)
     assert h.spin_until(lambda: h.node.stats.rejected >= 1, 30.0)
     assert 'no camera_info' in h.node.stats.last_rejection
     h.diags.clear()
@@ -224,15 +227,15 @@ def test_bad_input_is_rejected_and_the_node_survives(harness):
     # A zero focal length.
     bad_info = info_msg()
     bad_info.k = [0.0] * 9
-    h.send(good, info=bad_info)
+    h.send(image_msg(FRAME.image, 'bgr8', stamp=(2, 0)), info=bad_info)
     # Three verdicts by now: the first image, the bad camera_info (on receipt), and the image
     # paired with it; waiting for two let that image be judged with the next calibration.
     assert h.spin_until(lambda: 'camera_info' in h.node.stats.last_rejection
                         and h.node.stats.rejected >= 3, 30.0)
     h.node._infos.clear()
-    h.send(good, info=info_msg())   # valid calibration again: a pose, before the bad frames
-    assert h.spin_until(lambda: h.poses)
-    h.poses.clear()
+    # Valid calibration again: a pose, before the bad frames.
+    h.send(image_msg(FRAME.image, 'bgr8', stamp=(3, 0)), info=info_msg())
+    assert h.spin_until(lambda: 3 in map(stamp_of, h.poses), 30.0)
     broken = []
     m = image_msg(FRAME.image, 'bgr8')
     m.data = m.data[:1000]                                     # truncated
@@ -248,15 +251,16 @@ def test_bad_input_is_rejected_and_the_node_survives(harness):
     broken.append((m, 'zero size'))
     small = image_msg(cv2.resize(FRAME.image, (320, 240)), 'bgr8')
     broken.append((small, 'no camera_info for a 320x240'))
-    for msg, reason in broken:
+    for k, (msg, reason) in enumerate(broken):
+        msg.header.stamp.sec = 10 + k
         before = h.node.stats.rejected
         h.img_pub.publish(msg)
         assert h.spin_until(lambda: h.node.stats.rejected > before, 30.0), reason
         assert reason in h.node.stats.last_rejection
-    assert not h.poses
-    # Still alive: a good frame gives a pose.
-    h.img_pub.publish(good)
-    assert h.spin_until(lambda: h.poses)
+    # Still alive: a good frame gives a pose; none of the bad ones gave one.
+    h.img_pub.publish(image_msg(FRAME.image, 'bgr8', stamp=(20, 0)))
+    assert h.spin_until(lambda: 20 in map(stamp_of, h.poses), 30.0)
+    assert not {stamp_of(p) for p in h.poses} & set(range(10, 10 + len(broken)))
     h.diags.clear()
     _, values = _diag(h)
     assert int(values['rejected frames']) >= len(broken) + 2
