@@ -67,7 +67,7 @@ def test_descent_detections_and_accuracy(descent):
     assert det[vis == 1].mean() >= 0.97
     assert (vis == -1).sum() >= 40 and det[vis == -1].mean() >= 0.95
     close = [r for r, v in zip(result.frames, vis) if v == -1 and r.detected]
-    assert max(r.position_error / np.linalg.norm(r.truth_position) for r in close) < 0.02
+    assert max(r.relative_position_error for r in close) < 0.02
     assert max(r.orientation_error_deg for r in close) < 2.0
     assert s['detections'] >= 155                       # measured: 160
     assert s['position_error_pct_median'] < 0.2          # measured: 0.08 %
@@ -91,12 +91,12 @@ def test_final_descent_bag(tmp_path):
     assert (vis == -1).sum() >= 35
     assert all(r.detected for r in result.frames), [r.rejection for r in result.frames]
     for r in result.frames:
-        assert r.position_error <= 0.02 * np.linalg.norm(r.truth_position)
+        assert r.relative_position_error <= 0.02
         assert r.orientation_error_deg <= 2.0
     s = result.summary()
     assert s['position_error_pct_p95'] < 0.2             # measured: 0.05 %
     assert s['orientation_error_deg_p95'] < 0.3          # measured: 0.09°
-    lowest = min(np.linalg.norm(r.truth_position) for r in result.frames)
+    lowest = min(np.linalg.norm(r.truth.position) for r in result.frames)
     assert lowest == pytest.approx(1.0, abs=0.02)
 
 
