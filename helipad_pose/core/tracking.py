@@ -482,16 +482,15 @@ class Tracker:
             self.reset()
             return self._full_search(estimator, gray, stamp, reference, 'full search')
         R_p, t_p = prediction
-
-        def in_frame() -> bool:
-            return _fits_frame(estimator.camera, estimator.marker, R_p, t_p, gray.shape)
+        whole = _fits_frame(estimator.camera, estimator.marker, R_p, t_p, gray.shape)
+        searched = False
         if stamp - self._verified_stamp >= cfg.reverify_interval_s:
             found = self._full_search(estimator, gray, stamp, R_p, 're-verification')
             if found is not None:
                 if not _same_pose(found, R_p, t_p, estimator.marker):
                     self.locks_dropped += 1
                 return found
-            if in_frame():
+            if whole:
                 # The whole H should be in view and a full search does not see it: whatever
                 # the track follows, it is not trusted any longer.
                 self.locks_dropped += 1
@@ -502,8 +501,8 @@ class Tracker:
             # The H is larger than the frame: the full search cannot confirm it. Try again
             # after another interval; until then the per-frame checks decide.
             self._verified_stamp = stamp
+            searched = True
         det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg)
-        whole = in_frame()
         if isinstance(det, str) and not whole:
             # Part of the H: no full search can take over, so look once more with twice the
             # capture range (a jolt between frames), the same checks.
@@ -518,6 +517,10 @@ class Tracker:
             if found is not None:
                 self.last_mode = 'window search'
                 return self._accept(found, stamp, verified=False)
+        if searched:                 # this frame's full search already found nothing
+            self.reset()
+            self.last_rejection = f'{reason}; full search: {self.last_rejection}'
+            return None
         found = self._full_search(estimator, gray, stamp, R_p, 'full search')
         if found is None:
             self.reset()
