@@ -409,3 +409,34 @@ def test_params_file_sections_and_nesting(tmp_path):
                  'helipad_pose_node:\n  ros__parameters:\n    method: paper\n')
     assert load_params_file(f) == {'marker.height': 4.0, 'marker.width': 3.0,
                                    'method': 'paper'}
+
+
+def test_binned_images_use_the_camera_info_binning(tmp_path):
+    """Replay pairs images with camera_info as the node does: binning_x/y honoured."""
+    import cv2
+    from helipad_pose.core.image import message_to_array
+
+    def edit(topic, k, m):
+        if topic == INFO_TOPIC:
+            return _same(topic, dataclasses.replace(m, binning_x=2, binning_y=2))
+        if topic == IMAGE_TOPIC:
+            image, _ = message_to_array(m)
+            small = cv2.resize(image, (m.width // 2, m.height // 2),
+                               interpolation=cv2.INTER_AREA)
+            return _same(topic, dataclasses.replace(
+                m, width=small.shape[1], height=small.shape[0],
+                step=small.shape[1] * (small.shape[2] if small.ndim == 3 else 1),
+                data=np.ascontiguousarray(small).reshape(-1)))
+        return _same(topic, m)
+
+    src = _tiny(tmp_path)
+    full = replay_offline(src, tmp_path / 'full', progress=False, write_bag=False)
+    binned = replay_offline(_rewrite(src, tmp_path / 'binned', edit), tmp_path / 'o',
+                            progress=False, write_bag=False)
+    # Every binned frame is calibrated; the H 40 m out is too small at half resolution.
+    assert not [f for f in binned.frames if f.rejection and f.rejection.stage == 'calibration']
+    assert binned.summary()['detections'] >= 1
+    for a, b in zip(full.frames, binned.frames):
+        if b.estimate is not None:
+            pa, pb = a.estimate.camera_position, b.estimate.camera_position
+            assert np.linalg.norm(pb - pa) < 0.01 * np.linalg.norm(pa)

@@ -33,6 +33,7 @@ import numpy as np
 from . import bags
 from .decoding import decode_checked
 from ..core.camera import Camera
+from ..core.camera_info import CameraInfoStore
 from ..core.errors import HelipadError, ImageFormatError
 from ..core.evaluation import (orientation_error_deg, percentile, position_error,
                                relative_position_error, view_tilt_deg)
@@ -310,7 +311,9 @@ def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, fallback: Camera |
     """Every message in time order: copied, and images processed as they come."""
     result = ReplayResult(image_topic=topics.image, truth_topic=topics.truth)
     truths: dict[int, Truth | Rejection] = {}
-    cameras: dict[tuple[int, int], Camera] = {}
+    # The node's pairing: the camera_info of the image's stamp, else the latest of its size
+    # (roi, binning and the rectified switch honoured alike).
+    cameras = CameraInfoStore(rectified=pipeline.config.rectified)
     n_images = sum(c.msgcount for c in reader.connections if c.topic == topics.image)
     t_start = time.monotonic()
     for conn, timestamp, raw in bags.messages(reader):
@@ -366,18 +369,22 @@ def _read_truth(reader: Any, conn: Any, raw: bytes, truths: dict, skipped: list)
         truths[stamp] = Rejection('truth', f'{conn.topic} at {stamp} ns: {err}')
 
 
-def _read_camera_info(reader: Any, conn: Any, raw: bytes, cameras: dict,
+def _read_camera_info(reader: Any, conn: Any, raw: bytes, cameras: CameraInfoStore,
                       skipped: list) -> None:
     try:
         m = _deserialize(reader, conn, raw)
-        cameras[(int(m.width), int(m.height))] = Camera.from_camera_info(m)
-    except HelipadError as err:
-        # The frames it would have calibrated are rejected for want of a calibration.
+    except _Undecodable as err:
         skipped.append(Rejection('camera_info', str(err)))
+        return
+    calibration, _ = cameras.add(m, bags.stamp_ns(m.header))
+    if calibration.problem:
+        # The frames it would have calibrated are rejected for want of a calibration.
+        skipped.append(Rejection('camera_info', calibration.problem))
 
 
 def _process_image(reader: Any, conn: Any, timestamp: int, raw: bytes, pipeline: Pipeline,
-                   cameras: dict, fallback: Camera | None) -> tuple[FrameResult, Any]:
+                   cameras: CameraInfoStore, fallback: Camera | None,
+                   ) -> tuple[FrameResult, Any]:
     """One image message -> its row (and the message, for the output poses' header)."""
     try:
         msg = _deserialize(reader, conn, raw)
@@ -389,11 +396,13 @@ def _process_image(reader: Any, conn: Any, timestamp: int, raw: bytes, pipeline:
     except ImageFormatError as err:
         frame.rejection = Rejection('image', str(err))
         return frame, msg
-    camera = cameras.get((image.shape[1], image.shape[0]), fallback)
-    if camera is None:
-        frame.rejection = Rejection('calibration', f'no valid camera_info for '
-                                                   f'{image.shape[1]}x{image.shape[0]} images')
-        return frame, msg
+    try:
+        camera = cameras.lookup(frame.stamp_ns, image.shape[1], image.shape[0])
+    except ImageFormatError as err:
+        if fallback is None:
+            frame.rejection = Rejection('calibration', str(err))
+            return frame, msg
+        camera = fallback
     try:
         out = pipeline.process(image, camera, frame.stamp_ns * 1e-9, encoding)
     except HelipadError as err:
