@@ -22,8 +22,9 @@ import time
 
 from helipad_pose.tools import px4_sim
 from helipad_pose.tools.px4_sim import (bridge_command, CameraLoop, find_px4, FlightOptions,
-                                        FlightParams, node_command, precision_land, Px4Sitl,
-                                        start_process, stop_process, TruthLink)
+                                        FlightParams, LTEST_PARAMS, node_command,
+                                        precision_land, Px4Sitl, start_process, stop_process,
+                                        TruthLink)
 import numpy as np
 import pytest
 
@@ -165,8 +166,7 @@ def test_px4_angles_irlock_and_landing_target_estimator(run):
     # The estimator turns the ray into NED with the attitude and scales it by the range to
     # the ground: feed the true geometry of a pad on the ground 3 m north, 2 m west.
     sim = run.sim
-    for name, value in (('LTEST_SENS_ROT', 2), ('LTEST_SCALE_X', 1.0), ('LTEST_SCALE_Y', 1.0),
-                        ('LTEST_MODE', 1)):
+    for name, value in LTEST_PARAMS.items():
         sim.param_set(name, value)
     sim.command('landing_target_estimator', 'start')
     try:
@@ -278,18 +278,24 @@ def test_px4_local_ned_landing_target_pose_within_5cm(run):
     assert rate == pytest.approx(1.0, abs=0.02)
 
 
-def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path):
+@pytest.mark.parametrize('profile', ['px4_local_ned', 'px4_angles'])
+def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path, profile):
     """Precision-land (auto:precland) on the node's poses from the rendered camera, 6 m off.
 
     The camera renders SIH's true state; the node's poses and PX4's target are checked against
-    the truth, and the touchdown against the pad.
+    the truth, and the touchdown against the pad. With px4_angles the landing target estimator
+    makes the target from the tangents.
     """
     from helipad_pose.core.marker import HMarker
     from helipad_pose.tools.render import Scene
     from helipad_pose.tools.sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, down_extrinsics,
                                                wide_camera)
     _airborne(run)
-    run.probe.set_bridge(profile='px4_local_ned')
+    run.probe.set_bridge(profile=profile)
+    if profile == 'px4_angles':
+        for name, value in LTEST_PARAMS.items():
+            run.sim.param_set(name, value)
+        run.sim.command('landing_target_estimator', 'start')
     _hover(run, 0.5)
     here = run.truth.latest().position_ned
     pad = Pad(here[0] + 4.5, here[1] + 4.0, 0.0, yaw=0.5)
@@ -307,10 +313,12 @@ def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path):
     finally:
         loop.close()
         stop_process(node)
-    print(f'touchdown {result.touchdown_ned.round(2)} vs pad {result.pad_ned.round(2)}: '
-          f'{result.touchdown_error_m:.2f} m, {result.time_to_land_s:.0f} s, '
-          f'{result.images} images, {result.detections} detections, H last seen at '
-          f'{result.lost_height_m:.2f} m; bridge {loop.bridge_status}; PX4: {result.refusals}')
+        if profile == 'px4_angles':
+            run.sim.command('landing_target_estimator', 'stop', check=False)
+    print(f'{profile}: touchdown {result.touchdown_ned.round(2)} vs pad '
+          f'{result.pad_ned.round(2)}: {result.touchdown_error_m:.2f} m, '
+          f'{result.time_to_land_s:.0f} s, {result.images} images, {result.detections} '
+          f'detections, H last seen at {result.lost_height_m:.2f} m; bridge {loop.bridge_status}; PX4: {result.refusals}')
     track = np.array(result.track, dtype=float)
     np.savetxt(tmp_path / 'track.csv', track, delimiter=',', fmt='%.4f',
                header='wall_s,true_n,true_e,true_d,target_x_abs,target_y_abs,px4_n,px4_e,px4_d')
@@ -331,8 +339,9 @@ def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path):
     assert result.detections > 20
     # The camera and the node: the H centre within 5 cm of the truth (median over the flight).
     assert np.median(det_err[:, 1]) < 0.05
-    # What PX4 was told: the pad, within 0.3 m in its own frame.
-    assert np.nanmedian(target_error) < 0.3
+    # What PX4 was told: the pad, within 0.3 m in its own frame (0.5 m through the landing
+    # target estimator, whose filter is still settling during the approach).
+    assert np.nanmedian(target_error) < (0.3 if profile == 'px4_local_ned' else 0.5)
     # Touchdown: the issue asks for 0.5 m. PX4 SIH comes down 0.35-0.6 m from the true pad
     # centre on a lightly loaded machine and up to 1.2 m at load 14 on two cores: its landing
     # controller ends 0.3-1.2 m from its own target, and its position estimate is off the truth

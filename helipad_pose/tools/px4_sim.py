@@ -48,6 +48,12 @@ EARTH_RADIUS_M = 6371000.0  # the radius PX4's local projection uses
 _REPO = Path(__file__).resolve().parents[2]
 
 
+#: ``landing_target_estimator`` settings for the ``px4_angles`` profile: sensor x = body right,
+#: y = aft (yaw 90°), tangents unscaled, a pad that does not move.
+LTEST_PARAMS = {'LTEST_SENS_ROT': 2, 'LTEST_SCALE_X': 1.0, 'LTEST_SCALE_Y': 1.0,
+                'LTEST_MODE': 1}
+
+
 class Px4Error(HelipadError):
     """PX4 could not be started, refused a command, or did not reach a state in time."""
 
@@ -369,6 +375,17 @@ class TruthSample:
     velocity_ned: np.ndarray  # m/s
 
 
+def _bracket(samples: list, t: float) -> tuple | None:
+    """Return the ((t0, v0), (t1, v1)) samples around ``t`` (sorted by time), or None."""
+    for k in range(len(samples) - 1, 0, -1):  # the queries are recent: search from the end
+        (t0, _, v0), (t1, _, v1) = samples[k - 1], samples[k]
+        if t0 <= t <= t1:
+            return (t0, v0), (t1, v1)
+        if t1 < t:
+            return None
+    return None
+
+
 def _matrix_wxyz(q: Any) -> np.ndarray:
     """Rotation matrix of a MAVLink (w, x, y, z) quaternion."""
     from ..core.frames import matrix_from_quaternion
@@ -483,17 +500,27 @@ class TruthLink:
                                             0, msg_id, 1e6 / rate_hz, 0, 0, 0, 0, 0)
 
     def estimate_at(self, px4_time_s: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """PX4's estimated (position NED, ned_R_frd) at a PX4 time, nearest samples (<30 ms)."""
+        """Return PX4's estimate (position NED, ned_R_frd) at a PX4 time, or None.
+
+        Interpolated between the samples either side (position linearly, attitude by
+        normalised quaternion blend: 20 ms apart, a slerp is not needed); None outside them.
+        """
+        from ..core.frames import matrix_from_quaternion, quaternion_from_matrix
         with self._lock:
             pos = list(self.estimates)
             att = list(self.attitudes)
-        if not pos or not att:
+        p = _bracket(pos, px4_time_s)
+        a = _bracket(att, px4_time_s)
+        if p is None or a is None:
             return None
-        p = min(pos, key=lambda s: abs(s[0] - px4_time_s))
-        a = min(att, key=lambda s: abs(s[0] - px4_time_s))
-        if abs(p[0] - px4_time_s) > 0.03 or abs(a[0] - px4_time_s) > 0.03:
-            return None
-        return p[2], a[2]
+        (t0, p0), (t1, p1) = p
+        (u0, R0), (u1, R1) = a
+        sp = (px4_time_s - t0) / (t1 - t0) if t1 > t0 else 0.0
+        sa = (px4_time_s - u0) / (u1 - u0) if u1 > u0 else 0.0
+        q0, q1 = np.array(quaternion_from_matrix(R0)), np.array(quaternion_from_matrix(R1))
+        if q0 @ q1 < 0:
+            q1 = -q1
+        return p0 + sp * (p1 - p0), matrix_from_quaternion(q0 + sa * (q1 - q0))
 
     def reposition(self, north: float, east: float, height: float,
                    speed: float = -1.0) -> None:
@@ -810,7 +837,7 @@ def fly(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None)
     params = {**FlightParams.defaults(options.altitude).values,
               'PLD_FAPPR_ALT': options.final_approach_alt, **options.px4_params}
     if options.profile == 'px4_angles':
-        params.update(LTEST_SENS_ROT=2, LTEST_SCALE_X=1.0, LTEST_SCALE_Y=1.0, LTEST_MODE=1)
+        params.update(LTEST_PARAMS)
     elif options.profile != 'px4_local_ned':
         raise Px4Error(f'profile {options.profile!r} is not a PX4 profile '
                        '(px4_local_ned or px4_angles)')
