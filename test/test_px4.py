@@ -318,7 +318,8 @@ def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path, profile):
     print(f'{profile}: touchdown {result.touchdown_ned.round(2)} vs pad '
           f'{result.pad_ned.round(2)}: {result.touchdown_error_m:.2f} m, '
           f'{result.time_to_land_s:.0f} s, {result.images} images, {result.detections} '
-          f'detections, H last seen at {result.lost_height_m:.2f} m; bridge {loop.bridge_status}; PX4: {result.refusals}')
+          f'detections, H last seen at {result.lost_height_m:.2f} m; bridge '
+          f'{loop.bridge_status}; PX4: {result.refusals}')
     track = np.array(result.track, dtype=float)
     np.savetxt(tmp_path / 'track.csv', track, delimiter=',', fmt='%.4f',
                header='wall_s,true_n,true_e,true_d,target_x_abs,target_y_abs,px4_n,px4_e,px4_d')
