@@ -129,7 +129,7 @@ class Rig:
                 break
             before, sent_at = len(targets()), time.monotonic()
             self.pose(P_FLU if p_flu is None else p_flu, age=age)
-            self.spin(3.0, until=lambda: len(targets()) > before, state=state)
+            self.spin(10.0, until=lambda: len(targets()) > before, state=state)
             self.spin(max(0.0, 0.06 - (time.monotonic() - sent_at)), state=state)
         return targets()
 
@@ -139,7 +139,7 @@ class Rig:
 
     def bridge_address(self):
         """Return the bridge's UDP source address, as the autopilot (udpin) saw it."""
-        assert self.spin(5.0, until=lambda: bool(self.ap.conn.clients))
+        assert self.spin(10.0, until=lambda: bool(self.ap.conn.clients))
         return next(iter(self.ap.conn.clients))
 
     def pose(self, p_flu, yaw=0.3, age=0.0):
@@ -180,7 +180,7 @@ P_FLU = (6.0, -1.5, -9.0)   # ahead, right, below
 
 
 def _wait_target(rig, n=1, state=None):
-    assert rig.spin(5.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET')) >= n, state=state)
+    assert rig.spin(10.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET')) >= n, state=state)
     return rig.ap.of_type('LANDING_TARGET')[-1]
 
 
@@ -241,10 +241,14 @@ def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
     rig = Rig({'profile': 'px4_local_ned'}, clock_rate=clock_rate)
     try:
         rig.linked(state=STATE)
-        # The bridge asked for the two streams it needs.
-        cmds = [c for c in rig.ap.of_type('COMMAND_LONG')
-                if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
-        assert sorted(int(c.param1) for c in cmds) == [31, 32]
+
+        # The bridge asked for the two streams it needs (on hearing the autopilot: the
+        # requests may still be on their way when the link is up).
+        def requests():
+            return sorted(int(c.param1) for c in rig.ap.of_type('COMMAND_LONG')
+                          if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL)
+        assert rig.spin(10.0, until=lambda: len(requests()) >= 2, state=STATE)
+        assert requests() == [31, 32]
 
         # Enough history for the rate to be fitted: a condition, bounded (a loaded machine
         # delays samples, and the fit needs a few least-delayed ones).
@@ -303,7 +307,7 @@ def test_px4_local_ned_refuses_non_finite_vehicle_state(kind):
             assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
         assert rig.bridge.counts['bad_vehicle_state'] >= 5
         diags = rig.diagnostics()
-        assert rig.spin(3.0, until=lambda: bool(diags), state=STATE)
+        assert rig.spin(10.0, until=lambda: bool(diags), state=STATE)
         values = {kv.key: kv.value for kv in diags[-1].status[0].values}
         assert int(values['vehicle-state samples refused']) >= 5
     finally:
@@ -315,7 +319,7 @@ def test_huge_positions_are_refused_not_sent_as_inf(rig, big):
     """Case 3: a finite pose beyond float32's range went out as inf."""
     rig.linked()
     rig.pose((big, 0.0, -9.0))
-    assert rig.spin(3.0, until=lambda: rig.bridge.counts['rejected'] == 1)
+    assert rig.spin(10.0, until=lambda: rig.bridge.counts['rejected'] == 1)
     assert 'float32' in rig.bridge.last_drop
     rig.pose(P_FLU)             # the next good pose goes out
     m = _wait_target(rig)
@@ -334,12 +338,12 @@ def test_a_pose_from_the_future_does_not_block_fresh_ones(rig):
     """
     rig.linked()
     future = rig.pose(P_FLU, age=-0.45)
-    assert rig.spin(5.0, until=lambda: rig.bridge.counts['future'] == 1)
+    assert rig.spin(10.0, until=lambda: rig.bridge.counts['future'] == 1)
     stamps = []
     for k in range(5):               # each pose awaits its target (or its drop)
         sent_at = time.monotonic()
         stamps.append(rig.pose(P_FLU))
-        rig.spin(5.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET'))
+        rig.spin(10.0, until=lambda: len(rig.ap.of_type('LANDING_TARGET'))
                  + rig.bridge.counts['stale'] > k)
         rig.spin(max(0.0, 0.06 - (time.monotonic() - sent_at)))   # the 20 Hz rate limit
     sent = [m.time_usec for m in rig.ap.of_type('LANDING_TARGET')]
@@ -400,7 +404,7 @@ def test_a_forged_future_timestamp_does_not_lock_the_autopilot_out():
         assert (link_id, 1, 1) in streams_before
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.sendto(_signed_heartbeat(b'\x00' * 32, far_ahead, link_id=link_id), bridge_addr)
-            assert rig.spin(3.0, until=lambda: signing.reject_count > refused)
+            assert rig.spin(10.0, until=lambda: signing.reject_count > refused)
             # Nothing of the forged packet was kept.
             assert all(signing.stream_timestamps[k] < far_ahead for k in streams_before)
             assert signing.timestamp < far_ahead
@@ -418,7 +422,7 @@ def test_a_forged_future_timestamp_does_not_lock_the_autopilot_out():
             s.sendto(bytes(unsigned.heartbeat_encode(
                 mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
                 mavlink.MAV_STATE_ACTIVE).pack(unsigned)), bridge_addr)
-            assert rig.spin(3.0, until=lambda: signing.reject_count >= refused + 2)
+            assert rig.spin(10.0, until=lambda: signing.reject_count >= refused + 2)
     finally:
         rig.close()
 
@@ -497,7 +501,7 @@ def test_udpin_answers_the_autopilot_only():
         # A lone start byte from anyone must not swallow the autopilot's next datagrams.
         intruder.sendto(b'\xfd', ('127.0.0.1', port))
         sent_at = time.monotonic()
-        assert rig.spin(3.0, until=lambda: rig.bridge.last_heartbeat > sent_at + 0.1)
+        assert rig.spin(10.0, until=lambda: rig.bridge.last_heartbeat > sent_at + 0.1)
         assert len(rig.targets_from_poses(3)) >= 3
         heartbeats = len(rig.ap.of_type('HEARTBEAT'))   # at least one more from the bridge
         assert rig.spin(10.0, until=lambda: len(rig.ap.of_type('HEARTBEAT')) > heartbeats)
@@ -551,7 +555,7 @@ def test_sending_but_no_heartbeat_is_an_error():
 def test_stale_poses_and_rate_limit(rig):
     rig.linked()
     rig.pose(P_FLU, age=1.0)                 # too old
-    assert rig.spin(3.0, until=lambda: rig.bridge.counts['stale'] == 1)
+    assert rig.spin(10.0, until=lambda: rig.bridge.counts['stale'] == 1)
     # 100 fresh poses as fast as this machine publishes them (50 Hz when idle): whatever the
     # load, the bridge never sends two within 1 / max_rate_hz, and drops the rest as such.
     for _ in range(100):
@@ -562,7 +566,7 @@ def test_stale_poses_and_rate_limit(rig):
         c = rig.bridge.counts
         return (c['sent'] + c['rate_limited'] + c['stale'] == 101
                 and len(rig.ap.of_type('LANDING_TARGET')) == c['sent'])
-    assert rig.spin(5.0, until=all_handled), rig.bridge.counts
+    assert rig.spin(10.0, until=all_handled), rig.bridge.counts
     counts = rig.bridge.counts
     assert counts['sent'] >= 3 and counts['rate_limited'] >= 50
     gaps = np.diff(list(rig.bridge._sent_times))

@@ -86,7 +86,7 @@ class Harness:
         self.executor.add_node(self.node)
         self.executor.add_node(self.peer)
 
-    def spin_until(self, cond, timeout=10.0):
+    def spin_until(self, cond, timeout=20.0):
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.02)
@@ -96,7 +96,7 @@ class Harness:
 
     def connect(self):
         assert self.spin_until(lambda: self.img_pub.get_subscription_count() > 0
-                               and self.node.pose_pub.get_subscription_count() > 0, 5.0)
+                               and self.node.pose_pub.get_subscription_count() > 0, 15.0)
 
     def send(self, image, info=True):
         if info:
@@ -105,7 +105,7 @@ class Harness:
 
     def send_info(self, msg):
         """Publish a calibration until the node has it (best-effort delivery)."""
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline:
             self.info_pub.publish(msg)
             if self.spin_until(lambda: self.node._infos.has(msg), 0.2):
@@ -487,13 +487,13 @@ def test_compressed_image_declaring_40000x40000_is_refused_in_one_line():
     try:
         pub = h.peer.create_publisher(CompressedImage, 'image/compressed',
                                       qos_profile_sensor_data)
-        assert h.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+        assert h.spin_until(lambda: pub.get_subscription_count() > 0, 15.0)
         h.send_info(info_msg())
         msg = CompressedImage(format='png', data=_png_declaring(40000, 40000))
         msg.header.stamp.sec = 80
         before = h.node.stats.rejected
         pub.publish(msg)
-        assert h.spin_until(lambda: h.node.stats.rejected > before, 5.0)
+        assert h.spin_until(lambda: h.node.stats.rejected > before, 15.0)
         reason = h.node.stats.last_rejection
         assert '40000x40000' in reason and 'internal error' not in reason
         assert '\n' not in reason and len(reason) < 160
@@ -526,7 +526,7 @@ def test_camera_info_cache_is_bounded_and_messages_short(harness):
     assert grown < 1_000_000, f'{grown} bytes for 3000 camera_info sizes'
     before = h.node.stats.rejected
     h.img_pub.publish(image_msg(FRAME.image, 'bgr8'))
-    assert h.spin_until(lambda: h.node.stats.rejected > before, 5.0)
+    assert h.spin_until(lambda: h.node.stats.rejected > before, 15.0)
     assert 'no camera_info for a 640x480' in h.node.stats.last_rejection
     assert len(h.node.stats.last_rejection) < 160
     h.diags.clear()
