@@ -96,7 +96,7 @@ def test_paper_orientation_angles_eq9_11():
     assert 0 <= alpha <= np.pi
 
 
-def _sweep(seed=7, sigma=0.5):
+def _sweep(seed, sigma=0.5):
     rng = np.random.default_rng(seed)
     marker = HMarker()
     rows = []
@@ -120,13 +120,17 @@ def _sweep(seed=7, sigma=0.5):
     return np.array(rows)
 
 
-def test_noisy_corners_robust_beats_paper_in_orientation():
-    a = _sweep()
+@pytest.mark.slow
+@pytest.mark.parametrize('seed', [7, 11, 23, 101])
+def test_noisy_corners_robust_beats_paper_in_orientation(seed):
+    a = _sweep(seed)
     robust_rot, paper_rot = a[:, 2], a[:, 4]
-    assert np.isfinite(robust_rot).all()  # robust never gives up, even straight down
-    # Measured with this seed: robust median 0.41°, paper median 5.1° (and it fails outright
-    # in some near-vertical views).
-    assert np.nanmedian(robust_rot) < 0.6
+    # Robust never gives up, even straight down, or small and steep (seed 101 has a 65°, 60 m
+    # view whose vanishing-point start lies behind the camera: the homography start saves it).
+    assert np.isfinite(robust_rot).all()
+    # Measured over these seeds: robust median 0.50-0.61°, paper median 6.9-9.0° (and it fails
+    # outright in some near-vertical views).
+    assert np.nanmedian(robust_rot) < 0.7
     assert np.nanmedian(paper_rot) > 3.0
     assert np.nanmedian(robust_rot) < 0.2 * np.nanmedian(paper_rot)
     # Wherever both answer, robust is better in most views, in every tilt band.
@@ -137,9 +141,10 @@ def test_noisy_corners_robust_beats_paper_in_orientation():
     assert np.median(a[:, 3]) < 0.003
 
 
-def test_covariance_is_honest():
+@pytest.mark.parametrize('seed', [3, 7, 11])
+def test_covariance_is_honest(seed):
     """Normalised squared errors average about 6 (χ² with 6 dof) at moderate range."""
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     marker = HMarker()
     m2 = []
     for _ in range(200):
@@ -198,3 +203,13 @@ def test_marker_partly_behind_camera_raises(method):
     grid = (Xc[:, :2] / Xc[:, 2:3]).reshape(4, 4, 2)
     with pytest.raises(DegenerateGeometryError):
         estimate_pose(grid, marker, method, focal=(F, F))
+
+
+def test_homography_start_recovers_a_pose_in_front():
+    from helipad_pose.core.pose.robust import homography_pose
+    marker = HMarker()
+    R, t = look_at_pose(20.0, 50.0, 30.0)
+    Rh, th = homography_pose(marker.grid_points, _observe(marker, R, t).reshape(16, 2))
+    # Exact data: exact up to the conditioning of the (unnormalised) linear system.
+    assert rotation_angle(Rh.T @ R) < 1e-6
+    np.testing.assert_allclose(th, t, atol=1e-6 * np.linalg.norm(t))

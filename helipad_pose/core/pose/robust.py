@@ -94,6 +94,35 @@ def _reflect_normal_about_sight(R: np.ndarray, t: np.ndarray) -> np.ndarray | No
     return exp_so3(axis / s * angle) @ R
 
 
+def homography_pose(X: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return a pose (R, t) from the homography of planar points (z = 0) to normalized images.
+
+    Args:
+        X: (N, 3) marker points with z = 0, metres; N >= 4, not collinear.
+        m: (N, 2) their normalized image coordinates.
+
+    Raises:
+        DegenerateGeometryError: when the points do not determine a homography in front of the
+            camera.
+    """
+    A = np.zeros((2 * len(X), 9))
+    for k, ((x, y, _), (u, v)) in enumerate(zip(X, m)):
+        A[2 * k] = [x, y, 1, 0, 0, 0, -u * x, -u * y, -u]
+        A[2 * k + 1] = [0, 0, 0, x, y, 1, -v * x, -v * y, -v]
+    _, s, vt = np.linalg.svd(A)
+    if s[-2] < 1e-12 * s[0]:
+        raise DegenerateGeometryError('the points do not determine a homography')
+    H = vt[-1].reshape(3, 3)
+    scale = 2.0 / (np.linalg.norm(H[:, 0]) + np.linalg.norm(H[:, 1]))
+    H = H * (scale if H[2, 2] > 0 else -scale)   # in front: t_z > 0
+    if H[2, 2] <= 0:
+        raise DegenerateGeometryError('marker behind the camera')
+    r1, r2 = H[:, 0], H[:, 1]
+    U, _, Vt = np.linalg.svd(np.column_stack([r1, r2, np.cross(r1, r2)]))
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return R, H[:, 2]
+
+
 def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = None,
                 lines_b: np.ndarray | None = None,
                 focal: tuple[float, float] = (1.0, 1.0), weights: np.ndarray | None = None,
@@ -131,7 +160,10 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
     m = g.reshape(16, 2)
     t = translation_lsq(R, X, m)
     if t[2] <= 0:
-        raise DegenerateGeometryError('marker behind the camera')
+        # Small and steep (e.g. 40 px at 65° tilt), noisy vanishing points can give a rotation
+        # whose best translation lies behind the camera; the plane-to-image homography of the
+        # 16 points does not depend on them and gives a start in front.
+        R, t = homography_pose(X, m)
 
     fvec = np.asarray(focal, dtype=float)
     w_prior = np.ones(32) if weights is None else np.repeat(
