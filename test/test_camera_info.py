@@ -53,6 +53,17 @@ def test_repeats_are_not_read_again_and_changes_are_reported():
     assert store.status() == (1, False)
 
 
+def test_a_broken_calibration_is_read_and_reported_once():
+    # NaN != NaN: compared as numbers, a NaN calibration looked new on every message and was
+    # parsed, refused and logged again at the camera's rate.
+    store = CameraInfoStore()
+    bad = _info(float('nan'))
+    cal, new = store.add(bad, 1)
+    assert new and cal.camera is None and cal.problem
+    _, new = store.add(_info(float('nan')), 2)
+    assert not new
+
+
 def test_rectified_switch_rereads_what_is_stored():
     store = CameraInfoStore()
     store.add(_info(500.0, p_fx=450.0), 1)

@@ -52,9 +52,11 @@ def _fingerprint(msg: Any) -> tuple:
     # Everything from_camera_info reads: two messages with equal fingerprints give one camera.
     roi = getattr(msg, 'roi', None)
     roi_t = None if roi is None else (roi.x_offset, roi.y_offset, roi.width, roi.height)
+    # The numbers as bytes, not floats: NaN != NaN would make a broken calibration look new on
+    # every message (parsed, refused and logged again at the camera's rate).
     return (int(msg.width), int(msg.height), str(msg.distortion_model),
-            tuple(np.asarray(msg.k, float).ravel()), tuple(np.asarray(msg.d, float).ravel()),
-            tuple(np.asarray(getattr(msg, 'p', ()), float).ravel()), getattr(msg, 'binning_x', 0),
+            np.asarray(msg.k, float).tobytes(), np.asarray(msg.d, float).tobytes(),
+            np.asarray(getattr(msg, 'p', ()), float).tobytes(), getattr(msg, 'binning_x', 0),
             getattr(msg, 'binning_y', 0), roi_t)
 
 
