@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 import socket
 
 from helipad_pose.tools import px4_sim
@@ -76,6 +75,8 @@ def test_find_px4_takes_an_explicit_path_or_the_environment(tmp_path, monkeypatc
     assert find_px4(fake) == fake.resolve()
     monkeypatch.setenv(px4_sim.ENV_VAR, str(fake))
     assert find_px4() == fake.resolve()
-    # An explicit wrong path is not silently replaced by the environment's.
+    # An explicit wrong path or variable is not silently replaced by another.
     assert find_px4(tmp_path / 'nowhere') is None
-    assert 'HELIPAD_PX4' in px4_sim.missing_reason(Path('/nowhere'))
+    monkeypatch.setenv(px4_sim.ENV_VAR, str(tmp_path / 'nowhere'))
+    assert find_px4() is None
+    assert 'nowhere' in px4_sim.missing_reason() and 'HELIPAD_PX4' in px4_sim.missing_reason()

@@ -58,29 +58,32 @@ class Px4Error(HelipadError):
     """PX4 could not be started, refused a command, or did not reach a state in time."""
 
 
+def _candidates(path: str | os.PathLike | None) -> list[Path]:
+    if path:
+        return [Path(path).expanduser()]
+    if os.environ.get(ENV_VAR):
+        return [Path(os.environ[ENV_VAR]).expanduser()]
+    found = [Path.cwd().parent / 'shared' / 'px4', _REPO.parent / 'shared' / 'px4']
+    return list(dict.fromkeys(found))  # once each when the two are the same folder
+
+
 def find_px4(path: str | os.PathLike | None = None) -> Path | None:
     """Return the PX4 SITL install (the folder with ``bin/px4`` and ``etc/``), or None.
 
-    Looked up in this order: ``path``, ``$HELIPAD_PX4``, ``../shared/px4`` beside the repository.
+    ``path``, else ``$HELIPAD_PX4``, else ``../shared/px4`` beside the current directory or
+    this source tree; an explicit path or variable that is wrong is not replaced by a default.
     """
-    candidates = [path] if path else []
-    if os.environ.get(ENV_VAR):
-        candidates.append(os.environ[ENV_VAR])
-    candidates.append(_REPO.parent / 'shared' / 'px4')
-    for c in candidates:
-        p = Path(c).expanduser()
+    for p in _candidates(path):
         if (p / 'bin' / 'px4').is_file() and (p / 'etc' / 'init.d-posix' / 'rcS').is_file():
             return p.resolve()
-        if path and c == path:
-            return None  # an explicit path that is wrong is not silently replaced
     return None
 
 
 def missing_reason(path: str | os.PathLike | None = None) -> str:
-    """Why :func:`find_px4` found nothing (for a skip message or an error)."""
-    where = path or os.environ.get(ENV_VAR) or str(_REPO.parent / 'shared' / 'px4')
-    return (f'PX4 SITL not found at {where}: set {ENV_VAR} (or --px4) to a PX4 SITL build '
-            'with bin/px4 and etc/init.d-posix/rcS')
+    """Say why :func:`find_px4` found nothing (for a skip message or an error)."""
+    where = ', '.join(str(c) for c in _candidates(path))
+    return (f'PX4 SITL not found (looked at {where}): give --px4 DIR or set {ENV_VAR} to a '
+            'PX4 SITL build with bin/px4 and etc/init.d-posix/rcS')
 
 
 def _udp_free(port: int) -> bool:
