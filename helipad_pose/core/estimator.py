@@ -122,17 +122,23 @@ class Estimator:
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
         """Return the best detection in ``image``, or None.
 
+        Small or thin-stroked outlines are retraced only when no H was found as traced (the
+        search for every H is :meth:`process_all`).
+
         Raises:
             ImageFormatError: for images that cannot be interpreted.
         """
-        found = self.process_all(image, encoding, reference_rotation)
+        found = self.process_all(image, encoding, reference_rotation, exhaustive=False)
         return found[0] if found else None
 
     def process_all(self, image: np.ndarray, encoding: str | None = None,
-                    reference_rotation: np.ndarray | None = None) -> list[Detection]:
-        """Return every H detected in ``image``, best first."""
+                    reference_rotation: np.ndarray | None = None,
+                    exhaustive: bool = True) -> list[Detection]:
+        """Return every H detected in ``image``, best first (``exhaustive=False``: stop
+        refining outlines once one H is found)."""
         t0 = time.perf_counter()
-        detections = self.find_all(self.prepare(image, encoding), reference_rotation)
+        detections = self.find_all(self.prepare(image, encoding), reference_rotation,
+                                   exhaustive)
         self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
         return detections
 
@@ -152,14 +158,17 @@ class Estimator:
                 f'{cam.width}x{cam.height}')
         return gray
 
-    def find_all(self, gray: np.ndarray,
-                 reference_rotation: np.ndarray | None = None) -> list[Detection]:
-        """Every H in a grey image from :meth:`prepare` (a full search), best first."""
+    def find_all(self, gray: np.ndarray, reference_rotation: np.ndarray | None = None,
+                 exhaustive: bool = True) -> list[Detection]:
+        """Every H in a grey image from :meth:`prepare` (a full search), best first.
+
+        ``exhaustive=False`` skips the fine pass (retraces, the narrow-window regions) once
+        the coarse pass has found an H."""
         rejections: list[Rejection] = []
         self.last_times = StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
                                      lambda c: self._verify(c, reference_rotation),
-                                     times=self.last_times)
+                                     times=self.last_times, exhaustive=exhaustive)
         detections.sort(key=lambda d: -d.score)
         if detections:
             self.last_rejection = ''

@@ -24,6 +24,10 @@ class DetectorConfig:
         threshold_offset: grey levels above/below the local mean that count as H (raised on
             busy ground to 1.5 × the fine-scale noise).
         min_contrast: smallest H-to-background step at the edges, grey levels.
+        small_window_px: a second, fine pass thresholds against the mean over this window
+            (full-image pixels): small H's whose local mean over the wide window is dominated
+            by a white sheet or a pad around them (thin strokes that do not stand out).
+        small_max_px: regions of the fine pass larger than this are left to the wide pass.
 
     Shape (stage 2):
         retrace_below_px: outlines smaller than this *at the scale they were traced at* are
@@ -55,10 +59,12 @@ class DetectorConfig:
     window_fraction: float = 0.25
     threshold_offset: float = 6.0
     min_contrast: float = 12.0
+    small_window_px: float = 41.0
+    small_max_px: float = 120.0
     retrace_below_px: float = 90.0
     min_solidity: float = 0.12
     max_solidity: float = 0.85
-    outline_fit_px: float = 1.5
+    outline_fit_px: float = 2.0
     outline_fit_fraction: float = 0.04
     min_edge_support: float = 0.5
     refine_iterations: int = 3

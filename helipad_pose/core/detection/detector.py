@@ -12,9 +12,10 @@ from ..camera import Camera
 from ..marker import HMarker
 from .checks import check_candidate
 from .config import DetectorConfig
-from .lines import fit_marker_lines
+from .edges import edge_points
+from .lines import lines_from_edges
 from .regions import Roi, find_regions
-from .results import Candidate, MarkerLines, Rejection, StageTimes
+from .results import Candidate, MarkerLines, Region, Rejection, StageTimes
 from .shape import grid_to_corners, h_outlines
 
 
@@ -31,19 +32,28 @@ def refine_candidate(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     outline_px = camera.ideal_to_pixels(outline)
     fit: MarkerLines | None = None
     poly = outline
-    with times.stage('lines'):
-        for _ in range(cfg.refine_iterations):
-            new = fit_marker_lines(gray, camera, poly, cfg)
-            if isinstance(new, Rejection):
-                if fit is None:
-                    return new
+    for it in range(cfg.refine_iterations):
+        # The first pass only has to correct the traced corners: half the profiles do.
+        with times.stage('edges'):
+            edges = edge_points(gray, camera, poly, 3.0 if it == 0 else 1.5)
+        if edges is None or edges.support < cfg.min_edge_support:
+            if fit is not None:
                 break
-            fit = new
-            corners = camera.normalized_to_ideal(grid_to_corners(fit.grid))
-            moved = float(np.abs(corners - poly).max())
-            poly = corners
-            if moved < 0.05:
-                break
+            support = 0.0 if edges is None else edges.support
+            return Rejection('edges', 'edge_support',
+                             f'edge support {support:.2f} below {cfg.min_edge_support:.2f}')
+        with times.stage('lines'):
+            new = lines_from_edges(edges, camera)
+        if isinstance(new, Rejection):
+            if fit is None:
+                return new
+            break
+        fit = new
+        corners = camera.normalized_to_ideal(grid_to_corners(fit.grid))
+        moved = float(np.abs(corners - poly).max())
+        poly = corners
+        if moved < 0.05:
+            break
     with times.stage('checks'):
         return check_candidate(fit, camera, marker, cfg, outline_px)
 
@@ -52,7 +62,8 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
                     config: DetectorConfig = DetectorConfig(),
                     rejections: list[Rejection] | None = None,
                     accept: Callable[[Candidate], Any] | None = None,
-                    roi: Roi | None = None, times: StageTimes | None = None) -> list[Any]:
+                    roi: Roi | None = None, times: StageTimes | None = None,
+                    exhaustive: bool = True) -> list[Any]:
     """All H candidates in a greyscale image that pass the shape, edge and cross-ratio checks.
 
     Args:
@@ -65,6 +76,8 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
             keep for it. When one tracing of a region fails it, the next is tried.
         roi: search only this window (x0, y0, x1, y1), full-image pixels.
         times: if given, accumulates the time per stage.
+        exhaustive: look for every H. When False, the fine pass (retracing small and
+            self-intersecting outlines) is skipped once the coarse pass has found an H.
 
     Returns:
         What ``accept`` kept (by default the candidates), largest region first; a region is
@@ -78,31 +91,54 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
     times.regions += len(regions)
     tried = 0
     centres: list[np.ndarray] = []
-    for region in regions:
-        outlines = h_outlines(region, camera, model, gray, config)
-        while True:
-            with times.stage('shape'):
-                poly = next(outlines, None)
-            if poly is None:
-                break
-            centre = poly.mean(axis=0)
-            span = float(np.max(np.ptp(poly, axis=0)))
-            if any(np.linalg.norm(centre - c) < 0.1 * span for c in centres):
-                break
-            tried += 1
-            if tried > config.max_candidates:
-                return found
-            times.shapes += 1
-            result = refine_candidate(gray, camera, poly, marker, config, times)
-            if not isinstance(result, Rejection) and accept is not None:
-                with times.stage('verify'):
-                    result = accept(result)
-            if isinstance(result, Rejection):
-                if rejections is not None:
-                    rejections.append(result)
-                continue
-            centres.append(centre)
-            found.append(result)
-            times.accepted += 1
+    # Coarse to fine: every region as traced first; then, only when that found nothing or
+    # when every H is wanted, retraces (small or self-intersecting traces) and the small
+    # regions a narrow local-mean window brings out (thin strokes on a white sheet).
+    for fine in (False, True):
+        if fine and found and not exhaustive:
             break
+        if fine:
+            with times.stage('regions'):
+                small = [r for r in find_regions(gray, config, roi, config.small_window_px)
+                         if r.span_px <= config.small_max_px and not _seen(r, regions)]
+            times.regions += len(small)
+            todo = [(r, True) for r in regions] + [(r, f) for r in small for f in (False, True)]
+        else:
+            todo = [(r, False) for r in regions]
+        for region, retrace in todo:
+            with times.stage('shape'):
+                outlines = list(h_outlines(region, camera, model, gray, config, retrace))
+            for poly in outlines:
+                centre = poly.mean(axis=0)
+                span = float(np.max(np.ptp(poly, axis=0)))
+                if any(np.linalg.norm(centre - c) < 0.1 * span for c in centres):
+                    break
+                tried += 1
+                if tried > config.max_candidates:
+                    return found
+                times.shapes += 1
+                result = refine_candidate(gray, camera, poly, marker, config, times)
+                if not isinstance(result, Rejection) and accept is not None:
+                    with times.stage('verify'):
+                        result = accept(result)
+                if isinstance(result, Rejection):
+                    if rejections is not None:
+                        rejections.append(result)
+                    continue
+                centres.append(centre)
+                found.append(result)
+                times.accepted += 1
+                break
     return found
+
+
+def _seen(region: Region, others: list[Region]) -> bool:
+    """Whether ``others`` holds (nearly) the same outline: same bounding box within 10 %."""
+    lo, hi = region.points.min(axis=0), region.points.max(axis=0)
+    for o in others:
+        if abs(o.span_px - region.span_px) <= 0.1 * region.span_px:
+            olo, ohi = o.points.min(axis=0), o.points.max(axis=0)
+            if np.abs(olo - lo).max() <= 0.1 * region.span_px and \
+                    np.abs(ohi - hi).max() <= 0.1 * region.span_px:
+                return True
+    return False

@@ -19,6 +19,9 @@ from .results import EdgeSamples
 #: length is the stroke it borders; the cross arm's two sides border the cross-arm thickness.
 LEG_ENDS = (0, 4, 6, 10)
 _SIDE_STROKE = {1: (0, 10), 9: (0, 10), 11: (0, 10), 3: (4, 6), 5: (4, 6), 7: (4, 6)}
+#: Shortest reach of a profile on either side of the edge, pixels: a blurred edge needs about
+#: this much to show both plateaus (thin strokes of small H's would otherwise give none).
+MIN_REACH_PX = 1.5
 #: Samples per profile (odd: the middle one lies on the outline).
 N_PROFILE = 33
 
@@ -33,32 +36,37 @@ def profile_reach(outline: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, 
     reach_in, reach_out = np.empty(12), np.empty(12)
     for k in range(12):
         if k in LEG_ENDS:
-            # Along the leg inside; outside, other markings (the circle) may be close.
-            reach_in[k], reach_out[k] = 0.8 * stroke[k], 0.4 * stroke[k]
+            # Inside, the profile runs along the leg (up to its inner edge's length, which
+            # ends at the cross arm); outside, other markings (the circle) may be close.
+            reach_in[k] = 0.8 * max(stroke[k], min(length[k - 1], length[(k + 1) % 12]))
+            reach_out[k] = 0.4 * stroke[k]
         elif k in (2, 8):
             reach_in[k] = reach_out[k] = 0.4 * crossbar
         else:
             reach_in[k] = reach_out[k] = 0.4 * min(stroke[j] for j in _SIDE_STROKE[k])
-    return np.clip(reach_in, 1.0, 10.0), np.clip(reach_out, 1.0, 10.0)
+    return np.clip(reach_in, MIN_REACH_PX, 10.0), np.clip(reach_out, MIN_REACH_PX, 10.0)
 
 
-def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray) -> EdgeSamples | None:
+def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
+                spacing_px: float = 1.5) -> EdgeSamples | None:
     """Sub-pixel edge points (ideal pixels) along each of the 12 sides of ``outline``.
+
+    All profiles of the candidate are built, read (one remap) and analysed as one array.
 
     Args:
         gray: (H, W) float32, the full raw image.
         camera: its calibration (profiles are read at their distorted positions).
         outline: (12, 2) ideal pixels, OUTLINE order.
+        spacing_px: distance between neighbouring profiles along a side (at least 3, at most
+            60 per side).
 
     Returns:
         The edge samples, or None when the profiles show no consistent polarity.
     """
     n_prof = N_PROFILE
-    nxt = np.roll(outline, -1, axis=0)
-    seg = nxt - outline
-    length = np.linalg.norm(seg, axis=1)
+    seg = np.roll(outline, -1, axis=0) - outline
+    length = np.sqrt(np.einsum('ij,ij->i', seg, seg))
     reach_in, reach_out = profile_reach(outline, length)
-    unit = np.linspace(-1.0, 1.0, n_prof)
     tangents = seg / np.maximum(length[:, None], 1e-9)
     # Profile directions. For a loop with negative signed area (y down), (-ty, tx) points out
     # of the H.
@@ -71,62 +79,55 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray) -> EdgeSa
         n = np.linalg.norm(along)
         if n > 1e-9 and along @ normals[k] > 0.3 * n:
             normals[k] = along / n
-    all_pts, all_idx = [], []
-    for k in range(12):
-        n_s = int(np.clip(length[k] / 1.5, 3, 60))
-        s = np.linspace(0.15, 0.85, n_s)
-        base = outline[k] + s[:, None] * seg[k]
-        offsets = np.where(unit < 0, unit * reach_in[k], unit * reach_out[k])
-        prof = base[:, None, :] + offsets[None, :, None] * normals[k]
-        all_pts.append(prof.reshape(-1, 2))
-        all_idx.append(np.full(n_s, k))
-    pts_ideal = np.vstack(all_pts)
-    side = np.concatenate(all_idx)
-    raw = camera.ideal_to_pixels(pts_ideal).astype(np.float32)
+    # Profiles spread evenly over the middle 70 % of each side (corners are rounded by blur).
+    n_s = np.clip(length / spacing_px, 3, 60).astype(np.int64)
+    side = np.repeat(np.arange(12), n_s)
+    first = np.repeat(np.cumsum(n_s) - n_s, n_s)
+    s = 0.15 + 0.7 * (np.arange(len(side)) - first) / np.maximum(n_s[side] - 1, 1)
+    base = outline[side] + s[:, None] * seg[side]
+    unit = _UNIT
+    offs = np.where(unit < 0, unit * reach_in[side][:, None], unit * reach_out[side][:, None])
+    pts_ideal = base[:, None, :] + offs[:, :, None] * normals[side][:, None, :]
+    raw = camera.ideal_to_pixels(pts_ideal.reshape(-1, 2)).astype(np.float32)
     vals = cv2.remap(gray, raw[:, 0].reshape(-1, n_prof), raw[:, 1].reshape(-1, n_prof),
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    finite = np.isfinite(vals).all(axis=1)
     # Plateau levels as medians of each half's outer part: robust to another marking (the
     # circle) entering the far end of a profile.
     q = n_prof // 3
-    inside = np.median(vals[:, :q], axis=1)     # negative offsets: interior side
-    outside = np.median(vals[:, -q:], axis=1)
-    step = outside - inside
-    sign = -np.sign(np.nanmedian(step))   # +1: the H is brighter than its surroundings
+    inside = np.partition(vals[:, :q], q // 2, axis=1)[:, q // 2]   # interior side
+    outside = np.partition(vals[:, -q:], q // 2, axis=1)[:, q // 2]
+    step = np.where(finite, outside - inside, np.nan)
+    sign = -np.sign(np.nanmedian(step)) if finite.any() else 0.0
     if sign == 0 or not np.isfinite(sign):
         return None
     level = 0.5 * (inside + outside)
     # Work on profiles that rise from inside to outside: flip the bright-H case.
     v = (vals - level[:, None]) * (-sign)
-    ok = np.isfinite(v).all(axis=1) & (np.abs(step) > 0) & (np.sign(step) == -sign)
+    ok = finite & (np.abs(step) > 0) & (np.sign(step) == -sign)
     # The first crossing of zero from the inside (v < 0 -> v >= 0).
     neg = v < 0
     cross_idx = np.argmax(~neg, axis=1)
-    ok &= cross_idx > 0
-    ok &= neg[:, :1].ravel()
+    ok &= (cross_idx > 0) & neg[:, 0]
     # Reject profiles that cross back (another edge within the window).
-    after = np.where(np.arange(n_prof)[None, :] >= cross_idx[:, None], neg, False)
-    ok &= ~after.any(axis=1)
+    ok &= ~(neg & (_INDEX[None, :] >= cross_idx[:, None])).any(axis=1)
     ci = np.clip(cross_idx, 1, n_prof - 1)
     r = np.arange(len(v))
     v0, v1 = v[r, ci - 1], v[r, ci]
     with np.errstate(divide='ignore', invalid='ignore'):
         frac = np.where(np.abs(v1 - v0) > 1e-9, -v0 / (v1 - v0), 0.5)
-    offs = np.where(unit[None, :] < 0, unit[None, :] * reach_in[side][:, None],
-                    unit[None, :] * reach_out[side][:, None])
     off = offs[r, ci - 1] + frac * (offs[r, ci] - offs[r, ci - 1])
     step = np.abs(step)
     # Edge width: the distance over which a clean profile stays within the middle 80 % of its
     # step (the 10-90 % rise), summed over the samples' spacing.
-    spacing = np.gradient(offs, axis=1)
-    band = np.abs(v) < 0.4 * step[:, None]
-    width = np.sum(band * spacing, axis=1)
+    spacing = np.where(unit < 0, reach_in[side][:, None], reach_out[side][:, None]) * _DU
+    width = np.sum((np.abs(v) < 0.4 * step[:, None]) * spacing, axis=1)
     width_px = float(np.median(width[ok])) if ok.any() else 0.0
-    base = pts_ideal.reshape(-1, n_prof, 2)[:, n_prof // 2]
     edge = base + off[:, None] * normals[side]
-    per_side, per_contrast = [], []
-    for k in range(12):
-        sel = ok & (side == k)
-        per_side.append(edge[sel])
-        per_contrast.append(step[sel])
     support = float(ok.mean()) if len(ok) else 0.0
-    return EdgeSamples(per_side, per_contrast, support, float(sign), width_px)
+    return EdgeSamples(edge[ok], side[ok], step[ok], support, float(sign), width_px)
+
+
+_UNIT = np.linspace(-1.0, 1.0, N_PROFILE)
+_DU = 2.0 / (N_PROFILE - 1)
+_INDEX = np.arange(N_PROFILE)

@@ -1,23 +1,91 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
 """Stage 3b, lines: the 8 marker lines through the edge points, each set through one
-vanishing point (the lines are parallel on the ground)."""
+vanishing point (the lines are parallel on the ground).
+
+All fits are closed-form and batched over the lines (grouped sums, 2×2 eigenproblems), not one
+small numpy call per line.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..camera import Camera
-from ..lines import fit_line, grid_from_lines
+from ..lines import grid_from_lines
 from ..marker import OUTLINE_SIDE_LINE
-from .config import DetectorConfig
-from .edges import edge_points
-from .results import MarkerLines, Rejection
+from .results import EdgeSamples, MarkerLines, Rejection
+
+#: Marker line (0-3: A1-A4, 4-7: B1-B4) of each outline side.
+SIDE_TO_LINE = np.array([(0 if s == 'A' else 4) + i for s, i in OUTLINE_SIDE_LINE])
 
 
-def fit_concurrent_lines(point_sets: list[np.ndarray],
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Lines through edge points, constrained to meet in one (vanishing) point.
+def _group_median(values: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    """Median of ``values`` per label 0..n-1 (labels with no values: NaN)."""
+    order = np.lexsort((values, labels))
+    count = np.bincount(labels, minlength=n)
+    start = np.cumsum(count) - count
+    v = values[order]
+    lo = np.clip(start + (count - 1) // 2, 0, max(len(v) - 1, 0))
+    hi = np.clip(start + count // 2, 0, max(len(v) - 1, 0))
+    out = 0.5 * (v[lo] + v[hi]) if len(v) else np.full(n, np.nan)
+    return np.where(count > 0, out, np.nan)
+
+
+def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Total-least-squares lines through labelled points, with two 3-MAD outlier passes.
+
+    Args:
+        points: (N, 2); labels: (N,) line index 0..n-1 of each point.
+
+    Returns:
+        ((n, 3) lines (a, b, c) with a² + b² = 1, (n,) RMS point-line distances of the points
+        each was fitted to, (N,) mask of the points kept), or None if a line has fewer than 3.
+    """
+    keep = np.ones(len(points), bool)
+    active = np.ones(n, bool)
+    for _ in range(2):
+        lab = labels[keep]
+        p = points[keep]
+        cnt = np.bincount(lab, minlength=n).astype(float)
+        if (cnt < 3).any():
+            return None
+        mx = np.bincount(lab, p[:, 0], n) / cnt
+        my = np.bincount(lab, p[:, 1], n) / cnt
+        dx, dy = p[:, 0] - mx[lab], p[:, 1] - my[lab]
+        sxx = np.bincount(lab, dx * dx, n)
+        sxy = np.bincount(lab, dx * dy, n)
+        syy = np.bincount(lab, dy * dy, n)
+        # The normal is the minor axis of the scatter: 90° from the major axis' angle.
+        theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        nx, ny = -np.sin(theta), np.cos(theta)
+        d = dx * nx[lab] + dy * ny[lab]
+        mad = _group_median(np.abs(d), lab, n) * 1.4826 + 0.05
+        inlier = np.abs(d) <= 3.0 * mad[lab]
+        n_in = np.bincount(lab, inlier, n)
+        # A line stops pruning when all its points agree or too few would be left.
+        prune = active & (n_in < cnt) & (n_in >= 3)
+        if _ == 0:
+            rms = np.sqrt(np.bincount(lab, d * d, n) / cnt)
+            lines = np.stack([nx, ny, -(nx * mx + ny * my)], axis=1)
+        else:
+            upd = active
+            rms = np.where(upd, np.sqrt(np.bincount(lab, d * d, n) / cnt), rms)
+            lines = np.where(upd[:, None], np.stack([nx, ny, -(nx * mx + ny * my)], axis=1),
+                             lines)
+        drop = np.zeros(len(points), bool)
+        drop[np.flatnonzero(keep)[~inlier & prune[lab]]] = True
+        keep &= ~drop
+        active = prune
+        if not active.any():
+            break
+    return lines, rms, keep
+
+
+def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
+                         free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Four lines through edge points, constrained to meet in one (vanishing) point.
 
     The lines of set A (or B) are parallel on the ground, so their images are concurrent
     (or parallel: a vanishing point at infinity, which the homogeneous form handles). Fitting
@@ -27,32 +95,30 @@ def fit_concurrent_lines(point_sets: list[np.ndarray],
     total-least-squares line through it.
 
     Args:
-        point_sets: four (N_k, 2) arrays of edge points, ideal pixels.
+        points: (N, 2) edge points, ideal pixels; labels: (N,) line 0-3 of each.
+        free: (4, 3) the lines fitted one by one to the same points.
 
     Returns:
-        ((4, 3) concurrent lines with a² + b² = 1, (4,) their RMS point-line distances (px),
-        (4, 3) the unconstrained per-line fits), or None if a line has too few points.
+        ((4, 3) concurrent lines with a² + b² = 1, (4,) their RMS point-line distances (px)).
     """
-    free, kept = [], []
-    for pts in point_sets:
-        fit = fit_line(pts)
-        if fit is None:
-            return None
-        free.append(fit[0])
-        kept.append(fit[2])
     # Hartley normalisation keeps the small eigenproblems well conditioned.
-    allp = np.vstack(kept)
-    c = allp.mean(axis=0)
-    scale = np.sqrt(2.0) / max(float(np.sqrt(np.mean(np.sum((allp - c) ** 2, axis=1)))), 1e-9)
+    c = points.mean(axis=0)
+    rel = points - c
+    scale = np.sqrt(2.0) / max(float(np.sqrt(np.mean(np.einsum('ij,ij->i', rel, rel)))), 1e-9)
+    pn = rel * scale
     T = np.array([[scale, 0.0, -scale * c[0]], [0.0, scale, -scale * c[1]], [0.0, 0.0, 1.0]])
-    Tinv_t = np.linalg.inv(T).T
-    P = [np.column_stack([(p - c) * scale, np.ones(len(p))]) for p in kept]
-    L = np.array([Tinv_t @ ln for ln in free])
+    L = free @ np.linalg.inv(T)                           # l' = T^-T l, as rows
     L /= np.linalg.norm(L[:, :2], axis=1, keepdims=True)
-    cent = np.array([p[:, :2].mean(axis=0) for p in P])
-    n_pts = np.array([len(p) for p in P], dtype=float)
-    extent = np.array([max(float(np.ptp((p[:, :2] - m) @ np.array([-ln[1], ln[0]]))), 1e-6)
-                       for p, m, ln in zip(P, cent, L)])
+    cnt = np.bincount(labels, minlength=4).astype(float)
+    cent = np.stack([np.bincount(labels, pn[:, 0], 4), np.bincount(labels, pn[:, 1], 4)],
+                    axis=1) / cnt[:, None]
+    # Extent of each line's points along it (its lever for the direction).
+    t = (pn[:, 0] - cent[labels, 0]) * -L[labels, 1] + (pn[:, 1] - cent[labels, 1]) * L[labels, 0]
+    t_min = np.full(4, np.inf)
+    t_max = np.full(4, -np.inf)
+    np.minimum.at(t_min, labels, t)
+    np.maximum.at(t_max, labels, t)
+    extent = np.maximum(t_max - t_min, 1e-6)
     w = np.ones(4)
     v = np.zeros(3)
     for _ in range(2):
@@ -61,27 +127,29 @@ def fit_concurrent_lines(point_sets: list[np.ndarray],
         # var(l·v) = σ²/n (offset) + σ² 12/(n L²) |lever|² (direction), σ common to all lines
         lever = v[None, :2] - cent * v[2]
         along = np.abs(lever[:, 0] * -L[:, 1] + lever[:, 1] * L[:, 0])
-        var = v[2] ** 2 / n_pts + 12.0 * along ** 2 / (n_pts * extent ** 2)
+        var = v[2] ** 2 / cnt + 12.0 * along ** 2 / (cnt * extent ** 2)
         w = 1.0 / np.maximum(var, 1e-18)
     # Lines through v: l = B x with B spanning v's orthogonal complement.
     _, _, vt = np.linalg.svd(v.reshape(1, 3))
     B = vt[1:].T                                          # (3, 2)
-    Nrm = B[:2].T @ B[:2]                                  # x^T Nrm x = a² + b²
-    lines, rms = [], []
-    for p in P:
-        q = p @ B                                          # (N, 2)
-        M = q.T @ q
-        # min xᵀMx subject to xᵀNx = 1: the generalised eigenvector of the smallest value.
-        evals, evecs = np.linalg.eig(np.linalg.solve(Nrm, M))
-        x = np.real(evecs[:, int(np.argmin(np.real(evals)))])
-        ln = B @ x
-        ln /= np.linalg.norm(ln[:2])
-        lo = T.T @ ln                                      # back to ideal pixels
-        lo /= np.linalg.norm(lo[:2])
-        lines.append(lo)
-        d = p @ ln / scale
-        rms.append(float(np.sqrt(np.mean(d ** 2))))
-    return np.array(lines), np.array(rms), np.array(free)
+    q = pn @ B[:2] + B[2]                                 # (N, 2): [x y 1] @ B
+    M = np.empty((4, 2, 2))
+    M[:, 0, 0] = np.bincount(labels, q[:, 0] * q[:, 0], 4)
+    M[:, 0, 1] = M[:, 1, 0] = np.bincount(labels, q[:, 0] * q[:, 1], 4)
+    M[:, 1, 1] = np.bincount(labels, q[:, 1] * q[:, 1], 4)
+    # min xᵀMx subject to xᵀNx = 1 (N: a² + b² of the line): with N = C Cᵀ, the smallest
+    # eigenvector y of C⁻¹ M C⁻ᵀ gives x = C⁻ᵀ y; all four lines in one batched eigh.
+    Nrm = B[:2].T @ B[:2]
+    Ci = np.linalg.inv(np.linalg.cholesky(Nrm))
+    _, vecs = np.linalg.eigh(Ci @ M @ Ci.T)
+    x = vecs[:, :, 0] @ Ci                                # rows: C⁻ᵀ y
+    ln = x @ B.T                                          # (4, 3) normalized-frame lines
+    ln /= np.linalg.norm(ln[:, :2], axis=1, keepdims=True)
+    d = (pn @ ln[:, :2].T)[np.arange(len(pn)), labels] + ln[labels, 2]
+    rms = np.sqrt(np.bincount(labels, d * d, 4) / cnt) / scale
+    lo = ln @ T                                           # back to ideal pixels: Tᵀ l
+    lo /= np.linalg.norm(lo[:, :2], axis=1, keepdims=True)
+    return lo, rms
 
 
 def ideal_lines_to_normalized(lines: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -91,28 +159,22 @@ def ideal_lines_to_normalized(lines: np.ndarray, K: np.ndarray) -> np.ndarray:
     return ln / np.linalg.norm(ln[:, :2], axis=1, keepdims=True)
 
 
-def fit_marker_lines(gray: np.ndarray, camera: Camera, outline: np.ndarray,
-                     cfg: DetectorConfig) -> MarkerLines | Rejection:
-    """One pass of edge sampling and line fitting around a 12-vertex outline (ideal pixels)."""
-    edges = edge_points(gray, camera, outline)
-    if edges is None or edges.support < cfg.min_edge_support:
-        support = 0.0 if edges is None else edges.support
-        return Rejection('edges', 'edge_support',
-                         f'edge support {support:.2f} below {cfg.min_edge_support:.2f}')
-    groups: dict[tuple[str, int], list[np.ndarray]] = {}
-    for k, key in enumerate(OUTLINE_SIDE_LINE):
-        groups.setdefault(key, []).append(edges.per_side[k])
-    fitted = {}
-    for name in 'AB':
-        fit = fit_concurrent_lines([np.vstack(groups[(name, i)]) for i in range(4)])
-        if fit is None:
-            return Rejection('lines', 'too_few_points',
-                             f'too few edge points on a line of set {name}')
-        fitted[name] = (ideal_lines_to_normalized(fit[0], camera.K),
-                        ideal_lines_to_normalized(fit[2], camera.K), fit[1])
+def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Rejection:
+    """The 8 marker lines through a candidate's edge points."""
+    labels = SIDE_TO_LINE[edges.side]
+    free = fit_lines(edges.points, labels, 8)
+    if free is None:
+        return Rejection('lines', 'too_few_points', 'too few edge points on a marker line')
+    free_lines, _, kept = free
+    pts, lab = edges.points[kept], labels[kept]
+    in_a = lab < 4
+    lines_a, rms_a = fit_concurrent_lines(pts[in_a], lab[in_a], free_lines[:4])
+    lines_b, rms_b = fit_concurrent_lines(pts[~in_a], lab[~in_a] - 4, free_lines[4:])
+    K = camera.K
+    na, nb = ideal_lines_to_normalized(lines_a, K), ideal_lines_to_normalized(lines_b, K)
     try:
-        grid = grid_from_lines(fitted['A'][0], fitted['B'][0])
+        grid = grid_from_lines(na, nb)
     except ArithmeticError:
         return Rejection('lines', 'no_intersection', 'fitted lines do not intersect')
-    return MarkerLines(fitted['A'][0], fitted['B'][0], fitted['A'][1], fitted['B'][1], grid,
-                       fitted['A'][2], fitted['B'][2], edges)
+    return MarkerLines(na, nb, ideal_lines_to_normalized(free_lines[:4], K),
+                       ideal_lines_to_normalized(free_lines[4:], K), grid, rms_a, rms_b, edges)

@@ -59,51 +59,110 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     # A light smoothing keeps sensor noise from breaking the threshold into speckle (which
     # also costs the contour tracer dearly); edges are measured on the unsmoothed image later.
     smooth = cv2.GaussianBlur(search, (5, 5), 1.0)
-    mean = cv2.blur(smooth, (k, k), borderType=cv2.BORDER_REFLECT)
-    diff = smooth - mean
+    diff = smooth - local_mean(smooth, k)
     # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
     # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
-    fine = smooth[::2, ::2] - cv2.blur(smooth[::2, ::2], (9, 9))
-    sigma = 1.4826 * float(np.median(np.abs(fine[::3, ::3])))
+    half = smooth[::2, ::2]
+    fine = np.abs(half[::3, ::3] - cv2.blur(half, (9, 9))[::3, ::3]).ravel()
+    sigma = 1.4826 * float(np.partition(fine, len(fine) // 2)[len(fine) // 2])
     offset = max(cfg.threshold_offset, 1.5 * sigma)
-    binaries = []
-    if cfg.polarity in ('auto', 'light'):
-        binaries.append(((diff > offset).astype(np.uint8), 1))
-    if cfg.polarity in ('auto', 'dark'):
-        binaries.append(((diff < -offset).astype(np.uint8), -1))
     min_span = cfg.min_size_px / scale
     peak = max(2.5 * offset, cfg.min_contrast)
-    # Edge strength, grey levels per pixel; an H's outline is a step of at least min_contrast
-    # spread by blur over a few pixels.
-    grad = cv2.magnitude(cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3),
-                         cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)) / 8.0
+    # Edge strength, grey levels per pixel (Sobel / 8), read only where it is needed: an H's
+    # outline is a step of at least min_contrast spread by blur over a few pixels, well above
+    # the typical gradient of the ground.
+    grid = _sobel_magnitude_grid(smooth, 6).ravel()
     min_grad = max(0.12 * cfg.min_contrast,
-                   3.0 * float(np.median(grad[::4, ::4])))
+                   3.0 * float(np.partition(grid, len(grid) // 2)[len(grid) // 2]))
     out = []
     origin = np.array([x0, y0], dtype=np.float64)
-    for b, sign in binaries:
+    for sign, cmp in ((1, cv2.CMP_GT), (-1, cv2.CMP_LT)):
+        if cfg.polarity == ('dark' if sign > 0 else 'light'):
+            continue
+        binary = cv2.compare(diff, sign * offset, cmp)
         # The H is a region of one of the two masks (bright H: the bright mask), possibly
         # inside a hole of another (a ring around it): outer boundaries at every depth.
-        contours, hierarchy = cv2.findContours(b, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        contours, hierarchy = cv2.findContours(binary, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
         if hierarchy is None:
             continue
-        outer = hierarchy[0][:, 3] < 0
-        for c, is_outer in zip(contours, outer):
-            if not is_outer or len(c) < 10:
-                continue
-            x, y, bw, bh = cv2.boundingRect(c)
-            if max(bw, bh) < min_span or bw >= sw - 1 or bh >= sh - 1:
-                continue
-            # A marking stands well clear of the threshold, and its outline is a sharp step
-            # all round; texture that merely crosses the threshold has neither.
-            if np.abs(diff[y:y + bh, x:x + bw]).max() < peak:
-                continue
-            pts_i = c.reshape(-1, 2)
-            if float(grad[pts_i[:, 1], pts_i[:, 0]].mean()) < min_grad:
+        for pts_i, span, (bx, by, bw, bh) in _plausible(contours, hierarchy[0], min_span,
+                                                         sw, sh, smooth, min_grad):
+            # A marking stands well clear of the threshold; texture that merely crosses the
+            # threshold does not.
+            lo, hi, _, _ = cv2.minMaxLoc(diff[by:by + bh, bx:bx + bw])
+            if max(-lo, hi) < peak:
                 continue
             pts = pts_i.astype(np.float64)
             # Pyramid pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
             out.append(Region(pts * scale + (scale - 1) / 2.0 + origin, sign, scale,
-                              max(bw, bh) * scale))
+                              span * scale))
     out.sort(key=lambda r: -len(r.points))
     return out
+
+
+def local_mean(img: np.ndarray, k: int) -> np.ndarray:
+    """Mean over a k×k window (reflected borders). Large windows are averaged on a 4× smaller
+    copy and interpolated back: the mean of a wide window is smooth, and this costs a tenth."""
+    f = 4 if k >= 48 and min(img.shape) >= 64 else 1
+    if f == 1:
+        return cv2.blur(img, (k, k), borderType=cv2.BORDER_REFLECT)
+    h, w = img.shape
+    small = cv2.resize(img, (w // f, h // f), interpolation=cv2.INTER_AREA)
+    kk = max(3, k // f) | 1
+    mean = cv2.blur(small, (kk, kk), borderType=cv2.BORDER_REFLECT)
+    return cv2.resize(mean, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def sobel_magnitude_at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """|Sobel gradient| / 8 (grey levels per pixel) of ``img`` at integer pixels (x, y) at
+    least one pixel inside the image."""
+    w = img.shape[1]
+    flat = img.ravel()
+    i = y * w + x
+    a, b, c = flat.take(i - w - 1), flat.take(i - w), flat.take(i - w + 1)
+    d, f = flat.take(i - 1), flat.take(i + 1)
+    g, k, m = flat.take(i + w - 1), flat.take(i + w), flat.take(i + w + 1)
+    gx = (c + 2 * f + m) - (a + 2 * d + g)
+    gy = (g + 2 * k + m) - (a + 2 * b + c)
+    return np.sqrt(gx * gx + gy * gy) / 8.0
+
+
+def _sobel_magnitude_grid(img: np.ndarray, step: int) -> np.ndarray:
+    """|Sobel gradient| / 8 on every ``step``-th pixel of every ``step``-th row (slices, no
+    gather)."""
+    def at(dy: int, dx: int) -> np.ndarray:
+        h, w = img.shape
+        return img[1 + dy:h - 1 + dy:step, 1 + dx:w - 1 + dx:step]
+    gx = (at(-1, 1) + 2 * at(0, 1) + at(1, 1)) - (at(-1, -1) + 2 * at(0, -1) + at(1, -1))
+    gy = (at(1, -1) + 2 * at(1, 0) + at(1, 1)) - (at(-1, -1) + 2 * at(-1, 0) + at(-1, 1))
+    return np.sqrt(gx * gx + gy * gy) / 8.0
+
+
+def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad):
+    """(points (N, 2) int, span, bounding box) of the outer contours that are large enough, do
+    not fill the frame, and have a sharp edge all round; tested in bulk, not one by one."""
+    lengths = np.fromiter((len(c) for c in contours), dtype=np.int64, count=len(contours))
+    keep = np.flatnonzero((hierarchy[:, 3] < 0) & (lengths >= 10))
+    if not len(keep):
+        return []
+    # Bounding boxes of all candidates at once, then the edge strength of the survivors only.
+    n = lengths[keep]
+    pts = np.concatenate([contours[i] for i in keep]).reshape(-1, 2)
+    starts = np.concatenate([[0], np.cumsum(n)[:-1]])
+    lo = np.minimum.reduceat(pts, starts, axis=0)
+    size = np.maximum.reduceat(pts, starts, axis=0) - lo + 1
+    span = size.max(axis=1)
+    ok = np.flatnonzero((span >= min_span) & (size[:, 0] < width - 1)
+                        & (size[:, 1] < height - 1))
+    if not len(ok):
+        return []
+    sel = [pts[starts[k]:starts[k] + n[k]] for k in ok]
+    cat = np.concatenate(sel)
+    # Contour pixels on the image border have no full neighbourhood: read one pixel in.
+    grad = sobel_magnitude_at(smooth, np.clip(cat[:, 0], 1, width - 2),
+                              np.clip(cat[:, 1], 1, height - 2))
+    sub_starts = np.concatenate([[0], np.cumsum(n[ok])[:-1]])
+    sharp = np.add.reduceat(grad, sub_starts) / n[ok] >= min_grad
+    return [(sel[i], int(span[k]), (int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]),
+                                     int(size[k, 1])))
+            for i, k in enumerate(ok) if sharp[i]]

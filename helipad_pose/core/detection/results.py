@@ -39,15 +39,17 @@ class EdgeSamples:
     """Sub-pixel edge points around a 12-vertex outline (stage 3).
 
     Attributes:
-        per_side: 12 arrays (N_k, 2) of edge points, ideal pixels, OUTLINE side order.
-        contrast: 12 arrays (N_k,) of the step across each edge point, grey levels.
+        points: (N, 2) edge points, ideal pixels.
+        side: (N,) the outline side (0-11, OUTLINE order) each point lies on.
+        contrast: (N,) the step across each edge point, grey levels.
         support: fraction of all profiles that found a clean edge.
         sign: +1 when the H is brighter than its surroundings, -1 when darker.
         width_px: median 10-90 % rise distance of the clean profiles (blur), pixels.
     """
 
-    per_side: list[np.ndarray]
-    contrast: list[np.ndarray]
+    points: np.ndarray
+    side: np.ndarray
+    contrast: np.ndarray
     support: float
     sign: float
     width_px: float
@@ -73,7 +75,7 @@ class MarkerLines:
     @property
     def contrast(self) -> float:
         """Median edge step, grey levels."""
-        return float(np.median(np.concatenate(self.edges.contrast)))
+        return float(np.median(self.edges.contrast))
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,8 @@ from .config import DetectorConfig
 from .results import Region
 
 _PATTERN = ''.join('C' if c else 'X' for c in OUTLINE_CONVEX)
+_IDX12 = np.arange(12)
+_PREV12, _NEXT12 = (_IDX12 - 1) % 12, (_IDX12 + 1) % 12
 
 
 def grid_to_corners(grid: np.ndarray) -> np.ndarray:
@@ -30,38 +32,54 @@ def grid_to_corners(grid: np.ndarray) -> np.ndarray:
 
 def _signed_area(p: np.ndarray) -> float:
     x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
 
 def _reduce_to(poly: np.ndarray, n: int) -> np.ndarray:
-    """Drop the least significant vertex (smallest triangle area) until ``n`` remain."""
-    p = [tuple(v) for v in poly.tolist()]
-    while len(p) > n:
-        m = len(p)
-        best, best_k = None, 0
-        for k in range(m):
-            (ax, ay), (bx, by), (cx, cy) = p[k - 1], p[k], p[(k + 1) % m]
-            area = abs((bx - ax) * (cy - ay) - (cx - ax) * (by - ay))
-            if best is None or area < best:
-                best, best_k = area, k
-        del p[best_k]
-    return np.array(p)
+    """Drop the least significant vertex (smallest triangle with its neighbours) until ``n``
+    remain; after each drop only the two neighbours' areas change."""
+    p = np.asarray(poly, dtype=np.float64)
+    m = len(p)
+    if m <= n:
+        return p
+    alive = np.ones(m, bool)
+    idx = np.arange(m)
+    prev, nxt = (idx - 1) % m, (idx + 1) % m
+
+    def area(k: int) -> float:
+        a, b, c = p[prev[k]], p[k], p[nxt[k]]
+        return abs((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]))
+
+    q, r = p[prev], p[nxt]
+    areas = np.abs((p[:, 0] - q[:, 0]) * (r[:, 1] - q[:, 1])
+                   - (r[:, 0] - q[:, 0]) * (p[:, 1] - q[:, 1]))
+    for _ in range(m - n):
+        k = int(np.argmin(np.where(alive, areas, np.inf)))
+        alive[k] = False
+        a, c = prev[k], nxt[k]
+        nxt[a], prev[c] = c, a
+        areas[a], areas[c] = area(a), area(c)
+    return p[alive]
 
 
 def retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | None:
-    """The same region traced again on a 4× upsampled crop, thresholded between the region and
-    its surroundings: a smooth, sub-pixel outline for small markers whose strokes are only a
-    few pixels wide. Full-image pixels in and out."""
-    x, y, bw, bh = cv2.boundingRect(contour.astype(np.int32).reshape(-1, 1, 2))
-    m = max(3, int(0.25 * max(bw, bh)))
+    """The same region traced again on an upsampled full-resolution crop, thresholded between
+    the region and its surroundings: a smooth, sub-pixel outline for small markers whose
+    strokes are only a few pixels wide. Full-image pixels in and out."""
+    x, y, bw, bh = cv2.boundingRect(np.round(contour).astype(np.int32).reshape(-1, 1, 2))
+    span = max(bw, bh)
+    m = max(3, int(0.25 * span))
     x0, y0 = max(x - m, 0), max(y - m, 0)
     x1, y1 = min(x + bw + m, gray.shape[1]), min(y + bh + m, gray.shape[0])
-    k = 4
+    # About 360 traced pixels across the H: 4× for the smallest, less for larger ones.
+    k = int(np.clip(np.ceil(360.0 / max(span, 1)), 2, 4))
     crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)
     crop = crop if sign > 0 else -crop
     # The surroundings fill most of the crop (median); thin, blurred strokes never reach the
     # marking's full level, so cut a third of the way from the surroundings to the extreme.
-    bg, fg = np.percentile(crop[::3, ::3], (50, 99))
+    sample = crop[::3, ::3].ravel()
+    part = np.partition(sample, (len(sample) // 2, int(0.99 * (len(sample) - 1))))
+    bg, fg = part[len(sample) // 2], part[int(0.99 * (len(sample) - 1))]
     binary = (crop > bg + 0.35 * (fg - bg)).astype(np.uint8)
     contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
@@ -78,22 +96,26 @@ def retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | No
     return (best.reshape(-1, 2).astype(np.float64) + 0.5) / k - 0.5 + [x0, y0]
 
 
-def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool:
-    """Cheap tests on a closed outline (pixels): solidity, two facing bays, a 4-6 sided hull."""
+def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
+    """Cheap tests on a closed outline (pixels): solidity, two facing bays, a 4-6 sided hull.
+
+    Returns None when the trace intersects itself (thin, blurred strokes) and cannot be
+    judged: a finer trace may still be an H.
+    """
     ci = np.round(contour).astype(np.int32).reshape(-1, 1, 2)
     area = abs(cv2.contourArea(ci))
     if area < 20:
         return False
+    hull_idx = cv2.convexHull(ci, returnPoints=False)
+    hull = ci[hull_idx.ravel()]
+    solidity = area / max(cv2.contourArea(hull), 1e-9)
+    if not cfg.min_solidity <= solidity <= cfg.max_solidity:
+        return False
     try:
-        hull_idx = cv2.convexHull(ci, returnPoints=False)
-        hull = ci[hull_idx.ravel()]
-        solidity = area / max(cv2.contourArea(hull), 1e-9)
-        if not cfg.min_solidity <= solidity <= cfg.max_solidity:
-            return False
         # An H has exactly two deep bays in its convex hull (the gaps between the legs).
         defects = cv2.convexityDefects(ci, hull_idx)
-    except cv2.error:  # self-intersecting traces of thin regions
-        return False
+    except cv2.error:  # a self-intersecting trace
+        return None
     if defects is None or len(defects) < 2:
         return False
     d = defects.reshape(-1, 4)
@@ -115,9 +137,9 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool:
 
 
 def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarray | None,
-               cfg: DetectorConfig) -> Iterator[np.ndarray]:
+               cfg: DetectorConfig, fine: bool = False) -> Iterator[np.ndarray]:
     """12-vertex H outlines (ideal pixels, :data:`OUTLINE_GRID_INDEX` order) of a region, if it
-    is H-shaped: one per tracing (the small-marker retrace after the coarse one), best first.
+    is H-shaped.
 
     One of the two symmetric starts is returned; the caller resolves the 180° ambiguity.
 
@@ -125,52 +147,63 @@ def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarr
         region: a traced outline (stage 1).
         camera: to undistort the outline, so that the H's edges are straight.
         model: (12, 2) the marker's outline in its plane (:meth:`HMarker.polygon`).
-        gray: the full image, for retracing small markers (None: no retrace).
+        gray: the full image, for retracing (None: no retrace).
         cfg: detector settings.
+        fine: False: the outline as traced. True: the region traced again on an upsampled
+            full-resolution crop, for regions small *at the scale they were traced at* (a
+            90 px H in a halved 1280×720 frame was traced at 45 px) and for traces that
+            intersect themselves; nothing for the others.
     """
-    contour = region.points
-    if not _looks_like_h(contour, cfg):
+    verdict = _looks_like_h(region.points, cfg)
+    if verdict is False:
         return
-    x, y, bw, bh = cv2.boundingRect(np.round(contour).astype(np.int32).reshape(-1, 1, 2))
-    span = max(bw, bh)
-    c32 = contour.astype(np.float32).reshape(-1, 1, 2)
+    if not fine:
+        if verdict:
+            out = _outline_from_trace(region.points, camera, model, cfg)
+            if out is not None:
+                yield out
+        return
+    if gray is None or (verdict and region.traced_span_px >= cfg.retrace_below_px):
+        return
+    finer = retrace(gray, region.points, region.sign)
+    # A trace that could not be judged must pass the shape test retraced.
+    if finer is not None and (verdict or _looks_like_h(finer, cfg)):
+        out = _outline_from_trace(finer, camera, model, cfg)
+        if out is not None:
+            yield out
 
-    def traces() -> Iterator[np.ndarray]:
-        yield c32
-        # Small markers: a finer tracing, made only if the coarse one did not serve.
-        if gray is not None and span < cfg.retrace_below_px:
-            finer = retrace(gray, contour, region.sign)
-            if finer is not None:
-                yield finer.astype(np.float32).reshape(-1, 1, 2)
 
+def _outline_from_trace(trace: np.ndarray, camera: Camera, model: np.ndarray,
+                        cfg: DetectorConfig) -> np.ndarray | None:
+    """The best homography-fitted 12-gon of one trace (pixels), ideal pixels, or None."""
+    lo, hi = trace.min(axis=0), trace.max(axis=0)
+    span = float(np.max(hi - lo))
+    c32 = trace.astype(np.float32).reshape(-1, 1, 2)
     # Simplify in raw pixels (cheap), then undistort only the vertices: the sub-pixel stage
     # re-measures every edge, so the vertices need only be close. Noise and blur make the right
     # tolerance uncertain, so several are tried; each labelled 12-gon is scored by how well one
     # homography maps the marker's outline onto it, and is replaced by that projected outline.
     base_eps = max(1.0, 0.01 * span)
-    for trace in traces():
-        best, best_err = None, max(cfg.outline_fit_px, cfg.outline_fit_fraction * span)
-        seen = set()
-        for factor in (1.0, 2.0, 0.6, 3.0, 1.5, 0.4):
-            poly = cv2.approxPolyDP(trace, base_eps * factor, True)
-            if not 12 <= len(poly) <= 24 or len(poly) in seen:
-                continue
-            seen.add(len(poly))
-            ordered = label_outline(
-                _reduce_to(camera.pixels_to_ideal(poly.reshape(-1, 2)), 12))
-            if ordered is None:
-                continue
-            fitted, err = fit_outline(model, ordered)
-            if fitted is not None and err < best_err:
-                best, best_err = fitted, err
-        if best is not None:
-            yield best
+    best, best_err = None, max(cfg.outline_fit_px, cfg.outline_fit_fraction * span)
+    seen = set()
+    for factor in (1.0, 2.0, 0.6, 3.0, 1.5, 0.4, 0.25):
+        poly = cv2.approxPolyDP(c32, base_eps * factor, True)
+        if not 12 <= len(poly) <= 32 or len(poly) in seen:
+            continue
+        seen.add(len(poly))
+        ordered = label_outline(_reduce_to(camera.pixels_to_ideal(poly.reshape(-1, 2)), 12))
+        if ordered is None:
+            continue
+        fitted, err = fit_outline(model, ordered)
+        if fitted is not None and err < best_err:
+            best, best_err = fitted, err
+    return best
 
 
 def fit_outline(model: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """The marker outline mapped onto a labelled 12-gon by a least-squares homography, and the
-    RMS distance (px) between the two."""
-    H, _ = cv2.findHomography(model.astype(np.float64), poly.astype(np.float64), 0)
+    """The marker outline mapped onto a labelled 12-gon by a least-squares homography (DLT on
+    normalised points, closed form), and the RMS distance (px) between the two."""
+    H = homography_dlt(model, poly)
     if H is None:
         return None, np.inf
     hp = np.column_stack([model, np.ones(len(model))]) @ H.T
@@ -180,17 +213,43 @@ def fit_outline(model: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray | None,
     return proj, float(np.sqrt(np.mean(np.sum((proj - poly) ** 2, axis=1))))
 
 
+def _normaliser(p: np.ndarray) -> np.ndarray:
+    c = p.mean(axis=0)
+    s = np.sqrt(2.0) / max(float(np.sqrt(np.mean(np.sum((p - c) ** 2, axis=1)))), 1e-12)
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
+    """The homography (3, 3) mapping (N, 2) ``src`` onto ``dst`` (N >= 4) in the algebraic
+    least-squares sense, Hartley-normalised; None if degenerate."""
+    Ts, Td = _normaliser(src), _normaliser(dst)
+    a = src @ Ts[:2, :2].T + Ts[:2, 2]
+    b = dst @ Td[:2, :2].T + Td[:2, 2]
+    n = len(a)
+    A = np.zeros((2 * n, 9))
+    A[0::2, 0:2], A[0::2, 2] = a, 1.0
+    A[0::2, 6:8], A[0::2, 8] = -b[:, :1] * a, -b[:, 0]
+    A[1::2, 3:5], A[1::2, 5] = a, 1.0
+    A[1::2, 6:8], A[1::2, 8] = -b[:, 1:] * a, -b[:, 1]
+    _, sv, vt = np.linalg.svd(A, full_matrices=False)
+    if sv[-2] < 1e-12 * sv[0]:
+        return None
+    Hn = vt[-1].reshape(3, 3)
+    H = np.linalg.solve(Td, Hn @ Ts)
+    return H / H[2, 2] if abs(H[2, 2]) > 1e-15 else None
+
+
 def label_outline(poly: np.ndarray) -> np.ndarray | None:
     """A 12-gon in OUTLINE order if its convex/re-entrant pattern is an H's, else None."""
     # A front-facing H, in OUTLINE order, runs counter-clockwise on screen (negative signed
     # area with y down); a loop traced the other way round is reversed.
     if _signed_area(poly) > 0:
         poly = poly[::-1]
-    prev, nxt = np.roll(poly, 1, axis=0), np.roll(poly, -1, axis=0)
+    prev, nxt = poly[_PREV12], poly[_NEXT12]
     cross = ((poly[:, 0] - prev[:, 0]) * (nxt[:, 1] - poly[:, 1])
              - (poly[:, 1] - prev[:, 1]) * (nxt[:, 0] - poly[:, 0]))
     pattern = ''.join('C' if c < 0 else 'X' for c in cross.tolist())
     shift = (pattern * 2).find(_PATTERN)
     if shift < 0:
         return None
-    return np.roll(poly, -shift, axis=0)
+    return poly[(_IDX12 + shift) % 12]
