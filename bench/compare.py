@@ -35,6 +35,7 @@ import time
 
 import cv2
 from helipad_pose import Camera, Estimator, HMarker
+from helipad_pose.core.detection import STAGES, StageTimes
 from helipad_pose.core.evaluation import orientation_error_deg, percentile, position_error
 from helipad_pose.core.frames import exp_so3
 from helipad_pose.core.pose import estimate_pose, grid_from_lines
@@ -61,21 +62,59 @@ def camera_for(size: str) -> Camera:
 
 # Scenes --------------------------------------------------------------------------------------
 
+GROUNDS = ('textured', 'cluttered')
+
+
 def _ground(cam: Camera, seed: int) -> np.ndarray:
     R, t = look_at_pose(30.0, 20.0)
     return render(cam, R, t, Scene(show_h=False, circle=False, perimeter=False,
                                    texture='asphalt'), Imaging(noise_sigma=0), seed=seed).image
 
 
-def h_scene(size: str, seed: int, tilt: float = 25.0) -> tuple[np.ndarray, Camera]:
+def _add_clutter(img: np.ndarray, centre: np.ndarray, seed: int) -> np.ndarray:
+    """Add busy ground: 200 sharp-edged blocks, bars and blobs of random grey (litter, stones,
+    tools, markings) everywhere but on the marker's own area around ``centre``."""
+    rng = np.random.default_rng(10_000 + seed)
+    out = img.astype(np.float32)
+    h, w = out.shape[:2]
+    placed = 0
+    while placed < 200:
+        x, y = rng.uniform(0, w), rng.uniform(0, h)
+        if np.hypot(x - centre[0], y - centre[1]) < 0.9 * MARKER_PX * w / 640:
+            continue
+        size = rng.uniform(3, 40, 2) * w / 640
+        box = cv2.boxPoints(((x, y), (float(size[0]), float(size[1])), rng.uniform(0, 180)))
+        if rng.random() < 0.3:
+            cv2.ellipse(out, ((x, y), (float(size[0]), float(size[1])), rng.uniform(0, 180)),
+                        float(rng.uniform(0, 255)), -1)
+        else:
+            cv2.fillPoly(out, [np.round(box).astype(np.int32)], float(rng.uniform(0, 255)))
+        placed += 1
+    return out
+
+
+def _sensor(img: np.ndarray, seed: int) -> np.ndarray:
+    """Apply the benchmark's optics and sensor: 0.8 px blur, noise 3."""
+    img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 0.8)
+    img += np.random.default_rng(seed).normal(0, 3, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def h_scene(size: str, seed: int, tilt: float = 25.0,
+            ground: str = 'textured') -> tuple[np.ndarray, Camera]:
+    """Return the H on its pad, ``MARKER_PX`` across; ``ground='cluttered'``: busy ground."""
     cam = camera_for(size)
     dist = HMarker().size * cam.fx / MARKER_PX
     R, t = look_at_pose(dist, tilt, 20.0 + seed, 0.0, (0.03, 0.02))
-    r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3), seed=seed)
-    return r.image, cam
+    if ground == 'textured':
+        r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3), seed=seed)
+        return r.image, cam
+    r = render(cam, R, t, Scene(texture='asphalt', letters=True), Imaging(), seed=seed)
+    return _sensor(_add_clutter(r.image, cam.project(t[None])[0], seed), seed), cam
 
 
-def tag_scene(size: str, seed: int, family: int, tilt: float = 25.0):
+def tag_scene(size: str, seed: int, family: int, tilt: float = 25.0,
+              ground: str = 'textured'):
     """Return a printed square tag on the same ground, the same pixel size as the H."""
     cam = camera_for(size)
     dictionary = cv2.aruco.getPredefinedDictionary(family)
@@ -92,34 +131,41 @@ def tag_scene(size: str, seed: int, family: int, tilt: float = 25.0):
     A = np.array([[s, 0, -full / 2], [0, -s, full / 2], [0, 0, 1.0]])
     Hm = cam.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
     img = _ground(cam, seed).astype(np.float32)
+    if ground == 'cluttered':
+        img = _add_clutter(img, cam.project(t[None])[0], seed)
     mask = cv2.warpPerspective(np.ones_like(sheet, np.float32), Hm, (cam.width, cam.height))
     warped = cv2.warpPerspective(sheet.astype(np.float32), Hm, (cam.width, cam.height))
     img = img * (1 - mask) + warped * mask
-    img = cv2.GaussianBlur(img, (0, 0), 0.8)
-    img += np.random.default_rng(seed).normal(0, 3, img.shape)
-    return np.clip(img, 0, 255).astype(np.uint8), cam, R, t
+    return _sensor(img, seed), cam, R, t
 
 
 # Detectors -----------------------------------------------------------------------------------
 
-def make_runner(name: str, size: str, seed: int = 0):
+def make_runner(name: str, size: str, seed: int = 0, ground: str = 'textured'):
     """(callable that detects + estimates pose on its frame, frame) for one detector."""
     if name.startswith('apriltag') and pupil_apriltags is None:
         return None, None
     if name.startswith('helipad_pose'):
-        img, _ = h_scene(size, seed)
+        img, _ = h_scene(size, seed, ground=ground)
     else:
         family = cv2.aruco.DICT_4X4_50 if name == 'aruco' else cv2.aruco.DICT_APRILTAG_36h11
-        img = tag_scene(size, seed, family)[0]
+        img = tag_scene(size, seed, family, ground=ground)[0]
     return detector_on(name, size, img), img
 
 
 def detector_on(name: str, size: str, img: np.ndarray):
-    """Return a callable running detector ``name`` (detection + pose) on ``img``."""
+    """Return a callable running detector ``name`` (detection + pose) on ``img``.
+
+    For helipad_pose it carries its ``estimator`` (per-stage times in ``last_times``).
+    """
     cam = camera_for(size)
     if name == 'helipad_pose':
         est = Estimator(cam)
-        return lambda: est.process(img)
+
+        def run_h():
+            return est.process(img)
+        run_h.estimator = est
+        return run_h
     if name == 'helipad_pose_tracking':
         return tracking_on(cam, img)
     if name == 'aruco':
@@ -179,20 +225,69 @@ def time_runner(run, repeats: int) -> tuple[float, float, bool]:
     return float(np.median(t)), float(np.percentile(t, 95)), ok
 
 
-def speed_table(repeats: int, sizes: list[str]) -> list[dict]:
+def _stage_split(run, repeats: int) -> dict[str, float]:
+    """Return the mean milliseconds per detector stage (helipad_pose only), over ``repeats`` calls."""
+    est = run.estimator
+    total = StageTimes()
+    for _ in range(repeats):
+        run()
+        total.add(est.last_times)
+    return {k: v / repeats for k, v in total.ms.items()}
+
+
+def speed_table(repeats: int, sizes: list[str], threads=(1, 0)) -> list[dict]:
+    """Time every detector per frame size and ground (median and p95 ms).
+
+    The detectors alternate frame by frame within a condition, so a load change on the machine
+    hits all of them alike.
+    """
     rows = []
-    for threads in (1, 0):
-        cv2.setNumThreads(threads if threads else -1)
+    for n_threads in threads:
+        cv2.setNumThreads(n_threads if n_threads else -1)
         for size in sizes:
-            for name in DETECTORS:
-                run, _ = make_runner(name, size)
-                if run is None:
-                    continue
-                med, p95, ok = time_runner(run, repeats)
-                rows.append({'threads': '1' if threads else 'default', 'size': size,
-                             'detector': name, 'median_ms': med, 'p95_ms': p95, 'detected': ok})
+            for ground in GROUNDS if size == '640x480' else GROUNDS[:1]:
+                runners = {}
+                for name in DETECTORS:
+                    run, _ = make_runner(name, size, ground=ground)
+                    if run is not None:
+                        runners[name] = run
+                times = {name: [] for name in runners}
+                found = {name: run() is not None for name, run in runners.items()}
+                for _ in range(repeats):
+                    for name, run in runners.items():
+                        t0 = time.perf_counter()
+                        run()
+                        times[name].append((time.perf_counter() - t0) * 1e3)
+                for name in runners:
+                    row = {'threads': '1' if n_threads else 'default', 'size': size,
+                           'ground': ground, 'detector': name,
+                           'median_ms': float(np.median(times[name])),
+                           'p95_ms': float(np.percentile(times[name], 95)),
+                           'detected': found[name]}
+                    if name == 'helipad_pose' and n_threads:
+                        row['stages_ms'] = _stage_split(runners[name], max(3, repeats // 2))
+                    rows.append(row)
     cv2.setNumThreads(-1)
     return rows
+
+
+def print_speed(rows: list[dict]) -> None:
+    """Print the speed rows: helipad_pose against ArUco, and its stage split."""
+    base = {(r['threads'], r['size'], r['ground']): r for r in rows
+            if r['detector'] == 'helipad_pose'}
+    for r in rows:
+        if r['detector'] != 'aruco':
+            continue
+        h = base[(r['threads'], r['size'], r['ground'])]
+        split = ' '.join(f'{k} {v:.2f}' for k, v in h.get('stages_ms', {}).items())
+        track = [t for t in rows if t['detector'] == 'helipad_pose_tracking'
+                 and (t['threads'], t['size'], t['ground']) == (r['threads'], r['size'],
+                                                                 r['ground'])]
+        if track:
+            split += f'; tracking / aruco {track[0]["median_ms"] / r["median_ms"]:.2f}
+        print(f'{r["threads"]:>7} {r["size"]:>9} {r["ground"]:>9}: helipad_pose '
+              f'{h["median_ms"]:6.2f} ms, aruco {r["median_ms"]:6.2f} ms, ratio '
+              f'{h["median_ms"] / r["median_ms"]:.2f}   [{split}]')
 
 
 def peak_memory(name: str, size: str) -> float | None:
@@ -318,28 +413,48 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
              '', '## Speed: detection + pose per frame', '',
              f'The marker spans about {MARKER_PX} px in every frame. ArUco is DICT_4X4_50 with '
              'solvePnP IPPE_SQUARE; AprilTag is pupil-apriltags tag36h11, pose estimated.', '',
-             '| threads | size | detector | median ms | p95 ms | found | ratio to helipad_pose |',
-             '| --- | --- | --- | --- | --- | --- | --- |']
-    base = {(r['threads'], r['size']): r['median_ms'] for r in speed
+             'Grounds: `textured` (grass with the pad, circle and perimeter lines; the tag on '
+             'asphalt), `cluttered` (asphalt, distractor letters and 200 sharp-edged blocks, bars '
+             'and blobs of random grey around the marker).', '',
+             '| threads | size | ground | detector | median ms | p95 ms | found | '
+             'helipad_pose / this |',
+             '| --- | --- | --- | --- | --- | --- | --- | --- |']
+    base = {(r['threads'], r['size'], r['ground']): r['median_ms'] for r in speed
             if r['detector'] == 'helipad_pose'}
     for r in speed:
-        ratio = base[(r['threads'], r['size'])] / r['median_ms']
-        lines.append(f'| {r["threads"]} | {r["size"]} | {r["detector"]} | {r["median_ms"]:.2f} '
-                     f'| {r["p95_ms"]:.2f} | {"yes" if r["detected"] else "NO"} | '
+        ratio = base[(r['threads'], r['size'], r['ground'])] / r['median_ms']
+        lines.append(f'| {r["threads"]} | {r["size"]} | {r["ground"]} | {r["detector"]} | '
+                     f'{r["median_ms"]:.2f} | {r["p95_ms"]:.2f} | '
+                     f'{"yes" if r["detected"] else "NO"} | '
                      f'{"1.00" if r["detector"] == "helipad_pose" else f"{ratio:.2f}"} |')
-    lines += ['', '"ratio" = helipad_pose time / that detector\'s time (≤ 1 means '
-                  'helipad_pose is faster). helipad_pose_tracking is one tracked frame: refined '
-                  'from the lines the previous pose predicts (what the node and replay do '
-                  'between full-frame re-verifications, every 0.5 s by default).', '']
-    aruco = {(r['threads'], r['size']): r['median_ms'] for r in speed
+    lines += ['', '"helipad_pose / this" = helipad_pose\'s time over that detector\'s on the same '
+                  'size and ground, in the same run (<= 1: helipad_pose is as fast or faster). '
+                  'The targets (issue 11): <= 1.0 against ArUco at 640x480 on both grounds, '
+                  '<= 0.5 at 1280x720 and 1920x1080, one thread. helipad_pose_tracking is one '
+                  'tracked frame: refined from the lines the previous pose predicts (what the '
+                  'node and replay do between full-frame re-verifications, every 0.5 s by '
+                  'default).', '']
+    aruco = {(r['threads'], r['size'], r['ground']): r['median_ms'] for r in speed
              if r['detector'] == 'aruco'}
     for r in speed:
-        key = (r['threads'], r['size'])
+        key = (r['threads'], r['size'], r['ground'])
         if r['detector'] == 'helipad_pose_tracking' and key in aruco:
-            lines.append(f'- threads {key[0]}, {key[1]}: tracking / ArUco = '
+            lines.append(f'- threads {key[0]}, {key[1]}, {key[2]}: tracking / ArUco = '
                          f'{r["median_ms"] / aruco[key]:.2f} (target ≤ 0.25 at 640×480), '
                          f'full search / ArUco = {base[key] / aruco[key]:.2f}')
     lines.append('')
+    split = [r for r in speed if 'stages_ms' in r]
+    if split:
+        lines += ['Where helipad_pose\'s time goes (one thread, mean ms per frame by detector '
+                  'stage; "verify" is pose + reprojection check):', '',
+                  '| size | ground | ' + ' | '.join(STAGES) + ' | sum |',
+                  '| --- | --- | ' + ' | '.join('---' for _ in STAGES) + ' | --- |']
+        for r in split:
+            st = r['stages_ms']
+            lines.append(f'| {r["size"]} | {r["ground"]} | '
+                         + ' | '.join(f'{st[k]:.2f}' for k in STAGES)
+                         + f' | {sum(st.values()):.2f} |')
+        lines.append('')
     if memory:
         lines += ['Peak memory a detector adds (resident set, MiB) while running at 1920×1080, '
                   'over a process that has already loaded the libraries and the frame:', '',
@@ -428,9 +543,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='tiny sizes (smoke test)')
     ap.add_argument('--out', type=Path, default=ROOT / 'docs')
+    ap.add_argument('--speed', action='store_true',
+                    help='only the one-thread speed table and its stage split, printed')
     args = ap.parse_args(argv)
     repeats, n_acc = (3, 6) if args.quick else (40, 150)
     sizes = ['640x480'] if args.quick else list(SIZES)
+    if args.speed:
+        print_speed(speed_table(repeats, sizes, threads=(1,)))
+        return 0
     speed = speed_table(repeats, sizes)
     memory = {} if args.quick else {n: peak_memory(n, '1920x1080') for n in DETECTORS}
     acc = accuracy(n_acc)

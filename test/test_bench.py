@@ -19,14 +19,20 @@ detector_benchmark = importlib.import_module('detector_benchmark')
 def test_compare_quick(tmp_path):
     assert compare.main(['--quick', '--out', str(tmp_path)]) == 0
     text = (tmp_path / 'BENCHMARKS_quick.md').read_text()
-    assert '| 1 | 640x480 | helipad_pose |' in text and '| 1 | 640x480 | aruco |' in text
+    for ground in compare.GROUNDS:
+        assert f'| 1 | 640x480 | {ground} | helipad_pose |' in text
+        assert f'| 1 | 640x480 | {ground} | aruco |' in text
     import json
     res = json.loads((tmp_path / 'results.json').read_text())
-    speed = {(r['threads'], r['detector']): r for r in res['speed']}
-    assert speed[('1', 'helipad_pose')]['detected'] and speed[('1', 'aruco')]['detected']
-    assert speed[('1', 'helipad_pose')]['median_ms'] > 0
-    if compare.pupil_apriltags is not None:
-        assert speed[('1', 'apriltag')]['detected']
+    speed = {(r['threads'], r['ground'], r['detector']): r for r in res['speed']}
+    for ground in compare.GROUNDS:
+        h = speed[('1', ground, 'helipad_pose')]
+        assert h['detected'] and speed[('1', ground, 'aruco')]['detected']
+        assert h['median_ms'] > 0
+        # The cost split by stage adds up to about the whole (the rest: image conversion).
+        assert 0.5 * h['median_ms'] < sum(h['stages_ms'].values()) < 1.5 * h['median_ms']
+        if compare.pupil_apriltags is not None:
+            assert speed[('1', ground, 'apriltag')]['detected']
     found = [r for r in res['accuracy'] if r['found']]
     assert len(found) >= 4
     assert max(r['robust_pos'] for r in found) < 0.05

@@ -24,6 +24,9 @@ class DetectorConfig:
         threshold_offset: grey levels above/below the local mean that count as H (raised on
             busy ground to 1.5 × the fine-scale noise).
         min_contrast: smallest H-to-background step at the edges, grey levels.
+        min_compactness: smallest perimeter² / area of a traced outline (an H's is about 60,
+            above 40 even at 65° tilt; a square's 16, a 5:1 bar's 29): clutter is dropped
+            in bulk before any per-outline work.
         small_window_px: a second, fine pass thresholds against the mean over this window
             (full-image pixels): small H's whose local mean over the wide window is dominated
             by a white sheet or a pad around them (thin strokes that do not stand out).
@@ -49,7 +52,10 @@ class DetectorConfig:
             cross-ratio test allows for, pixels.
         edge_bias_per_width: the allowed edge displacement grows with the measured edge width
             (blur, motion blur, defocus): bias = max(edge_bias_px, this × width), width being
-            the 10-90 % rise distance of the edge profiles, pixels.
+            the 10-90 % rise distance of the edge profiles, pixels. A camera's tone curve
+            (gamma 2.2) moves the halfway crossing of a blurred edge by about 0.3 of that
+            width, widening bright strokes: motion-blurred frames whose lines fit well were
+            rejected with a fixed allowance.
         max_candidates: stop after this many shape candidates per image (bounds the time).
     """
 
@@ -59,6 +65,7 @@ class DetectorConfig:
     window_fraction: float = 0.25
     threshold_offset: float = 6.0
     min_contrast: float = 12.0
+    min_compactness: float = 30.0
     small_window_px: float = 41.0
     small_max_px: float = 120.0
     retrace_below_px: float = 90.0
@@ -70,7 +77,7 @@ class DetectorConfig:
     refine_iterations: int = 3
     cross_ratio_tolerance: float = 0.15
     edge_bias_px: float = 0.5
-    edge_bias_per_width: float = 0.0
+    edge_bias_per_width: float = 0.3
     max_candidates: int = 40
 
     def __post_init__(self) -> None:

@@ -86,7 +86,8 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
         if hierarchy is None:
             continue
         for pts_i, span, (bx, by, bw, bh) in _plausible(contours, hierarchy[0], min_span,
-                                                         sw, sh, smooth, min_grad):
+                                                         sw, sh, smooth, min_grad,
+                                                         cfg.min_compactness):
             # A marking stands well clear of the threshold; texture that merely crosses the
             # threshold does not.
             lo, hi, _, _ = cv2.minMaxLoc(diff[by:by + bh, bx:bx + bw])
@@ -138,9 +139,11 @@ def _sobel_magnitude_grid(img: np.ndarray, step: int) -> np.ndarray:
     return np.sqrt(gx * gx + gy * gy) / 8.0
 
 
-def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad):
+def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad,
+               min_compactness):
     """(points (N, 2) int, span, bounding box) of the outer contours that are large enough, do
-    not fill the frame, and have a sharp edge all round; tested in bulk, not one by one."""
+    not fill the frame, are long for their area and have a sharp edge all round; tested in
+    bulk, not one by one."""
     lengths = np.fromiter((len(c) for c in contours), dtype=np.int64, count=len(contours))
     keep = np.flatnonzero((hierarchy[:, 3] < 0) & (lengths >= 10))
     if not len(keep):
@@ -158,11 +161,22 @@ def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad):
         return []
     sel = [pts[starts[k]:starts[k] + n[k]] for k in ok]
     cat = np.concatenate(sel)
+    sub_starts = np.concatenate([[0], np.cumsum(n[ok])[:-1]])
+    # Compactness (perimeter² / area, shoelace area) of every outline at once: an H's outline
+    # is long for its area (about 60 for the ICAO H, still above 40 at 65° tilt); blocks,
+    # blobs and bars of clutter are not (16 for a square, 29 for a 5:1 bar).
+    nxt = np.roll(cat, -1, axis=0).astype(np.float64)
+    last = sub_starts + n[ok] - 1
+    nxt[last] = cat[sub_starts]
+    catf = cat.astype(np.float64)
+    area = 0.5 * np.abs(np.add.reduceat(catf[:, 0] * nxt[:, 1] - nxt[:, 0] * catf[:, 1],
+                                        sub_starts))
+    perimeter = np.add.reduceat(np.hypot(*(nxt - catf).T), sub_starts)
+    long_outline = perimeter ** 2 >= min_compactness * np.maximum(area, 1.0)
     # Contour pixels on the image border have no full neighbourhood: read one pixel in.
     grad = sobel_magnitude_at(smooth, np.clip(cat[:, 0], 1, width - 2),
                               np.clip(cat[:, 1], 1, height - 2))
-    sub_starts = np.concatenate([[0], np.cumsum(n[ok])[:-1]])
     sharp = np.add.reduceat(grad, sub_starts) / n[ok] >= min_grad
     return [(sel[i], int(span[k]), (int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]),
                                      int(size[k, 1])))
-            for i, k in enumerate(ok) if sharp[i]]
+            for i, k in enumerate(ok) if sharp[i] and long_outline[i]]

@@ -184,7 +184,8 @@ def _outline_from_trace(trace: np.ndarray, camera: Camera, model: np.ndarray,
     # tolerance uncertain, so several are tried; each labelled 12-gon is scored by how well one
     # homography maps the marker's outline onto it, and is replaced by that projected outline.
     base_eps = max(1.0, 0.01 * span)
-    best, best_err = None, max(cfg.outline_fit_px, cfg.outline_fit_fraction * span)
+    limit = max(cfg.outline_fit_px, cfg.outline_fit_fraction * span)
+    best, best_err = None, limit
     seen = set()
     for factor in (1.0, 2.0, 0.6, 3.0, 1.5, 0.4, 0.25):
         poly = cv2.approxPolyDP(c32, base_eps * factor, True)
@@ -197,6 +198,9 @@ def _outline_from_trace(trace: np.ndarray, camera: Camera, model: np.ndarray,
         fitted, err = fit_outline(model, ordered)
         if fitted is not None and err < best_err:
             best, best_err = fitted, err
+            # This close, the edges stage (which re-measures every edge) ends the same.
+            if err < 0.25 * limit:
+                break
     return best
 
 
