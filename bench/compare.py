@@ -284,7 +284,7 @@ def print_speed(rows: list[dict]) -> None:
                  and (t['threads'], t['size'], t['ground']) == (r['threads'], r['size'],
                                                                  r['ground'])]
         if track:
-            split += f'; tracking / aruco {track[0]["median_ms"] / r["median_ms"]:.2f}
+            split += f'; tracking / aruco {track[0]["median_ms"] / r["median_ms"]:.2f}'
         print(f'{r["threads"]:>7} {r["size"]:>9} {r["ground"]:>9}: helipad_pose '
               f'{h["median_ms"]:6.2f} ms, aruco {r["median_ms"]:6.2f} ms, ratio '
               f'{h["median_ms"] / r["median_ms"]:.2f}   [{split}]')

@@ -53,9 +53,10 @@ class DetectorConfig:
         edge_bias_per_width: the allowed edge displacement grows with the measured edge width
             (blur, motion blur, defocus): bias = max(edge_bias_px, this × width), width being
             the 10-90 % rise distance of the edge profiles, pixels. A camera's tone curve
-            (gamma 2.2) moves the halfway crossing of a blurred edge by about 0.3 of that
+            (gamma 2.2) moves the halfway crossing of a blurred edge by up to 0.3 of that
             width, widening bright strokes: motion-blurred frames whose lines fit well were
-            rejected with a fixed allowance.
+            rejected with a fixed allowance. 0.25 passes 7-10 px motion blur through gamma
+            2.2; 0.3 let the helideck H pass for an ICAO H once in the bundled 'harder' bag.
         max_candidates: stop after this many shape candidates per image (bounds the time).
     """
 
@@ -77,7 +78,7 @@ class DetectorConfig:
     refine_iterations: int = 3
     cross_ratio_tolerance: float = 0.15
     edge_bias_px: float = 0.5
-    edge_bias_per_width: float = 0.3
+    edge_bias_per_width: float = 0.25
     max_candidates: int = 40
 
     def __post_init__(self) -> None:
