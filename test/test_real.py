@@ -51,8 +51,9 @@ def test_real_printed_pads():
             rms.append(inside[0].reprojection_rms)
             assert inside[0].polarity == 'dark'
     rate = found / len(frames)
-    # Measured: 35 of 42 frames (83 %); the misses are H's under ~15 px or smeared by motion
-    # blur. The target is 90 %.
+    # Measured: 33 of 42 frames (79 %; 35 before detector v2, which lost two H's of about
+    # 25 px and found none new here); the misses are H's under ~25 px with strokes of 2-3 px,
+    # smeared by motion blur, or seen very obliquely. The target, 95 %, is not met.
     assert rate >= 0.78, f'{found}/{len(frames)}'
     assert outside == 0
     assert np.median(rms) < 1.0

@@ -133,12 +133,10 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
 
 
 def _seen(region: Region, others: list[Region]) -> bool:
-    """Whether ``others`` holds (nearly) the same outline: same bounding box within 10 %."""
-    lo, hi = region.points.min(axis=0), region.points.max(axis=0)
+    """Whether ``others`` holds the same trace (same points to a pixel): tracing it again would
+    only repeat its verdict. A slightly different trace of the same marking is not the same."""
     for o in others:
-        if abs(o.span_px - region.span_px) <= 0.1 * region.span_px:
-            olo, ohi = o.points.min(axis=0), o.points.max(axis=0)
-            if np.abs(olo - lo).max() <= 0.1 * region.span_px and \
-                    np.abs(ohi - hi).max() <= 0.1 * region.span_px:
-                return True
+        if len(o.points) == len(region.points) and \
+                np.abs(o.points - region.points).max() <= 1.0:
+            return True
     return False

@@ -63,7 +63,7 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
     # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
     half = smooth[::2, ::2]
-    fine = np.abs(half[::3, ::3] - cv2.blur(half, (9, 9))[::3, ::3]).ravel()
+    fine = np.abs(half - cv2.blur(half, (9, 9)))[::3, ::3].ravel()
     sigma = 1.4826 * float(np.partition(fine, len(fine) // 2)[len(fine) // 2])
     offset = max(cfg.threshold_offset, 1.5 * sigma)
     min_span = cfg.min_size_px / scale
@@ -71,7 +71,7 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     # Edge strength, grey levels per pixel (Sobel / 8), read only where it is needed: an H's
     # outline is a step of at least min_contrast spread by blur over a few pixels, well above
     # the typical gradient of the ground.
-    grid = _sobel_magnitude_grid(smooth, 6).ravel()
+    grid = _sobel_magnitude_grid(smooth, 4).ravel()
     min_grad = max(0.12 * cfg.min_contrast,
                    3.0 * float(np.partition(grid, len(grid) // 2)[len(grid) // 2]))
     out = []

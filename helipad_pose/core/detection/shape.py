@@ -85,13 +85,19 @@ def retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | No
     if not contours:
         return None
     centre = (contour.mean(axis=0) - [x0, y0] + 0.5) * k - 0.5
-    best, best_area = None, 0.0
+    # The region's own outline: around its centre, and of about its area (not a ring or pad
+    # edge around it that the crop also holds, nor a speck).
+    expected = abs(cv2.contourArea(contour.astype(np.float32).reshape(-1, 1, 2))) * k * k
+    best, best_score = None, np.inf
     for c in contours:
         area = cv2.contourArea(c)
-        if area > best_area and cv2.pointPolygonTest(c, tuple(map(float, centre)), True) > -k * m:
-            best, best_area = c, area
-    if best is None or best_area < 0.3 * cv2.contourArea(
-            contour.astype(np.float32).reshape(-1, 1, 2)) * k * k:
+        if area < 0.3 * expected or area > 3.0 * expected:
+            continue
+        if cv2.pointPolygonTest(c, tuple(map(float, centre)), True) > -k * m:
+            score = abs(np.log(area / expected))
+            if score < best_score:
+                best, best_score = c, score
+    if best is None:
         return None
     return (best.reshape(-1, 2).astype(np.float64) + 0.5) / k - 0.5 + [x0, y0]
 

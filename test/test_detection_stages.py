@@ -1,0 +1,193 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The detector's stages one by one, and the real-camera cases of issue 11.
+
+Small H's on a white sheet with motion blur, motion blur through a camera's tone curve (the
+cross-ratio allowance follows the measured edge width), the retrace decided at the scale the
+outline was traced at, self-intersecting traces, and the stages run on a window of the image.
+"""
+
+import numpy as np
+import pytest
+
+from helipad_pose import Camera, Estimator, HMarker
+from helipad_pose.core.detection import (DetectorConfig, find_candidates, find_regions,
+                                         h_outlines, Rejection, STAGES)
+from helipad_pose.core.detection.results import Region
+from helipad_pose.core.detection.shape import _looks_like_h
+from helipad_pose.core.evaluation import relative_position_error
+from helipad_pose.core.image import to_gray
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
+
+#: A printed pad's H (the proportions of the real photographs' print), 0.2 m tall.
+PRINTED = HMarker(height=0.2, width=0.15, stroke=0.0255, crossbar=0.022)
+
+
+def _region_at(gray, cfg, centre, **kw):
+    """The traced region whose centre is nearest ``centre``."""
+    regions = find_regions(gray, cfg, **kw)
+    assert regions
+    return min(regions, key=lambda r: np.linalg.norm(r.points.mean(axis=0) - centre))
+
+
+def test_small_h_on_a_white_sheet_with_motion_blur():
+    """H's of 20-40 px, dark on a white sheet lying on asphalt, 3 px motion blur, JPEG: the
+    narrow-window pass finds them (the wide local mean takes in the sheet and the thin strokes
+    do not stand out against it)."""
+    cam = Camera.from_fov(640, 480, 60.0)
+    found, total, small_found = 0, 0, 0
+    for span in (20, 24, 28, 32, 36, 40):
+        for seed in range(6):
+            rng = np.random.default_rng(seed)
+            R, t = look_at_pose(PRINTED.size * cam.fx / span, rng.uniform(0, 40),
+                                rng.uniform(-180, 180), 0.0,
+                                (rng.uniform(-0.2, 0.2), rng.uniform(-0.15, 0.15)))
+            scene = Scene(marker=PRINTED, polarity='dark', pad_half_size=0.22, perimeter=False,
+                          texture='asphalt')
+            r = render(cam, R, t, scene, Imaging(motion_blur=3.0, motion_angle=rng.uniform(0, 3),
+                                                 blur_sigma=0.7, noise_sigma=3,
+                                                 jpeg_quality=85), seed=seed)
+            det = Estimator(cam, PRINTED).process(r.image)
+            total += 1
+            if det is not None:
+                # Found where it is, and measured: range within 10 % at 20-40 px.
+                assert np.abs(det.corners.mean(axis=0) - r.corners.mean(axis=0)).max() < 3.0
+                ok = relative_position_error(det.position, t) < 0.10
+                found += ok
+                small_found += ok and span <= 28
+    # Measured: 31 of 36 (13 of 18 at 20-28 px); before the narrow-window pass and the
+    # area-matched retrace, 20 of 36.
+    assert found >= 28, found
+    assert small_found >= 11, small_found
+
+
+def _toned_motion_blur(seed, blur_px, cam):
+    """A 90-120 px ICAO H at 1280x720, motion-blurred, through a gamma-2.2 tone curve (which
+    widens the blurred bright strokes, as on the real frames)."""
+    rng = np.random.default_rng(seed)
+    R, t = look_at_pose(3.0 * cam.fx / rng.uniform(90, 120), rng.uniform(0, 40),
+                        rng.uniform(-180, 180))
+    r = render(cam, R, t, Scene(), Imaging(motion_blur=blur_px,
+                                           motion_angle=rng.uniform(0, 3.14), blur_sigma=0.8),
+               seed=seed)
+    img = 255.0 * (r.image / 255.0) ** (1.0 / 2.2)
+    img = img + np.random.default_rng(seed).normal(0, 2, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8), t
+
+
+@pytest.mark.slow
+def test_motion_blur_cross_ratio_allowance_follows_the_edge_width():
+    cam = Camera.from_fov(1280, 720, 60.0)
+    fixed = DetectorConfig(edge_bias_per_width=0.0)      # the old fixed 0.5 px allowance
+    found = {'measured': 0, 'fixed': 0}
+    widths = []
+    for seed in range(8):
+        img, t = _toned_motion_blur(seed, 9.0, cam)
+        est = Estimator(cam)
+        det = est.process(img)
+        if det is not None:
+            found['measured'] += 1
+            assert relative_position_error(det.position, t) < 0.02
+        rej = []
+        cands = find_candidates(to_gray(img), cam, HMarker(), DetectorConfig(), rej)
+        widths += [c.edge_width_px for c in cands]
+        found['fixed'] += Estimator(cam, config=fixed).process(img) is not None
+    # Measured: 8 of 8 with the allowance from the edge width, 3 of 8 with a fixed one.
+    assert found['measured'] >= 7
+    assert found['fixed'] <= found['measured'] - 3
+    # The measured width is the blur's (9 px motion + 0.8 px optics: a 10-90 % rise of 4-9 px).
+    assert 3.0 < np.median(widths) < 10.0
+
+
+def test_retrace_is_decided_at_the_traced_scale():
+    """A 100 px H in a 1280x720 frame is traced on the halved image at 50 px: it is retraced
+    (at full resolution), though its full-resolution extent is over retrace_below_px."""
+    cam = Camera.from_fov(1280, 720, 60.0)
+    R, t = look_at_pose(3.0 * cam.fx / 100, 20.0, 30.0)
+    r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=2), seed=4)
+    gray = to_gray(r.image)
+    cfg = DetectorConfig()
+    region = _region_at(gray, cfg, r.corners.mean(axis=0))
+    assert region.scale == 2.0
+    assert region.traced_span_px < cfg.retrace_below_px < region.span_px
+    fine = list(h_outlines(region, cam, HMarker().polygon(), gray, cfg, fine=True))
+    assert len(fine) == 1
+    # The retraced outline is close to the true corners (either of the two symmetric starts).
+    err = min(np.abs(fine[0] - c).max() for c in (r.corners, r.corners[[6, 7, 8, 9, 10, 11,
+                                                                          0, 1, 2, 3, 4, 5]]))
+    assert err < 2.0
+
+
+def test_a_self_intersecting_trace_is_retraced_not_dropped():
+    cam = Camera.from_fov(640, 480, 60.0)
+    R, t = look_at_pose(3.0 * cam.fx / 50, 20.0, 30.0)
+    r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=2), seed=1)
+    gray = to_gray(r.image)
+    cfg = DetectorConfig()
+    region = _region_at(gray, cfg, r.corners.mean(axis=0))
+    assert _looks_like_h(region.points, cfg) is True
+    # Two outline points swapped: the trace crosses itself and OpenCV's convexityDefects
+    # raises on it (what thin, blurred strokes produce).
+    pts = region.points.copy()
+    pts[[41, 43]] = pts[[43, 41]]
+    twisted = Region(pts, region.sign, region.scale, region.span_px)
+    assert _looks_like_h(twisted.points, cfg) is None            # cannot be judged ...
+    model = HMarker().polygon()
+    assert list(h_outlines(twisted, cam, model, gray, cfg)) == []
+    fine = list(h_outlines(twisted, cam, model, gray, cfg, fine=True))   # ... so retraced
+    assert len(fine) == 1
+    est = Estimator(cam)
+    from helipad_pose.core.detection import refine_candidate
+    cand = refine_candidate(gray, cam, fine[0], HMarker(), cfg)
+    assert not isinstance(cand, Rejection)
+    det = est._verify(cand, None)
+    assert not isinstance(det, Rejection)
+    assert relative_position_error(det.position, t) < 0.01
+
+
+def test_stages_work_on_a_window_in_full_image_pixels():
+    cam = Camera.from_fov(640, 480, 60.0)
+    R, t = look_at_pose(14.0, 25.0, 40.0, offset=(0.2, 0.1))
+    r = render(cam, R, t, Scene(letters=True), Imaging(blur_sigma=0.8, noise_sigma=3), seed=2)
+    gray = to_gray(r.image)
+    centre = r.corners.mean(axis=0)
+    lo, hi = r.corners.min(axis=0), r.corners.max(axis=0)
+    m = 0.5 * float(np.max(hi - lo))
+    roi = (int(lo[0] - m), int(lo[1] - m), int(hi[0] + m), int(hi[1] + m))
+    region = _region_at(gray, DetectorConfig(), centre, roi=roi)
+    # Full-image coordinates: the traced outline is around the H, not around the window's
+    # origin.
+    assert np.abs(region.points.mean(axis=0) - centre).max() < 0.1 * m
+    assert (region.points[:, 0] >= roi[0]).all() and (region.points[:, 0] < roi[2]).all()
+    est = Estimator(cam)
+    full = est.process(r.image)
+    windowed = find_candidates(gray, cam, HMarker(), DetectorConfig(), None,
+                               lambda c: est._verify(c, None), roi=roi)
+    assert full is not None and len(windowed) == 1
+    assert np.linalg.norm(windowed[0].position - full.position) < 1e-3 * np.linalg.norm(t)
+    # Nothing is found in a window without the H.
+    empty = (0, 0, 80, 80) if centre[0] > 200 else (560, 400, 640, 480)
+    assert find_candidates(gray, cam, HMarker(), DetectorConfig(), roi=empty) == []
+
+
+def test_stage_times_are_reported():
+    cam = Camera.from_fov(640, 480, 60.0)
+    R, t = look_at_pose(12.0, 30.0, 10.0)
+    r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3), seed=0)
+    est = Estimator(cam)
+    assert est.process(r.image) is not None
+    times = est.last_times
+    assert set(times.ms) == set(STAGES)
+    assert all(v >= 0 for v in times.ms.values())
+    assert times.ms['regions'] > 0 and times.ms['edges'] > 0 and times.ms['verify'] > 0
+    assert sum(times.ms.values()) <= est.last_elapsed_ms * 1.05
+    assert times.regions >= 1 and times.shapes >= 1 and times.accepted == 1
+
+
+def test_config_rejects_nonsense():
+    with pytest.raises(ValueError):
+        DetectorConfig(min_solidity=0.9, max_solidity=0.5)
+    with pytest.raises(ValueError):
+        DetectorConfig(edge_bias_per_width=float('nan'))
+    with pytest.raises(ValueError):
+        DetectorConfig(max_trace_px=10)
