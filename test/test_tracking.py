@@ -72,8 +72,8 @@ def _descent(offset_x: float, low: float, frames: int):
     for k in range(frames):
         h = 6.0 * (low / 6.0) ** (k / (frames - 1))
         R, t = _overhead(h, offset_x, yaw_deg=20.0 + 15.0 * k / frames)
-        res = pipe.process(_frame(R, t, seed=k).image, CAM, k / 15.0)
-        out.append((h, R, t, res, pipe.last_mode))
+        outcome = pipe.process(_frame(R, t, seed=k).image, CAM, k / 15.0)
+        out.append((h, R, t, outcome.result, outcome.mode))
     return out
 
 
@@ -264,9 +264,9 @@ def test_pipeline_tracks_by_default_and_can_search_every_frame():
     off = Pipeline(PipelineConfig.from_values({'tracking': False}))
     for k, img in enumerate(frames):
         a, b = on.process(img, CAM, k / 15), off.process(img, CAM, k / 15)
-        assert a is not None and b is not None
-        assert np.linalg.norm(a.vehicle_position - b.vehicle_position) < 0.01
-    assert on.last_mode == 'tracked' and off.last_mode == 'full search'
-    assert on.status()['tracking'] == 'tracked' and on.status()['partial view'] == 'no'
+        assert a.result is not None and b.result is not None and not a.rejection
+        assert np.linalg.norm(a.result.vehicle_position - b.result.vehicle_position) < 0.01
+    assert a.mode == 'tracked' and b.mode == 'full search' and a.elapsed_ms > 0
+    assert a.status()['tracking'] == 'tracked' and a.status()['partial view'] == 'no'
     with pytest.raises(ValueError):
         PipelineConfig.from_values({'reverify_interval_s': -1.0})

@@ -103,6 +103,40 @@ class Result:
     vehicle_covariance: np.ndarray    # (6, 6) [x y z rx ry rz], vehicle frame
 
 
+@dataclass(frozen=True)
+class FrameOutcome:
+    """What one frame gave: the landing site, or why there is none, and how it was processed.
+
+    Attributes:
+        result: the detection and the landing site in the vehicle frame; None when nothing
+            was accepted.
+        rejection: why nothing was accepted ('' when ``result`` is set).
+        mode: how the frame was processed: 'full search', 'tracked', 'tracked (partial)',
+            'window search', ...
+        elapsed_ms: processing time of the frame, milliseconds.
+        locks_dropped: tracks dropped by re-verification so far (a running count).
+    """
+
+    result: Result | None
+    rejection: str
+    mode: str
+    elapsed_ms: float
+    locks_dropped: int = 0
+
+    @property
+    def partial(self) -> bool:
+        """Tell whether the pose rests on a partly visible H."""
+        return self.result is not None and self.result.detection.partial
+
+    def status(self) -> dict[str, str]:
+        """Return how the frame was processed, for diagnostics (name -> value)."""
+        det = self.result.detection if self.result is not None else None
+        return {'tracking': self.mode or 'idle',
+                'partial view': ('yes' if det.partial else 'no') if det is not None else '',
+                'lines in view': ' '.join(det.visible_lines) if det is not None else '',
+                'locks dropped': str(self.locks_dropped)}
+
+
 class Pipeline:
     """Detection and pose for a stream of frames with one configuration.
 
@@ -120,12 +154,6 @@ class Pipeline:
         self._last_stamp: float | None = None
         self._tracker = Tracker(TrackingConfig(reverify_interval_s=config.reverify_interval_s))
         self._tracked_estimator: Estimator | None = None
-        self._last_detection: Detection | None = None
-        #: Why the last frame gave nothing, or '' after a detection.
-        self.last_rejection = ''
-        self.last_elapsed_ms = 0.0
-        #: How the last frame was processed ('full search', 'tracked', 'tracked (partial)', ...).
-        self.last_mode = ''
 
     def _estimator(self, camera: Camera) -> Estimator:
         key = (camera.K.tobytes(), camera.D.tobytes(), camera.distortion_model, camera.width,
@@ -144,7 +172,7 @@ class Pipeline:
         return est
 
     def process(self, image: np.ndarray, camera: Camera, stamp: float,
-                encoding: str | None = None) -> Result | None:
+                encoding: str | None = None) -> FrameOutcome:
         """Process one frame.
 
         Args:
@@ -153,6 +181,9 @@ class Pipeline:
             stamp: its acquisition time, seconds (orders the frames of a track and ages the
                 previous estimate).
             encoding: the ROS encoding, if not inferable from the array.
+
+        Returns:
+            The landing site or why there is none, and how the frame was processed.
 
         Raises:
             ImageFormatError: for an image that cannot be interpreted or does not match the
@@ -164,32 +195,21 @@ class Pipeline:
                 and 0.0 <= stamp - self._last_stamp <= self.config.reference_timeout_s):
             ref = self._last_rotation
         t0 = time.perf_counter()
-        try:
-            if self.config.tracking:
-                if est is not self._tracked_estimator:     # a new calibration: a new track
-                    self._tracker.reset()
-                    self._tracked_estimator = est
-                det = self._tracker.process(est, est.prepare(image, encoding), stamp, ref)
-                rejection, self.last_mode = self._tracker.last_rejection, self._tracker.last_mode
-            else:
-                det = est.process(image, encoding=encoding, reference_rotation=ref)
-                rejection, self.last_mode = est.last_rejection, 'full search'
-        finally:
-            self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
-        self._last_detection = det
-        if det is None:
-            self.last_rejection = rejection
-            return None
-        self.last_rejection = ''
-        self._last_rotation, self._last_stamp = det.rotation, stamp
-        ext = self.config.extrinsics
-        R_v, t_v = ext.pose_to_vehicle(det.rotation, det.position)
-        return Result(det, R_v, t_v, ext.covariance_to_vehicle(det.covariance))
-
-    def status(self) -> dict[str, str]:
-        """Return how the last frame was processed, for diagnostics (name -> value)."""
-        det = self._last_detection
-        return {'tracking': self.last_mode or 'idle',
-                'partial view': ('yes' if det.partial else 'no') if det is not None else '',
-                'lines in view': ' '.join(det.visible_lines) if det is not None else '',
-                'locks dropped': str(self._tracker.locks_dropped)}
+        if self.config.tracking:
+            if est is not self._tracked_estimator:     # a new calibration: a new track
+                self._tracker.reset()
+                self._tracked_estimator = est
+            det = self._tracker.process(est, est.prepare(image, encoding), stamp, ref)
+            rejection, mode = self._tracker.last_rejection, self._tracker.last_mode
+        else:
+            det = est.process(image, encoding=encoding, reference_rotation=ref)
+            rejection, mode = est.last_rejection, 'full search'
+        elapsed_ms = (time.perf_counter() - t0) * 1e3
+        result = None
+        if det is not None:
+            rejection = ''
+            self._last_rotation, self._last_stamp = det.rotation, stamp
+            ext = self.config.extrinsics
+            R_v, t_v = ext.pose_to_vehicle(det.rotation, det.position)
+            result = Result(det, R_v, t_v, ext.covariance_to_vehicle(det.covariance))
+        return FrameOutcome(result, rejection, mode, elapsed_ms, self._tracker.locks_dropped)

@@ -57,11 +57,6 @@ def declare_parameters(node: Node, table: Mapping[str, Param]) -> dict[str, Any]
     return {name: node.get_parameter(name).value for name in table}
 
 
-def stamp_to_seconds(stamp: Any) -> float:
-    """builtin_interfaces/Time -> seconds."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
 def stamp_to_ns(stamp: Any) -> int:
     """Convert builtin_interfaces/Time to integer nanoseconds, exactly.
 

@@ -25,11 +25,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
-from .common import declare_parameters, pose_msg, spin_node, stamp_to_ns, stamp_to_seconds
+from .common import declare_parameters, pose_msg, spin_node, stamp_to_ns
 from .stats import NodeStats
 from ..core.annotate import draw_detection
 from ..core.camera_info import CameraInfoStore
-from ..core.errors import HelipadError
+from ..core.errors import HelipadError, ImageFormatError
 from ..core.image import message_to_array, to_gray
 from ..core.params import NODE_PARAMS
 from ..core.pipeline import Pipeline, PipelineConfig, Result
@@ -122,7 +122,7 @@ class HelipadPoseNode(Node):
     def _on_camera_info(self, msg: CameraInfo) -> None:
         calibration, new = self._infos.add(msg, stamp_to_ns(msg.header.stamp))
         if new and calibration.problem:
-            self._reject(calibration.problem)
+            self._reject(calibration.problem, 'calibration')
 
     def _on_image(self, msg: Any) -> None:
         self.stats.add_input(stamp_to_ns(msg.header.stamp))
@@ -138,8 +138,8 @@ class HelipadPoseNode(Node):
     def _on_message_lost(self, status: Any) -> None:
         self.stats.add_lost_in_dds(int(status.total_count_change))
 
-    def _reject(self, reason: str) -> None:
-        self.stats.add_rejection(reason)
+    def _reject(self, reason: str, kind: str = 'image') -> None:
+        self.stats.add_rejection(reason, kind)
         self.get_logger().warning(f'frame rejected: {reason}', throttle_duration_sec=2.0)
 
     # Processing -----------------------------------------------------------------------------
@@ -163,20 +163,22 @@ class HelipadPoseNode(Node):
 
     def _process(self, frame: _Frame) -> None:
         msg = frame.msg
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         image, encoding = message_to_array(msg)
-        camera = self._infos.lookup(stamp_to_ns(msg.header.stamp), int(image.shape[1]),
-                                    int(image.shape[0]))
+        try:
+            camera = self._infos.lookup(stamp_ns, int(image.shape[1]), int(image.shape[0]))
+        except ImageFormatError as err:
+            self._reject(str(err), 'calibration')
+            return
         with self._lock:
             pipeline = self._pipeline
-        stamp = stamp_to_seconds(msg.header.stamp)
-        result = pipeline.process(image, camera, stamp, encoding)
-        latency_ms = (time.monotonic() - frame.received) * 1e3
-        if result is None:
-            self.stats.add_result(False, latency_ms, pipeline.last_rejection)
-            return
-        self._publish(msg.header, result, pipeline.config)
-        self.stats.add_result(True, (time.monotonic() - frame.received) * 1e3)
-        if self.debug_pub.get_subscription_count() > 0:
+        outcome = pipeline.process(image, camera, stamp_ns * 1e-9, encoding)
+        result = outcome.result
+        if result is not None:
+            self._publish(msg.header, result, pipeline.config)
+        self.stats.add_result(result is not None, (time.monotonic() - frame.received) * 1e3,
+                              outcome.rejection, outcome.status())
+        if result is not None and self.debug_pub.get_subscription_count() > 0:
             self._publish_debug(msg.header, image, encoding, result, camera, pipeline.config)
 
     def _publish(self, header: Any, result: Result, config: PipelineConfig) -> None:
@@ -228,7 +230,7 @@ class HelipadPoseNode(Node):
             level, message = DiagnosticStatus.ERROR, 'no camera_info received'
         elif not any_valid:
             level, message = DiagnosticStatus.ERROR, 'camera_info invalid'
-        elif 'camera_info' in s['last_rejection'] and s['processed_hz'] == 0:
+        elif s['last_rejection_kind'] == 'calibration' and s['processed_hz'] == 0:
             level, message = DiagnosticStatus.ERROR, s['last_rejection']
         elif s['since_detection_s'] > config.no_detection_warn_s:
             level = DiagnosticStatus.WARN
@@ -260,8 +262,7 @@ class HelipadPoseNode(Node):
             ('vehicle frame', config.vehicle_frame),
         )]
         # Tracking: how the last frame was processed, whether its pose came from part of the H.
-        with self._lock:
-            tracking = self._pipeline.status()
+        tracking = s['tracking'] or {'tracking': 'idle'}
         status.values += [KeyValue(key=k, value=v) for k, v in tracking.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()

@@ -96,6 +96,10 @@ class NodeStats:
         self.dropped = 0
         self.rejected = 0
         self.last_rejection = ''
+        #: What the last rejection was about: 'calibration', 'image' or 'detection'.
+        self.last_rejection_kind = ''
+        #: How the last processed frame went through the pipeline (diagnostics name -> value).
+        self.tracking: dict[str, str] = {}
         self.last_detection_wall: float | None = None
         self.started = time.monotonic()
 
@@ -128,21 +132,30 @@ class NodeStats:
         with self.lock:
             self.lost_in_dds += count
 
-    def add_rejection(self, reason: str) -> None:
-        """Count one rejected frame or camera_info and keep its reason (one short line)."""
+    def add_rejection(self, reason: str, kind: str = 'image') -> None:
+        """Count one rejected frame or camera_info and keep its reason (one short line).
+
+        ``kind`` is 'calibration' (no usable camera_info for it) or 'image'.
+        """
         with self.lock:
             self.rejected += 1
             self.last_rejection = _short(reason)
+            self.last_rejection_kind = kind
 
-    def add_result(self, detected: bool, latency_ms: float, rejection: str = '') -> None:
-        """Record one processed frame: detected or not (and why not), its latency."""
+    def add_result(self, detected: bool, latency_ms: float, rejection: str = '',
+                   tracking: dict[str, str] | None = None) -> None:
+        """Record one processed frame: detected or not (and why not), its latency (ms) and how
+        the pipeline processed it (diagnostics name -> value)."""
         with self.lock:
             now = time.monotonic()
             self.processed.append((now, detected, latency_ms))
+            if tracking is not None:
+                self.tracking = dict(tracking)
             if detected:
                 self.last_detection_wall = now
             else:
                 self.last_rejection = _short(rejection)
+                self.last_rejection_kind = 'detection'
 
     def snapshot(self) -> dict:
         with self.lock:
@@ -167,6 +180,8 @@ class NodeStats:
                 'frame_period_ms': period / 1e6 if period else float('nan'),
                 'dropped': self.dropped, 'rejected': self.rejected,
                 'last_rejection': self.last_rejection,
+                'last_rejection_kind': self.last_rejection_kind,
+                'tracking': dict(self.tracking),
                 'since_detection_s': (now - self.last_detection_wall)
                 if self.last_detection_wall is not None else float('inf'),
                 'uptime_s': now - self.started,

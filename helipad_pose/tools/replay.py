@@ -404,16 +404,15 @@ def _process_image(reader: Any, conn: Any, timestamp: int, raw: bytes, pipeline:
             return frame, msg
         camera = fallback
     try:
-        out = pipeline.process(image, camera, frame.stamp_ns * 1e-9, encoding)
+        outcome = pipeline.process(image, camera, frame.stamp_ns * 1e-9, encoding)
     except HelipadError as err:
-        out, reason = None, str(err)
+        frame.rejection = Rejection('detection', str(err))
+        return frame, msg
+    frame.elapsed_ms = outcome.elapsed_ms
+    if outcome.result is None:
+        frame.rejection = Rejection('detection', outcome.rejection)
     else:
-        reason = pipeline.last_rejection
-    frame.elapsed_ms = pipeline.last_elapsed_ms
-    if out is None:
-        frame.rejection = Rejection('detection', reason)
-    else:
-        frame.estimate = Estimate.from_result(out)
+        frame.estimate = Estimate.from_result(outcome.result)
     return frame, msg
 
 
