@@ -21,8 +21,8 @@ import threading
 import time
 
 from helipad_pose.tools import px4_sim
-from helipad_pose.tools.px4_sim import (bridge_command, CameraLoop, find_px4, FlightOptions,
-                                        FlightParams, LTEST_PARAMS, node_command,
+from helipad_pose.tools.px4_sim import (bridge_command, CameraLoop, find_px4, flight_params,
+                                        FlightOptions, LTEST_PARAMS, node_command,
                                         precision_land, Px4Sitl, start_process, stop_process,
                                         TruthLink)
 import numpy as np
@@ -105,7 +105,7 @@ class Probe:
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     work = tmp_path_factory.mktemp('px4')
-    params = {**FlightParams.defaults(ALTITUDE).values,
+    params = {**flight_params(ALTITUDE),
               'PLD_FAPPR_ALT': FLIGHT.final_approach_alt}
     sim = Px4Sitl(PX4_DIR, work, params=params)
     sim.start()

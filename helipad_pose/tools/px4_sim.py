@@ -111,20 +111,14 @@ def free_instance(first: int = 0, last: int = 9) -> int:
     raise Px4Error(f'no PX4 instance {first}..{last} has its UDP ports free')
 
 
-@dataclass
-class FlightParams:
-    """PX4 parameters a companion-driven SIH flight needs (set before arming)."""
-
-    values: dict
-
-    @classmethod
-    def defaults(cls, takeoff_alt: float = 12.0) -> 'FlightParams':
-        return cls({
-            'MIS_TAKEOFF_ALT': takeoff_alt,
-            'COM_RC_IN_MODE': 4,     # no RC: SITL has none
-            'NAV_DLL_ACT': 0,        # no data-link-loss failsafe (no GCS here)
-            'COM_DISARM_LAND': 2.0,  # disarm 2 s after touchdown (the end of a flight)
-        })
+def flight_params(takeoff_alt: float = 12.0) -> dict:
+    """Return the PX4 parameters a companion-driven SIH flight needs (set at start-up)."""
+    return {
+        'MIS_TAKEOFF_ALT': takeoff_alt,
+        'COM_RC_IN_MODE': 4,     # no RC: SITL has none
+        'NAV_DLL_ACT': 0,        # no data-link-loss failsafe (no GCS here)
+        'COM_DISARM_LAND': 2.0,  # disarm 2 s after touchdown (the end of a flight)
+    }
 
 
 class Px4Sitl:
@@ -837,7 +831,7 @@ def fly(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None)
         raise Px4Error(missing_reason(px4))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    params = {**FlightParams.defaults(options.altitude).values,
+    params = {**flight_params(options.altitude),
               'PLD_FAPPR_ALT': options.final_approach_alt, **options.px4_params}
     if options.profile == 'px4_angles':
         params.update(LTEST_PARAMS)
