@@ -45,7 +45,8 @@ class Detection:
         orthogonality_defect_deg: angle defect of the raw vanishing directions (paper Table 1).
         span_px: extent of the outline in the image. score: ranking (higher is better).
         lines_a, lines_b: the 8 fitted lines (normalized coordinates; each set through a common
-            vanishing point); free_lines_a, free_lines_b: the same fitted one by one.
+            vanishing point); free_lines_a, free_lines_b: the same fitted one by one (tracked
+            frames: the same as lines_a, lines_b, see ``tracking.TrackedCandidate``).
     """
 
     position: np.ndarray
@@ -167,7 +168,7 @@ class Estimator:
         rejections: list[Rejection] = []
         self.last_times = StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
-                                     lambda c: self._verify(c, reference_rotation),
+                                     lambda c: self.verify(c, reference_rotation),
                                      times=self.last_times, exhaustive=exhaustive)
         detections.sort(key=lambda d: -d.score)
         if detections:
@@ -176,36 +177,62 @@ class Estimator:
             self.last_rejection = str(rejections[0]) if rejections else 'no H-shaped outline'
         return detections
 
-    def _verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | Rejection:
-        """Return the detection a candidate gives, or why it is rejected."""
+    def reprojection_limit(self, span_px: float) -> float:
+        """Return the largest accepted RMS reprojection error for an H ``span_px`` wide, pixels."""
+        return self.max_reprojection_px + 0.005 * span_px
+
+    def verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | Rejection:
+        """Return the detection a candidate gives, or why it is rejected.
+
+        The robust fit is the consistency check for either output method: its 16 grid points
+        must reproject within :meth:`reprojection_limit`; :meth:`reported_pose` then gives the
+        pose of the configured method. ``reference`` resolves the 180° symmetry.
+        """
         focal = (self.camera.fx, self.camera.fy)
         try:
-            # The robust fit is the consistency check for either output method.
             check = estimate_pose(cand.grid, self.marker, 'robust', lines_a=cand.lines_a,
                                   lines_b=cand.lines_b, focal=focal, weights=cand.weights)
         except DegenerateGeometryError as err:
             return Rejection('pose', 'degenerate', f'pose: {err}')
         grid_px = self.camera.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
         span = float(np.max(np.ptp(grid_px.reshape(16, 2), axis=0)))
-        limit = self.max_reprojection_px + 0.005 * span
+        limit = self.reprojection_limit(span)
         if check.reprojection_rms > limit:
             return Rejection('verify', 'reprojection',
                              f'reprojection RMS {check.reprojection_rms:.2f} px > {limit:.2f} px')
-        if self.method == 'robust':
-            est = check
-        else:
-            # The paper fits each line on its own and intersects them: give it those lines.
-            try:
-                grid = grid_from_lines(cand.free_lines_a, cand.free_lines_b)
-                est = estimate_pose(grid, self.marker, self.method,
-                                    lines_a=cand.free_lines_a, lines_b=cand.free_lines_b,
-                                    focal=focal)
-            except DegenerateGeometryError as err:
-                return Rejection('pose', 'degenerate', f'{self.method}: {err}')
-        return self._make_detection(est, cand, grid_px, span, reference)
+        est = self.reported_pose(check, cand)
+        if isinstance(est, Rejection):
+            return est
+        return self.make_detection(est, cand, grid_px, span, reference)
 
-    def _make_detection(self, est: PoseEstimate, cand: Candidate, grid_px: np.ndarray,
-                        span: float, reference: np.ndarray | None) -> Detection:
+    def reported_pose(self, check: PoseEstimate, cand: Candidate) -> PoseEstimate | Rejection:
+        """Return the pose of the configured method for a candidate whose robust fit passed.
+
+        ``robust``: ``check`` itself. ``paper``: the paper's estimator on the candidate's free
+        lines (each fitted on its own, as the paper intersects them), or why it failed.
+        """
+        if self.method == 'robust':
+            return check
+        try:
+            grid = grid_from_lines(cand.free_lines_a, cand.free_lines_b)
+            return estimate_pose(grid, self.marker, self.method, lines_a=cand.free_lines_a,
+                                 lines_b=cand.free_lines_b,
+                                 focal=(self.camera.fx, self.camera.fy))
+        except DegenerateGeometryError as err:
+            return Rejection('pose', 'degenerate', f'{self.method}: {err}')
+
+    def make_detection(self, est: PoseEstimate, cand: Candidate, grid_px: np.ndarray,
+                       span: float, reference: np.ndarray | None) -> Detection:
+        """Return the detection of a verified candidate with pose ``est``.
+
+        Args:
+            est: the pose to report (camera optical frame).
+            cand: the candidate it came from (lines, polarity, contrast, cross ratios).
+            grid_px: (4, 4, 2) its grid points, raw pixels.
+            span: its extent in the image, pixels (ranks detections).
+            reference: rotation that picks the answer of the 180° symmetry (None: the heading
+                hint); grid and lines are renumbered for the answer picked.
+        """
         lines = [cand.lines_a, cand.lines_b, cand.free_lines_a, cand.free_lines_b]
         if prefers_flip(est.rotation, reference, self.heading_hint):
             est = flip_symmetric(est)

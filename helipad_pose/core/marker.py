@@ -44,21 +44,24 @@ OUTLINE_SIDE_LINE: tuple[tuple[str, int], ...] = tuple(
     for a, b in zip(OUTLINE_GRID_INDEX, OUTLINE_GRID_INDEX[1:] + OUTLINE_GRID_INDEX[:1]))
 
 
-def cross_ratio(points: np.ndarray) -> float:
+def cross_ratio(points: np.ndarray) -> float | np.ndarray:
     """Cross ratio CR(a, b, c, d) = (|ab|·|cd|) / (|ac|·|bd|) of four (nearly) collinear points.
 
     Args:
-        points: (4, D) array, in order along the line (any units; the ratio is unitless).
+        points: (4, D) array, in order along the line (any units; the ratio is unitless), or
+            (..., 4, D) for many rows of four at once.
 
     Returns:
-        The cross ratio; invariant under perspective projection.
+        The cross ratio (a float; an array of shape ``...`` for stacked rows); invariant under
+        perspective projection.
     """
     p = np.asarray(points, dtype=float)
-    ab = np.linalg.norm(p[1] - p[0])
-    cd = np.linalg.norm(p[3] - p[2])
-    ac = np.linalg.norm(p[2] - p[0])
-    bd = np.linalg.norm(p[3] - p[1])
-    return float(ab * cd / (ac * bd))
+
+    def dist(i: int, j: int) -> np.ndarray:
+        return np.linalg.norm(p[..., j, :] - p[..., i, :], axis=-1)
+
+    cr = dist(0, 1) * dist(2, 3) / (dist(0, 2) * dist(1, 3))
+    return float(cr) if p.ndim == 2 else cr
 
 
 @dataclass(frozen=True)

@@ -35,13 +35,16 @@ import cv2
 import numpy as np
 
 from .camera import Camera
-from .detection import Candidate, find_candidates, Rejection
+from .detection import Candidate, find_candidates, grid_to_corners, Rejection
+from .detection.checks import grid_cross_ratios, grid_weights
+from .detection.lines import ideal_lines_to_normalized, SIDE_TO_LINE
 from .errors import DegenerateGeometryError
 from .frames import exp_so3, log_so3
 from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
                     vanishing_point_lsq)
-from .marker import HMarker, OUTLINE_GRID_INDEX, OUTLINE_SIDE_LINE
+from .marker import HMarker
 from .pose import refine_pose
+from .pose.model import orthogonality_defect_deg
 
 #: Names of the 8 marker lines (README numbering, 1-based): A1..A4, B1..B4.
 LINE_NAMES: tuple[str, ...] = tuple(f'{s}{i + 1}' for s in 'AB' for i in range(4))
@@ -88,9 +91,6 @@ class TrackingConfig:
 #: legs' inner sides (facing a bay) and their outer sides.
 _LEG_ENDS, _CROSS_ARM, _INNER, _OUTER = (0, 4, 6, 10), (2, 8), (1, 3, 7, 9), (5, 11)
 _N_PROFILE = 21
-_OUTLINE_I, _OUTLINE_J = np.array(OUTLINE_GRID_INDEX).T
-#: The marker line (0-3: A1-A4, 4-7: B1-B4) of each outline side.
-_LINE_OF_SIDE = np.array([i if name == 'A' else 4 + i for name, i in OUTLINE_SIDE_LINE])
 
 
 def _side_reach(marker: HMarker) -> tuple[np.ndarray, np.ndarray]:
@@ -229,8 +229,7 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
         ec = bc + off[:, None] * nrm_c
         front &= ec[:, 2] > 1e-3
         ez = np.where(front, ec[:, 2], 1.0)
-        xn, yn = ec[:, 0] / ez, ec[:, 1] / ez
-        ends.append(np.stack([fx * xn + K[0, 1] * yn + K[0, 2], fy * yn + K[1, 2]], axis=1))
+        ends.append(camera.normalized_to_ideal(ec[:, :2] / ez[:, None]))
     e_in, span = ends[0], ends[1] - ends[0]
     u = np.linspace(0.0, 1.0, _N_PROFILE)
     ideal = e_in[:, None, :] + u[None, :, None] * span[:, None, :]              # (P, n, 2)
@@ -289,6 +288,12 @@ class TrackedCandidate:
     its unmeasured lines are the predicted ones and carry no weight. ``measured`` says which of
     the 8 lines (A1..A4, B1..B4) were measured; ``span_px`` is the extent of the measured edge
     points.
+
+    The candidate's free lines are its lines (each whole set in view fitted through its
+    vanishing point), not per-line fits: from the 4-24 profiles of a side, a leg end's own fit
+    is too poor for the paper method's pairwise vanishing points (measured on straight-down
+    views at 2.8-6 m: up to 14° orientation error with per-line fits, 0.18° with these, 1.5°
+    for the full search).
     """
 
     candidate: Candidate
@@ -330,7 +335,7 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     # Edge points of the sides in view, labelled by their marker line (0-3: A, 4-7: B).
     keep = visible[edges.side]
     pts = edges.points[keep]
-    lab = _LINE_OF_SIDE[edges.side[keep]]
+    lab = SIDE_TO_LINE[edges.side[keep]]
     fitted, rms, count, extent = fit_labelled_lines(pts, lab, 8)
     measured = (count >= 5) & (extent >= cfg.min_line_extent_px)
     if measured[:4].sum() < 2 or measured[4:].sum() < 2:
@@ -352,34 +357,22 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
             fitted[k0:k0 + 4], rms[k0:k0 + 4] = fit_through_vanishing_point(
                 pts[in_set], lab[in_set] - k0, fitted[k0:k0 + 4], count[k0:k0 + 4],
                 extent[k0:k0 + 4], K)
-    ln = fitted[measured] @ K          # ideal -> normalized: l_n = Kᵀ l_i (row form)
-    lines[measured] = ln / np.hypot(ln[:, 0], ln[:, 1])[:, None]
+    lines[measured] = ideal_lines_to_normalized(fitted[measured], K)
     lines_a, lines_b = lines[:4], lines[4:]
     try:
         grid = grid_from_lines(lines_a, lines_b)
     except ArithmeticError:
         return 'tracking: fitted lines do not intersect'
-    ra, rb = np.where(measured[:4], rms[:4], 0.0), np.where(measured[4:], rms[4:], 0.0)
-    weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
-    weights *= measured[:4, None] & measured[None, 4:]
-    if not partial:
-        # As in the full search: the 4 non-corner points re-use the cross-arm lines.
-        weights[1:3, 0] = weights[1:3, 3] = 0.0
-    weights /= weights[weights > 0].mean()
-    cr = _cross_ratios(grid) if not partial else (float('nan'), float('nan'))
-    corners_px = camera.normalized_to_pixels(grid[_OUTLINE_I, _OUTLINE_J])
+    # As in the full search (the 4 non-corner points re-use the cross-arm lines), unless part
+    # of the H is out of view.
+    weights = grid_weights(rms[:4], rms[4:], measured[:4], measured[4:], corners_only=not partial)
+    # Cross ratios only from a whole grid (partial: NaN, some lines are only predicted).
+    cr = grid_cross_ratios(grid, rms[:4], rms[4:]) if not partial else (np.nan, np.nan)
+    corners_px = camera.normalized_to_pixels(grid_to_corners(grid))
     cand = Candidate(lines_a, lines_b, grid, weights, polarity, contrast,
                      float(edges.found[visible].sum() / edges.in_view[visible].sum()), cr,
                      corners_px, lines_a, lines_b)
     return TrackedCandidate(cand, measured, partial, span)
-
-
-def _cross_ratios(grid: np.ndarray) -> tuple[float, float]:
-    """Mean cross ratios of the grid points along the A lines and along the B lines."""
-    def cr(p):                       # p: (4 rows, 4 points along each, 2)
-        d = lambda a, b: np.hypot(*(p[:, b] - p[:, a]).T)   # noqa: E731
-        return float(np.mean(d(0, 1) * d(2, 3) / (d(0, 2) * d(1, 3))))
-    return cr(grid), cr(grid.transpose(1, 0, 2))
 
 
 # The tracker ----------------------------------------------------------------------------------
@@ -455,8 +448,6 @@ class Tracker:
         self._verified_stamp = stamp
 
     def _accept(self, det, stamp: float, verified: bool):
-        if self._history and stamp < self._history[-1].stamp:
-            self.reset()
         self._history = (self._history + [_State(stamp, det.rotation, det.position)])[-2:]
         self._polarity = det.polarity
         if verified:
@@ -570,8 +561,8 @@ def track_frame(estimator, gray: np.ndarray, rotation: np.ndarray, translation: 
     within the capture range of the prediction. When it moved more than half that range, the
     edges are measured again around it (edges near the end of a profile are read from a
     clipped plateau). With the ``paper`` method and the whole H in view, the paper's estimator
-    gives the reported pose (as in a full search); a partial view always uses the robust fit
-    (the paper's needs all 8 lines).
+    on the candidate's lines (see :class:`TrackedCandidate`) gives the reported pose; a partial
+    view always uses the robust fit (the paper's needs all 8 lines).
     """
     out = _track_once(estimator, gray, rotation, translation, polarity, cfg)
     if isinstance(out, str):
@@ -599,7 +590,7 @@ def _track_once(estimator, gray, rotation, translation, polarity, cfg):
                           cand.weights, max_iterations=2)
     except DegenerateGeometryError as err:
         return f'tracking: pose: {err}'
-    limit = estimator.max_reprojection_px + 0.005 * tc.span_px
+    limit = estimator.reprojection_limit(tc.span_px)
     if est.reprojection_rms > limit:
         return (f'tracking: reprojection RMS {est.reprojection_rms:.2f} px > {limit:.2f} px '
                 '(wrong or lost association)')
@@ -611,12 +602,13 @@ def _track_once(estimator, gray, rotation, translation, polarity, cfg):
         grid_px = cam.project(Xc).reshape(4, 4, 2)
     else:
         grid_px = cam.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
-    if estimator.method != 'robust' and not tc.partial:
-        det = estimator._verify(cand, rotation)
-        if isinstance(det, Rejection):
-            return f'tracking: {det}'
-    else:
-        det = estimator._make_detection(est, cand, grid_px, tc.span_px, rotation)
+    if not tc.partial:
+        # The refined fit passed the estimator's check; the configured method gives the pose
+        # (``paper``: its estimator on the free line fits, as in a full search).
+        est = estimator.reported_pose(est, cand)
+        if isinstance(est, Rejection):
+            return f'tracking: {est}'
+    det = estimator.make_detection(est, cand, grid_px, tc.span_px, rotation)
     # The answer must be the predicted H, moved by no more than the profiles could see.
     moved = _image_motion(cam, marker, rotation, translation, det.rotation, det.position,
                           gray.shape)
@@ -635,8 +627,7 @@ def _defect_deg(cand: Candidate, measured: np.ndarray) -> float:
         vb = vanishing_point_lsq(cand.lines_b[measured[4:]])
     except DegenerateGeometryError:
         return float('nan')
-    c = abs(float(va @ vb)) / (np.linalg.norm(va) * np.linalg.norm(vb))
-    return float(np.degrees(np.arcsin(min(1.0, c))))
+    return orthogonality_defect_deg(va, vb)
 
 
 def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> float:
@@ -645,12 +636,10 @@ def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> flo
     Either way round (the 180° symmetry).
     """
     X = marker.grid_points
-    f = np.array([camera.fx, camera.fy])
-    c = camera.K[:2, 2]
     a = X @ R0.T + t0
     if np.any(a[:, 2] <= 1e-6):
         return np.inf
-    pa = a[:, :2] / a[:, 2:3] * f + c
+    pa = camera.normalized_to_ideal(a[:, :2] / a[:, 2:3])
     h, w = shape
     vis = (pa[:, 0] >= 0) & (pa[:, 0] < w) & (pa[:, 1] >= 0) & (pa[:, 1] < h)
     if not vis.any():
@@ -660,7 +649,7 @@ def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> flo
         b = Xf @ R1.T + t1
         if np.any(b[vis, 2] <= 1e-6):
             continue
-        pb = b[vis, :2] / b[vis, 2:3] * f + c
+        pb = camera.normalized_to_ideal(b[vis, :2] / b[vis, 2:3])
         out = min(out, float(np.max(np.hypot(*(pa[vis] - pb).T))))
     return out
 
@@ -678,7 +667,7 @@ def window_search(estimator, gray: np.ndarray, rotation: np.ndarray, translation
     if (x1 - x0) * (y1 - y0) > 0.6 * w * h:
         return None                     # as costly as the full search, which follows
     found = find_candidates(gray, cam, estimator.marker, estimator.config, None,
-                            lambda c: estimator._verify(c, rotation), roi=(x0, y0, x1, y1))
+                            lambda c: estimator.verify(c, rotation), roi=(x0, y0, x1, y1))
     if not found:
         return None
     found.sort(key=lambda d: -d.score)

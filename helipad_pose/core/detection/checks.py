@@ -1,6 +1,6 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""Stage 4, checks: is a fitted candidate the configured marker?
+"""Stage 4, checks: whether a fitted candidate is the configured marker.
 
 Polarity and contrast, then the paper's test: the cross ratios of the four intersections along
 each line must match the marker's, within the measurement's own uncertainty (point noise from
@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera import Camera
-from ..marker import HMarker, cross_ratio
 from .config import DetectorConfig
 from .results import Candidate, MarkerLines, Rejection
+from ..camera import Camera
+from ..marker import cross_ratio, HMarker
 
 #: How the four points along an A (resp. B) line move when every edge of the H moves outward by
 #: one unit (blur, ink spread): (outer, inner, inner, outer) along A; (leg end, cross arm,
@@ -25,10 +25,11 @@ _GROWTH = {'A': np.array([-1.0, 1.0, -1.0, 1.0]), 'B': np.array([-1.0, -1.0, 1.0
 
 def log_cross_ratio_allowance(rows: list[np.ndarray], noise_px: float, bias_px: float,
                               line_set: str) -> float:
-    """How far the mean log cross ratio of point rows may stray from the truth: three standard
-    deviations of random point noise, plus the effect of a systematic growth or shrinkage of
-    the H by ``bias_px`` (which changes the stroke widths, so it matters along A lines and
-    hardly along B lines).
+    """Return how far the mean log cross ratio of point rows may stray from the truth.
+
+    Three standard deviations of random point noise, plus the effect of a systematic growth or
+    shrinkage of the H by ``bias_px`` (which changes the stroke widths, so it matters along A
+    lines and hardly along B lines).
 
     Edge errors of one H are alike along all its parallel lines, so the rows are taken as fully
     correlated: no averaging gain.
@@ -45,13 +46,51 @@ def log_cross_ratio_allowance(rows: list[np.ndarray], noise_px: float, bias_px: 
 
 
 def edge_bias_px(width_px: float, cfg: DetectorConfig) -> float:
-    """The systematic edge displacement the cross-ratio test allows for, pixels."""
+    """Return the systematic edge displacement the cross-ratio test allows for, pixels."""
     return max(cfg.edge_bias_px, cfg.edge_bias_per_width * width_px)
+
+
+def grid_cross_ratios(grid: np.ndarray, rms_a: np.ndarray, rms_b: np.ndarray,
+                      ) -> tuple[float, float]:
+    """Return the (A, B) cross ratios of a grid, averaged over its lines by how well each fits.
+
+    Along each A line (grid row) and each B line (grid column), weighted by the inverse
+    variance of the line's fit to its edge points (``rms_a``, ``rms_b``, pixels): motion blur
+    smears leg ends, and a smeared line must not decide. Any planar units (the ratio is
+    invariant under the camera matrix).
+    """
+    wa, wb = 1.0 / (0.05 ** 2 + rms_a ** 2), 1.0 / (0.05 ** 2 + rms_b ** 2)
+    grid = np.asarray(grid, dtype=float)
+    return (float(np.average(cross_ratio(grid), weights=wa)),
+            float(np.average(cross_ratio(grid.transpose(1, 0, 2)), weights=wb)))
+
+
+def grid_weights(rms_a: np.ndarray, rms_b: np.ndarray, measured_a: np.ndarray | None = None,
+                 measured_b: np.ndarray | None = None, corners_only: bool = True) -> np.ndarray:
+    """Return the (4, 4) relative weights of the grid points for the pose fit, mean 1.
+
+    Each point ``A_i ∩ B_j`` is weighted by the inverse variance of its two lines' fits to
+    their edge points (``rms_a``, ``rms_b``, pixels); a point on a line not measured
+    (``measured_a``/``measured_b`` False) gets none. With ``corners_only``, the four grid points
+    that are not outline corners (outer leg edges at the cross-arm heights) get none either:
+    they add no measurement of their own but re-use the cross-arm lines, which would then
+    count double (measured: 40 % more range error with them than with the 12 corners alone).
+    """
+    ra = rms_a if measured_a is None else np.where(measured_a, rms_a, 0.0)
+    rb = rms_b if measured_b is None else np.where(measured_b, rms_b, 0.0)
+    weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
+    if measured_a is not None:
+        weights *= measured_a[:, None]
+    if measured_b is not None:
+        weights *= measured_b[None, :]
+    if corners_only:
+        weights[1:3, 0] = weights[1:3, 3] = 0.0
+    return weights / weights[weights > 0].mean()
 
 
 def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: DetectorConfig,
                     outline_px: np.ndarray) -> Candidate | Rejection:
-    """The candidate a line fit gives, or why it is not the configured marker."""
+    """Return the candidate a line fit gives, or why it is not the configured marker."""
     edges = fit.edges
     polarity = 'light' if edges.sign > 0 else 'dark'
     if cfg.polarity != 'auto' and polarity != cfg.polarity:
@@ -62,11 +101,7 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
                          f'contrast {contrast:.1f} below {cfg.min_contrast:.1f}')
     grid = fit.grid
     ra, rb = fit.rms_a, fit.rms_b
-    # Cross ratios along each line, averaged with weights from how well the line fits its edge
-    # points (motion blur smears leg ends; a smeared line must not decide).
-    wa, wb = 1.0 / (0.05 ** 2 + ra ** 2), 1.0 / (0.05 ** 2 + rb ** 2)
-    cr_a = float(np.average([cross_ratio(grid[i, :]) for i in range(4)], weights=wa))
-    cr_b = float(np.average([cross_ratio(grid[:, j]) for j in range(4)], weights=wb))
+    cr_a, cr_b = grid_cross_ratios(grid, ra, rb)
     # Small markers measure small cross ratios poorly: allow for the measurement's noise and a
     # systematic edge bias where that exceeds the relative tolerance.
     grid_px = camera.normalized_to_ideal(grid.reshape(16, 2)).reshape(4, 4, 2)
@@ -83,12 +118,6 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
         return Rejection('checks', 'cross_ratio',
                          f'cross ratios ({cr_a:.3f}, {cr_b:.3f}) do not match the marker '
                          f'({expected_a:.3f}, {expected_b:.3f})')
-    # Per-point weight from how well its two lines fit their edge points (pixels). The four
-    # grid points that are not corners (outer leg edges at the cross-arm heights) add no
-    # measurement of their own: they re-use the cross-arm lines, which would then count double
-    # (measured: 40 % more range error with them than with the 12 corners alone).
-    weights = 1.0 / (0.05 ** 2 + ra[:, None] ** 2 + rb[None, :] ** 2)
-    weights[1:3, 0] = weights[1:3, 3] = 0.0
-    weights /= weights[weights > 0].mean()
-    return Candidate(fit.lines_a, fit.lines_b, grid, weights, polarity, contrast, edges.support,
+    return Candidate(fit.lines_a, fit.lines_b, grid, grid_weights(ra, rb), polarity, contrast,
+                     edges.support,
                      (cr_a, cr_b), outline_px, fit.free_a, fit.free_b, edges.width_px)
