@@ -292,8 +292,7 @@ class TrackedCandidate:
     The candidate's free lines are its lines (each whole set in view fitted through its
     vanishing point), not per-line fits: from the 4-24 profiles of a side, a leg end's own fit
     is too poor for the paper method's pairwise vanishing points (measured on straight-down
-    views at 2.8-6 m: up to 14° orientation error with per-line fits, 0.18° with these, 1.5°
-    for the full search).
+    views at 2.8-6 m: up to 14° orientation error with per-line fits, 0.18° with these).
     """
 
     candidate: Candidate
