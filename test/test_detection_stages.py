@@ -140,7 +140,7 @@ def test_a_self_intersecting_trace_is_retraced_not_dropped():
     from helipad_pose.core.detection import refine_candidate
     cand = refine_candidate(gray, cam, fine[0], HMarker(), cfg)
     assert not isinstance(cand, Rejection)
-    det = est._verify(cand, None)
+    det = est.verify(cand, None)
     assert not isinstance(det, Rejection)
     assert relative_position_error(det.position, t) < 0.01
 
@@ -162,7 +162,7 @@ def test_stages_work_on_a_window_in_full_image_pixels():
     est = Estimator(cam)
     full = est.process(r.image)
     windowed = find_candidates(gray, cam, HMarker(), DetectorConfig(), None,
-                               lambda c: est._verify(c, None), roi=roi)
+                               lambda c: est.verify(c, None), roi=roi)
     assert full is not None and len(windowed) == 1
     assert np.linalg.norm(windowed[0].position - full.position) < 1e-3 * np.linalg.norm(t)
     # Nothing is found in a window without the H.
