@@ -225,14 +225,16 @@ def time_runner(run, repeats: int) -> tuple[float, float, bool]:
     return float(np.median(t)), float(np.percentile(t, 95)), ok
 
 
-def _stage_split(run, repeats: int) -> dict[str, float]:
-    """Return the mean milliseconds per detector stage (helipad_pose only), over ``repeats`` calls."""
+def _stage_split(run, repeats: int) -> tuple[dict[str, float], float]:
+    """Return the mean ms per detector stage of helipad_pose, and per call, over ``repeats``."""
     est = run.estimator
     total = StageTimes()
+    elapsed = 0.0
     for _ in range(repeats):
         run()
         total.add(est.last_times)
-    return {k: v / repeats for k, v in total.ms.items()}
+        elapsed += est.last_elapsed_ms
+    return {k: v / repeats for k, v in total.ms.items()}, elapsed / repeats
 
 
 def speed_table(repeats: int, sizes: list[str], threads=(1, 0)) -> list[dict]:
@@ -265,7 +267,8 @@ def speed_table(repeats: int, sizes: list[str], threads=(1, 0)) -> list[dict]:
                            'p95_ms': float(np.percentile(times[name], 95)),
                            'detected': found[name]}
                     if name == 'helipad_pose' and n_threads:
-                        row['stages_ms'] = _stage_split(runners[name], max(3, repeats // 2))
+                        row['stages_ms'], row['stages_call_ms'] = _stage_split(
+                            runners[name], max(3, repeats // 2))
                     rows.append(row)
     cv2.setNumThreads(-1)
     return rows

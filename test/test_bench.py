@@ -29,8 +29,9 @@ def test_compare_quick(tmp_path):
         h = speed[('1', ground, 'helipad_pose')]
         assert h['detected'] and speed[('1', ground, 'aruco')]['detected']
         assert h['median_ms'] > 0
-        # The cost split by stage adds up to about the whole (the rest: image conversion).
-        assert 0.5 * h['median_ms'] < sum(h['stages_ms'].values()) < 1.5 * h['median_ms']
+        # The cost split by stage adds up to most of the same calls' time (the rest: image
+        # conversion and bookkeeping).
+        assert 0.5 * h['stages_call_ms'] < sum(h['stages_ms'].values()) <= h['stages_call_ms']
         if compare.pupil_apriltags is not None:
             assert speed[('1', ground, 'apriltag')]['detected']
     found = [r for r in res['accuracy'] if r['found']]

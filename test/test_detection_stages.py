@@ -12,8 +12,8 @@ import pytest
 
 from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.detection import (DetectorConfig, find_candidates, find_regions,
-                                         h_outlines, Rejection, STAGES)
-from helipad_pose.core.detection.results import Region
+                                         h_outlines, refine_candidate, Region, Rejection,
+                                         STAGES)
 from helipad_pose.core.detection.shape import _looks_like_h
 from helipad_pose.core.evaluation import relative_position_error
 from helipad_pose.core.image import to_gray
@@ -137,7 +137,6 @@ def test_a_self_intersecting_trace_is_retraced_not_dropped():
     fine = list(h_outlines(twisted, cam, model, gray, cfg, fine=True))   # ... so retraced
     assert len(fine) == 1
     est = Estimator(cam)
-    from helipad_pose.core.detection import refine_candidate
     cand = refine_candidate(gray, cam, fine[0], HMarker(), cfg)
     assert not isinstance(cand, Rejection)
     det = est.verify(cand, None)

@@ -14,7 +14,7 @@ from .checks import check_candidate
 from .config import DetectorConfig
 from .edges import edge_points
 from .lines import lines_from_edges
-from .regions import Roi, find_regions
+from .regions import find_regions, Roi
 from .results import Candidate, MarkerLines, Region, Rejection, StageTimes
 from .shape import grid_to_corners, h_outlines
 

@@ -4,9 +4,9 @@
 
 from __future__ import annotations
 
-import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+import time
 from typing import Iterator
 
 import numpy as np
