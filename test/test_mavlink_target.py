@@ -251,13 +251,17 @@ def test_vehicle_state_is_safe_across_threads():
     """Case 18: the link thread appends while the pose callback interpolates.
 
     Unlocked, the query's iteration over a deque raised 'deque mutated during iteration'
-    within a second.
+    within a second. Each query asks for a time just behind the newest sample fed (unless the
+    feeder runs a whole horizon ahead before the query runs): most must return a sample, and
+    every sample's x must lie inside the range fed in, on the line it was fed along (x = 0.5
+    m/s * boot time).
     """
     import sys
     import threading
 
     vs = VehicleState(horizon_s=5.0)
-    stop = threading.Event()
+    stop, fed = threading.Event(), threading.Event()
+    newest = [0.0]           # boot time (s) of the newest sample fed, once both streams have it
     errors = []
 
     def link():
@@ -266,26 +270,37 @@ def test_vehicle_state_is_safe_across_threads():
             t = 1000 + 20 * k
             vs.add_local_position(t, 0.01 * k, 0.0, -5.0, 10.0 + t / 1000)
             vs.add_attitude(t, 0.0, 0.0, 0.0, 10.0 + t / 1000)
+            newest[0] = t / 1000
+            if k:
+                fed.set()       # two samples: a query half a sample back is inside them
             k += 1
 
     old = sys.getswitchinterval()
     sys.setswitchinterval(1e-6)
     thread = threading.Thread(target=link, daemon=True)
     thread.start()
-    queries = 0
+    xs = []                  # (boot time queried, x answered)
     try:
-        while queries < 20000:
+        assert fed.wait(10.0)
+        for _ in range(20000):
+            boot = newest[0] - 0.01 - 1e-6 * (len(xs) % 9000)   # the last 0.01-0.019 s fed
             try:
-                vs.at(10.0 + 1.0 + 0.02 * queries / 100)
+                sample = vs.at(10.0 + boot)
             except RuntimeError as err:
                 errors.append(err)
                 break
-            queries += 1
+            if sample is not None:
+                xs.append((boot, sample.position_ned[0]))
     finally:
         stop.set()
         thread.join(timeout=5.0)
         sys.setswitchinterval(old)
     assert not errors, errors[0]
+    assert len(xs) > 10000, len(xs)
+    fed_max = 0.01 * (newest[0] * 1000 - 1000) / 20
+    boots, x = np.array(xs).T
+    assert x.min() >= 0.0 and x.max() <= fed_max + 1e-9
+    np.testing.assert_allclose(x, 0.5 * (boots - 1.0), atol=1e-6)
 
 
 @pytest.mark.parametrize('big', [1e39, -3.5e38, 1e200, 3.5e38])

@@ -138,7 +138,7 @@ class VehicleState:
 
     def add_local_position(self, time_boot_ms: int, x: float, y: float, z: float,
                            receipt_s: float) -> None:
-        """Return a LOCAL_POSITION_NED sample (metres, local NED)."""
+        """Add a LOCAL_POSITION_NED sample (metres, local NED); ValueError if not finite."""
         p = np.array([x, y, z], dtype=float)
         if not np.all(np.isfinite(p)) or np.max(np.abs(p)) > MAX_LOCAL_POSITION_M:
             raise ValueError(f'LOCAL_POSITION_NED ({x}, {y}, {z}) is not a finite local '
@@ -147,7 +147,7 @@ class VehicleState:
 
     def add_attitude_quaternion(self, time_boot_ms: int, q_wxyz: list[float],
                                 receipt_s: float) -> None:
-        """Return an ATTITUDE_QUATERNION sample (q1..q4 = w, x, y, z; FRD body to NED)."""
+        """Add an ATTITUDE_QUATERNION sample (q1..q4 = w, x, y, z; FRD body to NED)."""
         w, x, y, z = (float(v) for v in q_wxyz)
         q = np.array([x, y, z, w])
         n = math.hypot(x, y, z, w)
@@ -158,7 +158,7 @@ class VehicleState:
 
     def add_attitude(self, time_boot_ms: int, roll: float, pitch: float, yaw: float,
                      receipt_s: float) -> None:
-        """Return an ATTITUDE sample (radians, FRD body to NED, ZYX Euler)."""
+        """Add an ATTITUDE sample (radians, FRD body to NED, ZYX Euler)."""
         angles = np.array([roll, pitch, yaw], dtype=float)
         if not np.all(np.isfinite(angles)) or np.max(np.abs(angles)) > 4 * math.pi:
             raise ValueError(f'ATTITUDE ({roll}, {pitch}, {yaw}) is not finite radians')
