@@ -5,6 +5,7 @@
 import math
 import os
 import socket
+import sys
 import time
 import tty
 import types
@@ -19,6 +20,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 
 
 mavlink = mavutil.mavlink
@@ -268,6 +270,79 @@ def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
         rig.close()
 
 
+def _interval_requests(rig, interval_us):
+    """Return the message ids the bridge asked for at ``interval_us``, sorted."""
+    return sorted(int(c.param1) for c in rig.ap.of_type('COMMAND_LONG')
+                  if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+                  and c.param2 == interval_us)
+
+
+def test_vehicle_state_streams_are_requested_again_when_their_rate_changes():
+    """Request the streams again after a change of profile or of request_vehicle_state_hz.
+
+    A rate changed at run time was never requested: the autopilot kept streaming at the old
+    one. (The flag was also written by both threads, so a reset could be overwritten.)
+    """
+    rig = Rig({'profile': 'ardupilot_body_frd'})
+    try:
+        rig.linked(state=STATE)
+        assert rig.bridge.set_parameters([Parameter('profile', value='px4_local_ned')])[0] \
+            .successful
+        assert rig.spin(10.0, until=lambda: _interval_requests(rig, 20000) == [31, 32],
+                        state=STATE), rig.ap.of_type('COMMAND_LONG')
+        assert rig.bridge.set_parameters(
+            [Parameter('request_vehicle_state_hz', value=10.0)])[0].successful
+        assert rig.spin(10.0, until=lambda: _interval_requests(rig, 100000) == [31, 32],
+                        state=STATE), rig.ap.of_type('COMMAND_LONG')
+    finally:
+        rig.close()
+
+
+def test_px4_local_ned_on_sim_time():
+    """With use_sim_time, vehicle state, ages, queries and TIMESYNC are all on /clock.
+
+    Vehicle-state receipts were stamped with the wall clock and TIMESYNC answered with it,
+    while poses are stamped (and aged, and queried) on the node's clock: under use_sim_time
+    (as the README and sim run the bridge) every pose was dropped as no_vehicle_state.
+    """
+    rig = Rig({'profile': 'px4_local_ned', 'use_sim_time': True})
+    clock_pub = rig.peer.create_publisher(Clock, '/clock', 10)
+    start, sim_start_ns = time.monotonic(), 1000 * 10**9   # /clock far from the wall clock
+
+    def tick():
+        msg = Clock()
+        now_ns = sim_start_ns + int((time.monotonic() - start) * 1e9)
+        msg.clock.sec, msg.clock.nanosec = divmod(now_ns, 1_000_000_000)
+        clock_pub.publish(msg)
+    rig.each_spin = tick
+    try:
+        assert rig.spin(10.0, until=lambda: rig.bridge.get_clock().now().nanoseconds
+                        >= sim_start_ns)
+        rig.linked(state=STATE)
+
+        def state_at_image_time():
+            now_s = rig.bridge.get_clock().now().nanoseconds * 1e-9
+            return rig.bridge.vehicle.at(now_s - 0.1) is not None
+        assert rig.spin(20.0, until=state_at_image_time, state=STATE), rig.bridge.vehicle.clock
+        targets = rig.targets_from_poses(5, age=0.1, state=STATE)
+        assert len(targets) >= 5, rig.bridge.counts
+        for m in targets:
+            assert m.frame == mavlink.MAV_FRAME_LOCAL_NED
+            assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
+            assert sim_start_ns // 1000 <= m.time_usec < sim_start_ns // 1000 + 600 * 10**6
+        # TIMESYNC is answered on the same clock: PX4 maps time_usec through it.
+        before = rig.bridge.get_clock().now().nanoseconds
+        rig.ap.conn.mav.timesync_send(0, 123456789)
+
+        def answers():
+            return [m for m in rig.ap.of_type('TIMESYNC') if m.ts1 == 123456789 and m.tc1]
+        assert rig.spin(10.0, until=answers, state=STATE)
+        after = rig.bridge.get_clock().now().nanoseconds
+        assert before <= answers()[0].tc1 <= after
+    finally:
+        rig.close()
+
+
 def _bad_state_sender(rig, kind):
     """Return every loop, one malformed vehicle-state message of ``kind`` from the autopilot."""
     nan = float('nan')
@@ -462,6 +537,77 @@ def test_target_system_0_locks_onto_the_first_autopilot():
         for m in targets:
             assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
         sock.close()
+    finally:
+        rig.close()
+
+
+def _decoded(system, encode):
+    """Return a message from ``system`` (component 1) as the bridge's parser hands it over."""
+    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=1)
+    return mavlink.MAVLink(None).decode(bytearray(encode(mav).pack(mav)))
+
+
+def _heartbeat_from(system):
+    return _decoded(system, lambda mav: mav.heartbeat_encode(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, mavlink.MAV_STATE_ACTIVE))
+
+
+def _before_each_line(code, action):
+    """Return a sys.settrace tracer that calls ``action()`` before each line of ``code``."""
+    def local(frame, event, arg):
+        if event == 'line':
+            action(frame.f_lineno)
+        return local
+    return lambda frame, event, arg: local if frame.f_code is code else None
+
+
+def test_a_target_system_change_never_locks_onto_the_old_autopilot():
+    """Relock on a target_system change, wherever the old autopilot's heartbeat falls.
+
+    The parameter callback cleared the lock before the new target_system was in force: a
+    heartbeat of the old system handled by the link thread in between locked onto the old
+    system again, and every heartbeat of the new target was counted as another autopilot's.
+    The test plays the link thread (the bridge's own is stopped): it handles a heartbeat of
+    the old system before each line of the parameter callback in turn, then one of the new.
+    """
+    rig = Rig({'target_system': 1}, autopilot=False)
+    bridge = rig.bridge
+    try:
+        bridge._running = False
+        bridge._thread.join(timeout=10.0)
+        assert not bridge._thread.is_alive()
+        bridge._handle_inbound(_heartbeat_from(1), None, None)
+        assert bridge.autopilot == (1, 1)
+        code = MavlinkBridge._on_set_parameters.__code__
+        lines, old_trace = [], sys.gettrace()
+        sys.settrace(_before_each_line(code, lines.append))
+        try:
+            bridge.set_parameters([Parameter('target_system', value=2)])
+        finally:
+            sys.settrace(old_trace)
+        bridge._handle_inbound(_heartbeat_from(2), None, None)
+        assert bridge.autopilot == (2, 1)
+        assert len(lines) > 5
+        old, new = 2, 1
+        for line in lines:
+            injected = []
+
+            def old_heartbeat(at, line=line, old=old):
+                if at == line and not injected:
+                    injected.append(at)
+                    bridge._handle_inbound(_heartbeat_from(old), None, None)
+            sys.settrace(_before_each_line(code, old_heartbeat))
+            try:
+                assert bridge.set_parameters([Parameter('target_system', value=new)])[0] \
+                    .successful
+            finally:
+                sys.settrace(old_trace)
+            assert injected == [line]
+            ignored = bridge.counts['other_autopilots']
+            bridge._handle_inbound(_heartbeat_from(new), None, None)
+            assert bridge.autopilot == (new, 1), f'locked onto the old system (line {line})'
+            assert bridge.counts['other_autopilots'] == ignored
+            old, new = new, old
     finally:
         rig.close()
 

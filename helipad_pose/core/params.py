@@ -162,8 +162,8 @@ BRIDGE_PARAMS = MARKER_PARAMS | _table(
     Param('signing.key_file', '', 'file holding the signing secret (32 raw bytes or the text '
           'form)'),
     Param('signing.link_id', 0, 'signing link id', (0, 255)),
-    Param('timesync', True, "answer the autopilot's TIMESYNC requests (PX4 maps time_usec "
-          'with them)'),
+    Param('timesync', True, "answer the autopilot's TIMESYNC requests with the node's clock, "
+          'the one time_usec is on (/clock under use_sim_time); PX4 maps time_usec with them'),
     Param('request_vehicle_state_hz', 50.0, 'px4_local_ned: request LOCAL_POSITION_NED and '
           'ATTITUDE_QUATERNION at this rate', (1.0, 200.0)),
 )

@@ -14,6 +14,11 @@ with 0 the first autopilot heard, locked for the node's life (others are counted
 Two threads: the executor (pose callback, diagnostics timer, parameter callback) and the link
 thread (open/reopen, heartbeats, inbound messages). What both touch is listed where it is
 defined, with how it is kept safe.
+
+One clock for times that meet: image stamps, pose ages, vehicle-state receipts (what the
+autopilot's clock is fitted against) and TIMESYNC answers are all the node's clock (ROS time:
+``/clock`` under ``use_sim_time``). Link health (heartbeat timeout, backoff, rate limit) is on
+the monotonic clock.
 """
 
 from __future__ import annotations
@@ -108,9 +113,17 @@ class MavlinkBridge(Node):
         # own lock around every deque (see its docstring).
         self.vehicle = VehicleState()
         self.link = _Link()
-        # Written by the link thread only; the executor reads whole references.
+        # Written by the link thread only (replaced under link.lock on a relock); the executor
+        # reads whole references, each once per use.
         self.autopilot: tuple[int, int] | None = None   # (system, component) locked onto
         self.last_heartbeat: float | None = None        # monotonic, of the locked autopilot
+        self._requested_streams = False   # the autopilot was asked for the vehicle state
+        # The executor never writes the link thread's state: the parameter callback posts a
+        # request here (under the lock) and the link thread applies it before it opens the
+        # link or handles the next message (_apply_requests), so no half-done reset can be
+        # overwritten or act on the old target_system.
+        self._requests_lock = threading.Lock()
+        self._requests: set[str] = set()   # 'relock', 'streams'
         # Incremented from both threads (link errors from either, the rest from one or the
         # other): `+=` on a dict item is a read-modify-write, so every increment and the
         # diagnostics snapshot go through _count/_counts under _stats_lock.
@@ -123,7 +136,6 @@ class MavlinkBridge(Node):
         self._last_sent_ns: int | None = None
         self._latencies: deque[float] = deque(maxlen=200)
         self._sent_times: deque[float] = deque(maxlen=400)
-        self._requested_streams = False
 
         self.create_subscription(PoseStamped, 'landing_pad/pose', self._on_pose, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -167,23 +179,40 @@ class MavlinkBridge(Node):
             values = self._validate(values)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
-        relink = any(values[k] != self._values[k] for k in (
+        old, self._values = self._values, values   # in force before the link thread relocks
+        relink = any(values[k] != old[k] for k in (
             'connection', 'baud', 'source_system', 'source_component', 'signing.key',
             'signing.key_file', 'signing.link_id', 'target_system'))
-        if values['profile'] != self._values['profile']:
-            self._requested_streams = False
-        if values['target_system'] != self._values['target_system']:
-            # Lock onto the new choice, with none of the old vehicle's state.
-            self.autopilot = self.last_heartbeat = None
-            self.vehicle = VehicleState()
-        self._values = values
+        if any(values[k] != old[k] for k in ('profile', 'request_vehicle_state_hz')):
+            self._post('streams')
+        if values['target_system'] != old['target_system']:
+            self._post('relock')
         if relink:
             self._close_link('parameters changed')
         return SetParametersResult(successful=True)
 
+    def _post(self, request: str) -> None:
+        """Ask the link thread to apply ``request`` ('relock' or 'streams'), executor side."""
+        with self._requests_lock:
+            self._requests.add(request)
+
     # Link (link thread) ---------------------------------------------------------------------
 
+    def _apply_requests(self) -> None:
+        """Apply the executor's posted requests (link thread, before opening or a message)."""
+        with self._requests_lock:
+            requests, self._requests = self._requests, set()
+        if 'relock' in requests:
+            # Lock onto the new target_system, with none of the old vehicle's state. Under
+            # link.lock: a pose composed with the old state is then not sent (_on_pose).
+            with self.link.lock:
+                self.autopilot = self.last_heartbeat = None
+                self.vehicle = VehicleState()
+        if requests:
+            self._requested_streams = False
+
     def _open_link(self) -> None:
+        self._apply_requests()
         v = self._values
         conn = open_connection(v['connection'], v['baud'], v['source_system'],
                                v['source_component'])
@@ -279,6 +308,7 @@ class MavlinkBridge(Node):
 
     def _handle_inbound(self, msg: Any, conn: Any, source: tuple[str, int] | None) -> None:
         """Handle one inbound message (link thread); ``source`` is its UDP address on udpin."""
+        self._apply_requests()
         kind = msg.get_type()
         if kind == 'BAD_DATA':
             self._count('bad_inbound')
@@ -295,7 +325,10 @@ class MavlinkBridge(Node):
             return
         if src != self.autopilot or (source is not None and source != conn.peer):
             return      # not from the autopilot we listen to
-        receipt = time.time()
+        receipt_ns = self.get_clock().now().nanoseconds   # the clock of the image stamps
+        if receipt_ns <= 0:
+            return      # use_sim_time before the first /clock: no time to align anything to
+        receipt = receipt_ns * 1e-9
         try:
             if kind == 'LOCAL_POSITION_NED':
                 self.vehicle.add_local_position(msg.time_boot_ms, msg.x, msg.y, msg.z, receipt)
@@ -306,9 +339,11 @@ class MavlinkBridge(Node):
                 self.vehicle.add_attitude(msg.time_boot_ms, msg.roll, msg.pitch, msg.yaw,
                                           receipt)
             elif kind == 'TIMESYNC' and self._values['timesync'] and msg.tc1 == 0:
+                # PX4 maps time_usec (the image stamp) to its own time through the offset it
+                # measures from these answers: they must be on the stamps' clock, ours.
                 with self.link.lock:
                     if self.link.conn is not None:
-                        self.link.conn.mav.timesync_send(time.time_ns(), msg.ts1)
+                        self.link.conn.mav.timesync_send(receipt_ns, msg.ts1)
         except ValueError as err:   # a NaN position, a zero quaternion: refused, counted
             self._count('bad_vehicle_state')
             self.get_logger().warning(f'vehicle state refused: {err}',
@@ -401,10 +436,11 @@ class MavlinkBridge(Node):
             self._drop('rate_limited', f'rate limit {v["max_rate_hz"]} Hz')
             return
         p, o = msg.pose.position, msg.pose.orientation
+        state = self.vehicle
         try:
             vehicle = None
             if v['profile'] == 'px4_local_ned':
-                vehicle = self.vehicle.at(stamp_ns * 1e-9)
+                vehicle = state.at(stamp_ns * 1e-9)
                 if vehicle is None:
                     self._drop('no_vehicle_state',
                                'no vehicle position/attitude at the image time')
@@ -420,6 +456,9 @@ class MavlinkBridge(Node):
             if conn is None or (isinstance(conn, PeerUdpServer) and conn.peer is None):
                 self._drop('rejected', 'MAVLink link is down (or no autopilot heard on udpin)')
                 return
+            if vehicle is not None and state is not self.vehicle:
+                self._drop('no_vehicle_state', 'relocked onto another autopilot meanwhile')
+                return
             try:
                 conn.mav.landing_target_send(**fields)
             except Exception as err:  # noqa: BLE001 - the link thread reconnects
@@ -434,14 +473,15 @@ class MavlinkBridge(Node):
 
     # Diagnostics (executor) -----------------------------------------------------------------
 
-    def _link_status(self, now: float) -> tuple[bytes, str]:
+    def _link_status(self, now: float, autopilot: tuple[int, int] | None,
+                     last_heartbeat: float | None) -> tuple[bytes, str]:
         """Return the link's level and message, from down to healthy."""
         conn = self.link.conn
         if conn is None:
             return DiagnosticStatus.ERROR, f'link down: {self.link.last_error}'
-        if self.link_up():
-            return DiagnosticStatus.OK, f'linked to system {self.autopilot[0]}'
-        silent = now - max(self.link.opened_at, self.last_heartbeat or 0.0)
+        if self.link_up() and autopilot is not None:
+            return DiagnosticStatus.OK, f'linked to system {autopilot[0]}'
+        silent = now - max(self.link.opened_at, last_heartbeat or 0.0)
         if silent < self._values['heartbeat_timeout_s']:
             return DiagnosticStatus.WARN, 'link open, waiting for the autopilot heartbeat'
         if isinstance(conn, PeerUdpServer) and conn.peer is None:
@@ -458,8 +498,10 @@ class MavlinkBridge(Node):
         st = DiagnosticStatus()
         st.name = f'{self.get_name()}: MAVLink link'
         st.hardware_id = str(self._values['connection'])
-        st.level, st.message = self._link_status(now)
-        hb_age = (now - self.last_heartbeat) if self.last_heartbeat else float('inf')
+        # The link thread may relock meanwhile: one read of each of its references.
+        autopilot, last_heartbeat = self.autopilot, self.last_heartbeat
+        st.level, st.message = self._link_status(now, autopilot, last_heartbeat)
+        hb_age = (now - last_heartbeat) if last_heartbeat else float('inf')
         rate = sum(1 for t in self._sent_times if now - t < 5.0) / 5.0
         lat = sorted(self._latencies)
         median = lat[len(lat) // 2] if lat else float('nan')
@@ -470,8 +512,8 @@ class MavlinkBridge(Node):
         peer = conn.peer if isinstance(conn, PeerUdpServer) else None
         st.values = [KeyValue(key=k, value=str(val)) for k, val in (
             ('profile', self._values['profile']),
-            ('autopilot', 'none yet' if self.autopilot is None else
-             f'system {self.autopilot[0]} component {self.autopilot[1]}'
+            ('autopilot', 'none yet' if autopilot is None else
+             f'system {autopilot[0]} component {autopilot[1]}'
              + (f' at {peer[0]}:{peer[1]}' if peer else '')),
             ('autopilot heartbeat age (s)', f'{hb_age:.2f}'),
             ('sent', counts['sent']), ('send rate (Hz)', f'{rate:.2f}'),
