@@ -603,7 +603,7 @@ def _track_once(estimator, gray, rotation, translation, polarity, cfg):
         grid_px = cam.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
     if not tc.partial:
         # The refined fit passed the estimator's check; the configured method gives the pose
-        # (``paper``: its estimator on the free line fits, as in a full search).
+        # (``paper``: its estimator on the candidate's lines, see TrackedCandidate).
         est = estimator.reported_pose(est, cand)
         if isinstance(est, Rejection):
             return f'tracking: {est}'
