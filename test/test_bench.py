@@ -16,6 +16,7 @@ compare = importlib.import_module('compare')
 detector_benchmark = importlib.import_module('detector_benchmark')
 
 
+@pytest.mark.slow
 def test_compare_quick(tmp_path):
     assert compare.main(['--quick', '--out', str(tmp_path)]) == 0
     text = (tmp_path / 'BENCHMARKS_quick.md').read_text()
@@ -39,6 +40,7 @@ def test_compare_quick(tmp_path):
     assert max(r['robust_pos'] for r in found) < 0.05
 
 
+@pytest.mark.slow
 def test_detector_benchmark_quick(capsys):
     out = detector_benchmark.run(4, 2)
     rows = out['results']['robust']

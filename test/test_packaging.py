@@ -19,6 +19,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]   # a colcon build, then a node process
 from test_node import FRAME, image_msg, info_msg
 
 

@@ -55,6 +55,7 @@ def descent(tmp_path_factory):
     return replay_offline(BAGS / 'descent', out, progress=False), out
 
 
+@pytest.mark.slow
 def test_descent_detections_and_accuracy(descent):
     result, out = descent
     rec = recordings()[0]
@@ -78,6 +79,7 @@ def test_descent_detections_and_accuracy(descent):
         assert (out / name).stat().st_size > 100, name
 
 
+@pytest.mark.slow
 def test_final_descent_bag(tmp_path):
     """Replay bags/final: straight down from 6 m to 1 m over the ICAO H (640x480, f = 400).
 
@@ -100,6 +102,7 @@ def test_final_descent_bag(tmp_path):
     assert lowest == pytest.approx(1.0, abs=0.02)
 
 
+@pytest.mark.slow
 def test_sqlite3_copy_gives_the_same_answers(descent):
     result, _ = descent
     other = replay_offline(BAGS / 'descent_sqlite3', Path(descent[1]) / 'sqlite3',
@@ -109,6 +112,7 @@ def test_sqlite3_copy_gives_the_same_answers(descent):
     assert a == b
 
 
+@pytest.mark.slow
 def test_harder_bag(tmp_path):
     result = replay_offline(BAGS / 'harder', tmp_path, load_params_file(HELIDECK),
                             progress=False, write_bag=False)
