@@ -72,8 +72,10 @@ def _ground(cam: Camera, seed: int) -> np.ndarray:
 
 
 def _add_clutter(img: np.ndarray, centre: np.ndarray, seed: int) -> np.ndarray:
-    """Add busy ground: 200 sharp-edged blocks, bars and blobs of random grey (litter, stones,
-    tools, markings) everywhere but on the marker's own area around ``centre``."""
+    """Add busy ground: 200 sharp-edged blocks, bars and blobs of random grey.
+
+    Litter, stones, tools, markings: everywhere but on the marker's own area around ``centre``.
+    """
     rng = np.random.default_rng(10_000 + seed)
     out = img.astype(np.float32)
     h, w = out.shape[:2]
@@ -283,9 +285,9 @@ def print_speed(rows: list[dict]) -> None:
             continue
         h = base[(r['threads'], r['size'], r['ground'])]
         split = ' '.join(f'{k} {v:.2f}' for k, v in h.get('stages_ms', {}).items())
+        key = (r['threads'], r['size'], r['ground'])
         track = [t for t in rows if t['detector'] == 'helipad_pose_tracking'
-                 and (t['threads'], t['size'], t['ground']) == (r['threads'], r['size'],
-                                                                 r['ground'])]
+                 and (t['threads'], t['size'], t['ground']) == key]
         if track:
             split += f'; tracking / aruco {track[0]["median_ms"] / r["median_ms"]:.2f}'
         print(f'{r["threads"]:>7} {r["size"]:>9} {r["ground"]:>9}: helipad_pose '
@@ -448,7 +450,7 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
     lines.append('')
     split = [r for r in speed if 'stages_ms' in r]
     if split:
-        lines += ['Where helipad_pose\'s time goes (one thread, mean ms per frame by detector '
+        lines += ["Where helipad_pose's time goes (one thread, mean ms per frame by detector "
                   'stage; "verify" is pose + reprojection check):', '',
                   '| size | ground | ' + ' | '.join(STAGES) + ' | sum |',
                   '| --- | --- | ' + ' | '.join('---' for _ in STAGES) + ' | --- |']

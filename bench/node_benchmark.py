@@ -28,6 +28,7 @@ import sys
 import threading
 import time
 
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))   # the source tree's helipad_pose, not an installed copy
 
@@ -41,6 +42,7 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image  # noqa: E402
+
 
 PROFILE = ROOT / 'config' / 'fastdds_large_images.xml'
 PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
@@ -182,8 +184,8 @@ def _domain() -> int:
 
 
 def in_process(size, rate, seconds, encoding='bgr8') -> dict:
-    from rclpy.parameter import Parameter
     from helipad_pose.ros.node import HelipadPoseNode
+    from rclpy.parameter import Parameter
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=_domain())
     node = HelipadPoseNode(context=ctx, parameter_overrides=[

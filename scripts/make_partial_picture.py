@@ -17,6 +17,7 @@ from helipad_pose.core.pipeline import Pipeline, PipelineConfig
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 
+
 OUT = Path(__file__).resolve().parent.parent / 'docs' / 'partial.png'
 
 

@@ -4,6 +4,7 @@
 
 import os
 
+
 # MAVLink 2 framing for every pymavlink import in the tests (pymavlink reads this on import;
 # the bridge sets it too, before its own import).
 os.environ.setdefault('MAVLINK20', '1')

@@ -7,33 +7,34 @@ cross-ratio allowance follows the measured edge width), the retrace decided at t
 outline was traced at, self-intersecting traces, and the stages run on a window of the image.
 """
 
-import numpy as np
-import pytest
-
 from helipad_pose import Camera, Estimator, HMarker
-from helipad_pose.core.detection import (DetectorConfig, find_candidates, find_regions,
-                                         h_outlines, refine_candidate, Region, Rejection,
-                                         STAGES)
+from helipad_pose.core.detection import (DetectorConfig, find_candidates, find_regions, h_outlines,
+                                         refine_candidate, Region, Rejection, STAGES)
 from helipad_pose.core.detection.shape import _looks_like_h
 from helipad_pose.core.evaluation import relative_position_error
 from helipad_pose.core.image import to_gray
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
+import numpy as np
+import pytest
+
 
 #: A printed pad's H (the proportions of the real photographs' print), 0.2 m tall.
 PRINTED = HMarker(height=0.2, width=0.15, stroke=0.0255, crossbar=0.022)
 
 
 def _region_at(gray, cfg, centre, **kw):
-    """The traced region whose centre is nearest ``centre``."""
+    """Return the traced region whose centre is nearest ``centre``."""
     regions = find_regions(gray, cfg, **kw)
     assert regions
     return min(regions, key=lambda r: np.linalg.norm(r.points.mean(axis=0) - centre))
 
 
 def test_small_h_on_a_white_sheet_with_motion_blur():
-    """H's of 20-40 px, dark on a white sheet lying on asphalt, 3 px motion blur, JPEG: the
-    narrow-window pass finds them (the wide local mean takes in the sheet and the thin strokes
-    do not stand out against it)."""
+    """Check H's of 20-40 px, dark on a white sheet on asphalt, 3 px motion blur, JPEG.
+
+    The narrow-window pass finds them (the wide local mean takes in the sheet and the thin
+    strokes do not stand out against it).
+    """
     cam = Camera.from_fov(640, 480, 60.0)
     found, total, small_found = 0, 0, 0
     for span in (20, 24, 28, 32, 36, 40):
@@ -62,8 +63,10 @@ def test_small_h_on_a_white_sheet_with_motion_blur():
 
 
 def _toned_motion_blur(seed, blur_px, cam):
-    """A 90-120 px ICAO H at 1280x720, motion-blurred, through a gamma-2.2 tone curve (which
-    widens the blurred bright strokes, as on the real frames)."""
+    """Return a 90-120 px ICAO H at 1280x720, motion-blurred, through a gamma-2.2 tone curve.
+
+    The curve widens the blurred bright strokes, as on the real frames.
+    """
     rng = np.random.default_rng(seed)
     R, t = look_at_pose(3.0 * cam.fx / rng.uniform(90, 120), rng.uniform(0, 40),
                         rng.uniform(-180, 180))
@@ -100,8 +103,11 @@ def test_motion_blur_cross_ratio_allowance_follows_the_edge_width():
 
 
 def test_retrace_is_decided_at_the_traced_scale():
-    """A 100 px H in a 1280x720 frame is traced on the halved image at 50 px: it is retraced
-    (at full resolution), though its full-resolution extent is over retrace_below_px."""
+    """Check that the retrace is decided at the scale the outline was traced at.
+
+    A 100 px H in a 1280x720 frame is traced on the halved image at 50 px: it is retraced (at
+    full resolution), though its full-resolution extent is over retrace_below_px.
+    """
     cam = Camera.from_fov(1280, 720, 60.0)
     R, t = look_at_pose(3.0 * cam.fx / 100, 20.0, 30.0)
     r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=2), seed=4)
@@ -113,8 +119,8 @@ def test_retrace_is_decided_at_the_traced_scale():
     fine = list(h_outlines(region, cam, HMarker().polygon(), gray, cfg, fine=True))
     assert len(fine) == 1
     # The retraced outline is close to the true corners (either of the two symmetric starts).
-    err = min(np.abs(fine[0] - c).max() for c in (r.corners, r.corners[[6, 7, 8, 9, 10, 11,
-                                                                          0, 1, 2, 3, 4, 5]]))
+    turned = r.corners[[6, 7, 8, 9, 10, 11, 0, 1, 2, 3, 4, 5]]
+    err = min(np.abs(fine[0] - c).max() for c in (r.corners, turned))
     assert err < 2.0
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -12,6 +12,7 @@ from xml.etree import ElementTree
 
 import yaml
 
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # import name -> (pip requirement, rosdep key)

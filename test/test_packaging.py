@@ -19,9 +19,9 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
+from test_node import FRAME, image_msg, info_msg
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]   # a colcon build, then a node process
-from test_node import FRAME, image_msg, info_msg
 
 
 ROOT = Path(__file__).resolve().parents[1]

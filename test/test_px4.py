@@ -22,11 +22,11 @@ import time
 
 from helipad_pose.tools import px4_sim
 from helipad_pose.tools.px4_sim import (bridge_command, CameraLoop, find_px4, flight_params,
-                                        FlightOptions, LTEST_PARAMS, node_command,
-                                        precision_land, Px4Sitl, start_process, stop_process,
-                                        TruthLink)
+                                        FlightOptions, LTEST_PARAMS, node_command, precision_land,
+                                        Px4Sitl, start_process, stop_process, TruthLink)
 import numpy as np
 import pytest
+
 
 PX4_DIR = find_px4()
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.ros]
@@ -58,9 +58,9 @@ class Probe:
     """
 
     def __init__(self) -> None:
-        import rclpy
         from geometry_msgs.msg import PoseStamped
         from rcl_interfaces.srv import SetParameters
+        import rclpy
         from rclpy.executors import SingleThreadedExecutor
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
@@ -288,7 +288,7 @@ def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path, profile):
     """
     from helipad_pose.core.marker import HMarker
     from helipad_pose.tools.render import Scene
-    from helipad_pose.tools.sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, down_extrinsics,
+    from helipad_pose.tools.sim_camera import (down_extrinsics, IMAGE_TOPIC, INFO_TOPIC, Pad,
                                                wide_camera)
     _airborne(run)
     run.probe.set_bridge(profile=profile)

@@ -12,6 +12,7 @@ from helipad_pose.tools.px4_sim import (_project, _unproject, find_px4, instance
 import numpy as np
 import pytest
 
+
 # What px4-listener prints (PX4 main, 2025), trimmed.
 LISTENER_LANDING_TARGET = """
 TOPIC: landing_target_pose

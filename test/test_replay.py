@@ -24,6 +24,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / 'bags'
 HELIDECK = ROOT / 'config' / 'helideck.yaml'

@@ -10,8 +10,8 @@ import stat
 import time
 
 from helipad_pose.tools.cli import build_parser
-from helipad_pose.tools.sim import (find_sitl, FlightResult, LandingTargetTap,
-                                    options_from_args, SimError, SimOptions, write_report)
+from helipad_pose.tools.sim import (find_sitl, FlightResult, LandingTargetTap, options_from_args,
+                                    SimError, SimOptions, write_report)
 import numpy as np
 from pymavlink import mavutil
 import pytest

@@ -15,9 +15,9 @@ from helipad_pose.core.frames import Extrinsics, FLU_TO_FRD, matrix_from_rpy
 from helipad_pose.core.image import message_to_array
 from helipad_pose.core.marker import HMarker
 from helipad_pose.tools.render import render
-from helipad_pose.tools.sim_camera import (camera_view, down_extrinsics, IMAGE_TOPIC,
-                                           INFO_TOPIC, Pad, pad_in_body_frd, SimCamera,
-                                           VehiclePose, wide_camera)
+from helipad_pose.tools.sim_camera import (camera_view, down_extrinsics, IMAGE_TOPIC, INFO_TOPIC,
+                                           Pad, pad_in_body_frd, SimCamera, VehiclePose,
+                                           wide_camera)
 import numpy as np
 import pytest
 import rclpy

@@ -17,6 +17,7 @@ import sys
 from helipad_pose.tools.sim import find_sitl, run_flight, SimError, SimOptions
 import pytest
 
+
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.ros]
 
 #: 10 Hz camera: the low end of a real one, and the automatic speed-up is then the fastest.

@@ -6,6 +6,7 @@ from helipad_pose.ros.stats import NodeStats, StampGaps
 import numpy as np
 import pytest
 
+
 PERIOD = round(1e9 / 30)
 
 

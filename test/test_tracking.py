@@ -17,6 +17,7 @@ from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 import pytest
 
+
 #: The final-descent camera of the issue: 640x480, f = 400 px, straight down.
 CAM = Camera.from_intrinsics(400.0, 400.0, 319.5, 239.5, 640, 480)
 SCENE = Scene(texture='smooth')

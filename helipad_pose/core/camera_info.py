@@ -135,7 +135,7 @@ class CameraInfoStore:
         return cal, new
 
     def has(self, msg: Any) -> bool:
-        """Whether this calibration is the latest one stored for its image size."""
+        """Tell whether this calibration is the latest one stored for its image size."""
         try:
             key, size = _fingerprint(msg), _delivered_size(msg)
         except (AttributeError, TypeError, ValueError):

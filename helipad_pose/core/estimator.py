@@ -135,8 +135,10 @@ class Estimator:
     def process_all(self, image: np.ndarray, encoding: str | None = None,
                     reference_rotation: np.ndarray | None = None,
                     exhaustive: bool = True) -> list[Detection]:
-        """Return every H detected in ``image``, best first (``exhaustive=False``: stop
-        refining outlines once one H is found)."""
+        """Return every H detected in ``image``, best first.
+
+        With ``exhaustive=False``, outlines stop being refined once one H is found.
+        """
         t0 = time.perf_counter()
         detections = self.find_all(self.prepare(image, encoding), reference_rotation,
                                    exhaustive)
@@ -161,10 +163,11 @@ class Estimator:
 
     def find_all(self, gray: np.ndarray, reference_rotation: np.ndarray | None = None,
                  exhaustive: bool = True) -> list[Detection]:
-        """Every H in a grey image from :meth:`prepare` (a full search), best first.
+        """Return every H in a grey image from :meth:`prepare` (a full search), best first.
 
         ``exhaustive=False`` skips the fine pass (retraces, the narrow-window regions) once
-        the coarse pass has found an H."""
+        the coarse pass has found an H.
+        """
         rejections: list[Rejection] = []
         self.last_times = StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,

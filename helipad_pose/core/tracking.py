@@ -46,6 +46,7 @@ from .marker import HMarker
 from .pose import refine_pose
 from .pose.model import orthogonality_defect_deg
 
+
 #: Names of the 8 marker lines (README numbering, 1-based): A1..A4, B1..B4.
 LINE_NAMES: tuple[str, ...] = tuple(f'{s}{i + 1}' for s in 'AB' for i in range(4))
 
@@ -528,7 +529,7 @@ class Tracker:
 
 def _fits_frame(camera: Camera, marker: HMarker, R: np.ndarray, t: np.ndarray,
                 shape: tuple[int, int], margin_px: float = 2.0) -> bool:
-    """Whether the whole outline of the H, at this pose, lies inside the image."""
+    """Tell whether the whole outline of the H, at this pose, lies inside the image."""
     pc = marker.corners @ R.T + t
     if np.any(pc[:, 2] <= 1e-6):
         return False

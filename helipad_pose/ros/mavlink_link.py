@@ -32,6 +32,7 @@ os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink
 
 from pymavlink import mavutil  # noqa: E402
 
+
 #: pymavlink's rule for a stream it has not seen: accepted if at most one minute behind ours
 #: (signing timestamps count 10 µs).
 NEW_STREAM_SLACK = 6000 * 1000

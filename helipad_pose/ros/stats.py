@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+
 #: A stamp gap longer than this is a pause of the stream (or a restart), not lost frames.
 PAUSE_NS = 1_000_000_000
 
@@ -112,7 +113,7 @@ class NodeStats:
             self.lost_settled += self.stamps.missing(self.gaps.popleft()[1])
 
     def add_input(self, stamp_ns: int) -> None:
-        """One image received, with its header stamp (integer nanoseconds)."""
+        """Record one image received, with its header stamp (integer nanoseconds)."""
         with self.lock:
             now = time.monotonic()
             self.inputs.append(now)
@@ -123,7 +124,7 @@ class NodeStats:
             self._trim(now)
 
     def add_drop(self) -> None:
-        """One frame replaced in the mailbox before the worker took it."""
+        """Count one frame replaced in the mailbox before the worker took it."""
         with self.lock:
             self.dropped += 1
 
@@ -144,8 +145,11 @@ class NodeStats:
 
     def add_result(self, detected: bool, latency_ms: float, rejection: str = '',
                    tracking: dict[str, str] | None = None) -> None:
-        """Record one processed frame: detected or not (and why not), its latency (ms) and how
-        the pipeline processed it (diagnostics name -> value)."""
+        """Record one processed frame.
+
+        Detected or not (and why not), its latency (ms) and how the pipeline processed it
+        (diagnostics name -> value).
+        """
         with self.lock:
             now = time.monotonic()
             self.processed.append((now, detected, latency_ms))

@@ -28,7 +28,7 @@ class BagError(HelipadError):
 @functools.cache
 def typestore() -> Any:
     """Return the ROS 2 Jazzy message types (rosbags dataclasses), built once."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
     return get_typestore(Stores.ROS2_JAZZY)
 
 

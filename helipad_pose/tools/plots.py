@@ -32,7 +32,12 @@ def plot(path: str | Path, series: Sequence[tuple],
     """Write a PNG plot.
 
     Args:
+        path: the PNG file to write.
         series: (label, x, y, style[, colour index]) with style 'o' (points) or '-' (line).
+        title: the title above the plot.
+        xlabel: the x axis label, with its unit.
+        ylabel: the y axis label, with its unit.
+        size: (width, height) of the image, pixels.
         equal_aspect: one metre is as long on both axes (maps, top views).
     """
     W, H = size

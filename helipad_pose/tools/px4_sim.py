@@ -38,9 +38,11 @@ from typing import Any, Callable
 
 import numpy as np
 
+
 os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported
 
 from ..core.errors import HelipadError  # noqa: E402
+
 
 ENV_VAR = 'HELIPAD_PX4'
 AIRFRAME_SIH_QUAD = 10040
@@ -151,7 +153,7 @@ class Px4Sitl:
 
     @property
     def bridge_connection(self) -> str:
-        """The bridge's connection string for the onboard link (``udpin:``, see the module)."""
+        """Return the bridge's connection string for the onboard link (``udpin:``)."""
         return f'udpin:127.0.0.1:{self.ports["onboard_remote"]}'
 
     def _link_farm(self) -> Path:
@@ -706,8 +708,8 @@ class CameraLoop:
 
         Body frame: the camera-and-node error alone, before any autopilot state enters.
         """
-        from ..core.frames import FLU_TO_FRD
         from .sim_camera import pad_in_body_frd
+        from ..core.frames import FLU_TO_FRD
         by_stamp = {int(s.receipt_s * 1e9): s for s in self.truth.history()}
         poses = dict(self.camera.stats.detections)  # one C-level copy: atomic under the GIL
         out = []
@@ -821,10 +823,10 @@ def fly(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None)
     """
     import json
 
-    from ..core.marker import HMarker
     from .plots import plot
     from .render import Scene
-    from .sim_camera import IMAGE_TOPIC, INFO_TOPIC, Pad, down_extrinsics, wide_camera
+    from .sim_camera import down_extrinsics, IMAGE_TOPIC, INFO_TOPIC, Pad, wide_camera
+    from ..core.marker import HMarker
 
     px4_dir = find_px4(px4)
     if px4_dir is None:

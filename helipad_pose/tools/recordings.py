@@ -24,6 +24,7 @@ from ..core.camera import Camera
 from ..core.frames import PoseFields
 from ..core.marker import HMarker
 
+
 IMAGE_TOPIC = '/camera/image_raw'
 INFO_TOPIC = '/camera/camera_info'
 TRUTH_TOPIC = '/ground_truth/landing_pad'

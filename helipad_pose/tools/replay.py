@@ -43,6 +43,7 @@ from ..core.params import NODE_PARAMS, unknown_names
 from ..core.pipeline import Pipeline, PipelineConfig, Result
 from ..core.yamlfile import load_yaml_file, YamlFileError
 
+
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 TRUTH_TYPE = 'geometry_msgs/msg/PoseStamped'
@@ -308,7 +309,7 @@ def _output_bag(path: Path, reader: Any, enabled: bool) -> Iterator['_OutputBag 
 
 def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, fallback: Camera | None,
             writer: '_OutputBag | None', progress: bool) -> ReplayResult:
-    """Every message in time order: copied, and images processed as they come."""
+    """Return every message in time order: copied, and images processed as they come."""
     result = ReplayResult(image_topic=topics.image, truth_topic=topics.truth)
     truths: dict[int, Truth | Rejection] = {}
     # The node's pairing: the camera_info of the image's stamp, else the latest of its size
@@ -385,7 +386,7 @@ def _read_camera_info(reader: Any, conn: Any, raw: bytes, cameras: CameraInfoSto
 def _process_image(reader: Any, conn: Any, timestamp: int, raw: bytes, pipeline: Pipeline,
                    cameras: CameraInfoStore, fallback: Camera | None,
                    ) -> tuple[FrameResult, Any]:
-    """One image message -> its row (and the message, for the output poses' header)."""
+    """Return one image message -> its row (and the message, for the output poses' header)."""
     try:
         msg = _deserialize(reader, conn, raw)
     except _Undecodable as err:  # no header: the row carries the bag's receive time

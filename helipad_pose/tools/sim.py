@@ -46,12 +46,14 @@ from typing import Any, Callable
 
 import numpy as np
 
+
 os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported
 
-from .sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, pad_in_body_frd,  # noqa: E402
-                         VehiclePose, wide_camera)
+from .sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, pad_in_body_frd, VehiclePose,  # noqa: E402
+                         wide_camera)
 from ..core.errors import HelipadError  # noqa: E402
 from ..core.frames import Extrinsics, matrix_from_quaternion  # noqa: E402
+
 
 #: ArduCopter flight modes used here.
 MODE_GUIDED, MODE_LAND = 4, 9
@@ -903,8 +905,8 @@ def write_report(r: FlightResult, out: Path) -> None:
 
 def plot_track(r: FlightResult, path: Path) -> Path:
     """Top view (east right, north up) of the track, the H outline and the touchdown point."""
-    from ..core.marker import HMarker
     from .plots import plot
+    from ..core.marker import HMarker
 
     o = r.options
     pad = Pad(o['pad_offset'][0], o['pad_offset'][1], 0.0, math.radians(o['pad_yaw_deg']))

@@ -28,6 +28,7 @@ from .render import Imaging, render, Scene
 from ..core.camera import Camera
 from ..core.frames import Extrinsics, FLU_TO_FRD, rot_z
 
+
 IMAGE_TOPIC = '/camera/image_raw'
 INFO_TOPIC = '/camera/camera_info'
 OPTICAL_FRAME = 'camera_optical_frame'
@@ -251,6 +252,6 @@ class SimCamera:
                 time.sleep(poll_s)
 
     def detected(self, stamp_ns: int) -> bool:
-        """Whether the node published a pose for the frame stamped ``stamp_ns``."""
+        """Tell whether the node published a pose for the frame stamped ``stamp_ns``."""
         with self._lock:
             return stamp_ns in self.stats.detections

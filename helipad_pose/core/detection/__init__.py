@@ -19,9 +19,9 @@ pixels):
 from .config import DetectorConfig
 from .detector import find_candidates, refine_candidate
 from .regions import find_regions
-from .results import (Candidate, EdgeSamples, MarkerLines, Region, Rejection, STAGES,
-                      StageTimes)
+from .results import Candidate, EdgeSamples, MarkerLines, Region, Rejection, STAGES, StageTimes
 from .shape import grid_to_corners, h_outlines
+
 
 __all__ = ['Candidate', 'DetectorConfig', 'EdgeSamples', 'MarkerLines', 'Region', 'Rejection',
            'STAGES', 'StageTimes', 'find_candidates', 'find_regions', 'grid_to_corners',

@@ -17,6 +17,7 @@ from .results import Candidate, MarkerLines, Rejection
 from ..camera import Camera
 from ..marker import cross_ratio, HMarker
 
+
 #: How the four points along an A (resp. B) line move when every edge of the H moves outward by
 #: one unit (blur, ink spread): (outer, inner, inner, outer) along A; (leg end, cross arm,
 #: cross arm, leg end) along B, in the grid's order.

@@ -8,8 +8,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..camera import Camera
-from ..marker import HMarker
 from .checks import check_candidate
 from .config import DetectorConfig
 from .edges import edge_points
@@ -17,6 +15,8 @@ from .lines import lines_from_edges
 from .regions import find_regions, Roi
 from .results import Candidate, MarkerLines, Region, Rejection, StageTimes
 from .shape import grid_to_corners, h_outlines
+from ..camera import Camera
+from ..marker import HMarker
 
 
 def refine_candidate(gray: np.ndarray, camera: Camera, outline: np.ndarray,
@@ -133,8 +133,11 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
 
 
 def _seen(region: Region, others: list[Region]) -> bool:
-    """Whether ``others`` holds the same trace (same points to a pixel): tracing it again would
-    only repeat its verdict. A slightly different trace of the same marking is not the same."""
+    """Tell whether ``others`` holds the same trace (same points to a pixel).
+
+    Tracing it again would only repeat its verdict. A slightly different trace of the same
+    marking is not the same.
+    """
     for o in others:
         if len(o.points) == len(region.points) and \
                 np.abs(o.points - region.points).max() <= 1.0:

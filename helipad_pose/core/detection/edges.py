@@ -12,8 +12,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..camera import Camera
 from .results import EdgeSamples
+from ..camera import Camera
+
 
 #: Outline sides (OUTLINE order) that are leg ends, and for each other side the leg ends whose
 #: length is the stroke it borders; the cross arm's two sides border the cross-arm thickness.
@@ -27,9 +28,12 @@ N_PROFILE = 33
 
 
 def profile_reach(outline: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """How far (ideal px) each side's profiles may reach into the H and out of it without
-    meeting another edge: under half a stroke across a leg or the cross arm, further along a
-    leg from its end. A profile that meets another edge is dropped, not bent."""
+    """Tell how far (ideal px) each side's profiles may reach into the H and out of it.
+
+    As far as they can without meeting another edge: under half a stroke across a leg or the
+    cross arm, further along a leg from its end. A profile that meets another edge is dropped,
+    not bent.
+    """
     stroke = {k: length[k] for k in LEG_ENDS}
     mid = outline + 0.5 * (np.roll(outline, -1, axis=0) - outline)
     crossbar = float(np.linalg.norm(mid[2] - mid[8]))

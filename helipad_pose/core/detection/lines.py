@@ -1,7 +1,8 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""Stage 3b, lines: the 8 marker lines through the edge points, each set through one
-vanishing point (the lines are parallel on the ground).
+"""Stage 3b, lines: the 8 marker lines through the edge points.
+
+Each set is fitted through one vanishing point (the lines are parallel on the ground).
 
 All fits are closed-form and batched over the lines (grouped sums, 2×2 eigenproblems), not one
 small numpy call per line.
@@ -11,10 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .results import EdgeSamples, MarkerLines, Rejection
 from ..camera import Camera
 from ..lines import grid_from_lines
 from ..marker import OUTLINE_SIDE_LINE
-from .results import EdgeSamples, MarkerLines, Rejection
+
 
 #: Marker line (0-3: A1-A4, 4-7: B1-B4) of each outline side.
 SIDE_TO_LINE = np.array([(0 if s == 'A' else 4) + i for s, i in OUTLINE_SIDE_LINE])
@@ -160,7 +162,7 @@ def ideal_lines_to_normalized(lines: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 
 def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Rejection:
-    """The 8 marker lines through a candidate's edge points."""
+    """Return the 8 marker lines through a candidate's edge points."""
     labels = SIDE_TO_LINE[edges.side]
     free = fit_lines(edges.points, labels, 8)
     if free is None:

@@ -15,12 +15,15 @@ import numpy as np
 from .config import DetectorConfig
 from .results import Region
 
+
 Roi = tuple[int, int, int, int]
 
 
 def clip_roi(roi: Roi | None, shape: tuple[int, ...]) -> Roi:
-    """``roi`` (x0, y0, x1, y1; full-image pixels, x1/y1 exclusive) clipped to the image, or
-    the whole image for None."""
+    """Return ``roi`` clipped to the image, or the whole image for None.
+
+    ``roi`` is (x0, y0, x1, y1) in full-image pixels, x1/y1 exclusive.
+    """
     h, w = shape[:2]
     if roi is None:
         return 0, 0, w, h
@@ -85,9 +88,9 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
         contours, hierarchy = cv2.findContours(binary, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
         if hierarchy is None:
             continue
-        for pts_i, span, (bx, by, bw, bh) in _plausible(contours, hierarchy[0], min_span,
-                                                         sw, sh, smooth, min_grad,
-                                                         cfg.min_compactness):
+        plausible = _plausible(contours, hierarchy[0], min_span, sw, sh, smooth, min_grad,
+                               cfg.min_compactness)
+        for pts_i, span, (bx, by, bw, bh) in plausible:
             # A marking stands well clear of the threshold; texture that merely crosses the
             # threshold does not.
             lo, hi, _, _ = cv2.minMaxLoc(diff[by:by + bh, bx:bx + bw])
@@ -102,8 +105,11 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
 
 
 def local_mean(img: np.ndarray, k: int) -> np.ndarray:
-    """Mean over a k×k window (reflected borders). Large windows are averaged on a 4× smaller
-    copy and interpolated back: the mean of a wide window is smooth, and this costs a tenth."""
+    """Return the mean over a k×k window (reflected borders).
+
+    Large windows are averaged on a 4× smaller copy and interpolated back: the mean of a wide
+    window is smooth, and this costs a tenth.
+    """
     f = 4 if k >= 48 and min(img.shape) >= 64 else 1
     if f == 1:
         return cv2.blur(img, (k, k), borderType=cv2.BORDER_REFLECT)
@@ -115,8 +121,10 @@ def local_mean(img: np.ndarray, k: int) -> np.ndarray:
 
 
 def sobel_magnitude_at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """|Sobel gradient| / 8 (grey levels per pixel) of ``img`` at integer pixels (x, y) at
-    least one pixel inside the image."""
+    """Return |Sobel gradient| / 8 (grey levels per pixel) of ``img`` at integer pixels (x, y).
+
+    The pixels must lie at least one pixel inside the image.
+    """
     w = img.shape[1]
     flat = img.ravel()
     i = y * w + x
@@ -129,8 +137,10 @@ def sobel_magnitude_at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndar
 
 
 def _sobel_magnitude_grid(img: np.ndarray, step: int) -> np.ndarray:
-    """|Sobel gradient| / 8 on every ``step``-th pixel of every ``step``-th row (slices, no
-    gather)."""
+    """Return |Sobel gradient| / 8 on every ``step``-th pixel of every ``step``-th row.
+
+    Computed with slices, no gather.
+    """
     def at(dy: int, dx: int) -> np.ndarray:
         h, w = img.shape
         return img[1 + dy:h - 1 + dy:step, 1 + dx:w - 1 + dx:step]
@@ -141,9 +151,11 @@ def _sobel_magnitude_grid(img: np.ndarray, step: int) -> np.ndarray:
 
 def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad,
                min_compactness):
-    """(points (N, 2) int, span, bounding box) of the outer contours that are large enough, do
-    not fill the frame, are long for their area and have a sharp edge all round; tested in
-    bulk, not one by one."""
+    """Return (points (N, 2) int, span, bounding box) of the plausible outer contours.
+
+    Those that are large enough, do not fill the frame, are long for their area and have a
+    sharp edge all round; tested in bulk, not one by one.
+    """
     lengths = np.fromiter((len(c) for c in contours), dtype=np.int64, count=len(contours))
     keep = np.flatnonzero((hierarchy[:, 3] < 0) & (lengths >= 10))
     if not len(keep):
@@ -177,6 +189,6 @@ def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad,
     grad = sobel_magnitude_at(smooth, np.clip(cat[:, 0], 1, width - 2),
                               np.clip(cat[:, 1], 1, height - 2))
     sharp = np.add.reduceat(grad, sub_starts) / n[ok] >= min_grad
-    return [(sel[i], int(span[k]), (int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]),
-                                     int(size[k, 1])))
+    boxes = [(int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]), int(size[k, 1])) for k in ok]
+    return [(sel[i], int(span[k]), boxes[i])
             for i, k in enumerate(ok) if sharp[i] and long_outline[i]]

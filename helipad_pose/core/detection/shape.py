@@ -1,6 +1,6 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""Stage 2, shape: is a traced region an H, and where are its 12 corners?
+"""Stage 2, shape: whether a traced region is an H, and where its 12 corners are.
 
 Each outline is checked cheaply first (solidity, the two deep bays of an H facing each other
 across the cross arm, a quadrilateral hull), reduced to 12 vertices, labelled by its pattern of
@@ -15,10 +15,11 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from ..camera import Camera
-from ..marker import OUTLINE_CONVEX, OUTLINE_GRID_INDEX
 from .config import DetectorConfig
 from .results import Region
+from ..camera import Camera
+from ..marker import OUTLINE_CONVEX, OUTLINE_GRID_INDEX
+
 
 _PATTERN = ''.join('C' if c else 'X' for c in OUTLINE_CONVEX)
 _IDX12 = np.arange(12)
@@ -36,8 +37,11 @@ def _signed_area(p: np.ndarray) -> float:
 
 
 def _reduce_to(poly: np.ndarray, n: int) -> np.ndarray:
-    """Drop the least significant vertex (smallest triangle with its neighbours) until ``n``
-    remain; after each drop only the two neighbours' areas change."""
+    """Drop the least significant vertex until ``n`` remain.
+
+    The least significant makes the smallest triangle with its neighbours; after each drop only
+    the two neighbours' areas change.
+    """
     p = np.asarray(poly, dtype=np.float64)
     m = len(p)
     if m <= n:
@@ -63,9 +67,11 @@ def _reduce_to(poly: np.ndarray, n: int) -> np.ndarray:
 
 
 def retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | None:
-    """The same region traced again on an upsampled full-resolution crop, thresholded between
-    the region and its surroundings: a smooth, sub-pixel outline for small markers whose
-    strokes are only a few pixels wide. Full-image pixels in and out."""
+    """Return the same region traced again on an upsampled full-resolution crop.
+
+    Thresholded between the region and its surroundings: a smooth, sub-pixel outline for small
+    markers whose strokes are only a few pixels wide. Full-image pixels in and out.
+    """
     x, y, bw, bh = cv2.boundingRect(np.round(contour).astype(np.int32).reshape(-1, 1, 2))
     span = max(bw, bh)
     m = max(3, int(0.25 * span))
@@ -144,8 +150,9 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
 
 def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarray | None,
                cfg: DetectorConfig, fine: bool = False) -> Iterator[np.ndarray]:
-    """12-vertex H outlines (ideal pixels, :data:`OUTLINE_GRID_INDEX` order) of a region, if it
-    is H-shaped.
+    """Return the 12-vertex H outlines of a region, if it is H-shaped.
+
+    Ideal pixels, in :data:`OUTLINE_GRID_INDEX` order.
 
     One of the two symmetric starts is returned; the caller resolves the 180° ambiguity.
 
@@ -181,7 +188,7 @@ def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarr
 
 def _outline_from_trace(trace: np.ndarray, camera: Camera, model: np.ndarray,
                         cfg: DetectorConfig) -> np.ndarray | None:
-    """The best homography-fitted 12-gon of one trace (pixels), ideal pixels, or None."""
+    """Return the best homography-fitted 12-gon of one trace (pixels), ideal pixels, or None."""
     lo, hi = trace.min(axis=0), trace.max(axis=0)
     span = float(np.max(hi - lo))
     c32 = trace.astype(np.float32).reshape(-1, 1, 2)
@@ -211,8 +218,10 @@ def _outline_from_trace(trace: np.ndarray, camera: Camera, model: np.ndarray,
 
 
 def fit_outline(model: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """The marker outline mapped onto a labelled 12-gon by a least-squares homography (DLT on
-    normalised points, closed form), and the RMS distance (px) between the two."""
+    """Return the marker outline mapped onto a labelled 12-gon, and the RMS distance (px).
+
+    The map is a least-squares homography (DLT on normalised points, closed form).
+    """
     H = homography_dlt(model, poly)
     if H is None:
         return None, np.inf
@@ -230,8 +239,10 @@ def _normaliser(p: np.ndarray) -> np.ndarray:
 
 
 def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
-    """The homography (3, 3) mapping (N, 2) ``src`` onto ``dst`` (N >= 4) in the algebraic
-    least-squares sense, Hartley-normalised; None if degenerate."""
+    """Return the homography (3, 3) mapping (N, 2) ``src`` onto ``dst`` (N >= 4).
+
+    In the algebraic least-squares sense, Hartley-normalised; None if degenerate.
+    """
     Ts, Td = _normaliser(src), _normaliser(dst)
     a = src @ Ts[:2, :2].T + Ts[:2, 2]
     b = dst @ Td[:2, :2].T + Td[:2, 2]
@@ -250,7 +261,7 @@ def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
 
 
 def label_outline(poly: np.ndarray) -> np.ndarray | None:
-    """A 12-gon in OUTLINE order if its convex/re-entrant pattern is an H's, else None."""
+    """Return a 12-gon in OUTLINE order if its convex/re-entrant pattern is an H's, else None."""
     # A front-facing H, in OUTLINE order, runs counter-clockwise on screen (negative signed
     # area with y down); a loop traced the other way round is reversed.
     if _signed_area(poly) > 0:

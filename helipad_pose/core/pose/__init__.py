@@ -29,12 +29,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .model import DEFAULT_HEADING_HINT, flip_symmetric, PoseEstimate, prefers_flip
+from .paper import (collinear_points_paper, paper_orientation_angles, paper_pose,
+                    vanishing_point_paper)
+from .robust import refine_pose, robust_pose, symmetric_bisector_rotation
 from ..lines import grid_from_lines, line_through, vanishing_point_lsq
 from ..marker import HMarker
-from .model import DEFAULT_HEADING_HINT, flip_symmetric, PoseEstimate, prefers_flip
-from .paper import collinear_points_paper, paper_orientation_angles, paper_pose, \
-    vanishing_point_paper
-from .robust import refine_pose, robust_pose, symmetric_bisector_rotation
+
 
 METHODS = ('robust', 'paper')
 

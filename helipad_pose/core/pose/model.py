@@ -1,7 +1,8 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""What both pose methods share: the estimate, projection, its Jacobian, the covariance, and
-the H's 180° symmetry.
+"""What both pose methods share.
+
+The estimate, projection, its Jacobian, the covariance, and the H's 180° symmetry.
 
 Normalized image coordinates in, ``camera_R_marker`` / ``camera_t_marker`` (camera optical
 frame, metres) out; residuals and uncertainty in (ideal) pixels through the focal lengths.
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import DegenerateGeometryError
+
 
 #: Camera-frame direction the marker +y axis should take when nothing else resolves the H's 180°
 #: symmetry: the top of the image (-y optical).
@@ -94,7 +96,7 @@ def jacobian_px(R, t, X, focal) -> np.ndarray:
 
 
 def covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
-                sigma_floor_px: float) -> np.ndarray:
+               sigma_floor_px: float) -> np.ndarray:
     """First-order covariance σ² (Jᵀ W J)⁻¹, σ² from the residuals with a floor (pixels²)."""
     dof = max(int(np.count_nonzero(weights)) - 6, 1)
     sigma2 = max(float(np.sum(weights * residuals ** 2)) / dof, sigma_floor_px ** 2)

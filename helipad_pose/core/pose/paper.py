@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .model import (check_grid, covariance, jacobian_px, orthogonality_defect_deg, PoseEstimate,
+                    residuals_px)
 from ..errors import DegenerateGeometryError
 from ..lines import lines_from_grid, normalise_lines
 from ..marker import HMarker
-from .model import (check_grid, covariance, jacobian_px, orthogonality_defect_deg, PoseEstimate,
-                    residuals_px)
 
 
 def vanishing_point_paper(lines: np.ndarray) -> np.ndarray:

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .model import (check_grid, covariance, jacobian_px, orthogonality_defect_deg, PoseEstimate,
+                    residuals_px, translation_lsq)
 from ..errors import DegenerateGeometryError
 from ..frames import exp_so3
 from ..lines import lines_from_grid, vanishing_point_lsq
 from ..marker import HMarker
-from .model import (check_grid, covariance, jacobian_px, orthogonality_defect_deg, PoseEstimate,
-                    residuals_px, translation_lsq)
 
 
 def _orient(d: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
