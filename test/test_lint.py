@@ -37,6 +37,7 @@ def test_flake8():
 @pytest.mark.linter
 def test_pep257():
     from ament_pep257.main import main
+
     # The paths first: --add-ignore takes every word after it.
     argv = [str(ROOT / p) for p in SOURCES] + [
         '--convention', 'google', '--add-ignore', 'D100,D101,D102,D103,D104,D105,D106,D107']

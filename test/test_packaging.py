@@ -21,6 +21,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from test_node import FRAME, image_msg, info_msg
 
+
 pytestmark = [pytest.mark.ros, pytest.mark.slow]   # a colcon build, then a node process
 
 
