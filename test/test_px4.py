@@ -21,9 +21,10 @@ import threading
 import time
 
 from helipad_pose.tools import px4_sim
-from helipad_pose.tools.px4_sim import (bridge_command, CameraLoop, find_px4, flight_params,
-                                        FlightOptions, LTEST_PARAMS, node_command, precision_land,
-                                        Px4Sitl, start_process, stop_process, TruthLink)
+from helipad_pose.tools.processes import (bridge_command, node_command, start_process,
+                                          stop_process)
+from helipad_pose.tools.px4_sim import (CameraLoop, find_px4, flight_params, FlightOptions,
+                                        LTEST_PARAMS, precision_land, Px4Sitl, TruthLink)
 import numpy as np
 import pytest
 
@@ -300,7 +301,7 @@ def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path, profile):
     here = run.truth.latest().position_ned
     pad = Pad(here[0] + 4.5, here[1] + 4.0, 0.0, yaw=0.5)
     extrinsics = down_extrinsics()
-    node = start_process(node_command(extrinsics, HMarker(), IMAGE_TOPIC, INFO_TOPIC),
+    node = start_process(node_command(extrinsics, IMAGE_TOPIC, INFO_TOPIC, HMarker()),
                          tmp_path / 'node.log')
     # A flat ground and a small image keep the renderer near the frame period on two cores.
     loop = CameraLoop(run.truth, pad, FLIGHT.rate_hz, extrinsics=extrinsics,

@@ -30,7 +30,6 @@ import os
 from pathlib import Path
 import re
 import signal
-import socket
 import subprocess
 import threading
 import time
@@ -41,6 +40,8 @@ import numpy as np
 
 os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported
 
+from .processes import (bridge_command, node_command, port_free, Processes,  # noqa: E402
+                        start_process, stop_process)
 from ..core.errors import HelipadError  # noqa: E402
 
 
@@ -88,15 +89,6 @@ def missing_reason(path: str | os.PathLike | None = None) -> str:
             'PX4 SITL build with bin/px4 and etc/init.d-posix/rcS')
 
 
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(('127.0.0.1', port))
-        except OSError:
-            return False
-    return True
-
-
 def instance_ports(instance: int) -> dict[str, int]:
     """Return the UDP ports PX4's start-up scripts give instance ``instance``."""
     i = instance
@@ -108,7 +100,7 @@ def instance_ports(instance: int) -> dict[str, int]:
 def free_instance(first: int = 0, last: int = 9) -> int:
     """Return the lowest PX4 instance whose ports are all free (PX4's and ours)."""
     for i in range(first, last + 1):
-        if all(_udp_free(p) for p in instance_ports(i).values()):
+        if all(port_free(p) for p in instance_ports(i).values()):
             return i
     raise Px4Error(f'no PX4 instance {first}..{last} has its UDP ports free')
 
@@ -143,7 +135,6 @@ class Px4Sitl:
         self.params = dict(params or {})
         self.speed_factor = speed_factor
         self.proc: subprocess.Popen | None = None
-        self._log_file = None
 
     # Process --------------------------------------------------------------------------------
 
@@ -191,12 +182,10 @@ class Px4Sitl:
         """
         self.workdir.mkdir(parents=True, exist_ok=True)
         bin_dir = self._link_farm()
-        self._log_file = open(self.log_path, 'wb')
         # Its own session: stop() signals PX4 and only PX4.
-        self.proc = subprocess.Popen(
+        self.proc = start_process(
             [str(bin_dir / 'px4'), '-d', '-i', str(self.instance), str(self.px4_dir / 'etc')],
-            cwd=self.workdir, env=self._env(), stdout=self._log_file,
-            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+            self.log_path, cwd=self.workdir, env=self._env())
         self.wait_log(r'Ready for takeoff', timeout, what='PX4 ready for takeoff')
 
     def wait_log(self, pattern: str, timeout: float, what: str | None = None,
@@ -232,12 +221,9 @@ class Px4Sitl:
                 if ('WARN' in ln or 'ERROR' in ln) and not any(n in ln for n in noise)]
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Stop PX4 (SIGTERM to its session, then SIGKILL)."""
+        """Stop PX4: SIGTERM to its session (its clean shutdown), then SIGKILL, bounded."""
         proc, self.proc = self.proc, None
-        stop_process(proc, timeout, signal.SIGTERM)
-        if self._log_file is not None:
-            self._log_file.close()
-            self._log_file = None
+        stop_process(proc, first=signal.SIGTERM, grace_s=timeout)
 
     # Client commands ------------------------------------------------------------------------
 
@@ -481,6 +467,21 @@ class TruthLink:
         with self._lock:
             return self.samples[-1] if self.samples else None
 
+    def steady(self, seconds: float, max_speed: float = 0.3) -> bool:
+        """Return whether the true speed has stayed below ``max_speed`` (m/s) for ``seconds``.
+
+        Over the samples of the last ``seconds`` of our clock, which must span that long.
+        """
+        with self._lock:
+            samples = list(self.samples)
+        if not samples or time.time() - samples[-1].receipt_s > 0.5:   # no fresh truth
+            return False
+        since = samples[-1].receipt_s - seconds
+        if samples[0].receipt_s > since:
+            return False
+        return all(float(np.linalg.norm(s.velocity_ned)) < max_speed
+                   for s in samples if s.receipt_s >= since)
+
     def wait(self, timeout: float = 20.0) -> TruthSample:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
@@ -569,75 +570,6 @@ def _unproject(lat0: float, lon0: float, north: float, east: float) -> tuple[flo
 
 
 # Companion processes and the closed loop ---------------------------------------------------
-
-def _executable(name: str) -> str:
-    """Return an installed executable: on PATH, or beside this Python (a venv not on PATH)."""
-    import shutil
-    import sys
-    found = shutil.which(name) or shutil.which(name, path=str(Path(sys.executable).parent))
-    if found is None:
-        raise Px4Error(f'{name} not found: install the package (pip install .) first')
-    return found
-
-
-def start_process(cmd: list[str], log_path: Path, env: dict | None = None) -> subprocess.Popen:
-    """Start an installed executable (``cmd[0]``) in its own session, output to a file.
-
-    Its own session: stopping it signals it alone.
-    """
-    cmd = [_executable(cmd[0]), *cmd[1:]]
-    log = open(log_path, 'wb')
-    try:
-        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, env=env, start_new_session=True)
-    finally:
-        log.close()
-
-
-def stop_process(proc: subprocess.Popen | None, timeout: float = 10.0,
-                 sig: int = signal.SIGINT) -> None:
-    """Signal a process started in its own session (SIGINT: a ROS node shuts down cleanly).
-
-    SIGKILL follows after ``timeout`` seconds.
-    """
-    if proc is None or proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, sig)
-        proc.wait(timeout=timeout)
-    except (ProcessLookupError, subprocess.TimeoutExpired):
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        proc.wait(timeout=timeout)
-
-
-def bridge_command(connection: str, profile: str, extra: dict | None = None) -> list[str]:
-    """``mavlink_bridge`` as ``ros2 run`` starts it (the installed executable)."""
-    args = ['mavlink_bridge', '--ros-args', '-p', f'connection:={connection}',
-            '-p', f'profile:={profile}']
-    for k, v in (extra or {}).items():
-        args += ['-p', f'{k}:={v}']
-    return args
-
-
-def node_command(extrinsics: Any, marker: Any, image_topic: str, info_topic: str) -> list[str]:
-    """Return ``helipad_pose_node`` as ``ros2 run`` starts it, for the simulated camera.
-
-    Its topics, and its mounting as the optical-frame quaternion and translation in body FLU.
-    """
-    from ..core.frames import quaternion_from_matrix
-    q = quaternion_from_matrix(extrinsics.rotation)
-    t = extrinsics.translation
-    return ['helipad_pose_node', '--ros-args', '-r', f'image:={image_topic}',
-            '-r', f'camera_info:={info_topic}',
-            '-p', 'camera.rotation_format:=quaternion',
-            '-p', f'camera.quaternion:=[{", ".join(f"{v:.9f}" for v in q)}]',
-            '-p', f'camera.translation:=[{", ".join(f"{v:.6f}" for v in t)}]',
-            '-p', f'marker.height:={marker.height}', '-p', f'marker.width:={marker.width}',
-            '-p', f'marker.stroke:={marker.stroke}', '-p', f'marker.crossbar:={marker.crossbar}']
-
 
 class CameraLoop:
     """Play the camera (:class:`~helipad_pose.tools.sim_camera.SimCamera`) from SIH's truth.
@@ -841,7 +773,7 @@ def fly(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None)
         raise Px4Error(f'profile {options.profile!r} is not a PX4 profile '
                        '(px4_local_ned or px4_angles)')
     sim = Px4Sitl(px4_dir, out / 'px4', instance=options.instance, params=params)
-    procs: list[subprocess.Popen] = []
+    procs = Processes()
     truth = loop = None
     try:
         sim.start()
@@ -851,11 +783,11 @@ def fly(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None)
         if options.profile == 'px4_angles':
             sim.command('landing_target_estimator', 'start')
         extrinsics = down_extrinsics()
-        procs.append(start_process(bridge_command(sim.bridge_connection, options.profile,
-                                                  {'max_age_s': options.max_age_s}),
-                                   out / 'bridge.log'))
-        procs.append(start_process(node_command(extrinsics, HMarker(), IMAGE_TOPIC,
-                                                INFO_TOPIC), out / 'node.log'))
+        procs.start('bridge', bridge_command(sim.bridge_connection, options.profile,
+                                             {'max_age_s': options.max_age_s}),
+                    out / 'bridge.log')
+        procs.start('node', node_command(extrinsics, IMAGE_TOPIC, INFO_TOPIC, HMarker()),
+                    out / 'node.log')
         pad = Pad(options.pad_north, options.pad_east, 0.0, math.radians(options.pad_yaw_deg))
         loop = CameraLoop(truth, pad, options.rate_hz, extrinsics=extrinsics,
                           camera=wide_camera(options.width, options.height, options.hfov_deg),
@@ -869,8 +801,7 @@ def fly(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None)
     finally:
         if loop is not None:
             loop.close()
-        for p in procs:
-            stop_process(p)
+        procs.stop()
         if truth is not None:
             truth.close()
         sim.stop()

@@ -36,9 +36,7 @@ import os
 from pathlib import Path
 import select
 import shutil
-import signal
 import socket
-import subprocess
 import sys
 import threading
 import time
@@ -49,8 +47,10 @@ import numpy as np
 
 os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported
 
-from .sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, pad_in_body_frd, VehiclePose,  # noqa: E402
-                         wide_camera)
+from .processes import (bridge_command, node_command, port_free,  # noqa: E402
+                        Processes)
+from .sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, pad_in_body_frd,  # noqa: E402
+                         VehiclePose, wide_camera)
 from ..core.errors import HelipadError  # noqa: E402
 from ..core.frames import Extrinsics, matrix_from_quaternion  # noqa: E402
 
@@ -149,16 +149,7 @@ class SimOptions:
         return Pad(self.pad_offset[0], self.pad_offset[1], 0.0, math.radians(self.pad_yaw_deg))
 
 
-# Processes and ports ------------------------------------------------------------------------
-
-def _port_free(port: int, kind: int) -> bool:
-    with socket.socket(socket.AF_INET, kind) as s:
-        try:
-            s.bind(('127.0.0.1', port))
-        except OSError:
-            return False
-    return True
-
+# SITL instances ------------------------------------------------------------------------------
 
 _instance_lock = threading.Lock()
 _instances_taken: set[int] = set()
@@ -171,60 +162,11 @@ def _pick_instance(first: int = 3, last: int = 60) -> int:
             base = 5760 + 10 * n
             if n in _instances_taken:
                 continue
-            if all(_port_free(base + k, socket.SOCK_STREAM) for k in range(0, 4)) and \
-                    _port_free(9005 + 10 * n, socket.SOCK_DGRAM):
+            if all(port_free(base + k, socket.SOCK_STREAM) for k in range(0, 4)) and \
+                    port_free(9005 + 10 * n, socket.SOCK_DGRAM):
                 _instances_taken.add(n)
                 return n
     raise SimError(f'no free SITL instance between {first} and {last}')
-
-
-def _executable(name: str) -> str:
-    """Locate an installed console script: next to this interpreter (a venv), else on PATH."""
-    here = Path(sys.executable).parent / name
-    if here.exists():
-        return str(here)
-    found = shutil.which(name)
-    if found is None:
-        raise SimError(f'{name} is not installed (pip install the package first)')
-    return found
-
-
-class _Processes:
-    """Child processes, stopped in reverse order (SIGINT, then SIGTERM, then SIGKILL)."""
-
-    def __init__(self) -> None:
-        self.procs: list[tuple[str, subprocess.Popen, Any]] = []
-
-    def start(self, name: str, argv: list[str], log: Path, cwd: Path | None = None,
-              env: dict | None = None) -> subprocess.Popen:
-        out = open(log, 'wb')
-        p = subprocess.Popen(argv, cwd=cwd, env=env, stdout=out, stderr=subprocess.STDOUT,
-                             stdin=subprocess.DEVNULL, start_new_session=True)
-        self.procs.append((name, p, out))
-        return p
-
-    def check(self) -> None:
-        for name, p, _ in self.procs:
-            if p.poll() is not None:
-                raise SimError(f'{name} exited early with status {p.returncode} '
-                               f'(see {name}.log)')
-
-    def stop(self) -> None:
-        for name, p, out in reversed(self.procs):
-            if p.poll() is None:
-                for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0),
-                                  (signal.SIGKILL, 3.0)):
-                    try:
-                        os.killpg(p.pid, sig)
-                    except ProcessLookupError:
-                        break
-                    try:
-                        p.wait(timeout=wait)
-                        break
-                    except subprocess.TimeoutExpired:
-                        continue
-            out.close()
-        self.procs.clear()
 
 
 class LandingTargetTap:
@@ -500,7 +442,8 @@ def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = 
     """Fly once (see the module docstring); writes logs, ``report.json`` and plots to ``out``.
 
     Raises:
-        SimError: when SITL is missing, a process dies, or a step times out.
+        SimError: when SITL is missing or a step times out.
+        ProcessError: when a process is missing, dies, or does not stop.
     """
     options.check()
     binary = find_sitl(sitl)
@@ -512,7 +455,7 @@ def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = 
     scratch.mkdir()
     deadline = time.monotonic() + options.timeout_s
     instance = options.instance if options.instance is not None else _pick_instance()
-    procs = _Processes()
+    procs = Processes()
     tap = LandingTargetTap() if options.profile else None
     gcs = None
     camera = None
@@ -718,19 +661,11 @@ class _RosSide:
         self.rclpy.try_shutdown(context=self.context)
 
 
-def _start_ros_side(options: SimOptions, out: Path, procs: _Processes,
+def _start_ros_side(options: SimOptions, out: Path, procs: Processes,
                     tap: LandingTargetTap) -> _RosSide:
-    ext = options.camera_translation
-    rpy = [math.radians(v) for v in options.camera_rpy]
-    node_args = [_executable('helipad_pose_node'), '--ros-args', '-p', 'use_sim_time:=true',
-                 '-r', f'image:={IMAGE_TOPIC}', '-r', f'camera_info:={INFO_TOPIC}',
-                 '-p', 'camera.rotation_format:=rpy',
-                 '-p', f'camera.rpy:=[{rpy[0]!r}, {rpy[1]!r}, {rpy[2]!r}]',
-                 '-p', f'camera.translation:=[{float(ext[0])!r}, {float(ext[1])!r}, '
-                       f'{float(ext[2])!r}]']
-    bridge_args = [_executable('mavlink_bridge'), '--ros-args', '-p', 'use_sim_time:=true',
-                   '-p', f'connection:=udpin:127.0.0.1:{tap.bridge_port}',
-                   '-p', f'profile:={options.profile}']
+    node_args = node_command(options.extrinsics, IMAGE_TOPIC, INFO_TOPIC, use_sim_time=True)
+    bridge_args = bridge_command(f'udpin:127.0.0.1:{tap.bridge_port}', options.profile,
+                                 use_sim_time=True)
     env = dict(os.environ, PYTHONUNBUFFERED='1')
     procs.start('node', node_args, out / 'node.log', env=env)
     procs.start('bridge', bridge_args, out / 'bridge.log', env=env)
