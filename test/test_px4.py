@@ -134,10 +134,9 @@ def run(tmp_path_factory):
 
 
 def _hover(run: Run, seconds: float = 2.0) -> None:
-    """Wait until the vehicle is steady (true speed < 0.3 m/s), bounded."""
-    run.sim.wait_for(lambda: np.linalg.norm(run.truth.latest().velocity_ned) < 0.3, 30.0,
-                     'a steady hover')
-    time.sleep(seconds)
+    """Wait until the true speed has stayed below 0.3 m/s for ``seconds``, bounded (30 s)."""
+    run.sim.wait_for(lambda: run.truth.steady(seconds, 0.3), 30.0 + seconds,
+                     f'a steady hover (true speed < 0.3 m/s for {seconds:g} s)', poll=0.05)
 
 
 def _airborne(run: Run) -> None:
@@ -257,15 +256,22 @@ def test_px4_local_ned_landing_target_pose_within_5cm(run):
         # TIMESYNC converges 50 s after the bridge started answering (500 exchanges).
         sim.wait_for(synced, max(20.0, 120.0 - (time.monotonic() - run.bridge_started)),
                      'landing_target_pose stamped with the image time (TIMESYNC converged)')
-        errors, speeds = [], []
+        # Ten samples spread over the legs: each the next synced one at least 0.3 s (PX4 time)
+        # after the last one counted, all within 30 s.
+        errors, speeds, last_us = [], [], -math.inf
         end = time.monotonic() + 30.0
-        while len(errors) < 10 and time.monotonic() < end:
+
+        def next_synced():
             lt = synced()
-            if lt is not None:
-                errors.append(np.linalg.norm([lt['x_abs'] - target[0], lt['y_abs'] - target[1],
-                                              lt['z_abs'] - target[2]]))
-                speeds.append(float(np.linalg.norm(truth.latest().velocity_ned)))
-            time.sleep(0.3)
+            return lt if lt is not None and lt['timestamp'] >= last_us + 300_000 else None
+        while len(errors) < 10:
+            lt = sim.wait_for(next_synced, max(0.0, end - time.monotonic()),
+                              f'synced landing_target_pose number {len(errors) + 1} of 10',
+                              poll=0.05)
+            last_us = lt['timestamp']
+            errors.append(np.linalg.norm([lt['x_abs'] - target[0], lt['y_abs'] - target[1],
+                                          lt['z_abs'] - target[2]]))
+            speeds.append(float(np.linalg.norm(truth.latest().velocity_ned)))
     finally:
         stop.set()
         player.join(timeout=2.0)
