@@ -10,10 +10,7 @@ also hides the H for 3 s mid-descent), one in 5 m/s wind, and the baseline witho
 bridge. Every flight starts with the pad more than 6 m off the vertical.
 """
 
-from pathlib import Path
-import shutil
-import sys
-
+from helipad_pose.tools.processes import executable, ProcessError
 from helipad_pose.tools.sim import find_sitl, run_flight, SimError, SimOptions
 import pytest
 
@@ -35,8 +32,10 @@ def sitl():
 @pytest.fixture(scope='module')
 def executables():
     for name in ('helipad_pose_node', 'mavlink_bridge'):
-        if not (Path(sys.executable).parent / name).exists() and shutil.which(name) is None:
-            pytest.skip(f'{name} is not installed (pip install . first)')
+        try:
+            executable(name)
+        except ProcessError as err:
+            pytest.skip(str(err))
 
 
 _FLIGHTS = {

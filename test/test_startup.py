@@ -7,11 +7,9 @@ type) end the same way: no traceback, a status a launch file or systemd can act 
 """
 
 import os
-from pathlib import Path
-import shutil
 import subprocess
-import sys
 
+from helipad_pose.tools.processes import executable, ProcessError
 import pytest
 
 
@@ -19,11 +17,10 @@ pytestmark = pytest.mark.ros
 
 
 def _executable(name):
-    here = Path(sys.executable).parent / name   # the venv the tests run in
-    path = str(here) if here.exists() else shutil.which(name)
-    if path is None:
-        pytest.fail(f'{name} is not installed (pip install .)')
-    return path
+    try:
+        return executable(name)   # the venv the tests run in first
+    except ProcessError as err:
+        pytest.fail(str(err))
 
 
 CASES = [
