@@ -69,10 +69,9 @@ def _package_imports(path: Path) -> set[str]:
 def test_floors_import_only_downward():
     """Check that each floor imports only from the floors below it.
 
-    core imports nothing of ros/ or tools/; ros/ nothing of tools/ but its bag module, which is
-    plain rosbags I/O.
+    core imports nothing of ros/ or tools/; ros/ nothing of tools/; tools/ may use both.
     """
-    allowed = {'core': {'core'}, 'ros': {'core', 'ros', 'tools.bags'},
+    allowed = {'core': {'core'}, 'ros': {'core', 'ros'},
                'tools': {'core', 'ros', 'tools'}}
     for floor, ok in allowed.items():
         for path in (ROOT / 'helipad_pose' / floor).rglob('*.py'):

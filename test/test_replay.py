@@ -10,10 +10,10 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseStamped
+from helipad_pose.ros import bags
+from helipad_pose.ros.bags import BagError
 from helipad_pose.ros.node import HelipadPoseNode
 from helipad_pose.ros.player import replay_realtime
-from helipad_pose.tools import bags
-from helipad_pose.tools.bags import BagError
 from helipad_pose.tools.recordings import (IMAGE_TOPIC, INFO_TOPIC, recordings, TRUTH_TOPIC,
                                            write_bag)
 from helipad_pose.tools.replay import (CAMERA_POSE_TOPIC, load_params_file, POSE_COV_TOPIC,

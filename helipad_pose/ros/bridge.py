@@ -40,8 +40,9 @@ from pymavlink import mavutil  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
-from .common import declare_parameters, spin_node, stamp_to_ns  # noqa: E402
+from .common import declare_parameters, spin_node  # noqa: E402
 from .mavlink_link import open_connection, PeerUdpServer, verify_signature_first  # noqa: E402
+from .stamps import stamp_to_ns  # noqa: E402
 from ..core.mavlink_target import landing_target_fields, VehicleState  # noqa: E402
 from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
 

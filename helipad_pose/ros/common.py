@@ -57,14 +57,6 @@ def declare_parameters(node: Node, table: Mapping[str, Param]) -> dict[str, Any]
     return {name: node.get_parameter(name).value for name in table}
 
 
-def stamp_to_ns(stamp: Any) -> int:
-    """Convert builtin_interfaces/Time to integer nanoseconds, exactly.
-
-    A float of seconds since 1970 keeps only about 0.2 µs.
-    """
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
     """geometry_msgs/Pose from a rotation matrix and a position."""
     fields = PoseFields.from_matrix(rotation, position)

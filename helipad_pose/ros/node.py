@@ -25,7 +25,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
-from .common import declare_parameters, pose_msg, spin_node, stamp_to_ns
+from .common import declare_parameters, pose_msg, spin_node
+from .stamps import stamp_to_ns
 from .stats import NodeStats
 from ..core.annotate import draw_detection
 from ..core.camera_info import CameraInfoStore

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """The realtime bag player (``helipad-pose replay --realtime``): a bag onto the ROS graph.
 
-Publishes every message of a bag (:mod:`helipad_pose.tools.bags`) with its recorded timing, and
+Publishes every message of a bag (:mod:`helipad_pose.ros.bags`) with its recorded timing, and
 ``/clock`` with the recorded time, so a running node and bridge (``use_sim_time:=true``) process
 it unmodified. Sensor topics use the sensor-data QoS, the others depth 10.
 """
@@ -19,8 +19,9 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
+from .bags import messages, open_reader
+from .stamps import ns_to_stamp
 from ..core.errors import HelipadError
-from ..tools.bags import messages, open_reader
 
 
 def _ros_type(msgtype: str) -> Any:
@@ -71,7 +72,7 @@ def replay_realtime(bag: str | Path, node: Node, rate: float = 1.0, loop: bool =
                     start += max(0.0, time.monotonic() - due)
                     if clock_pub is not None:
                         msg = Clock()
-                        msg.clock.sec, msg.clock.nanosec = divmod(timestamp, 1_000_000_000)
+                        msg.clock.sec, msg.clock.nanosec = ns_to_stamp(timestamp)
                         clock_pub.publish(msg)
                     pub, cls = pubs[conn.id]
                     pub.publish(deserialize_message(bytes(raw), cls))

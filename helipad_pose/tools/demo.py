@@ -36,7 +36,7 @@ def run_demo(bag: Path, out: Path) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from .bags import BagError
+    from ..ros.bags import BagError
     from .replay import format_summary, replay_offline
     from ..core.frames import FLU_TO_FRD
     from ..core.pipeline import PipelineConfig

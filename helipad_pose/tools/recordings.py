@@ -18,11 +18,11 @@ from typing import Iterator
 
 import numpy as np
 
-from . import bags
 from .render import Imaging, look_at_pose, render, Scene
 from ..core.camera import Camera
 from ..core.frames import PoseFields
 from ..core.marker import HMarker
+from ..ros import bags
 
 
 IMAGE_TOPIC = '/camera/image_raw'

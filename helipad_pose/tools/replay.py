@@ -30,7 +30,6 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from . import bags
 from .decoding import decode_checked
 from ..core.camera import Camera
 from ..core.camera_info import CameraInfoStore
@@ -42,6 +41,8 @@ from ..core.image import message_to_array
 from ..core.params import NODE_PARAMS, unknown_names
 from ..core.pipeline import Pipeline, PipelineConfig, Result
 from ..core.yamlfile import load_yaml_file, YamlFileError
+from ..ros import bags
+from ..ros.stamps import stamp_to_ns
 
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
@@ -359,7 +360,7 @@ def _read_truth(reader: Any, conn: Any, raw: bytes, truths: dict, skipped: list)
     except _Undecodable as err:
         skipped.append(Rejection('truth', str(err)))
         return
-    stamp = bags.stamp_ns(m.header)
+    stamp = stamp_to_ns(m.header.stamp)
     p, o = m.pose.position, m.pose.orientation
     position = np.array([p.x, p.y, p.z], float)
     try:
@@ -377,7 +378,7 @@ def _read_camera_info(reader: Any, conn: Any, raw: bytes, cameras: CameraInfoSto
     except _Undecodable as err:
         skipped.append(Rejection('camera_info', str(err)))
         return
-    calibration, _ = cameras.add(m, bags.stamp_ns(m.header))
+    calibration, _ = cameras.add(m, stamp_to_ns(m.header.stamp))
     if calibration.problem:
         # The frames it would have calibrated are rejected for want of a calibration.
         skipped.append(Rejection('camera_info', calibration.problem))
@@ -391,7 +392,7 @@ def _process_image(reader: Any, conn: Any, timestamp: int, raw: bytes, pipeline:
         msg = _deserialize(reader, conn, raw)
     except _Undecodable as err:  # no header: the row carries the bag's receive time
         return FrameResult(timestamp, rejection=Rejection('message', str(err))), None
-    frame = FrameResult(bags.stamp_ns(msg.header))
+    frame = FrameResult(stamp_to_ns(msg.header.stamp))
     try:
         image, encoding = decode_checked(lambda: message_to_array(msg), 'image')
     except ImageFormatError as err:
@@ -456,7 +457,7 @@ class _OutputBag:
 
     def poses(self, timestamp: int, header: Any, est: Estimate, config: PipelineConfig) -> None:
         """Write the node's three pose messages for one frame, stamped like its image."""
-        stamp = bags.stamp_ns(header)
+        stamp = stamp_to_ns(header.stamp)
         vehicle = bags.header(stamp, config.vehicle_frame)
         fields = PoseFields.from_matrix(est.vehicle_rotation, est.vehicle_position)
         self.bag.write(self.pose, timestamp, bags.pose_stamped(vehicle, fields))

@@ -53,6 +53,7 @@ from .sim_camera import (IMAGE_TOPIC, INFO_TOPIC, Pad, pad_in_body_frd,  # noqa:
                          VehiclePose, wide_camera)
 from ..core.errors import HelipadError  # noqa: E402
 from ..core.frames import Extrinsics, matrix_from_quaternion  # noqa: E402
+from ..ros.stamps import ns_to_stamp  # noqa: E402
 
 
 #: ArduCopter flight modes used here.
@@ -650,7 +651,7 @@ class _RosSide:
 
     def publish_clock(self, sim_ns: int) -> None:
         msg = self._Clock()
-        msg.clock.sec, msg.clock.nanosec = divmod(int(sim_ns), 1_000_000_000)
+        msg.clock.sec, msg.clock.nanosec = ns_to_stamp(sim_ns)
         self.clock_pub.publish(msg)
 
     def close(self) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 from .render import Imaging, render, Scene
 from ..core.camera import Camera
 from ..core.frames import Extrinsics, FLU_TO_FRD, rot_z
+from ..ros.stamps import ns_to_stamp, stamp_to_ns
 
 
 IMAGE_TOPIC = '/camera/image_raw'
@@ -144,7 +145,7 @@ def camera_info_message(camera: Camera, frame_id: str, stamp_ns: int) -> Any:
 
 
 def _stamp(header: Any, stamp_ns: int, frame_id: str) -> None:
-    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    header.stamp.sec, header.stamp.nanosec = ns_to_stamp(stamp_ns)
     header.frame_id = frame_id
 
 
@@ -200,7 +201,7 @@ class SimCamera:
             node.create_subscription(PoseStamped, pose_topic, self._on_pose, 50)
 
     def _on_pose(self, msg: Any) -> None:
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_to_ns(msg.header.stamp)
         with self._lock:
             self.stats.detections[stamp] = msg
 

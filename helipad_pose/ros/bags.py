@@ -17,6 +17,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from .stamps import ns_to_stamp
 from ..core.errors import HelipadError
 from ..core.frames import PoseFields
 
@@ -73,11 +74,6 @@ def messages(reader: Any, connections: list | None = None) -> Iterator[tuple[Any
             raise BagError(f'bag damaged after {count} messages: {_one_line(err)}') from None
         count += 1
         yield item
-
-
-def stamp_ns(header: Any) -> int:
-    """Return a message header's stamp as integer nanoseconds (exact)."""
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 class BagWriter:
@@ -156,7 +152,7 @@ def _types() -> dict:
 def header(stamp: int, frame_id: str) -> Any:
     """std_msgs/Header with ``stamp`` in integer nanoseconds."""
     T = _types()
-    sec, nsec = divmod(int(stamp), 1_000_000_000)
+    sec, nsec = ns_to_stamp(stamp)
     return T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec),
                                     frame_id=frame_id)
 
