@@ -297,20 +297,10 @@ def test_no_camera_info_needs_a_fallback(tmp_path):
 # Issue 10 case 15: hostile bags and arguments. One bad message is one row of frames.csv (or one
 # skipped message), never the end of the replay; a bad argument is one line and exit 2.
 
-def _png_declaring(width, height):
-    import struct
-    import zlib
-
-    def chunk(kind, body):
-        return (struct.pack('>I', len(body)) + kind + body
-                + struct.pack('>I', zlib.crc32(kind + body)))
-    ihdr = struct.pack('>IIBBBBB', width, height, 8, 0, 0, 0, 0)
-    return (b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', ihdr)
-            + chunk(b'IDAT', zlib.compress(bytes(4096))) + chunk(b'IEND', b''))
-
-
 def test_one_bad_message_is_one_row(tmp_path):
     import cv2
+
+    from test_image import _png_declaring
 
     T = bags.typestore().types
     compressed = '/camera/image_raw/compressed'

@@ -40,7 +40,7 @@ from pymavlink import mavutil  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
-from .common import declare_parameters, spin_node  # noqa: E402
+from .common import declare_parameters, spin_node, updated_values  # noqa: E402
 from .mavlink_link import open_connection, PeerUdpServer, verify_signature_first  # noqa: E402
 from .stamps import stamp_to_ns  # noqa: E402
 from ..core.mavlink_target import landing_target_fields, VehicleState  # noqa: E402
@@ -170,12 +170,9 @@ class MavlinkBridge(Node):
         return v
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
-        ours = [p for p in params if p.name in BRIDGE_PARAMS]
-        if not ours:
-            return SetParametersResult(successful=True)
-        values = dict(self._values)
-        for p in ours:
-            values[p.name] = p.value
+        values = updated_values(BRIDGE_PARAMS, self._values, params)
+        if values is None:
+            return SetParametersResult(successful=True)   # e.g. use_sim_time: not ours
         try:
             values = self._validate(values)
         except ValueError as err:

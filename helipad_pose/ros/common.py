@@ -66,6 +66,21 @@ def pose_msg(rotation: np.ndarray, position: np.ndarray) -> Pose:
     return p
 
 
+def updated_values(table: Mapping[str, Param], current: Mapping[str, Any],
+                   params: list) -> dict[str, Any] | None:
+    """Return ``current`` with the changes ``params`` make to names of ``table``.
+
+    None when no parameter is ``table``'s (e.g. ``use_sim_time``): a set-parameters callback
+    then accepts the change, which is someone else's.
+    """
+    ours = [p for p in params if p.name in table]
+    if not ours:
+        return None
+    values = dict(current)
+    values.update((p.name, p.value) for p in ours)
+    return values
+
+
 def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
     """Create a node and spin it until shutdown (the Jazzy ``main`` pattern).
 

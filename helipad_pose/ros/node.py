@@ -25,7 +25,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
-from .common import declare_parameters, pose_msg, spin_node
+from .common import declare_parameters, pose_msg, spin_node, updated_values
 from .stamps import stamp_to_ns
 from .stats import NodeStats
 from ..core.annotate import draw_detection
@@ -97,12 +97,10 @@ class HelipadPoseNode(Node):
     # Parameters -----------------------------------------------------------------------------
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
-        ours = [p for p in params if p.name in NODE_PARAMS]
-        if not ours:
-            return SetParametersResult(successful=True)  # e.g. use_sim_time: not ours
-        values = {name: self.get_parameter(name).value for name in NODE_PARAMS}
-        for p in ours:
-            values[p.name] = p.value
+        current = {name: self.get_parameter(name).value for name in NODE_PARAMS}
+        values = updated_values(NODE_PARAMS, current, params)
+        if values is None:
+            return SetParametersResult(successful=True)   # e.g. use_sim_time: not ours
         try:
             config = PipelineConfig.from_values(values)
         except ValueError as err:
