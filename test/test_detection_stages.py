@@ -10,7 +10,7 @@ outline was traced at, self-intersecting traces, and the stages run on a window 
 from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.detection import (DetectorConfig, find_candidates, find_regions, h_outlines,
                                          refine_candidate, Region, Rejection, STAGES)
-from helipad_pose.core.detection.shape import _looks_like_h
+from helipad_pose.core.detection.shape import _looks_like_h, RETRACE_CUTS
 from helipad_pose.core.evaluation import relative_position_error
 from helipad_pose.core.image import to_gray
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
@@ -117,7 +117,8 @@ def test_retrace_is_decided_at_the_traced_scale():
     assert region.scale == 2.0
     assert region.traced_span_px < cfg.retrace_below_px < region.span_px
     fine = list(h_outlines(region, cam, HMarker().polygon(), gray, cfg, fine=True))
-    assert len(fine) == 1
+    # One outline per retrace cut that gives a distinct one; the first is refined first.
+    assert 1 <= len(fine) <= len(RETRACE_CUTS)
     # The retraced outline is close to the true corners (either of the two symmetric starts).
     turned = r.corners[[6, 7, 8, 9, 10, 11, 0, 1, 2, 3, 4, 5]]
     err = min(np.abs(fine[0] - c).max() for c in (r.corners, turned))
@@ -141,7 +142,8 @@ def test_a_self_intersecting_trace_is_retraced_not_dropped():
     model = HMarker().polygon()
     assert list(h_outlines(twisted, cam, model, gray, cfg)) == []
     fine = list(h_outlines(twisted, cam, model, gray, cfg, fine=True))   # ... so retraced
-    assert len(fine) == 1
+    # One outline per retrace cut that gives a distinct one; the first is refined first.
+    assert 1 <= len(fine) <= len(RETRACE_CUTS)
     est = Estimator(cam)
     cand = refine_candidate(gray, cam, fine[0], HMarker(), cfg)
     assert not isinstance(cand, Rejection)

@@ -106,9 +106,14 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
         else:
             todo = [(r, False) for r in regions]
         for region, retrace in todo:
-            with times.stage('shape'):
-                outlines = list(h_outlines(region, camera, model, gray, config, retrace))
-            for poly in outlines:
+            # Lazily: a region's later outlines (other retrace cuts) are made only when the
+            # earlier ones were rejected.
+            outlines = h_outlines(region, camera, model, gray, config, retrace)
+            while True:
+                with times.stage('shape'):
+                    poly = next(outlines, None)
+                if poly is None:
+                    break
                 centre = poly.mean(axis=0)
                 span = float(np.max(np.ptp(poly, axis=0)))
                 if any(np.linalg.norm(centre - c) < 0.1 * span for c in centres):

@@ -24,6 +24,9 @@ from ..marker import OUTLINE_CONVEX, OUTLINE_GRID_INDEX
 _PATTERN = ''.join('C' if c else 'X' for c in OUTLINE_CONVEX)
 _IDX12 = np.arange(12)
 _PREV12, _NEXT12 = (_IDX12 - 1) % 12, (_IDX12 + 1) % 12
+#: Thresholds of the fine retrace, as fractions of the way from the surroundings' level to the
+#: marking's extreme: the first, then the others for regions whose first cut gave no H.
+RETRACE_CUTS = (0.35, 0.25, 0.5)
 
 
 def grid_to_corners(grid: np.ndarray) -> np.ndarray:
@@ -66,11 +69,13 @@ def _reduce_to(poly: np.ndarray, n: int) -> np.ndarray:
     return p[alive]
 
 
-def retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | None:
+def retrace(gray: np.ndarray, contour: np.ndarray, sign: int,
+            cut: float = RETRACE_CUTS[0]) -> np.ndarray | None:
     """Return the same region traced again on an upsampled full-resolution crop.
 
     Thresholded between the region and its surroundings: a smooth, sub-pixel outline for small
-    markers whose strokes are only a few pixels wide. Full-image pixels in and out.
+    markers whose strokes are only a few pixels wide. Full-image pixels in and out. ``cut``:
+    where the threshold lies between the surroundings' level (0) and the marking's extreme (1).
     """
     x, y, bw, bh = cv2.boundingRect(np.round(contour).astype(np.int32).reshape(-1, 1, 2))
     span = max(bw, bh)
@@ -82,11 +87,11 @@ def retrace(gray: np.ndarray, contour: np.ndarray, sign: int) -> np.ndarray | No
     crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)
     crop = crop if sign > 0 else -crop
     # The surroundings fill most of the crop (median); thin, blurred strokes never reach the
-    # marking's full level, so cut a third of the way from the surroundings to the extreme.
+    # marking's full level, so the first cut lies about a third of the way to the extreme.
     sample = crop[::3, ::3].ravel()
     part = np.partition(sample, (len(sample) // 2, int(0.99 * (len(sample) - 1))))
     bg, fg = part[len(sample) // 2], part[int(0.99 * (len(sample) - 1))]
-    binary = (crop > bg + 0.35 * (fg - bg)).astype(np.uint8)
+    binary = (crop > bg + cut * (fg - bg)).astype(np.uint8)
     contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None
@@ -178,11 +183,19 @@ def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarr
         return
     if gray is None or (verdict and region.traced_span_px >= cfg.retrace_below_px):
         return
-    finer = retrace(gray, region.points, region.sign)
-    # A trace that could not be judged must pass the shape test retraced.
-    if finer is not None and (verdict or _looks_like_h(finer, cfg)):
+    # The retrace's cut between surroundings and marking is a guess; on strokes of 2-3 px a
+    # pixel's shift of the traced corners between cuts decides whether the edge profiles find
+    # a thin cross arm (a real 25 px H: every edge lost at one cut, found at the others). The
+    # caller refines the outlines in order and keeps the first that passes.
+    seen: list[np.ndarray] = []
+    for cut in RETRACE_CUTS:
+        finer = retrace(gray, region.points, region.sign, cut)
+        # A trace that could not be judged must pass the shape test retraced.
+        if finer is None or not (verdict or _looks_like_h(finer, cfg)):
+            continue
         out = _outline_from_trace(finer, camera, model, cfg)
-        if out is not None:
+        if out is not None and not any(np.abs(out - o).max() < 0.25 for o in seen):
+            seen.append(out)
             yield out
 
 
