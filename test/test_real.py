@@ -51,9 +51,11 @@ def test_real_printed_pads():
             rms.append(inside[0].reprojection_rms)
             assert inside[0].polarity == 'dark'
     rate = found / len(frames)
-    # Measured: 33 of 42 frames (79 %; 35 before detector v2, which lost two H's of about
-    # 25 px and found none new here); the misses are H's under ~25 px with strokes of 2-3 px,
-    # smeared by motion blur, or seen very obliquely. The target, 95 %, is not met.
+    # Measured: 34 of 42 frames (81 %; 35 before detector v2). Of the two H's v2 had lost, the
+    # 25 px one is found again (retraced at several cuts); the other (125935_00000050) measures
+    # a cross ratio of 0.020-0.023 against 0.042, and v1 passed it by 0.02 in log at the edge
+    # of the allowance. The misses are H's under ~25 px with strokes of 2-3 px, smeared by
+    # motion blur, or seen very obliquely. The target, 95 %, is not met.
     assert rate >= 0.78, f'{found}/{len(frames)}'
     assert outside == 0
     assert np.median(rms) < 1.0
