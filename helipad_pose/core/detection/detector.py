@@ -107,7 +107,7 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
             todo = [(r, False) for r in regions]
         for region, retrace in todo:
             # Lazily: a region's later outlines (other retrace cuts) are made only when the
-            # earlier ones were rejected.
+            # earlier ones were rejected before the checks.
             outlines = h_outlines(region, camera, model, gray, config, retrace)
             while True:
                 with times.stage('shape'):
@@ -129,7 +129,12 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
                 if isinstance(result, Rejection):
                     if rejections is not None:
                         rejections.append(result)
-                    continue
+                    # Another tracing can mend an outline whose edges or lines failed; a
+                    # measured marking that failed the checks is another marking, and more
+                    # tracings would only give it more chances to pass for this one.
+                    if result.stage in ('edges', 'lines'):
+                        continue
+                    break
                 centres.append(centre)
                 found.append(result)
                 times.accepted += 1

@@ -186,7 +186,7 @@ def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarr
     # The retrace's cut between surroundings and marking is a guess; on strokes of 2-3 px a
     # pixel's shift of the traced corners between cuts decides whether the edge profiles find
     # a thin cross arm (a real 25 px H: every edge lost at one cut, found at the others). The
-    # caller refines the outlines in order and keeps the first that passes.
+    # caller refines the outlines in order while their edges or lines fail.
     seen: list[np.ndarray] = []
     for cut in RETRACE_CUTS:
         finer = retrace(gray, region.points, region.sign, cut)
