@@ -25,7 +25,7 @@ _PATTERN = ''.join('C' if c else 'X' for c in OUTLINE_CONVEX)
 _IDX12 = np.arange(12)
 _PREV12, _NEXT12 = (_IDX12 - 1) % 12, (_IDX12 + 1) % 12
 #: Thresholds of the fine retrace, as fractions of the way from the surroundings' level to the
-#: marking's extreme: the first, then the others for regions whose first cut gave no H.
+#: marking's extreme: the first, then the others while a cut's outline fails at its edges or lines.
 RETRACE_CUTS = (0.35, 0.25, 0.5)
 
 
