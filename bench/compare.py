@@ -55,6 +55,29 @@ except ImportError:  # bench extra not installed
     pupil_apriltags = None
 
 
+if pupil_apriltags is not None:
+    class AprilTagDetector(pupil_apriltags.Detector):
+        """pupil_apriltags.Detector that frees its C objects in the order the library needs.
+
+        pupil-apriltags 1.0.4's ``__del__`` destroys the tag families first, then the detector,
+        whose destroy (``apriltag_detector_clear_families`` -> ``quick_decode_uninit``) reads
+        and writes the freed families: a use-after-free that corrupts the heap. It showed as a
+        glibc abort or segfault later, in unrelated code, once the benchmark had dropped a few
+        detectors. Here the detector goes first, then the families.
+        """
+
+        def __del__(self):
+            ptr, self.tag_detector_ptr = getattr(self, 'tag_detector_ptr', None), None
+            if ptr is None:
+                return
+            self.libc.apriltag_detector_destroy.restype = None
+            self.libc.apriltag_detector_destroy(ptr)
+            for family, tf in self.tag_families.items():
+                destroy = getattr(self.libc, f'{family}_destroy')
+                destroy.restype = None
+                destroy(tf)
+
+
 def camera_for(size: str) -> Camera:
     w, h = SIZES[size]
     return Camera.from_fov(w, h, 60.0)
@@ -185,7 +208,7 @@ def detector_on(name: str, size: str, img: np.ndarray):
         return run
     if name.startswith('apriltag'):
         decimate = 2.0 if name.endswith('decimate2') else 1.0
-        det = pupil_apriltags.Detector(families='tag36h11', nthreads=1, quad_decimate=decimate)
+        det = AprilTagDetector(families='tag36h11', nthreads=1, quad_decimate=decimate)
         params = (cam.fx, cam.fy, cam.K[0, 2], cam.K[1, 2])
         return lambda: det.detect(img, estimate_tag_pose=True, camera_params=params,
                                   tag_size=TAG_SIZE) or None
