@@ -40,6 +40,33 @@ def test_compare_quick(tmp_path):
     assert max(r['robust_pos'] for r in found) < 0.05
 
 
+@pytest.mark.skipif(compare.pupil_apriltags is None, reason='bench extra not installed')
+def test_apriltag_detector_is_freed_before_its_families():
+    """The C detector's destroy reads its families: they must still be alive then.
+
+    pupil-apriltags' own order (families first) is a use-after-free that corrupted the heap
+    of the full benchmark run.
+    """
+    det = compare.AprilTagDetector(families='tag36h11')
+    real = det.libc
+    calls = []
+
+    class Recorder:
+
+        def __getattr__(self, name):
+            fn = getattr(real, name)
+            fn.restype = None
+
+            def call(*args):
+                calls.append(name)
+                return fn(*args)
+            return call
+
+    det.libc = Recorder()
+    del det
+    assert calls == ['apriltag_detector_destroy', 'tag36h11_destroy']
+
+
 @pytest.mark.slow
 def test_detector_benchmark_quick(capsys):
     out = detector_benchmark.run(4, 2)
