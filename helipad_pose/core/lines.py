@@ -51,6 +51,27 @@ def fit_line(points: np.ndarray, outlier_passes: int = 2,
     return line, float(np.sqrt(np.mean(d ** 2))), points
 
 
+def grouped_scatter(points: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+    """Return per-group point counts, centroids and scatter sums, in one pass each.
+
+    Args:
+        points: (N, 2) points.
+        labels: (N,) group of each point, 0 .. n-1.
+        n: the number of groups.
+
+    Returns:
+        (count, cx, cy, sxx, sxy, syy), each (n,): sums of the centred products per group
+        (an empty group has count 0 and centroid 0).
+    """
+    cnt = np.bincount(labels, minlength=n).astype(float)
+    safe = np.maximum(cnt, 1.0)
+    cx = np.bincount(labels, points[:, 0], n) / safe
+    cy = np.bincount(labels, points[:, 1], n) / safe
+    dx, dy = points[:, 0] - cx[labels], points[:, 1] - cy[labels]
+    return (cnt, cx, cy, np.bincount(labels, dx * dx, n), np.bincount(labels, dx * dy, n),
+            np.bincount(labels, dy * dy, n))
+
+
 def grid_from_lines(lines_a: np.ndarray, lines_b: np.ndarray) -> np.ndarray:
     """(4, 4, 2) intersections ``A_i ∩ B_j`` of the 8 lines (inhomogeneous).
 
@@ -173,13 +194,7 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     w = np.sqrt(count * extent ** 2)
     _, _, vt = np.linalg.svd(ln * (w / w.max())[:, None])
     v = K @ vt[-1]                                    # the vanishing point, ideal pixels (hom.)
-    cnt = np.maximum(np.bincount(labels, minlength=n), 1)
-    cx = np.bincount(labels, points[:, 0], n) / cnt
-    cy = np.bincount(labels, points[:, 1], n) / cnt
-    dx, dy = points[:, 0] - cx[labels], points[:, 1] - cy[labels]
-    sxx = np.bincount(labels, dx * dx, n)
-    syy = np.bincount(labels, dy * dy, n)
-    sxy = np.bincount(labels, dx * dy, n)
+    cnt, cx, cy, sxx, sxy, syy = grouped_scatter(points, labels, n)
     if abs(v[2]) > 1e-12 * np.hypot(v[0], v[1]):
         # Scatter about the point: S_c + N (c - v)(c - v)ᵀ.
         ux, uy = cx - v[0] / v[2], cy - v[1] / v[2]

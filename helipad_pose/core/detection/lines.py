@@ -14,7 +14,7 @@ import numpy as np
 
 from .results import EdgeSamples, MarkerLines, Rejection
 from ..camera import Camera
-from ..lines import grid_from_lines
+from ..lines import grid_from_lines, grouped_scatter
 from ..marker import OUTLINE_SIDE_LINE
 
 
@@ -50,15 +50,10 @@ def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
     for _ in range(2):
         lab = labels[keep]
         p = points[keep]
-        cnt = np.bincount(lab, minlength=n).astype(float)
+        cnt, mx, my, sxx, sxy, syy = grouped_scatter(p, lab, n)
         if (cnt < 3).any():
             return None
-        mx = np.bincount(lab, p[:, 0], n) / cnt
-        my = np.bincount(lab, p[:, 1], n) / cnt
         dx, dy = p[:, 0] - mx[lab], p[:, 1] - my[lab]
-        sxx = np.bincount(lab, dx * dx, n)
-        sxy = np.bincount(lab, dx * dy, n)
-        syy = np.bincount(lab, dy * dy, n)
         # The normal is the minor axis of the scatter: 90° from the major axis' angle.
         theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
         nx, ny = -np.sin(theta), np.cos(theta)
