@@ -477,35 +477,40 @@ def test_a_forged_future_timestamp_does_not_lock_the_autopilot_out():
         far_ahead = signing.timestamp + 100 * 24 * 3600 * 100_000     # 100 days
         link_id = rig.ap.conn.mav.signing.link_id           # the autopilot's stream
         assert (link_id, 1, 1) in streams_before
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.sendto(_signed_heartbeat(b'\x00' * 32, far_ahead, link_id=link_id), bridge_addr)
-            assert rig.spin(10.0, until=lambda: signing.reject_count > refused)
-            # Nothing of the forged packet was kept.
-            assert all(signing.stream_timestamps[k] < far_ahead for k in streams_before)
-            assert signing.timestamp < far_ahead
-            # The genuine autopilot is still heard, well past the heartbeat timeout.
-            rig.spin(2.5)
-            assert rig.bridge.link_up()
-            rig.pose(P_FLU)
-            assert _wait_target(rig)._signed
-            # A replayed genuine packet and an unsigned one stay refused.
-            replay = _signed_heartbeat(key, signing.stream_timestamps[(link_id, 1, 1)] - 10,
-                                       link_id=link_id)
-            refused = signing.reject_count
-            s.sendto(replay, bridge_addr)
-            unsigned = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-            s.sendto(bytes(unsigned.heartbeat_encode(
-                mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
-                mavlink.MAV_STATE_ACTIVE).pack(unsigned)), bridge_addr)
-            assert rig.spin(10.0, until=lambda: signing.reject_count >= refused + 2)
+        # From the autopilot's own address: a forger on the link can spoof it, and on udpout
+        # the bridge hears that address only.
+        s = rig.ap.conn.port
+        s.sendto(_signed_heartbeat(b'\x00' * 32, far_ahead, link_id=link_id), bridge_addr)
+        assert rig.spin(10.0, until=lambda: signing.reject_count > refused)
+        # Nothing of the forged packet was kept.
+        assert all(signing.stream_timestamps[k] < far_ahead for k in streams_before)
+        assert signing.timestamp < far_ahead
+        # The genuine autopilot is still heard, well past the heartbeat timeout.
+        rig.spin(2.5)
+        assert rig.bridge.link_up()
+        rig.pose(P_FLU)
+        assert _wait_target(rig)._signed
+        # A replayed genuine packet and an unsigned one stay refused.
+        replay = _signed_heartbeat(key, signing.stream_timestamps[(link_id, 1, 1)] - 10,
+                                   link_id=link_id)
+        refused = signing.reject_count
+        s.sendto(replay, bridge_addr)
+        unsigned = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        s.sendto(bytes(unsigned.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+            mavlink.MAV_STATE_ACTIVE).pack(unsigned)), bridge_addr)
+        assert rig.spin(10.0, until=lambda: signing.reject_count >= refused + 2)
     finally:
         rig.close()
 
 
 def _other_autopilot(rig, address):
-    """System 2 on the same link: heartbeats and a vehicle state far from system 1's."""
+    """System 2 on the same link: heartbeats and a vehicle state far from system 1's.
+
+    Sent from the autopilot's address, as a router that merges several vehicles' links does.
+    """
     mav = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock = rig.ap.conn.port
     q = quaternion_from_matrix(matrix_from_rpy(0.0, 0.0, 0.0))
 
     def send():
@@ -516,7 +521,7 @@ def _other_autopilot(rig, address):
                     mav.local_position_ned_encode(t, 500.0, 500.0, -30.0, 0.0, 0.0, 0.0),
                     mav.attitude_quaternion_encode(t, q[3], q[0], q[1], q[2], 0.0, 0.0, 0.0)):
             sock.sendto(bytes(msg.pack(mav)), address)
-    return send, sock
+    return send
 
 
 def test_target_system_0_locks_onto_the_first_autopilot():
@@ -528,7 +533,7 @@ def test_target_system_0_locks_onto_the_first_autopilot():
     rig = Rig({'profile': 'px4_local_ned', 'target_system': 0})
     try:
         rig.linked(state=STATE)
-        rig.each_spin, sock = _other_autopilot(rig, rig.bridge_address())
+        rig.each_spin = _other_autopilot(rig, rig.bridge_address())
         assert rig.spin(10.0, until=lambda: rig.bridge.counts['other_autopilots'] > 10,
                         state=STATE)
         targets = rig.targets_from_poses(3, age=0.05, state=STATE)
@@ -536,7 +541,6 @@ def test_target_system_0_locks_onto_the_first_autopilot():
         assert len(targets) >= 3, rig.bridge.counts
         for m in targets:
             assert (m.x, m.y, m.z) == pytest.approx(P_NED, abs=1e-3)
-        sock.close()
     finally:
         rig.close()
 
@@ -665,6 +669,35 @@ def test_udpin_answers_the_autopilot_only():
         rig.close()
 
 
+@pytest.mark.slow
+def test_udpout_hears_the_autopilot_only():
+    """On udpout, datagrams from any address but the autopilot's never reach the parser.
+
+    Anyone who learns the bridge's source port could otherwise speak for the autopilot, and a
+    lone start byte would swallow the autopilot's next datagram.
+    """
+    rig = Rig({'heartbeat_timeout_s': 1.0})
+    intruder = _quiet_socket()
+    forger = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+    try:
+        rig.linked()
+        address = rig.bridge_address()
+        intruder.sendto(b'\xfd', address)
+        intruder.sendto(forger.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+            mavlink.MAV_STATE_ACTIVE).pack(forger), address)
+        sent_at = time.monotonic()
+        # The autopilot's later heartbeats queue behind the intruder's datagrams.
+        assert rig.spin(10.0, until=lambda: rig.bridge.last_heartbeat > sent_at + 0.1)
+        assert rig.bridge.counts['other_autopilots'] == 0
+        assert rig.bridge.counts['bad_inbound'] == 0
+        assert rig.bridge.autopilot == (1, 1)
+        assert len(rig.targets_from_poses(3)) >= 3
+    finally:
+        intruder.close()
+        rig.close()
+
+
 def test_sending_but_no_heartbeat_is_an_error():
     """Case 20: sending but hearing no heartbeat is an ERROR in diagnostics, not a WARN.
 
@@ -737,12 +770,12 @@ def test_peer_disappears_and_comes_back(rig):
 
 def test_garbage_inbound_is_ignored(rig):
     rig.linked()
-    # Find the bridge's source port from a heartbeat, then spray bytes at it.
-    addr = next(iter(rig.ap.conn.clients))
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        rng = np.random.default_rng(0)
-        for _ in range(50):
-            s.sendto(rng.integers(0, 256, 64).astype(np.uint8).tobytes(), addr)
+    # Find the bridge's source port from a heartbeat, then spray bytes at it from the
+    # autopilot's address (a noisy link; other addresses are not heard on udpout).
+    addr = rig.bridge_address()
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        rig.ap.conn.port.sendto(rng.integers(0, 256, 64).astype(np.uint8).tobytes(), addr)
     assert rig.spin(10.0, until=lambda: rig.bridge.counts['bad_inbound'] > 0)
     rig.pose(P_FLU)
     _wait_target(rig)

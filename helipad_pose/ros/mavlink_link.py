@@ -15,6 +15,10 @@ No rclpy here. Two things pymavlink 2.4.50 does that a link to a flying vehicle 
   address, which the bridge sets once it tracks the autopilot's heartbeat; before that it sends
   nothing. Each message keeps the address it came from (``last_source``), and a datagram's
   unfinished tail is dropped rather than joined to the next sender's bytes.
+- **udpout.** Its client socket is unconnected: it parses a datagram from anyone who learns
+  its port as if the autopilot had sent it. :class:`PeerUdpClient` connects the socket to the
+  autopilot's address, so the kernel delivers that address's datagrams only, and reads them
+  one datagram at a time as the udpin link does.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import errno
 import hashlib
 import hmac
 import os
+import socket
 import types
 from typing import Any
 
@@ -67,17 +72,16 @@ def verify_signature_first(conn: Any) -> None:
     conn.mav.check_signature = types.MethodType(_check_signature, conn.mav)
 
 
-class PeerUdpServer(mavutil.mavudp):
-    """A ``udpin:`` link that answers one peer (``peer``), not every address that wrote to it.
+class DatagramLink(mavutil.mavudp):
+    """A UDP link that parses each datagram on its own and knows who sent each message.
 
-    Reads one datagram at a time and parses all of it, so each message is known with the
-    address that sent it (``last_source`` after ``recv_msg``).
+    ``last_source`` (after ``recv_msg``) is the address the message came from.
     """
 
-    def __init__(self, address: str, source_system: int, source_component: int) -> None:
-        super().__init__(address, input=True, source_system=source_system,
+    def __init__(self, address: str, listen: bool, source_system: int,
+                 source_component: int) -> None:
+        super().__init__(address, input=listen, source_system=source_system,
                          source_component=source_component)
-        self.peer: tuple[str, int] | None = None
         self.last_source: tuple[str, int] | None = None
         self._pending: deque[tuple[Any, tuple[str, int]]] = deque()
 
@@ -117,6 +121,14 @@ class PeerUdpServer(mavutil.mavudp):
             self._pending.append((mavutil.mavlink.MAVLink_bad_data(partial, 'truncated'),
                                   source))
 
+
+class PeerUdpServer(DatagramLink):
+    """A ``udpin:`` link that answers one peer (``peer``), not every address that wrote to it."""
+
+    def __init__(self, address: str, source_system: int, source_component: int) -> None:
+        super().__init__(address, True, source_system, source_component)
+        self.peer: tuple[str, int] | None = None
+
     def write(self, buf: bytes) -> None:
         """Send to the peer only; nothing before a peer is known."""
         if self.peer is None:
@@ -127,17 +139,47 @@ class PeerUdpServer(mavutil.mavudp):
             pass   # as pymavlink's UDP links: a lost datagram, the heartbeat tells the rest
 
 
+class PeerUdpClient(DatagramLink):
+    """A ``udpout:`` link that hears its destination only.
+
+    The socket is connected to the destination (resolved once, at opening), so datagrams from
+    any other address are discarded by the kernel before they reach the parser.
+
+    Raises:
+        OSError: when the destination does not resolve.
+    """
+
+    def __init__(self, address: str, source_system: int, source_component: int) -> None:
+        super().__init__(address, False, source_system, source_component)
+        host, port = self.destination_addr
+        self.destination_addr = (socket.gethostbyname(host), port)
+        self.resolved_destination_addr = self.destination_addr[0]
+        try:
+            self.port.connect(self.destination_addr)
+        except OSError:
+            self.port.close()
+            raise
+
+    def write(self, buf: bytes) -> None:
+        """Send to the destination."""
+        try:
+            self.port.send(buf)
+        except OSError:
+            pass   # as pymavlink's UDP links: a lost datagram, the heartbeat tells the rest
+
+
 def open_connection(connection: str, baud: int, source_system: int,
                     source_component: int) -> Any:
-    """Open a pymavlink connection for a ``connection`` string (udpin: -> PeerUdpServer).
+    """Open a pymavlink connection for a ``connection`` string (udpin/udpout: our UDP links).
 
     Raises:
         OSError, ValueError, serial.SerialException: when it cannot be opened.
     """
-    for prefix in ('udpin:', 'udp:'):   # pymavlink reads 'udp:' as udpin as well
+    for prefix, link in (('udpin:', PeerUdpServer), ('udp:', PeerUdpServer),
+                         ('udpout:', PeerUdpClient)):   # pymavlink reads 'udp:' as udpin
         if connection.startswith(prefix):
             mavutil.set_dialect('common')
-            return PeerUdpServer(connection[len(prefix):], source_system, source_component)
+            return link(connection[len(prefix):], source_system, source_component)
     return mavutil.mavlink_connection(connection, baud=baud, source_system=source_system,
                                       source_component=source_component, dialect='common',
                                       autoreconnect=False)
