@@ -214,6 +214,26 @@ def test_vehicle_state_reboot_and_reordered_samples():
     assert vs.at(101.0).position_ned == pytest.approx([7.0, 0.0, 0.0])
 
 
+@pytest.mark.parametrize('jump_s', [-100.0, -3.0, 3.0, 100.0])
+def test_vehicle_state_our_clock_jumps(jump_s):
+    """Our clock jumps (sim time restarted, a bag looped): the clock fit starts again.
+
+    A line fitted through (boot, receipt) pairs from both sides of the jump maps an image
+    time to the vehicle state of another moment.
+    """
+    rng = np.random.default_rng(7)
+    vs = VehicleState()
+    newest = _feed(vs, rng, 1.0, seconds=6.0, start_wall=1000.0, boot0=30.0)
+    # The autopilot goes on (boot 36 s ...), our clock now reads jump_s more.
+    newest = _feed(vs, rng, 1.0, seconds=1.0, start_wall=newest + 0.02 + jump_s, boot0=36.0)
+    for latency in (0.05, 0.2):
+        image = newest - latency
+        true_boot = 36.0 + (image - (1000.0 + 6.0 - 0.02 + 0.02 + jump_s))
+        s = vs.at(image)
+        assert s is not None, latency
+        assert s.position_ned[0] == pytest.approx(2.0 * true_boot, abs=0.05)
+
+
 BAD_SAMPLES = [
     ('add_attitude_quaternion', ([math.nan, 0.0, 0.0, 1.0],)),
     ('add_attitude_quaternion', ([0.0, 0.0, 0.0, 0.0],)),

@@ -91,6 +91,10 @@ class ClockFit:
 REBOOT_STEP_S = 1.0
 #: Rates (our seconds per autopilot second) outside this are not a clock, they are a fault.
 RATE_LIMITS = (0.5, 2.0)
+#: A step of (receipt - boot time) between consecutive samples beyond this (seconds, plus what
+#: the largest allowed rate explains over their boot-time gap) means our clock jumped: sim time
+#: restarted, a bag looped, the wall clock was set. The clock fit starts again.
+CLOCK_JUMP_S = 1.0
 #: |LOCAL_POSITION_NED| beyond this (metres) is not a local position.
 MAX_LOCAL_POSITION_M = 1e7
 
@@ -106,6 +110,8 @@ class VehicleState:
     ``min_rate_span_s`` of history the rate is taken as 1. Queries map an image time to boot
     time through the fit, interpolate position linearly and attitude by slerp, and reach at most
     ``max_extrapolation_s`` (autopilot seconds) past the newest sample.
+
+    When our clock jumps (``CLOCK_JUMP_S``), the clock history before the jump is forgotten.
 
     Every sample must be finite (and a quaternion of unit length): an ``add_*`` call raises
     ``ValueError`` for one that is not, and stores nothing.
@@ -181,6 +187,14 @@ class VehicleState:
             buf.append((t, value))
             while buf and t - buf[0][0] > self.horizon_s:
                 buf.popleft()
+            if self._clock:
+                last_boot, last_receipt = self._clock[-1]
+                gap = t - last_boot
+                if abs(receipt_s - last_receipt - gap) > CLOCK_JUMP_S + \
+                        (RATE_LIMITS[1] - 1.0) * abs(gap):
+                    # A line through pairs from both sides of the jump would map image
+                    # times to the wrong vehicle state; the state itself (boot time) holds.
+                    self._clock.clear()
             self._clock.append((t, float(receipt_s)))
             while self._clock and t - self._clock[0][0] > self.clock_window_s:
                 self._clock.popleft()
