@@ -66,7 +66,7 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
     # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
     half = smooth[::2, ::2]
-    fine = np.abs(half - cv2.blur(half, (9, 9)))[::3, ::3].ravel()
+    fine = np.abs(half[::3, ::3] - cv2.blur(half, (9, 9))[::3, ::3]).ravel()
     sigma = 1.4826 * float(np.partition(fine, len(fine) // 2)[len(fine) // 2])
     offset = max(cfg.threshold_offset, 1.5 * sigma)
     min_span = cfg.min_size_px / scale
@@ -154,41 +154,44 @@ def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad,
     """Return (points (N, 2) int, span, bounding box) of the plausible outer contours.
 
     Those that are large enough, do not fill the frame, are long for their area and have a
-    sharp edge all round; tested in bulk, not one by one.
+    sharp edge all round; tested in bulk on one array of all outer outlines' points, the
+    cheap tests first and the edge strength only on the survivors.
     """
-    lengths = np.fromiter((len(c) for c in contours), dtype=np.int64, count=len(contours))
+    lengths = np.fromiter(map(len, contours), dtype=np.intp, count=len(contours))
     keep = np.flatnonzero((hierarchy[:, 3] < 0) & (lengths >= 10))
     if not len(keep):
         return []
-    # Bounding boxes of all candidates at once, then the edge strength of the survivors only.
     n = lengths[keep]
     pts = np.concatenate([contours[i] for i in keep]).reshape(-1, 2)
-    starts = np.concatenate([[0], np.cumsum(n)[:-1]])
+    ends = np.cumsum(n)
+    starts = ends - n
     lo = np.minimum.reduceat(pts, starts, axis=0)
     size = np.maximum.reduceat(pts, starts, axis=0) - lo + 1
     span = size.max(axis=1)
-    ok = np.flatnonzero((span >= min_span) & (size[:, 0] < width - 1)
-                        & (size[:, 1] < height - 1))
-    if not len(ok):
+    ok = (span >= min_span) & (size[:, 0] < width - 1) & (size[:, 1] < height - 1)
+    if not ok.any():
         return []
-    sel = [pts[starts[k]:starts[k] + n[k]] for k in ok]
-    cat = np.concatenate(sel)
-    sub_starts = np.concatenate([[0], np.cumsum(n[ok])[:-1]])
     # Compactness (perimeter² / area, shoelace area) of every outline at once: an H's outline
     # is long for its area (about 60 for the ICAO H, still above 40 at 65° tilt); blocks,
     # blobs and bars of clutter are not (16 for a square, 29 for a 5:1 bar).
-    nxt = np.roll(cat, -1, axis=0).astype(np.float64)
-    last = sub_starts + n[ok] - 1
-    nxt[last] = cat[sub_starts]
-    catf = cat.astype(np.float64)
-    area = 0.5 * np.abs(np.add.reduceat(catf[:, 0] * nxt[:, 1] - nxt[:, 0] * catf[:, 1],
-                                        sub_starts))
-    perimeter = np.add.reduceat(np.hypot(*(nxt - catf).T), sub_starts)
-    long_outline = perimeter ** 2 >= min_compactness * np.maximum(area, 1.0)
-    # Contour pixels on the image border have no full neighbourhood: read one pixel in.
+    ptsf = pts.astype(np.float64)
+    nxt = np.empty_like(ptsf)
+    nxt[:-1] = ptsf[1:]
+    nxt[ends - 1] = ptsf[starts]
+    x, y = ptsf[:, 0], ptsf[:, 1]
+    area = 0.5 * np.abs(np.add.reduceat(x * nxt[:, 1] - nxt[:, 0] * y, starts))
+    perimeter = np.add.reduceat(np.hypot(nxt[:, 0] - x, nxt[:, 1] - y), starts)
+    ok &= perimeter ** 2 >= min_compactness * np.maximum(area, 1.0)
+    sel = np.flatnonzero(ok)
+    if not len(sel):
+        return []
+    # The edge strength of the survivors' points only. Contour pixels on the image border
+    # have no full neighbourhood: read one pixel in.
+    cat = pts[np.repeat(ok, n)]
     grad = sobel_magnitude_at(smooth, np.clip(cat[:, 0], 1, width - 2),
                               np.clip(cat[:, 1], 1, height - 2))
-    sharp = np.add.reduceat(grad, sub_starts) / n[ok] >= min_grad
-    boxes = [(int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]), int(size[k, 1])) for k in ok]
-    return [(sel[i], int(span[k]), boxes[i])
-            for i, k in enumerate(ok) if sharp[i] and long_outline[i]]
+    sub_n = n[sel]
+    sharp = np.add.reduceat(grad, np.cumsum(sub_n) - sub_n) / sub_n >= min_grad
+    return [(pts[starts[k]:ends[k]], int(span[k]),
+             (int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]), int(size[k, 1])))
+            for k, s in zip(sel.tolist(), sharp.tolist()) if s]
