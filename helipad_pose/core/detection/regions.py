@@ -9,6 +9,8 @@ regions, and the outer boundaries of the connected regions are traced.
 
 from __future__ import annotations
 
+import threading
+
 import cv2
 import numpy as np
 
@@ -48,10 +50,13 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     x0, y0, x1, y1 = clip_roi(roi, gray.shape)
     if x1 - x0 < 8 or y1 - y0 < 8:
         return []
+    work = _workspace()
     scale = 1.0
     search = gray[y0:y1, x0:x1]
     while max(search.shape) > cfg.max_trace_px:
-        search = cv2.pyrDown(search)
+        h, w = search.shape
+        level = work.get(f'pyramid{scale:.0f}', ((h + 1) // 2, (w + 1) // 2))
+        search = cv2.pyrDown(search, dst=level)
         scale *= 2.0
     sh, sw = search.shape
     if window_px is None:
@@ -61,12 +66,15 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     k = max(k, 15)
     # A light smoothing keeps sensor noise from breaking the threshold into speckle (which
     # also costs the contour tracer dearly); edges are measured on the unsmoothed image later.
-    smooth = cv2.GaussianBlur(search, (5, 5), 1.0)
-    diff = smooth - local_mean(smooth, k)
+    smooth = cv2.GaussianBlur(search, (5, 5), 1.0, dst=work.get('smooth', (sh, sw)))
+    diff = cv2.subtract(smooth, local_mean(smooth, k, work.get('diff', (sh, sw))),
+                        dst=work.get('diff', (sh, sw)))
     # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
     # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
-    half = smooth[::2, ::2]
-    fine = np.abs(half[::3, ::3] - cv2.blur(half, (9, 9))[::3, ::3]).ravel()
+    half = work.get('half', ((sh + 1) // 2, (sw + 1) // 2))
+    np.copyto(half, smooth[::2, ::2])
+    half_mean = cv2.blur(half, (9, 9), dst=work.get('half_mean', half.shape))
+    fine = np.abs(half[::3, ::3] - half_mean[::3, ::3]).ravel()
     sigma = 1.4826 * float(np.partition(fine, len(fine) // 2)[len(fine) // 2])
     offset = max(cfg.threshold_offset, 1.5 * sigma)
     min_span = cfg.min_size_px / scale
@@ -79,22 +87,27 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
                    3.0 * float(np.partition(grid, len(grid) // 2)[len(grid) // 2]))
     out = []
     origin = np.array([x0, y0], dtype=np.float64)
+    binary = work.get('binary', (sh, sw), np.uint8)
     for sign, cmp in ((1, cv2.CMP_GT), (-1, cv2.CMP_LT)):
         if cfg.polarity == ('dark' if sign > 0 else 'light'):
             continue
-        binary = cv2.compare(diff, sign * offset, cmp)
+        cv2.compare(diff, sign * offset, cmp, dst=binary)
         # The H is a region of one of the two masks (bright H: the bright mask), possibly
         # inside a hole of another (a ring around it): outer boundaries at every depth.
         contours, hierarchy = cv2.findContours(binary, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
         if hierarchy is None:
             continue
-        plausible = _plausible(contours, hierarchy[0], min_span, sw, sh, smooth, min_grad,
-                               cfg.min_compactness)
-        for pts_i, span, (bx, by, bw, bh) in plausible:
-            # A marking stands well clear of the threshold; texture that merely crosses the
-            # threshold does not.
+        outlines = _outlines(contours, hierarchy[0], min_span, sw, sh, cfg.min_compactness)
+        # A marking stands well clear of the threshold; texture that merely crosses the
+        # threshold does not.
+        strong = []
+        for outline in outlines:
+            bx, by, bw, bh = outline[2]
             lo, hi, _, _ = cv2.minMaxLoc(diff[by:by + bh, bx:bx + bw])
-            if max(-lo, hi) < peak:
+            if max(-lo, hi) >= peak:
+                strong.append(outline)
+        for (pts_i, span, _), sharp in zip(strong, _sharp(strong, smooth, min_grad)):
+            if not sharp:
                 continue
             pts = pts_i.astype(np.float64)
             # Pyramid pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
@@ -104,20 +117,52 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     return out
 
 
-def local_mean(img: np.ndarray, k: int) -> np.ndarray:
-    """Return the mean over a k×k window (reflected borders).
+class _Workspace:
+    """Image-sized scratch arrays of one thread, kept from frame to frame.
+
+    Every fresh page of a new array costs a page fault when first written (about 4 µs each
+    in a virtual machine: 300 for one 640×480 float32 image, more than the filtering itself),
+    and the allocator hands freed image-sized blocks back to the system, so new temporaries
+    fault again on every frame. Each name keeps one flat block that only grows.
+    """
+
+    def __init__(self) -> None:
+        self._blocks: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple[int, int], dtype=np.float32) -> np.ndarray:
+        """Return a contiguous (h, w) array of ``dtype`` (contents undefined), reused."""
+        n = shape[0] * shape[1]
+        block = self._blocks.get(name)
+        if block is None or block.dtype != dtype or block.size < n:
+            block = self._blocks[name] = np.empty(n, dtype)
+        return block[:n].reshape(shape)
+
+
+_THREAD = threading.local()
+
+
+def _workspace() -> _Workspace:
+    """Return this thread's workspace (the detector may run in several threads)."""
+    work = getattr(_THREAD, 'work', None)
+    if work is None:
+        work = _THREAD.work = _Workspace()
+    return work
+
+
+def local_mean(img: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
+    """Return the mean over a k×k window (reflected borders), in ``out`` if given.
 
     Large windows are averaged on a 4× smaller copy and interpolated back: the mean of a wide
     window is smooth, and this costs a tenth.
     """
     f = 4 if k >= 48 and min(img.shape) >= 64 else 1
     if f == 1:
-        return cv2.blur(img, (k, k), borderType=cv2.BORDER_REFLECT)
+        return cv2.blur(img, (k, k), dst=out, borderType=cv2.BORDER_REFLECT)
     h, w = img.shape
     small = cv2.resize(img, (w // f, h // f), interpolation=cv2.INTER_AREA)
     kk = max(3, k // f) | 1
     mean = cv2.blur(small, (kk, kk), borderType=cv2.BORDER_REFLECT)
-    return cv2.resize(mean, (w, h), interpolation=cv2.INTER_LINEAR)
+    return cv2.resize(mean, (w, h), dst=out, interpolation=cv2.INTER_LINEAR)
 
 
 def sobel_magnitude_at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -149,13 +194,12 @@ def _sobel_magnitude_grid(img: np.ndarray, step: int) -> np.ndarray:
     return np.sqrt(gx * gx + gy * gy) / 8.0
 
 
-def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad,
-               min_compactness):
-    """Return (points (N, 2) int, span, bounding box) of the plausible outer contours.
+def _outlines(contours, hierarchy, min_span: float, width: int, height: int,
+              min_compactness: float) -> list[tuple[np.ndarray, int, tuple[int, int, int, int]]]:
+    """Return (points (N, 2) int, span, bounding box) of the outer contours that could be an H.
 
-    Those that are large enough, do not fill the frame, are long for their area and have a
-    sharp edge all round; tested in bulk on one array of all outer outlines' points, the
-    cheap tests first and the edge strength only on the survivors.
+    Those that are large enough, do not fill the frame and are long for their area; tested
+    in bulk on one array of all outer outlines' points, before any per-outline work.
     """
     lengths = np.fromiter(map(len, contours), dtype=np.intp, count=len(contours))
     keep = np.flatnonzero((hierarchy[:, 3] < 0) & (lengths >= 10))
@@ -180,18 +224,25 @@ def _plausible(contours, hierarchy, min_span, width, height, smooth, min_grad,
     nxt[ends - 1] = ptsf[starts]
     x, y = ptsf[:, 0], ptsf[:, 1]
     area = 0.5 * np.abs(np.add.reduceat(x * nxt[:, 1] - nxt[:, 0] * y, starts))
-    perimeter = np.add.reduceat(np.hypot(nxt[:, 0] - x, nxt[:, 1] - y), starts)
+    dx, dy = nxt[:, 0] - x, nxt[:, 1] - y
+    perimeter = np.add.reduceat(np.sqrt(dx * dx + dy * dy), starts)
     ok &= perimeter ** 2 >= min_compactness * np.maximum(area, 1.0)
-    sel = np.flatnonzero(ok)
-    if not len(sel):
-        return []
-    # The edge strength of the survivors' points only. Contour pixels on the image border
-    # have no full neighbourhood: read one pixel in.
-    cat = pts[np.repeat(ok, n)]
-    grad = sobel_magnitude_at(smooth, np.clip(cat[:, 0], 1, width - 2),
-                              np.clip(cat[:, 1], 1, height - 2))
-    sub_n = n[sel]
-    sharp = np.add.reduceat(grad, np.cumsum(sub_n) - sub_n) / sub_n >= min_grad
     return [(pts[starts[k]:ends[k]], int(span[k]),
              (int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]), int(size[k, 1])))
-            for k, s in zip(sel.tolist(), sharp.tolist()) if s]
+            for k in np.flatnonzero(ok).tolist()]
+
+
+def _sharp(outlines: list, smooth: np.ndarray, min_grad: float) -> list[bool]:
+    """Tell for each outline whether its mean edge strength reaches ``min_grad``.
+
+    All outlines' points in one gather. Contour pixels on the image border have no full
+    neighbourhood: read one pixel in.
+    """
+    if not outlines:
+        return []
+    height, width = smooth.shape
+    n = np.array([len(o[0]) for o in outlines])
+    cat = np.concatenate([o[0] for o in outlines])
+    grad = sobel_magnitude_at(smooth, np.clip(cat[:, 0], 1, width - 2),
+                              np.clip(cat[:, 1], 1, height - 2))
+    return (np.add.reduceat(grad, np.cumsum(n) - n) / n >= min_grad).tolist()
