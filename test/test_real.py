@@ -50,12 +50,14 @@ def test_real_printed_pads():
             found += 1
             rms.append(inside[0].reprojection_rms)
             assert inside[0].polarity == 'dark'
-    rate = found / len(frames)
-    # Measured: 34 of 42 frames (81 %; 35 before detector v2). Of the two H's v2 had lost, the
-    # 25 px one is found again (retraced at several cuts); the other (125935_00000050) measures
-    # a cross ratio of 0.020-0.023 against 0.042, and v1 passed it by 0.02 in log at the edge
-    # of the allowance. The misses are H's under ~25 px with strokes of 2-3 px, smeared by
-    # motion blur, or seen very obliquely. The target, 95 %, is not met.
-    assert rate >= 0.78, f'{found}/{len(frames)}'
+    # Measured: 36 of 42 frames (86 %; 34 before the blur was measured beyond the strokes).
+    # The two motion-blurred frames whose dark strokes measured thin (cross ratio 0.020-0.027
+    # against 0.042: 125935_00000050, _00000061) pass now that the allowance follows the blur
+    # measured in full, per line set. Missed: three H's of 12-17 px with strokes of about
+    # 1 px, seen very obliquely (125848_00000065, 125935_00000000, _00000005); two smeared by
+    # motion blur or washed out until no outline fits (130046_00000016, _00000048); one whose
+    # grid reprojects at 1.74 px against 1.61 (130046_00000036). The target, 95 %,
+    # is not met. The floor is one frame under the measured count.
+    assert found >= 35, f'{found}/{len(frames)}'
     assert outside == 0
     assert np.median(rms) < 1.0

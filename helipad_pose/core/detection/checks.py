@@ -109,9 +109,13 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
     # A grid point is the crossing of two lines fitted to many edge points: its noise is well
     # below the edge points' scatter about the line.
     noise = max(0.1, 0.5 * float(np.median(np.concatenate([ra, rb]))))
-    bias = edge_bias_px(edges.width_px, cfg)
-    allow_a = log_cross_ratio_allowance([grid_px[i, :] for i in range(4)], noise, bias, 'A')
-    allow_b = log_cross_ratio_allowance([grid_px[:, j] for j in range(4)], noise, bias, 'B')
+    # The points along an A line are its crossings with the B lines: their bias follows the
+    # blur of the B lines' edges, and the other way round.
+    width_a, width_b = edges.width_px
+    allow_a = log_cross_ratio_allowance([grid_px[i, :] for i in range(4)], noise,
+                                        edge_bias_px(width_b, cfg), 'A')
+    allow_b = log_cross_ratio_allowance([grid_px[:, j] for j in range(4)], noise,
+                                        edge_bias_px(width_a, cfg), 'B')
     lim = np.log1p(cfg.cross_ratio_tolerance)
     expected_a, expected_b = marker.cross_ratio_a, marker.cross_ratio_b
     if (abs(np.log(max(cr_a, 1e-12) / expected_a)) > max(lim, allow_a)
@@ -121,4 +125,4 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
                          f'({expected_a:.3f}, {expected_b:.3f})')
     return Candidate(fit.lines_a, fit.lines_b, grid, grid_weights(ra, rb), polarity, contrast,
                      edges.support,
-                     (cr_a, cr_b), outline_px, fit.free_a, fit.free_b, edges.width_px)
+                     (cr_a, cr_b), outline_px, fit.free_a, fit.free_b, max(edges.width_px))

@@ -52,11 +52,14 @@ class DetectorConfig:
             cross-ratio test allows for, pixels.
         edge_bias_per_width: the allowed edge displacement grows with the measured edge width
             (blur, motion blur, defocus): bias = max(edge_bias_px, this × width), width being
-            the 10-90 % rise distance of the edge profiles, pixels. A camera's tone curve
-            (gamma 2.2) moves the halfway crossing of a blurred edge by up to 0.3 of that
-            width, widening bright strokes: motion-blurred frames whose lines fit well were
-            rejected with a fixed allowance. 0.25 passes 7-10 px motion blur through gamma
-            2.2; 0.3 let the helideck H pass for an ICAO H once in the bundled 'harder' bag.
+            the 10-90 % rise distance of the edge profiles, pixels, per line set (motion blur
+            widens only the edges across its direction; the points along A lines follow the
+            B lines' edges and the other way round). A camera's tone curve (gamma 2.2) moves
+            the halfway crossing of a blurred edge by 0.2-0.35 of that width, widening bright
+            strokes and thinning dark ones: motion-blurred frames whose lines fit well were
+            rejected with a fixed allowance. 0.15 passes 9 px motion blur through gamma 2.2,
+            real motion-blurred frames of a printed H need 0.16-0.18; 0.22 lets the helideck H
+            pass for an ICAO H once in the bundled 'harder' bag.
         max_candidates: stop after this many shape candidates per image (bounds the time).
     """
 
@@ -78,7 +81,7 @@ class DetectorConfig:
     refine_iterations: int = 3
     cross_ratio_tolerance: float = 0.15
     edge_bias_px: float = 0.5
-    edge_bias_per_width: float = 0.25
+    edge_bias_per_width: float = 0.2
     max_candidates: int = 40
 
     def __post_init__(self) -> None:

@@ -126,10 +126,86 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     # step (the 10-90 % rise), summed over the samples' spacing.
     spacing = np.where(unit < 0, reach_in[side][:, None], reach_out[side][:, None]) * _DU
     width = np.sum((np.abs(v) < 0.4 * step[:, None]) * spacing, axis=1)
-    width_px = float(np.median(width[ok])) if ok.any() else 0.0
+    # Per line set (even sides lie on A lines, odd ones on B lines): motion blur widens the
+    # edges across its direction only. These profiles reach less than half a stroke out of the
+    # H, so a blur wider than that shows no plateau in them; the bays' sides, where profiles
+    # reach further, measure it.
+    wide = blur_width(gray, camera, outline, float(sign))
+    width_px = tuple(max(float(np.median(width[m])) if m.any() else 0.0, float(w))
+                     for m, w in zip((ok & (side % 2 == 0), ok & (side % 2 == 1)), wide))
     edge = base + off[:, None] * normals[side]
     support = float(ok.mean()) if len(ok) else 0.0
     return EdgeSamples(edge[ok], side[ok], step[ok], support, float(sign), width_px)
+
+
+#: Outline sides facing a bay between the legs (OUTLINE order), each with the two sides whose
+#: distance or length bounds how far a profile can reach into the bay: the inner leg sides
+#: face each other across it; the cross arm's sides face along it, as deep as the inner sides
+#: are long.
+_BAY_SIDES = {1: ('across', 3), 3: ('across', 1), 7: ('across', 9), 9: ('across', 7),
+              2: ('along', (1, 3)), 8: ('along', (7, 9))}
+#: Profiles per bay side for the blur measurement.
+_N_BLUR = 8
+
+
+def blur_width(gray: np.ndarray, camera: Camera, outline: np.ndarray,
+               sign: float) -> tuple[float, float]:
+    """Return the median 10-90 % rise distance (blur) of the edges on A and on B lines, pixels.
+
+    Measured across the sides that face a bay between the legs (the cross arm's on A lines, the
+    legs' inner sides on B lines), from the stroke's middle (the marking's extreme: blurred thin
+    strokes never reach their full level) out to 0.4 of the bay's width or depth, so that a
+    blur of several pixels shows the background's plateau. 0 for a set not measured.
+
+    Args:
+        gray: (H, W) float32, the full raw image.
+        camera: its calibration.
+        outline: (12, 2) ideal pixels, OUTLINE order.
+        sign: +1 for a bright H, -1 for a dark one.
+    """
+    seg = np.roll(outline, -1, axis=0) - outline
+    length = np.sqrt(np.einsum('ij,ij->i', seg, seg))
+    mid = outline + 0.5 * seg
+    stroke = {k: length[k] for k in LEG_ENDS}
+    crossbar = float(np.linalg.norm(mid[2] - mid[8]))
+    sides = np.array(list(_BAY_SIDES))
+    r_in, r_out = np.empty(len(sides)), np.empty(len(sides))
+    for n, k in enumerate(sides):
+        how, other = _BAY_SIDES[k]
+        if how == 'across':
+            r_in[n] = 0.5 * min(stroke[j] for j in _SIDE_STROKE[k])
+            r_out[n] = 0.4 * float(np.linalg.norm(mid[other] - mid[k]))
+        else:
+            r_in[n] = 0.5 * crossbar
+            r_out[n] = 0.4 * min(length[j] for j in other)
+    r_in = np.clip(r_in, MIN_REACH_PX, 12.0)
+    r_out = np.clip(r_out, MIN_REACH_PX, 12.0)
+    tangents = seg[sides] / np.maximum(length[sides, None], 1e-9)
+    normals = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+    s = np.linspace(0.2, 0.8, _N_BLUR)
+    base = outline[sides][:, None, :] + s[None, :, None] * seg[sides][:, None, :]
+    offs = np.where(_UNIT[None, :] < 0, _UNIT[None, :] * r_in[:, None],
+                    _UNIT[None, :] * r_out[:, None])                    # (sides, N_PROFILE)
+    pts = base[:, :, None, :] + offs[:, None, :, None] * normals[:, None, None, :]
+    raw = camera.ideal_to_pixels(pts.reshape(-1, 2)).astype(np.float32)
+    vals = cv2.remap(gray, raw[:, 0].reshape(-1, N_PROFILE), raw[:, 1].reshape(-1, N_PROFILE),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    spacing = np.repeat(np.where(_UNIT[None, :] < 0, r_in[:, None], r_out[:, None]), _N_BLUR,
+                        axis=0) * _DU
+    on_a = np.repeat(sides % 2 == 0, _N_BLUR)
+    v = -sign * vals                                    # rising from the H to the background
+    q = N_PROFILE // 3
+    lo = v[:, :3].mean(axis=1)                          # the stroke's middle
+    hi = np.partition(v[:, -q:], q // 2, axis=1)[:, q // 2]
+    step = hi - lo
+    with np.errstate(invalid='ignore'):
+        rel = (v - lo[:, None]) / np.where(step > 0, step, np.inf)[:, None]
+        # A clean profile rises once: below 10 % on the inside, above 90 % on the outside
+        # (NaN, off the image, is neither).
+        clean = (step > 0) & (rel[:, :3].max(axis=1) < 0.1) & (rel[:, -q:].min(axis=1) > 0.9)
+        width = np.sum(((rel > 0.1) & (rel < 0.9)) * spacing, axis=1)
+    return tuple(float(np.median(width[m])) if m.sum() >= 3 else 0.0
+                 for m in (clean & on_a, clean & ~on_a))
 
 
 _UNIT = np.linspace(-1.0, 1.0, N_PROFILE)

@@ -44,7 +44,9 @@ class EdgeSamples:
         contrast: (N,) the step across each edge point, grey levels.
         support: fraction of all profiles that found a clean edge.
         sign: +1 when the H is brighter than its surroundings, -1 when darker.
-        width_px: median 10-90 % rise distance of the clean profiles (blur), pixels.
+        width_px: (A, B) median 10-90 % rise distance (blur) of the edges on the A lines (leg
+            ends, cross-arm sides) and on the B lines (leg sides), pixels: motion blur widens
+            the edges across its direction only.
     """
 
     points: np.ndarray
@@ -52,7 +54,7 @@ class EdgeSamples:
     contrast: np.ndarray
     support: float
     sign: float
-    width_px: float
+    width_px: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -119,7 +121,7 @@ class Candidate:
     #: method, which averages pairwise intersections, is fed).
     free_lines_a: np.ndarray | None = None
     free_lines_b: np.ndarray | None = None
-    #: Median 10-90 % edge rise distance (blur), pixels.
+    #: Median 10-90 % edge rise distance (blur) of the more blurred line set, pixels.
     edge_width_px: float = 0.0
 
 
