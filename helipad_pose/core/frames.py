@@ -17,6 +17,7 @@ Conventions:
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Sequence
 
 import numpy as np
@@ -60,13 +61,20 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def exp_so3(rotvec: np.ndarray) -> np.ndarray:
     """Rotation matrix of a rotation vector (axis × angle, radians), Rodrigues' formula."""
-    w = np.asarray(rotvec, dtype=float)
-    theta = float(np.linalg.norm(w))
-    W = skew(w)
-    if theta < 1e-8:
-        return np.eye(3) + W + 0.5 * W @ W
-    return (np.eye(3) + np.sin(theta) / theta * W
-            + (1 - np.cos(theta)) / theta ** 2 * W @ W)
+    # Scalar arithmetic: the pose fits call this every iteration, where a handful of float
+    # operations beat a chain of small-array calls.
+    x, y, z = (float(v) for v in np.asarray(rotvec, dtype=float).reshape(3))
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-16:
+        a, b = 1.0, 0.5
+    else:
+        theta = math.sqrt(theta2)
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
+    # I + a W + b W², W the cross-product matrix of (x, y, z).
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array([[1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y],
+                     [b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x],
+                     [b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)]])
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:

@@ -11,7 +11,9 @@ frame, metres) out; residuals and uncertainty in (ideal) pixels through the foca
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 
+import cv2
 import numpy as np
 
 from ..errors import DegenerateGeometryError
@@ -63,7 +65,7 @@ def check_grid(grid: np.ndarray) -> np.ndarray:
 
 def project(R: np.ndarray, t: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Xc = X @ R.T + t
-    if np.any(Xc[:, 2] <= 1e-9):
+    if Xc[:, 2].min() <= 1e-9:
         raise DegenerateGeometryError('marker behind the camera for this pose')
     return Xc[:, :2] / Xc[:, 2:3], Xc
 
@@ -73,26 +75,49 @@ def residuals_px(R, t, X, m, focal) -> np.ndarray:
     return ((proj - m) * focal).ravel()
 
 
+def residuals_from_camera_points(Xc: np.ndarray, m: np.ndarray, focal) -> np.ndarray:
+    """:func:`residuals_px` from the points already in the camera frame (in front of it)."""
+    return ((Xc[:, :2] / Xc[:, 2:3] - m) * focal).ravel()
+
+
 def jacobian_px(R, t, X, focal) -> np.ndarray:
     """d(residuals in px)/d[t, ω] for the left perturbation R <- exp(ω) R."""
-    Xc = X @ R.T + t
-    x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
-    n = len(X)
-    dproj = np.zeros((n, 2, 3))
-    dproj[:, 0, 0] = focal[0] / z
-    dproj[:, 0, 2] = -focal[0] * x / z ** 2
-    dproj[:, 1, 1] = focal[1] / z
-    dproj[:, 1, 2] = -focal[1] * y / z ** 2
+    return jacobian_from_camera_points(X @ R.T + t, t, focal)
+
+
+def jacobian_from_camera_points(Xc: np.ndarray, t: np.ndarray, focal) -> np.ndarray:
+    """:func:`jacobian_px` from the points already in the camera frame (``Xc = R X + t``).
+
+    Per point, with (u, v) = (x, y) / z and (a, b, c) = R X: the u row is
+    fx/z [1, 0, -u, -u b, c + u a, -b], the v row fy/z [0, 1, -v, -c - v b, v a, a]
+    (d(exp(ω) R X)/dω = -[R X]×): linear in the features [1, u, v, a, b, c, ua, ub, va, vb],
+    so one product with a constant matrix builds all rows (the pose fits call this every
+    iteration on 16 points, where the count of array operations is the cost).
+    """
+    n = len(Xc)
+    iz = 1.0 / Xc[:, 2:3]
+    uv = Xc[:, :2] * iz
     RX = Xc - t
-    # d(exp(ω) R X)/dω at 0 = -[R X]x
-    dXdw = np.zeros((n, 3, 3))
-    dXdw[:, 0, 1], dXdw[:, 0, 2] = RX[:, 2], -RX[:, 1]
-    dXdw[:, 1, 0], dXdw[:, 1, 2] = -RX[:, 2], RX[:, 0]
-    dXdw[:, 2, 0], dXdw[:, 2, 1] = RX[:, 1], -RX[:, 0]
-    J = np.zeros((n, 2, 6))
-    J[:, :, :3] = dproj
-    J[:, :, 3:] = dproj @ dXdw
+    F = np.concatenate([np.ones((n, 1)), uv, RX,
+                        (uv[:, :, None] * RX[:, None, :2]).reshape(n, 4)], axis=1)
+    J = (F @ _JACOBIAN_BASIS).reshape(n, 2, 6)
+    J *= (iz * np.asarray(focal, dtype=float))[:, :, None]
     return J.reshape(2 * n, 6)
+
+
+def _jacobian_basis() -> np.ndarray:
+    """(10, 12) map from [1, u, v, a, b, c, ua, ub, va, vb] to the z-scaled u and v rows."""
+    C = np.zeros((10, 12))
+    one, u, v, a, b, c, ua, ub, va, vb = range(10)
+    for row, col, val in ((one, 0, 1), (u, 2, -1), (ub, 3, -1), (c, 4, 1), (ua, 4, 1),
+                          (b, 5, -1),
+                          (one, 7, 1), (v, 8, -1), (c, 9, -1), (vb, 9, -1), (va, 10, 1),
+                          (a, 11, 1)):
+        C[row, col] = val
+    return C
+
+
+_JACOBIAN_BASIS = _jacobian_basis()
 
 
 def covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
@@ -101,10 +126,11 @@ def covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
     dof = max(int(np.count_nonzero(weights)) - 6, 1)
     sigma2 = max(float(np.sum(weights * residuals ** 2)) / dof, sigma_floor_px ** 2)
     JtJ = J.T @ (J * weights[:, None])
-    try:
-        return sigma2 * np.linalg.inv(JtJ)
-    except np.linalg.LinAlgError as err:
-        raise DegenerateGeometryError('pose is not determined by the points (singular)') from err
+    # OpenCV's inverse (LU): numpy's costs tens of microseconds a call on a 6×6.
+    det, inv = cv2.invert(JtJ, flags=cv2.DECOMP_LU)
+    if det == 0 or not np.all(np.isfinite(inv)):
+        raise DegenerateGeometryError('pose is not determined by the points (singular)')
+    return sigma2 * inv
 
 
 def translation_lsq(R: np.ndarray, X: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -119,14 +145,14 @@ def translation_lsq(R: np.ndarray, X: np.ndarray, m: np.ndarray) -> np.ndarray:
     A[1::2, 2] = -m[:, 1]
     b[0::2] = -(RX[:, 0] - m[:, 0] * RX[:, 2])
     b[1::2] = -(RX[:, 1] - m[:, 1] * RX[:, 2])
-    t, *_ = np.linalg.lstsq(A, b, rcond=None)
-    return t
+    _, t = cv2.solve(A, b.reshape(-1, 1), flags=cv2.DECOMP_SVD)
+    return t.ravel()
 
 
 def orthogonality_defect_deg(da: np.ndarray, db: np.ndarray) -> float:
     """Return |90° - the angle between two directions|, degrees (the paper's Table 1)."""
-    cosang = abs(float(da @ db)) / (np.linalg.norm(da) * np.linalg.norm(db))
-    return float(np.degrees(np.arcsin(min(1.0, cosang))))
+    cosang = abs(float(da @ db)) / math.sqrt(float(da @ da) * float(db @ db))
+    return math.degrees(math.asin(min(1.0, cosang)))
 
 
 def flip_symmetric(estimate: PoseEstimate) -> PoseEstimate:

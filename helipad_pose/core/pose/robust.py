@@ -10,10 +10,14 @@ minima of the planar-pose ambiguity, and a first-order 6×6 covariance.
 
 from __future__ import annotations
 
+import math
+
+import cv2
 import numpy as np
 
-from .model import (check_grid, covariance, jacobian_px, orthogonality_defect_deg, PoseEstimate,
-                    residuals_px, translation_lsq)
+from .model import (check_grid, covariance, jacobian_from_camera_points, jacobian_px,
+                    orthogonality_defect_deg, PoseEstimate, residuals_from_camera_points,
+                    translation_lsq)
 from ..errors import DegenerateGeometryError
 from ..frames import exp_so3
 from ..lines import lines_from_grid, vanishing_point_lsq
@@ -37,57 +41,91 @@ def symmetric_bisector_rotation(da: np.ndarray, db: np.ndarray) -> np.ndarray:
     With a = unit(da + db) and b = unit(da - db) (orthogonal for unit inputs), x = (a + b)/√2 and
     y = (a - b)/√2 split the orthogonality defect evenly, which is the least-squares answer.
     """
-    da = da / np.linalg.norm(da)
-    db = db / np.linalg.norm(db)
+    da = da / math.sqrt(da @ da)
+    db = db / math.sqrt(db @ db)
     a = da + db
     b = da - db
-    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    na, nb = math.sqrt(a @ a), math.sqrt(b @ b)
     if na < 1e-9 or nb < 1e-9:
         raise DegenerateGeometryError('the two line directions are parallel')
     a, b = a / na, b / nb
-    x = (a + b) / np.sqrt(2.0)
-    y = (a - b) / np.sqrt(2.0)
+    x = (a + b) / math.sqrt(2.0)
+    y = (a - b) / math.sqrt(2.0)
     return np.column_stack([x, y, np.cross(x, y)])
 
 
-def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations):
-    """Huber-weighted Gauss-Newton on the pixel reprojection error; returns the final state."""
-    res = residuals_px(R, t, X, m, fvec)
+def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations, abandon_above=np.inf):
+    """Huber-weighted Gauss-Newton on the pixel reprojection error; returns the final state.
+
+    Stops when a step would raise the weighted cost, or moves the points by less than
+    ``_CONVERGED_PX`` (Gauss-Newton converges quadratically here: the next step would be far
+    below any measurement noise). A start whose cost is still above ``abandon_above`` after
+    ``_ABANDON_AFTER`` steps is given up (cost inf).
+    """
+    Xc = X @ R.T + t
+    if Xc[:, 2].min() <= 1e-9:
+        raise DegenerateGeometryError('marker behind the camera for this pose')
+    res = residuals_from_camera_points(Xc, m, fvec)
     w = w_prior
+    w_pt = w_prior[0::2]
     it = 0
     for it in range(1, max_iterations + 1):
         # Huber weights on the per-point distance (both coordinates share a weight).
-        dist = np.repeat(np.hypot(res[0::2], res[1::2]), 2)
-        w = w_prior * np.where(dist <= huber_px, 1.0, huber_px / np.maximum(dist, 1e-300))
-        J = jacobian_px(R, t, X, fvec)
+        r2 = res.reshape(-1, 2)
+        dist = np.sqrt(np.einsum('ij,ij->i', r2, r2))
+        w_pt = w_prior[0::2] * np.minimum(1.0, huber_px / np.maximum(dist, 1e-300))
+        w = np.repeat(w_pt, 2)
+        J = jacobian_from_camera_points(Xc, t, fvec)
         JtW = J.T * w
-        try:
-            step = -np.linalg.solve(JtW @ J + 1e-12 * np.eye(6), JtW @ res)
-        except np.linalg.LinAlgError as err:
-            raise DegenerateGeometryError('pose refinement is singular') from err
+        A = JtW @ J
+        A.flat[::7] += 1e-12
+        ok, step = cv2.solve(A, -(JtW @ res).reshape(6, 1), flags=cv2.DECOMP_LU)
+        if not ok:
+            raise DegenerateGeometryError('pose refinement is singular')
+        step = step.ravel()
         t_new = t + step[:3]
         R_new = exp_so3(step[3:]) @ R
-        try:
-            res_new = residuals_px(R_new, t_new, X, m, fvec)
-        except DegenerateGeometryError:
+        Xc_new = X @ R_new.T + t_new
+        if Xc_new[:, 2].min() <= 1e-9:
             break
-        if np.sum(w * res_new ** 2) > np.sum(w * res ** 2) * (1 + 1e-12):
+        res_new = residuals_from_camera_points(Xc_new, m, fvec)
+        if w @ (res_new * res_new) > (w @ (res * res)) * (1 + 1e-12):
             break
-        R, t, res = R_new, t_new, res_new
-        if np.linalg.norm(step[:3]) < 1e-12 * np.linalg.norm(t) and \
-                np.linalg.norm(step[3:]) < 1e-12:
+        R, t, res, Xc = R_new, t_new, res_new, Xc_new
+        if np.abs(J @ step).max() < _CONVERGED_PX:
             break
-    cost = float(np.sum(w * res ** 2))
+        if it >= _ABANDON_AFTER and w @ (res * res) > abandon_above:
+            return R, t, res, w, it, np.inf
+    cost = float(w @ (res * res))
     return R, t, res, w, it, cost
+
+
+#: A refinement step that moves every point by less than this (pixels) ends it.
+_CONVERGED_PX = 1e-4
+#: The second start of :func:`robust_pose` (the mirrored minimum) is given up when, after this
+#: many steps, its weighted cost is still above _ABANDON_RATIO × the first's + _ABANDON_FLOOR
+#: (px²): it could then only win by a fall no later Gauss-Newton step makes. Where the two
+#: minima are a real ambiguity (small, head-on markers) their costs are alike and both are
+#: refined to the end. Measured: the mirrored start ends 1000× worse on the benchmark views and
+#: took 17 of the 20 steps at 1280×720.
+_ABANDON_AFTER = 3
+_ABANDON_RATIO = 10.0
+_ABANDON_FLOOR = 1.0
+
+
+def _orthonormal(R: np.ndarray) -> np.ndarray:
+    """Return the rotation nearest to ``R`` (re-orthonormalised after exponential updates)."""
+    _, U, Vt = cv2.SVDecomp(R)
+    return U @ Vt
 
 
 def _reflect_normal_about_sight(R: np.ndarray, t: np.ndarray) -> np.ndarray | None:
     """R turned so that the marker normal is mirrored about the line of sight to its centre."""
-    v = t / np.linalg.norm(t)
+    v = t / math.sqrt(t @ t)
     n = R[:, 2]
     n_alt = 2.0 * (n @ v) * v - n
     axis = np.cross(n, n_alt)
-    s = np.linalg.norm(axis)
+    s = math.sqrt(axis @ axis)
     if s < 1e-9:  # looking straight along the normal: both minima coincide
         return None
     angle = np.arctan2(s, n @ n_alt)
@@ -150,8 +188,8 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
         lines_a, lines_b = lines_from_grid(g)
     va = vanishing_point_lsq(lines_a)
     vb = vanishing_point_lsq(lines_b)
-    d_a = _orient(va / np.linalg.norm(va), g[:, 0], g[:, 3])        # toward +x
-    d_b = _orient(vb / np.linalg.norm(vb), g[3, :], g[0, :])        # toward +y
+    d_a = _orient(va / math.sqrt(va @ va), g[:, 0], g[:, 3])        # toward +x
+    d_b = _orient(vb / math.sqrt(vb @ vb), g[3, :], g[0, :])        # toward +y
     directions = np.column_stack([d_a, d_b, np.cross(d_a, d_b)])
     defect = orthogonality_defect_deg(d_a, d_b)
     R = symmetric_bisector_rotation(d_a, d_b)
@@ -177,14 +215,14 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
         starts.append(alt_R)
     best = None
     for R0 in starts:
-        cand = _refine(R0, t, X, m, fvec, w_prior, huber_px, max_iterations)
+        give_up = np.inf if best is None else _ABANDON_RATIO * best[5] + _ABANDON_FLOOR
+        cand = _refine(R0, t, X, m, fvec, w_prior, huber_px, max_iterations, give_up)
         if cand[0][:, 2] @ cand[1] < 0 and cand[1][2] > 0 and (best is None or cand[5] < best[5]):
             best = cand
     if best is None:
         raise DegenerateGeometryError('the marker is seen from behind (mirrored labelling)')
     R, t, res, w, it, _ = best
-    U, _, Vt = np.linalg.svd(R)  # re-orthonormalise after the exponential updates
-    R = U @ Vt
+    R = _orthonormal(R)
     J = jacobian_px(R, t, X, fvec)
     cov = covariance(J, res, w, sigma_floor_px)
     rms = float(np.sqrt(np.mean(res.reshape(-1, 2) ** 2) * 2))
@@ -229,8 +267,7 @@ def refine_pose(grid: np.ndarray, marker: HMarker, rotation: np.ndarray,
                                   np.repeat(w_pts[used], 2), huber_px, max_iterations)
     if not (R[:, 2] @ t < 0 and t[2] > 0):
         raise DegenerateGeometryError('the marker is seen from behind')
-    U, _, Vt = np.linalg.svd(R)
-    R = U @ Vt
+    R = _orthonormal(R)
     cov = covariance(jacobian_px(R, t, X, fvec), res, w, sigma_floor_px)
     rms = float(np.sqrt(np.mean(res.reshape(-1, 2) ** 2) * 2))
     return PoseEstimate(R, t, cov, rms, 'robust', 0.0, R.copy(), res, it)
