@@ -80,12 +80,15 @@ def grid_from_lines(lines_a: np.ndarray, lines_b: np.ndarray) -> np.ndarray:
     Raises:
         DegenerateGeometryError: if an A line is parallel to a B line in the image.
     """
-    h = np.cross(lines_a[:, None, :], lines_b[None, :, :])
-    w = h[..., 2:3]
-    scale = np.linalg.norm(h[..., :2], axis=-1, keepdims=True)
-    if np.any(np.abs(w) <= 1e-12 * np.maximum(scale, 1e-300)):
+    a = np.asarray(lines_a, dtype=float)[:, None, :]
+    b = np.asarray(lines_b, dtype=float)[None, :, :]
+    # The cross products written out (np.cross is slow on small arrays).
+    hx = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    hy = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    w = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    if np.any(np.abs(w) <= 1e-12 * np.maximum(np.hypot(hx, hy), 1e-300)):
         raise DegenerateGeometryError('an A line is parallel to a B line: no intersection')
-    return h[..., :2] / w
+    return np.stack([hx / w, hy / w], axis=-1)
 
 
 def lines_from_grid(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

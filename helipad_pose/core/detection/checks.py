@@ -10,12 +10,15 @@ measured edge width).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .config import DetectorConfig
+from .edges import median
 from .results import Candidate, MarkerLines, Rejection
 from ..camera import Camera
-from ..marker import cross_ratio, HMarker
+from ..marker import HMarker
 
 
 #: How the four points along an A (resp. B) line move when every edge of the H moves outward by
@@ -24,8 +27,8 @@ from ..marker import cross_ratio, HMarker
 _GROWTH = {'A': np.array([-1.0, 1.0, -1.0, 1.0]), 'B': np.array([-1.0, -1.0, 1.0, 1.0])}
 
 
-def log_cross_ratio_allowance(rows: list[np.ndarray], noise_px: float, bias_px: float,
-                              line_set: str) -> float:
+def log_cross_ratio_allowance(rows: np.ndarray | list[np.ndarray], noise_px: float,
+                              bias_px: float, line_set: str) -> float:
     """Return how far the mean log cross ratio of point rows may stray from the truth.
 
     Three standard deviations of random point noise, plus the effect of a systematic growth or
@@ -33,17 +36,26 @@ def log_cross_ratio_allowance(rows: list[np.ndarray], noise_px: float, bias_px: 
     lines and hardly along B lines).
 
     Edge errors of one H are alike along all its parallel lines, so the rows are taken as fully
-    correlated: no averaging gain.
+    correlated: no averaging gain. ``rows``: (R, 4, 2) points, four along each line (all rows
+    at once).
     """
-    out = []
-    for p in rows:
-        d = np.linalg.norm(p - p[0], axis=1)  # positions along the line
-        a, b, c, e = d
-        grad = np.array([-1 / (b - a) + 1 / (c - a), 1 / (b - a) + 1 / (e - b),
-                         -1 / (e - c) - 1 / (c - a), 1 / (e - c) - 1 / (e - b)])
-        out.append(3.0 * noise_px * float(np.linalg.norm(grad))
-                   + bias_px * abs(float(grad @ _GROWTH[line_set])))
-    return float(np.mean(out))
+    p = np.asarray(rows, dtype=float)
+    rel = p - p[:, :1]
+    d = np.sqrt(np.einsum('rki,rki->rk', rel, rel))        # positions along each line
+    a, b, c, e = d.T
+    grad = np.stack([-1 / (b - a) + 1 / (c - a), 1 / (b - a) + 1 / (e - b),
+                     -1 / (e - c) - 1 / (c - a), 1 / (e - c) - 1 / (e - b)], axis=1)
+    out = (3.0 * noise_px * np.sqrt(np.einsum('rk,rk->r', grad, grad))
+           + bias_px * np.abs(grad @ _GROWTH[line_set]))
+    return float(out.mean())
+
+
+def _cross_ratios(rows: np.ndarray) -> np.ndarray:
+    """Cross ratios of (R, 4, 2) point rows, as :func:`~helipad_pose.core.marker.cross_ratio`."""
+    def dist(i: int, j: int) -> np.ndarray:
+        dd = rows[:, j] - rows[:, i]
+        return np.sqrt(np.einsum('ri,ri->r', dd, dd))
+    return dist(0, 1) * dist(2, 3) / (dist(0, 2) * dist(1, 3))
 
 
 def edge_bias_px(width_px: float, cfg: DetectorConfig) -> float:
@@ -62,8 +74,8 @@ def grid_cross_ratios(grid: np.ndarray, rms_a: np.ndarray, rms_b: np.ndarray,
     """
     wa, wb = 1.0 / (0.05 ** 2 + rms_a ** 2), 1.0 / (0.05 ** 2 + rms_b ** 2)
     grid = np.asarray(grid, dtype=float)
-    return (float(np.average(cross_ratio(grid), weights=wa)),
-            float(np.average(cross_ratio(grid.transpose(1, 0, 2)), weights=wb)))
+    return (float(_cross_ratios(grid) @ wa / wa.sum()),
+            float(_cross_ratios(grid.transpose(1, 0, 2)) @ wb / wb.sum()))
 
 
 def grid_weights(rms_a: np.ndarray, rms_b: np.ndarray, measured_a: np.ndarray | None = None,
@@ -108,18 +120,17 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
     grid_px = camera.normalized_to_ideal(grid.reshape(16, 2)).reshape(4, 4, 2)
     # A grid point is the crossing of two lines fitted to many edge points: its noise is well
     # below the edge points' scatter about the line.
-    noise = max(0.1, 0.5 * float(np.median(np.concatenate([ra, rb]))))
+    noise = max(0.1, 0.5 * median(np.concatenate([ra, rb])))
     # The points along an A line are its crossings with the B lines: their bias follows the
     # blur of the B lines' edges, and the other way round.
     width_a, width_b = edges.width_px
-    allow_a = log_cross_ratio_allowance([grid_px[i, :] for i in range(4)], noise,
-                                        edge_bias_px(width_b, cfg), 'A')
-    allow_b = log_cross_ratio_allowance([grid_px[:, j] for j in range(4)], noise,
+    allow_a = log_cross_ratio_allowance(grid_px, noise, edge_bias_px(width_b, cfg), 'A')
+    allow_b = log_cross_ratio_allowance(grid_px.transpose(1, 0, 2), noise,
                                         edge_bias_px(width_a, cfg), 'B')
-    lim = np.log1p(cfg.cross_ratio_tolerance)
+    lim = math.log1p(cfg.cross_ratio_tolerance)
     expected_a, expected_b = marker.cross_ratio_a, marker.cross_ratio_b
-    if (abs(np.log(max(cr_a, 1e-12) / expected_a)) > max(lim, allow_a)
-            or abs(np.log(max(cr_b, 1e-12) / expected_b)) > max(lim, allow_b)):
+    if (abs(math.log(max(cr_a, 1e-12) / expected_a)) > max(lim, allow_a)
+            or abs(math.log(max(cr_b, 1e-12) / expected_b)) > max(lim, allow_b)):
         return Rejection('checks', 'cross_ratio',
                          f'cross ratios ({cr_a:.3f}, {cr_b:.3f}) do not match the marker '
                          f'({expected_a:.3f}, {expected_b:.3f})')

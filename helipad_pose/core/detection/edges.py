@@ -9,6 +9,8 @@ between its inside and outside levels.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -34,21 +36,23 @@ def profile_reach(outline: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, 
     cross arm, further along a leg from its end. A profile that meets another edge is dropped,
     not bent.
     """
-    stroke = {k: length[k] for k in LEG_ENDS}
-    mid = outline + 0.5 * (np.roll(outline, -1, axis=0) - outline)
-    crossbar = float(np.linalg.norm(mid[2] - mid[8]))
-    reach_in, reach_out = np.empty(12), np.empty(12)
+    # Twelve values: plain floats, not twelve small-array operations.
+    ln = length.tolist()
+    mid2 = outline[2] + outline[3]
+    mid8 = outline[8] + outline[9]
+    crossbar = 0.5 * math.hypot(*(mid2 - mid8).tolist())
+    reach_in, reach_out = [0.0] * 12, [0.0] * 12
     for k in range(12):
         if k in LEG_ENDS:
             # Inside, the profile runs along the leg (up to its inner edge's length, which
             # ends at the cross arm); outside, other markings (the circle) may be close.
-            reach_in[k] = 0.8 * max(stroke[k], min(length[k - 1], length[(k + 1) % 12]))
-            reach_out[k] = 0.4 * stroke[k]
+            reach_in[k] = 0.8 * max(ln[k], min(ln[k - 1], ln[(k + 1) % 12]))
+            reach_out[k] = 0.4 * ln[k]
         elif k in (2, 8):
             reach_in[k] = reach_out[k] = 0.4 * crossbar
         else:
-            reach_in[k] = reach_out[k] = 0.4 * min(stroke[j] for j in _SIDE_STROKE[k])
-    return np.clip(reach_in, MIN_REACH_PX, 10.0), np.clip(reach_out, MIN_REACH_PX, 10.0)
+            reach_in[k] = reach_out[k] = 0.4 * min(ln[j] for j in _SIDE_STROKE[k])
+    return (np.clip(reach_in, MIN_REACH_PX, 10.0), np.clip(reach_out, MIN_REACH_PX, 10.0))
 
 
 def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
@@ -68,7 +72,7 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
         The edge samples, or None when the profiles show no consistent polarity.
     """
     n_prof = N_PROFILE
-    seg = np.roll(outline, -1, axis=0) - outline
+    seg = outline[_NEXT12] - outline
     length = np.sqrt(np.einsum('ij,ij->i', seg, seg))
     reach_in, reach_out = profile_reach(outline, length)
     tangents = seg / np.maximum(length[:, None], 1e-9)
@@ -78,64 +82,82 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     # Leg ends are read along the leg, not across the end: in perspective the two are not
     # perpendicular, and a profile across the end would leave the leg through its side. The
     # crossing is still a point of the edge whatever the profile's direction.
-    for k in LEG_ENDS:
-        along = tangents[k - 1] - tangents[(k + 1) % 12]
-        n = np.linalg.norm(along)
-        if n > 1e-9 and along @ normals[k] > 0.3 * n:
-            normals[k] = along / n
+    along = tangents[_LEG_PREV] - tangents[_LEG_NEXT]
+    n_along = np.sqrt(np.einsum('ij,ij->i', along, along))
+    use = (n_along > 1e-9) & (np.einsum('ij,ij->i', along, normals[_LEG_ENDS]) > 0.3 * n_along)
+    if use.any():
+        normals[_LEG_ENDS[use]] = along[use] / n_along[use, None]
     # Profiles spread evenly over the middle 70 % of each side (corners are rounded by blur).
     n_s = np.clip(length / spacing_px, 3, 60).astype(np.int64)
-    side = np.repeat(np.arange(12), n_s)
+    side = np.repeat(_SIDES, n_s)
     first = np.repeat(np.cumsum(n_s) - n_s, n_s)
     s = 0.15 + 0.7 * (np.arange(len(side)) - first) / np.maximum(n_s[side] - 1, 1)
     base = outline[side] + s[:, None] * seg[side]
-    unit = _UNIT
-    offs = np.where(unit < 0, unit * reach_in[side][:, None], unit * reach_out[side][:, None])
-    pts_ideal = base[:, None, :] + offs[:, :, None] * normals[side][:, None, :]
-    raw = camera.ideal_to_pixels(pts_ideal.reshape(-1, 2)).astype(np.float32)
-    vals = cv2.remap(gray, raw[:, 0].reshape(-1, n_prof), raw[:, 1].reshape(-1, n_prof),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    # Offsets along each profile: the inner half scaled by its side's inward reach, the outer
+    # half by the outward one (one product; one of the two terms is always zero).
+    reach = np.stack([reach_in[side], reach_out[side]], axis=1)
+    offs = reach @ _UNIT_SPLIT
+    nrm = normals[side]
+    map_x = base[:, :1] + offs * nrm[:, :1]
+    map_y = base[:, 1:] + offs * nrm[:, 1:]
+    if camera.has_distortion:
+        raw = camera.ideal_to_pixels(np.stack([map_x.ravel(), map_y.ravel()], axis=1))
+        map_x, map_y = raw[:, 0].reshape(-1, n_prof), raw[:, 1].reshape(-1, n_prof)
+    vals = cv2.remap(gray, map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
     finite = np.isfinite(vals).all(axis=1)
     # Plateau levels as medians of each half's outer part: robust to another marking (the
     # circle) entering the far end of a profile.
     q = n_prof // 3
     inside = np.partition(vals[:, :q], q // 2, axis=1)[:, q // 2]   # interior side
     outside = np.partition(vals[:, -q:], q // 2, axis=1)[:, q // 2]
-    step = np.where(finite, outside - inside, np.nan)
-    sign = -np.sign(np.nanmedian(step)) if finite.any() else 0.0
-    if sign == 0 or not np.isfinite(sign):
+    step = outside - inside
+    if not finite.any():
+        return None
+    sign = -float(np.sign(median(step[finite])))
+    if sign == 0 or not math.isfinite(sign):
         return None
     level = 0.5 * (inside + outside)
     # Work on profiles that rise from inside to outside: flip the bright-H case.
     v = (vals - level[:, None]) * (-sign)
-    ok = finite & (np.abs(step) > 0) & (np.sign(step) == -sign)
+    ok = finite & (step * sign < 0)
     # The first crossing of zero from the inside (v < 0 -> v >= 0).
     neg = v < 0
     cross_idx = np.argmax(~neg, axis=1)
     ok &= (cross_idx > 0) & neg[:, 0]
     # Reject profiles that cross back (another edge within the window).
     ok &= ~(neg & (_INDEX[None, :] >= cross_idx[:, None])).any(axis=1)
-    ci = np.clip(cross_idx, 1, n_prof - 1)
+    ci = np.maximum(cross_idx, 1)
     r = np.arange(len(v))
     v0, v1 = v[r, ci - 1], v[r, ci]
     with np.errstate(divide='ignore', invalid='ignore'):
         frac = np.where(np.abs(v1 - v0) > 1e-9, -v0 / (v1 - v0), 0.5)
-    off = offs[r, ci - 1] + frac * (offs[r, ci] - offs[r, ci - 1])
+    o0 = offs[r, ci - 1]
+    off = o0 + frac * (offs[r, ci] - o0)
     step = np.abs(step)
     # Edge width: the distance over which a clean profile stays within the middle 80 % of its
     # step (the 10-90 % rise), summed over the samples' spacing.
-    spacing = np.where(unit < 0, reach_in[side][:, None], reach_out[side][:, None]) * _DU
+    spacing = reach @ _SPACING_SPLIT
     width = np.sum((np.abs(v) < 0.4 * step[:, None]) * spacing, axis=1)
     # Per line set (even sides lie on A lines, odd ones on B lines): motion blur widens the
     # edges across its direction only. These profiles reach less than half a stroke out of the
     # H, so a blur wider than that shows no plateau in them; the bays' sides, where profiles
     # reach further, measure it.
-    wide = blur_width(gray, camera, outline, float(sign))
-    width_px = tuple(max(float(np.median(width[m])) if m.any() else 0.0, float(w))
-                     for m, w in zip((ok & (side % 2 == 0), ok & (side % 2 == 1)), wide))
-    edge = base + off[:, None] * normals[side]
+    wide = blur_width(gray, camera, outline, sign)
+    on_a = side % 2 == 0
+    width_px = tuple(max(median(width[m]) if m.any() else 0.0, float(w))
+                     for m, w in zip((ok & on_a, ok & ~on_a), wide))
+    edge = base + off[:, None] * nrm
     support = float(ok.mean()) if len(ok) else 0.0
-    return EdgeSamples(edge[ok], side[ok], step[ok], support, float(sign), width_px)
+    return EdgeSamples(edge[ok], side[ok], step[ok], support, sign, width_px)
+
+
+def median(values: np.ndarray) -> float:
+    """Return the median of a 1-D array (not empty), as numpy's, without its overhead."""
+    n = len(values)
+    lo, hi = (n - 1) // 2, n // 2
+    part = np.partition(values, (lo, hi))
+    return float(0.5 * (part[lo] + part[hi]))
 
 
 #: Outline sides facing a bay between the legs (OUTLINE order), each with the two sides whose
@@ -163,36 +185,39 @@ def blur_width(gray: np.ndarray, camera: Camera, outline: np.ndarray,
         outline: (12, 2) ideal pixels, OUTLINE order.
         sign: +1 for a bright H, -1 for a dark one.
     """
-    seg = np.roll(outline, -1, axis=0) - outline
+    seg = outline[_NEXT12] - outline
     length = np.sqrt(np.einsum('ij,ij->i', seg, seg))
-    mid = outline + 0.5 * seg
-    stroke = {k: length[k] for k in LEG_ENDS}
-    crossbar = float(np.linalg.norm(mid[2] - mid[8]))
-    sides = np.array(list(_BAY_SIDES))
-    r_in, r_out = np.empty(len(sides)), np.empty(len(sides))
-    for n, k in enumerate(sides):
-        how, other = _BAY_SIDES[k]
+    mid = (outline + 0.5 * seg).tolist()
+    ln = length.tolist()
+
+    def dist(i: int, j: int) -> float:
+        return math.hypot(mid[i][0] - mid[j][0], mid[i][1] - mid[j][1])
+    # Six sides: plain floats, not small-array operations.
+    r_in, r_out = [], []
+    for k, (how, other) in _BAY_SIDES.items():
         if how == 'across':
-            r_in[n] = 0.5 * min(stroke[j] for j in _SIDE_STROKE[k])
-            r_out[n] = 0.4 * float(np.linalg.norm(mid[other] - mid[k]))
+            r_in.append(0.5 * min(ln[j] for j in _SIDE_STROKE[k]))
+            r_out.append(0.4 * dist(other, k))
         else:
-            r_in[n] = 0.5 * crossbar
-            r_out[n] = 0.4 * min(length[j] for j in other)
+            r_in.append(0.5 * dist(2, 8))
+            r_out.append(0.4 * min(ln[j] for j in other))
     r_in = np.clip(r_in, MIN_REACH_PX, 12.0)
     r_out = np.clip(r_out, MIN_REACH_PX, 12.0)
+    sides = _BAY_SIDE_INDEX
     tangents = seg[sides] / np.maximum(length[sides, None], 1e-9)
     normals = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
-    s = np.linspace(0.2, 0.8, _N_BLUR)
-    base = outline[sides][:, None, :] + s[None, :, None] * seg[sides][:, None, :]
-    offs = np.where(_UNIT[None, :] < 0, _UNIT[None, :] * r_in[:, None],
-                    _UNIT[None, :] * r_out[:, None])                    # (sides, N_PROFILE)
+    base = outline[sides][:, None, :] + _BLUR_S[None, :, None] * seg[sides][:, None, :]
+    reach = np.stack([r_in, r_out], axis=1)
+    offs = reach @ _UNIT_SPLIT                                          # (sides, N_PROFILE)
     pts = base[:, :, None, :] + offs[:, None, :, None] * normals[:, None, None, :]
-    raw = camera.ideal_to_pixels(pts.reshape(-1, 2)).astype(np.float32)
-    vals = cv2.remap(gray, raw[:, 0].reshape(-1, N_PROFILE), raw[:, 1].reshape(-1, N_PROFILE),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    spacing = np.repeat(np.where(_UNIT[None, :] < 0, r_in[:, None], r_out[:, None]), _N_BLUR,
-                        axis=0) * _DU
-    on_a = np.repeat(sides % 2 == 0, _N_BLUR)
+    map_x, map_y = pts[..., 0].reshape(-1, N_PROFILE), pts[..., 1].reshape(-1, N_PROFILE)
+    if camera.has_distortion:
+        raw = camera.ideal_to_pixels(pts.reshape(-1, 2))
+        map_x, map_y = raw[:, 0].reshape(-1, N_PROFILE), raw[:, 1].reshape(-1, N_PROFILE)
+    vals = cv2.remap(gray, map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    spacing = np.repeat(reach @ _SPACING_SPLIT, _N_BLUR, axis=0)
+    on_a = _BLUR_ON_A
     v = -sign * vals                                    # rising from the H to the background
     q = N_PROFILE // 3
     lo = v[:, :3].mean(axis=1)                          # the stroke's middle
@@ -204,10 +229,21 @@ def blur_width(gray: np.ndarray, camera: Camera, outline: np.ndarray,
         # (NaN, off the image, is neither).
         clean = (step > 0) & (rel[:, :3].max(axis=1) < 0.1) & (rel[:, -q:].min(axis=1) > 0.9)
         width = np.sum(((rel > 0.1) & (rel < 0.9)) * spacing, axis=1)
-    return tuple(float(np.median(width[m])) if m.sum() >= 3 else 0.0
+    return tuple(median(width[m]) if m.sum() >= 3 else 0.0
                  for m in (clean & on_a, clean & ~on_a))
 
 
 _UNIT = np.linspace(-1.0, 1.0, N_PROFILE)
 _DU = 2.0 / (N_PROFILE - 1)
 _INDEX = np.arange(N_PROFILE)
+#: Rows: the profile's inner samples (unit offset < 0) and outer ones, as multiples of each
+#: reach; the spacing of those samples per unit reach.
+_UNIT_SPLIT = np.stack([np.minimum(_UNIT, 0.0), np.maximum(_UNIT, 0.0)])
+_SPACING_SPLIT = np.stack([(_UNIT < 0) * _DU, (_UNIT >= 0) * _DU]).astype(float)
+_SIDES = np.arange(12)
+_NEXT12 = (_SIDES + 1) % 12
+_LEG_ENDS = np.array(LEG_ENDS)
+_LEG_PREV, _LEG_NEXT = _LEG_ENDS - 1, (_LEG_ENDS + 1) % 12
+_BAY_SIDE_INDEX = np.array(list(_BAY_SIDES))
+_BLUR_S = np.linspace(0.2, 0.8, _N_BLUR)
+_BLUR_ON_A = np.repeat(_BAY_SIDE_INDEX % 2 == 0, _N_BLUR)

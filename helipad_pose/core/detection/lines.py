@@ -10,6 +10,9 @@ small numpy call per line.
 
 from __future__ import annotations
 
+import math
+
+import cv2
 import numpy as np
 
 from .results import EdgeSamples, MarkerLines, Rejection
@@ -101,16 +104,20 @@ def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
     # Hartley normalisation keeps the small eigenproblems well conditioned.
     c = points.mean(axis=0)
     rel = points - c
-    scale = np.sqrt(2.0) / max(float(np.sqrt(np.mean(np.einsum('ij,ij->i', rel, rel)))), 1e-9)
+    scale = math.sqrt(2.0) / max(math.sqrt(float(np.einsum('ij,ij->', rel, rel)) / len(rel)),
+                                 1e-9)
     pn = rel * scale
-    T = np.array([[scale, 0.0, -scale * c[0]], [0.0, scale, -scale * c[1]], [0.0, 0.0, 1.0]])
-    L = free @ np.linalg.inv(T)                           # l' = T^-T l, as rows
-    L /= np.linalg.norm(L[:, :2], axis=1, keepdims=True)
+    cx, cy = float(c[0]), float(c[1])
+    T = np.array([[scale, 0.0, -scale * cx], [0.0, scale, -scale * cy], [0.0, 0.0, 1.0]])
+    T_inv = np.array([[1.0 / scale, 0.0, cx], [0.0, 1.0 / scale, cy], [0.0, 0.0, 1.0]])
+    L = free @ T_inv                                      # l' = T^-T l, as rows
+    L /= _normal_norms(L)
     cnt = np.bincount(labels, minlength=4).astype(float)
     cent = np.stack([np.bincount(labels, pn[:, 0], 4), np.bincount(labels, pn[:, 1], 4)],
                     axis=1) / cnt[:, None]
     # Extent of each line's points along it (its lever for the direction).
-    t = (pn[:, 0] - cent[labels, 0]) * -L[labels, 1] + (pn[:, 1] - cent[labels, 1]) * L[labels, 0]
+    Ll = L[labels]
+    t = (pn[:, 0] - cent[labels, 0]) * -Ll[:, 1] + (pn[:, 1] - cent[labels, 1]) * Ll[:, 0]
     t_min = np.full(4, np.inf)
     t_max = np.full(4, -np.inf)
     np.minimum.at(t_min, labels, t)
@@ -119,7 +126,8 @@ def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
     w = np.ones(4)
     v = np.zeros(3)
     for _ in range(2):
-        _, _, vt = np.linalg.svd(L * np.sqrt(w)[:, None])
+        # OpenCV's SVD: numpy's linalg costs tens of microseconds a call on a 4×3.
+        _, _, vt = cv2.SVDecomp(L * np.sqrt(w)[:, None])
         v = vt[-1]
         # var(l·v) = σ²/n (offset) + σ² 12/(n L²) |lever|² (direction), σ common to all lines
         lever = v[None, :2] - cent * v[2]
@@ -127,33 +135,45 @@ def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
         var = v[2] ** 2 / cnt + 12.0 * along ** 2 / (cnt * extent ** 2)
         w = 1.0 / np.maximum(var, 1e-18)
     # Lines through v: l = B x with B spanning v's orthogonal complement.
-    _, _, vt = np.linalg.svd(v.reshape(1, 3))
+    _, _, vt = cv2.SVDecomp(v.reshape(1, 3), flags=cv2.SVD_FULL_UV)
     B = vt[1:].T                                          # (3, 2)
     q = pn @ B[:2] + B[2]                                 # (N, 2): [x y 1] @ B
-    M = np.empty((4, 2, 2))
-    M[:, 0, 0] = np.bincount(labels, q[:, 0] * q[:, 0], 4)
-    M[:, 0, 1] = M[:, 1, 0] = np.bincount(labels, q[:, 0] * q[:, 1], 4)
-    M[:, 1, 1] = np.bincount(labels, q[:, 1] * q[:, 1], 4)
-    # min xᵀMx subject to xᵀNx = 1 (N: a² + b² of the line): with N = C Cᵀ, the smallest
-    # eigenvector y of C⁻¹ M C⁻ᵀ gives x = C⁻ᵀ y; all four lines in one batched eigh.
-    Nrm = B[:2].T @ B[:2]
-    Ci = np.linalg.inv(np.linalg.cholesky(Nrm))
-    _, vecs = np.linalg.eigh(Ci @ M @ Ci.T)
-    x = vecs[:, :, 0] @ Ci                                # rows: C⁻ᵀ y
+    qq = np.stack([q[:, 0] * q[:, 0], q[:, 0] * q[:, 1], q[:, 1] * q[:, 1]])
+    m00, m01, m11 = (np.bincount(labels, qq[k], 4) for k in range(3))
+    # min xᵀMx subject to xᵀNx = 1 (N: a² + b² of the line): x is the null vector of M - λN
+    # for the smallest root λ of det(M - λN) = 0, a quadratic, solved in its stable form (N is
+    # singular when the point is at infinity: a vanishing linear term, no Cholesky needed).
+    # All four lines at once, in closed form.
+    (n00, n01), (_, n11) = (B[:2].T @ B[:2]).tolist()
+    qa = n00 * n11 - n01 * n01
+    qb = -(m00 * n11 + m11 * n00 - 2.0 * m01 * n01)
+    qc = m00 * m11 - m01 * m01
+    den = -qb + np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
+    lam = np.where(den > 0, 2.0 * qc / np.where(den > 0, den, 1.0), 0.0)
+    p00, p01, p11 = m00 - lam * n00, m01 - lam * n01, m11 - lam * n11
+    # Null vector from the larger row of the singular 2×2 [[p00, p01], [p01, p11]].
+    first = p00 * p00 + p01 * p01 >= p01 * p01 + p11 * p11
+    x = np.stack([np.where(first, -p01, p11), np.where(first, p00, -p01)], axis=1)
     ln = x @ B.T                                          # (4, 3) normalized-frame lines
-    ln /= np.linalg.norm(ln[:, :2], axis=1, keepdims=True)
-    d = (pn @ ln[:, :2].T)[np.arange(len(pn)), labels] + ln[labels, 2]
+    ln /= _normal_norms(ln)
+    lnl = ln[labels]
+    d = pn[:, 0] * lnl[:, 0] + pn[:, 1] * lnl[:, 1] + lnl[:, 2]
     rms = np.sqrt(np.bincount(labels, d * d, 4) / cnt) / scale
     lo = ln @ T                                           # back to ideal pixels: Tᵀ l
-    lo /= np.linalg.norm(lo[:, :2], axis=1, keepdims=True)
+    lo /= _normal_norms(lo)
     return lo, rms
+
+
+def _normal_norms(lines: np.ndarray) -> np.ndarray:
+    """(N, 1) lengths of the lines' normals (a, b)."""
+    return np.sqrt(np.einsum('ij,ij->i', lines[:, :2], lines[:, :2]))[:, None]
 
 
 def ideal_lines_to_normalized(lines: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(N, 3) lines in ideal pixels to normalized coordinates, a² + b² = 1."""
     # x_ideal = K x_norm  =>  l_norm = Kᵀ l_ideal
     ln = lines @ K
-    return ln / np.linalg.norm(ln[:, :2], axis=1, keepdims=True)
+    return ln / _normal_norms(ln)
 
 
 def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Rejection:

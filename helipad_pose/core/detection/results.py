@@ -77,7 +77,10 @@ class MarkerLines:
     @property
     def contrast(self) -> float:
         """Median edge step, grey levels."""
-        return float(np.median(self.edges.contrast))
+        c = self.edges.contrast
+        n = len(c)
+        part = np.partition(c, ((n - 1) // 2, n // 2))     # numpy's median, without its overhead
+        return float(0.5 * (part[(n - 1) // 2] + part[n // 2]))
 
 
 @dataclass(frozen=True)
