@@ -9,18 +9,17 @@ outliers) and the pose methods (grid points).
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from .errors import DegenerateGeometryError
+from .small_solvers import svd
 
 
 def line_through(points: np.ndarray) -> np.ndarray:
     """Total-least-squares homogeneous line (a, b, c), a² + b² = 1, through (N, 2) points."""
     p = np.asarray(points, dtype=float)
     c = p.mean(axis=0)
-    # OpenCV's SVD: numpy's linalg wrappers cost tens of microseconds a call on tiny arrays.
-    _, _, vt = cv2.SVDecomp(p - c)
+    _, _, vt = svd(p - c)
     n = vt[-1]
     return np.array([n[0], n[1], -n @ c])
 
@@ -117,8 +116,7 @@ def vanishing_point_lsq(lines: np.ndarray) -> np.ndarray:
         DegenerateGeometryError: when the lines coincide (the point is not determined).
     """
     L = normalise_lines(lines)
-    s, _, vt = cv2.SVDecomp(L)
-    s = s.ravel()
+    _, s, vt = svd(L)
     if s[1] < 1e-9 * s[0]:
         raise DegenerateGeometryError('the lines of a set coincide: no vanishing point')
     return vt[-1]
@@ -198,7 +196,7 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     ln = lines @ K
     ln /= np.hypot(ln[:, 0], ln[:, 1])[:, None]
     w = np.sqrt(count * extent ** 2)
-    _, _, vt = cv2.SVDecomp(ln * (w / w.max())[:, None])
+    _, _, vt = svd(ln * (w / w.max())[:, None])
     v = K @ vt[-1]                                    # the vanishing point, ideal pixels (hom.)
     cnt, cx, cy, sxx, sxy, syy = grouped_scatter(points, labels, n)
     if abs(v[2]) > 1e-12 * np.hypot(v[0], v[1]):

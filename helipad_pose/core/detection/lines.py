@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
 from .results import EdgeSamples, MarkerLines, Rejection
 from ..camera import Camera
 from ..lines import grid_from_lines, grouped_scatter
 from ..marker import OUTLINE_SIDE_LINE
+from ..small_solvers import svd
 
 
 #: Marker line (0-3: A1-A4, 4-7: B1-B4) of each outline side.
@@ -126,8 +126,7 @@ def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
     w = np.ones(4)
     v = np.zeros(3)
     for _ in range(2):
-        # OpenCV's SVD: numpy's linalg costs tens of microseconds a call on a 4×3.
-        _, _, vt = cv2.SVDecomp(L * np.sqrt(w)[:, None])
+        _, _, vt = svd(L * np.sqrt(w)[:, None])
         v = vt[-1]
         # var(l·v) = σ²/n (offset) + σ² 12/(n L²) |lever|² (direction), σ common to all lines
         lever = v[None, :2] - cent * v[2]
@@ -135,7 +134,7 @@ def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
         var = v[2] ** 2 / cnt + 12.0 * along ** 2 / (cnt * extent ** 2)
         w = 1.0 / np.maximum(var, 1e-18)
     # Lines through v: l = B x with B spanning v's orthogonal complement.
-    _, _, vt = cv2.SVDecomp(v.reshape(1, 3), flags=cv2.SVD_FULL_UV)
+    _, _, vt = svd(v.reshape(1, 3), full=True)
     B = vt[1:].T                                          # (3, 2)
     q = pn @ B[:2] + B[2]                                 # (N, 2): [x y 1] @ B
     qq = np.stack([q[:, 0] * q[:, 0], q[:, 0] * q[:, 1], q[:, 1] * q[:, 1]])

@@ -13,10 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
-import cv2
 import numpy as np
 
 from ..errors import DegenerateGeometryError
+from ..small_solvers import inv, lstsq
 
 
 #: Camera-frame direction the marker +y axis should take when nothing else resolves the H's 180°
@@ -126,11 +126,10 @@ def covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
     dof = max(int(np.count_nonzero(weights)) - 6, 1)
     sigma2 = max(float(np.sum(weights * residuals ** 2)) / dof, sigma_floor_px ** 2)
     JtJ = J.T @ (J * weights[:, None])
-    # OpenCV's inverse (LU): numpy's costs tens of microseconds a call on a 6×6.
-    det, inv = cv2.invert(JtJ, flags=cv2.DECOMP_LU)
-    if det == 0 or not np.all(np.isfinite(inv)):
+    JtJ_inv = inv(JtJ)
+    if JtJ_inv is None:
         raise DegenerateGeometryError('pose is not determined by the points (singular)')
-    return sigma2 * inv
+    return sigma2 * JtJ_inv
 
 
 def translation_lsq(R: np.ndarray, X: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -145,8 +144,7 @@ def translation_lsq(R: np.ndarray, X: np.ndarray, m: np.ndarray) -> np.ndarray:
     A[1::2, 2] = -m[:, 1]
     b[0::2] = -(RX[:, 0] - m[:, 0] * RX[:, 2])
     b[1::2] = -(RX[:, 1] - m[:, 1] * RX[:, 2])
-    _, t = cv2.solve(A, b.reshape(-1, 1), flags=cv2.DECOMP_SVD)
-    return t.ravel()
+    return lstsq(A, b)
 
 
 def orthogonality_defect_deg(da: np.ndarray, db: np.ndarray) -> float:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
 from .model import (check_grid, covariance, jacobian_from_camera_points, jacobian_px,
@@ -22,6 +21,7 @@ from ..errors import DegenerateGeometryError
 from ..frames import exp_so3
 from ..lines import lines_from_grid, vanishing_point_lsq
 from ..marker import HMarker
+from ..small_solvers import solve, svd
 
 
 def _orient(d: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -79,10 +79,9 @@ def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations, abandon_above=n
         JtW = J.T * w
         A = JtW @ J
         A.flat[::7] += 1e-12
-        ok, step = cv2.solve(A, -(JtW @ res).reshape(6, 1), flags=cv2.DECOMP_LU)
-        if not ok:
+        step = solve(A, -(JtW @ res))
+        if step is None:
             raise DegenerateGeometryError('pose refinement is singular')
-        step = step.ravel()
         t_new = t + step[:3]
         R_new = exp_so3(step[3:]) @ R
         Xc_new = X @ R_new.T + t_new
@@ -115,7 +114,7 @@ _ABANDON_FLOOR = 1.0
 
 def _orthonormal(R: np.ndarray) -> np.ndarray:
     """Return the rotation nearest to ``R`` (re-orthonormalised after exponential updates)."""
-    _, U, Vt = cv2.SVDecomp(R)
+    U, _, Vt = svd(R)
     return U @ Vt
 
 
