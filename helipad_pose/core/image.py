@@ -107,7 +107,7 @@ def to_gray(image: np.ndarray, encoding: str | None = None) -> np.ndarray:
         img = np.clip(_stretch(img.astype(np.float32)), 0, 255).astype(np.uint8)
     code = {'bgr8': cv2.COLOR_BGR2GRAY, 'rgb8': cv2.COLOR_RGB2GRAY,
             'bgra8': cv2.COLOR_BGRA2GRAY, 'rgba8': cv2.COLOR_RGBA2GRAY}[encoding]
-    return cv2.cvtColor(np.ascontiguousarray(img), code).astype(np.float32)
+    return cv2.cvtColor(img, code).astype(np.float32)     # padded rows need no copy first
 
 
 def _stretch(img: np.ndarray) -> np.ndarray:
@@ -122,7 +122,10 @@ def _stretch(img: np.ndarray) -> np.ndarray:
 
 def from_buffer(data: Any, width: int, height: int, encoding: str, step: int,
                 is_bigendian: bool = False) -> np.ndarray:
-    """Return a numpy view/copy of a raw ROS image buffer, honouring row padding and byte order.
+    """Return a numpy view of a raw ROS image buffer, honouring row padding and byte order.
+
+    A view for 8-bit encodings, padded rows included; 16-bit and float pixels are copied when
+    rows are padded or the byte order is not the machine's.
 
     Args:
         data: the message's ``data`` (bytes, array.array, memoryview or numpy uint8 array).
@@ -151,8 +154,13 @@ def from_buffer(data: Any, width: int, height: int, encoding: str, step: int,
     if buf.size < need:
         raise ImageFormatError(f'image data truncated: {buf.size} bytes for {need} needed')
     rows = np.lib.stride_tricks.as_strided(buf, shape=(height, row_bytes), strides=(step, 1))
-    dt = dtype.newbyteorder('>' if is_bigendian else '<') if dtype.itemsize > 1 else dtype
-    arr = np.ascontiguousarray(rows).view(dt).astype(dtype, copy=False)
+    if dtype.itemsize == 1:
+        # 8-bit pixels: a view of the buffer, padded rows too (numpy and OpenCV take the row
+        # stride as it is; only the pixels of one row must be contiguous).
+        arr = rows
+    else:
+        dt = dtype.newbyteorder('>' if is_bigendian else '<')
+        arr = np.ascontiguousarray(rows).view(dt).astype(dtype, copy=False)
     shape = (height, width) if channels == 1 else (height, width, channels)
     return arr.reshape(shape)
 
