@@ -11,6 +11,7 @@ rather than queued, so latency never builds up.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import threading
 import time
 from typing import Any
@@ -26,6 +27,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from .common import declare_parameters, pose_msg, spin_node, updated_values
+from .raw_image import read_image
 from .stamps import stamp_to_ns
 from .stats import NodeStats
 from ..core.annotate import draw_detection
@@ -70,15 +72,18 @@ class HelipadPoseNode(Node):
         self._infos = CameraInfoStore(rectified=config.rectified)
         # Every subscription's QoS can be overridden (qos_overrides.<topic>.subscription.*),
         # e.g. reliable delivery from a reliable camera driver; see the README.
+        # Images are taken serialised and read by ros.raw_image, the pixels left in the buffer.
         events = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
-        self.create_subscription(Image, 'image', self._on_image, sensor_qos,
-                                 qos_overriding_options=_overridable(), event_callbacks=events)
+        self.create_subscription(Image, 'image', functools.partial(self._on_serialized, False),
+                                 sensor_qos, qos_overriding_options=_overridable(),
+                                 event_callbacks=events, raw=True)
         self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, sensor_qos,
                                  qos_overriding_options=_overridable())
         if values['subscribe_compressed']:
-            self.create_subscription(CompressedImage, 'image/compressed', self._on_image,
-                                     sensor_qos, qos_overriding_options=_overridable(),
-                                     event_callbacks=events)
+            self.create_subscription(CompressedImage, 'image/compressed',
+                                     functools.partial(self._on_serialized, True), sensor_qos,
+                                     qos_overriding_options=_overridable(),
+                                     event_callbacks=events, raw=True)
         self.pose_pub = self.create_publisher(PoseStamped, 'landing_pad/pose', 10)
         self.pose_cov_pub = self.create_publisher(PoseWithCovarianceStamped,
                                                   'landing_pad/pose_with_covariance', 10)
@@ -122,6 +127,16 @@ class HelipadPoseNode(Node):
         calibration, new = self._infos.add(msg, stamp_to_ns(msg.header.stamp))
         if new and calibration.problem:
             self._reject(calibration.problem, 'calibration')
+
+    def _on_serialized(self, compressed: bool, raw: bytes) -> None:
+        try:
+            msg = read_image(raw, compressed)
+        except Exception as err:  # noqa: BLE001 - rclpy's deserialiser raises several types
+            text = str(err).strip().splitlines()
+            self._reject(f'image message does not deserialise: '
+                         f'{text[0] if text else type(err).__name__}')
+            return
+        self._on_image(msg)
 
     def _on_image(self, msg: Any) -> None:
         self.stats.add_input(stamp_to_ns(msg.header.stamp))
@@ -189,7 +204,8 @@ class HelipadPoseNode(Node):
         with_cov = PoseWithCovarianceStamped()
         with_cov.header = vehicle.header
         with_cov.pose.pose = vehicle.pose
-        with_cov.pose.covariance = [float(v) for v in result.vehicle_covariance.ravel()]
+        # As a float64 array: the message checks its dtype and size, not each of 36 floats.
+        with_cov.pose.covariance = np.array(result.vehicle_covariance, np.float64).ravel()
         cam = PoseStamped()
         cam.header.stamp = header.stamp
         cam.header.frame_id = header.frame_id

@@ -1,0 +1,77 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Image messages read from their serialised bytes agree with rclpy's own deserialiser."""
+
+from helipad_pose.core.image import message_to_array
+from helipad_pose.ros.raw_image import RawCompressedImage, RawImage, read_image
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import CompressedImage, Image
+
+
+pytestmark = pytest.mark.ros
+
+FIELDS = ('height', 'width', 'encoding', 'is_bigendian', 'step')
+
+
+def _image(height, width, encoding, step, big_endian=0, frame_id='camera_optical', size=None,
+           stamp=(-5, 999_999_999)):
+    m = Image()
+    m.header.frame_id = frame_id
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.height, m.width, m.encoding, m.step, m.is_bigendian = height, width, encoding, step, \
+        big_endian
+    n = step * height if size is None else size
+    m.data = np.random.default_rng(n).integers(0, 256, n, dtype=np.uint8).tobytes()
+    return m
+
+
+@pytest.mark.parametrize('msg', [
+    _image(480, 640, 'bgr8', 1920),
+    _image(3, 5, 'bgr8', 17, frame_id='c'),              # padded rows, odd lengths everywhere
+    _image(4, 4, 'mono16', 9, big_endian=1, frame_id=''),
+    _image(2, 2, 'mono8', 2, frame_id='abc', size=0),     # empty data
+    _image(0, 0, '', 0, frame_id='ab', stamp=(2**31 - 1, 0)),
+])
+def test_fields_and_pixels_match_rclpy(msg):
+    raw = serialize_message(msg)
+    ours, theirs = read_image(raw), deserialize_message(raw, Image)
+    assert isinstance(ours, RawImage)
+    assert ours.header == theirs.header
+    assert [getattr(ours, f) for f in FIELDS] == [getattr(theirs, f) for f in FIELDS]
+    assert bytes(ours.data) == bytes(theirs.data)
+
+
+def test_image_array_is_a_view_into_the_message():
+    img = np.arange(6 * 8 * 3, dtype=np.uint8).reshape(6, 8, 3)
+    msg = Image(height=6, width=8, encoding='bgr8', step=30)
+    rows = np.zeros((6, 30), np.uint8)
+    rows[:, :24] = img.reshape(6, 24)
+    msg.data = rows.tobytes()
+    raw = serialize_message(msg)
+    arr, encoding = message_to_array(read_image(raw))
+    assert encoding == 'bgr8'
+    np.testing.assert_array_equal(arr, img)
+    assert np.shares_memory(arr, np.frombuffer(raw, np.uint8))
+
+
+def test_compressed_image_matches_rclpy():
+    msg = CompressedImage(format='jpeg', data=b'\xff\xd8 not really a jpeg \xff\xd9')
+    msg.header.frame_id = 'camera_optical'
+    msg.header.stamp.sec = 12
+    raw = serialize_message(msg)
+    ours = read_image(raw, compressed=True)
+    assert isinstance(ours, RawCompressedImage)
+    assert ours.header == msg.header and ours.format == 'jpeg'
+    assert bytes(ours.data) == bytes(msg.data)
+
+
+def test_other_encapsulations_go_to_rclpy():
+    raw = serialize_message(_image(4, 4, 'mono8', 4))
+    # Cut short: the lengths run past the end, and rclpy's deserialiser says so.
+    with pytest.raises(Exception, match='deserializ'):
+        read_image(raw[:30])
+    # Not plain CDR (a made-up encapsulation id): handed to rclpy, which refuses it too.
+    with pytest.raises(Exception):
+        read_image(b'\x00\x42' + raw[2:])
