@@ -231,6 +231,31 @@ def test_bag_formats(tmp_path, storage, version):
     assert result.summary()['frames'] == 3 and result.summary()['detections'] == 2
 
 
+def test_bags_of_jazzy_types_share_one_typestore(tmp_path):
+    """Read a bag of Jazzy types with the shared typestore; a bag's other definitions win.
+
+    The shared store's deserialisers are generated once a process instead of once a bag.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+
+    with bags.open_reader(BAGS / 'descent') as reader:
+        assert reader.typestore is bags.typestore()
+    # A Point of two fields under the Jazzy name: read as the bag defines it.
+    own = get_typestore(Stores.EMPTY)
+    own.register(get_types_from_msg('float64 x\nfloat64 y', 'geometry_msgs/msg/Point'))
+    path = tmp_path / 'own_point'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/point', 'geometry_msgs/msg/Point', typestore=own)
+        msg = own.types['geometry_msgs/msg/Point'](x=1.5, y=-2.0)
+        w.write(conn, 1, own.serialize_cdr(msg, 'geometry_msgs/msg/Point'))
+    with bags.open_reader(path) as reader:
+        assert reader.typestore is not bags.typestore()
+        (conn, _, raw), = bags.messages(reader)
+        point = reader.deserialize(raw, conn.msgtype)
+        assert (point.x, point.y) == (1.5, -2.0) and not hasattr(point, 'z')
+
+
 def test_bad_bags_give_clear_errors(tmp_path):
     with pytest.raises(BagError, match='not found'):
         replay_offline(tmp_path / 'nope', tmp_path / 'o', progress=False)

@@ -55,10 +55,27 @@ def open_reader(path: str | Path) -> Iterator[Any]:
         reader.open()
     except Exception as err:  # rosbags raises several unrelated types for damaged bags
         raise BagError(f'cannot open bag {path}: {_one_line(err)}') from None
+    _share_jazzy_types(reader)
     try:
         yield reader
     finally:
         reader.close()
+
+
+def _share_jazzy_types(reader: Any) -> None:
+    """Deserialise with the shared Jazzy typestore when the bag's types are exactly its own.
+
+    AnyReader builds a new typestore from the definitions a bag carries, and rosbags then
+    generates and compiles every type's deserialiser anew for it: tens of milliseconds a bag
+    (a fifth of a second of replay at 200 frames/s), spent again on every bag opened. When
+    each type the bag defines has the Jazzy type's fields, the shared store, whose code is
+    generated once a process, reads the messages the same. A bag with any other definition
+    keeps its own store.
+    """
+    shared = typestore()
+    own = reader.typestore.fielddefs
+    if own and all(shared.fielddefs.get(name) == fields for name, fields in own.items()):
+        reader.typestore = shared
 
 
 def messages(reader: Any, connections: list | None = None) -> Iterator[tuple[Any, int, bytes]]:
