@@ -256,6 +256,20 @@ def test_bags_of_jazzy_types_share_one_typestore(tmp_path):
         assert (point.x, point.y) == (1.5, -2.0) and not hasattr(point, 'z')
 
 
+def test_frame_errors_follow_a_truth_attached_later():
+    """A frame's errors, read before and after its truth is attached, are those of the truth."""
+    from helipad_pose.tools.replay import Estimate, FrameResult, Truth
+    est = Estimate(np.array([0.0, 0.0, 10.1]), np.eye(3), np.zeros(3), np.eye(3), np.eye(6), 0.2)
+    frame = FrameResult(1, estimate=est)
+    assert np.isnan(frame.position_error) and np.isnan(frame.orientation_error_deg)
+    frame.truth = Truth(np.array([0.0, 0.0, 10.0]), np.eye(3))
+    assert frame.position_error == pytest.approx(0.1)
+    assert frame.relative_position_error == pytest.approx(0.01)
+    assert frame.orientation_error_deg == pytest.approx(0.0, abs=1e-6)
+    frame.estimate = dataclasses.replace(est, camera_position=np.array([0.0, 0.3, 10.0]))
+    assert frame.position_error == pytest.approx(0.3)
+
+
 def test_bad_bags_give_clear_errors(tmp_path):
     with pytest.raises(BagError, match='not found'):
         replay_offline(tmp_path / 'nope', tmp_path / 'o', progress=False)

@@ -45,7 +45,8 @@ from ..ros import bags
 from ..ros.stamps import stamp_to_ns
 
 
-IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
+IMAGE_TYPES = ('sensor_msgs/msg/Image', COMPRESSED_TYPE)
 INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 TRUTH_TYPE = 'geometry_msgs/msg/PoseStamped'
 POSE_TOPIC = '/landing_pad/pose'
@@ -165,31 +166,43 @@ class FrameResult:
     rejection: Rejection | None = None
     truth: Truth | None = None
     truth_rejection: Rejection | None = None
+    # The errors of (estimate, truth), computed once: the summary, the CSV and the plots all
+    # read them (four times each), and a frame's truth is attached after its estimate.
+    _errors: tuple = field(default=(None, None, ()), init=False, repr=False, compare=False)
 
     @property
     def detected(self) -> bool:
         return self.estimate is not None
 
+    def _error(self) -> tuple[float, float, float]:
+        """(position error m, relative position error, orientation error deg); NaN without both."""
+        e, t, errors = self._errors
+        if e is self.estimate and t is self.truth and errors:
+            return errors
+        if self.estimate is None or self.truth is None:
+            errors = (math.nan, math.nan, math.nan)
+        else:
+            est, truth = self.estimate, self.truth
+            errors = (position_error(est.camera_position, truth.position),
+                      relative_position_error(est.camera_position, truth.position),
+                      orientation_error_deg(est.camera_rotation, truth.rotation))
+        self._errors = (self.estimate, self.truth, errors)
+        return errors
+
     @property
     def position_error(self) -> float:
         """|estimate - truth|, metres (camera frame); NaN without both."""
-        if self.estimate is None or self.truth is None:
-            return math.nan
-        return position_error(self.estimate.camera_position, self.truth.position)
+        return self._error()[0]
 
     @property
     def relative_position_error(self) -> float:
         """|estimate - truth| / range; NaN without both."""
-        if self.estimate is None or self.truth is None:
-            return math.nan
-        return relative_position_error(self.estimate.camera_position, self.truth.position)
+        return self._error()[1]
 
     @property
     def orientation_error_deg(self) -> float:
         """Angle between estimate and truth modulo the H's 180° symmetry, degrees."""
-        if self.estimate is None or self.truth is None:
-            return math.nan
-        return orientation_error_deg(self.estimate.camera_rotation, self.truth.rotation)
+        return self._error()[2]
 
 
 @dataclass
@@ -394,7 +407,12 @@ def _process_image(reader: Any, conn: Any, timestamp: int, raw: bytes, pipeline:
         return FrameResult(timestamp, rejection=Rejection('message', str(err))), None
     frame = FrameResult(stamp_to_ns(msg.header.stamp))
     try:
-        image, encoding = decode_checked(lambda: message_to_array(msg), 'image')
+        if conn.msgtype == COMPRESSED_TYPE:
+            image, encoding = decode_checked(lambda: message_to_array(msg), 'image')
+        else:
+            # A raw image is a view of the message's buffer: no C decoder runs, so there is
+            # nothing on fd 2 to capture (a temporary file and four dup2 calls a frame).
+            image, encoding = message_to_array(msg)
     except ImageFormatError as err:
         frame.rejection = Rejection('image', str(err))
         return frame, msg
