@@ -43,26 +43,29 @@ def _reduce_to(poly: np.ndarray, n: int) -> np.ndarray:
     """Drop the least significant vertex until ``n`` remain.
 
     The least significant makes the smallest triangle with its neighbours; after each drop only
-    the two neighbours' areas change.
+    the two neighbours' areas change. In plain Python floats: a few dozen vertices, where
+    numpy's per-call cost would dominate.
     """
     p = np.asarray(poly, dtype=np.float64)
     m = len(p)
     if m <= n:
         return p
-    alive = np.ones(m, bool)
-    idx = np.arange(m)
-    prev, nxt = (idx - 1) % m, (idx + 1) % m
+    xs, ys = p[:, 0].tolist(), p[:, 1].tolist()
+    prev = [m - 1] + list(range(m - 1))
+    nxt = list(range(1, m)) + [0]
 
     def area(k: int) -> float:
-        a, b, c = p[prev[k]], p[k], p[nxt[k]]
-        return abs((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]))
+        a, c = prev[k], nxt[k]
+        ax, ay = xs[a], ys[a]
+        return abs((xs[k] - ax) * (ys[c] - ay) - (xs[c] - ax) * (ys[k] - ay))
 
-    q, r = p[prev], p[nxt]
-    areas = np.abs((p[:, 0] - q[:, 0]) * (r[:, 1] - q[:, 1])
-                   - (r[:, 0] - q[:, 0]) * (p[:, 1] - q[:, 1]))
+    areas = [area(k) for k in range(m)]
+    alive = [True] * m
     for _ in range(m - n):
-        k = int(np.argmin(np.where(alive, areas, np.inf)))
+        # The first of the smallest, as argmin; dropped vertices never come up again.
+        k = min(range(m), key=areas.__getitem__)
         alive[k] = False
+        areas[k] = np.inf
         a, c = prev[k], nxt[k]
         nxt[a], prev[c] = c, a
         areas[a], areas[c] = area(a), area(c)
@@ -212,15 +215,17 @@ def _outline_from_trace(trace: np.ndarray, camera: Camera, model: np.ndarray,
     base_eps = max(1.0, 0.01 * span)
     limit = max(cfg.outline_fit_px, cfg.outline_fit_fraction * span)
     best, best_err = None, limit
-    seen = set()
-    for factor in (1.0, 2.0, 0.6, 3.0, 1.5, 0.4, 0.25):
-        poly = cv2.approxPolyDP(c32, base_eps * factor, True)
-        if not 12 <= len(poly) <= 32 or len(poly) in seen:
-            continue
-        seen.add(len(poly))
-        ordered = label_outline(_reduce_to(camera.pixels_to_ideal(poly.reshape(-1, 2)), 12))
+    fitted_before = set()
+    for poly in _simplified(c32, base_eps, camera):
+        ordered = label_outline(_reduce_to(poly, 12))
         if ordered is None:
             continue
+        # Simplifications at different tolerances often keep the same 12 vertices: the same
+        # fit again cannot do better.
+        key = ordered.tobytes()
+        if key in fitted_before:
+            continue
+        fitted_before.add(key)
         fitted, err = fit_outline(model, ordered)
         if fitted is not None and err < best_err:
             best, best_err = fitted, err
@@ -228,6 +233,35 @@ def _outline_from_trace(trace: np.ndarray, camera: Camera, model: np.ndarray,
             if err < 0.25 * limit:
                 break
     return best
+
+
+#: Tolerances of the outline simplification tried, in units of the base tolerance, in order.
+_SIMPLIFY_FACTORS = (1.0, 2.0, 0.6, 3.0, 1.5, 0.4, 0.25)
+
+
+def _simplified(c32: np.ndarray, base_eps: float, camera: Camera) -> Iterator[np.ndarray]:
+    """Yield the distinct 12-32 vertex simplifications of a trace, ideal pixels.
+
+    The first tolerance usually gives a close fit and ends the search; the others' vertices
+    are undistorted in one call.
+    """
+    seen = set()
+    polys = []
+    for factor in _SIMPLIFY_FACTORS:
+        poly = cv2.approxPolyDP(c32, base_eps * factor, True)
+        if 12 <= len(poly) <= 32 and len(poly) not in seen:
+            seen.add(len(poly))
+            if not polys and factor == _SIMPLIFY_FACTORS[0]:
+                yield camera.pixels_to_ideal(poly.reshape(-1, 2))
+                continue
+            polys.append(poly.reshape(-1, 2))
+    if not polys:
+        return
+    ideal = camera.pixels_to_ideal(np.concatenate(polys))
+    start = 0
+    for poly in polys:
+        yield ideal[start:start + len(poly)]
+        start += len(poly)
 
 
 def fit_outline(model: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray | None, float]:
@@ -238,17 +272,21 @@ def fit_outline(model: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray | None,
     H = homography_dlt(model, poly)
     if H is None:
         return None, np.inf
-    hp = np.column_stack([model, np.ones(len(model))]) @ H.T
-    if np.any(np.abs(hp[:, 2]) < 1e-12):
+    hp = model @ H[:, :2].T + H[:, 2]
+    w = hp[:, 2:3]
+    if np.abs(w).min() < 1e-12:
         return None, np.inf
-    proj = hp[:, :2] / hp[:, 2:3]
-    return proj, float(np.sqrt(np.mean(np.sum((proj - poly) ** 2, axis=1))))
+    proj = hp[:, :2] / w
+    d = proj - poly
+    return proj, float(np.sqrt(np.einsum('ij,ij->', d, d) / len(d)))
 
 
-def _normaliser(p: np.ndarray) -> np.ndarray:
+def _normalised(p: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """Return (centroid, scale, points moved to the centroid and scaled to RMS radius √2)."""
     c = p.mean(axis=0)
-    s = np.sqrt(2.0) / max(float(np.sqrt(np.mean(np.sum((p - c) ** 2, axis=1)))), 1e-12)
-    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+    d = p - c
+    s = np.sqrt(2.0) / max(float(np.sqrt(np.einsum('ij,ij->', d, d) / len(d))), 1e-12)
+    return c, s, d * s
 
 
 def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
@@ -256,9 +294,8 @@ def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
 
     In the algebraic least-squares sense, Hartley-normalised; None if degenerate.
     """
-    Ts, Td = _normaliser(src), _normaliser(dst)
-    a = src @ Ts[:2, :2].T + Ts[:2, 2]
-    b = dst @ Td[:2, :2].T + Td[:2, 2]
+    cs, ss, a = _normalised(src)
+    cd, sd, b = _normalised(dst)
     n = len(a)
     A = np.zeros((2 * n, 9))
     A[0::2, 0:2], A[0::2, 2] = a, 1.0
@@ -268,8 +305,10 @@ def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
     _, sv, vt = np.linalg.svd(A, full_matrices=False)
     if sv[-2] < 1e-12 * sv[0]:
         return None
-    Hn = vt[-1].reshape(3, 3)
-    H = np.linalg.solve(Td, Hn @ Ts)
+    # H = Td⁻¹ Hn Ts, the normalisations being a scale about a centroid each.
+    Ts = np.array([[ss, 0.0, -ss * cs[0]], [0.0, ss, -ss * cs[1]], [0.0, 0.0, 1.0]])
+    Td_inv = np.array([[1.0 / sd, 0.0, cd[0]], [0.0, 1.0 / sd, cd[1]], [0.0, 0.0, 1.0]])
+    H = Td_inv @ (vt[-1].reshape(3, 3) @ Ts)
     return H / H[2, 2] if abs(H[2, 2]) > 1e-15 else None
 
 
