@@ -10,6 +10,7 @@ homography. Small regions are traced again on an upsampled crop.
 
 from __future__ import annotations
 
+import math
 from typing import Iterator
 
 import cv2
@@ -139,8 +140,8 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
     if defects is None or len(defects) < 2:
         return False
     d = defects.reshape(-1, 4)
-    order = np.argsort(d[:, 3])[::-1]
-    depth = d[order, 3] / 256.0
+    order = np.argsort(d[:, 3])[::-1][:3].tolist()
+    depth = [float(v) / 256.0 for v in d[order, 3].tolist()]
     x, y, bw, bh = cv2.boundingRect(ci)
     span = max(bw, bh)
     if (depth[1] < 0.12 * span or depth[1] < 0.35 * depth[0]
@@ -148,8 +149,8 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
         return False
     # The two bays face each other across the cross arm: their deepest points are close
     # together compared with the H's size.
-    far = contour[d[order[:2], 2]]
-    if np.linalg.norm(far[0] - far[1]) > 0.6 * span:
+    (ax, ay), (bx, by) = contour[d[order[:2], 2]].tolist()
+    if math.hypot(ax - bx, ay - by) > 0.6 * span:
         return False
     # The hull is a quadrilateral (the four outer corners), seen in perspective.
     hull_poly = cv2.approxPolyDP(hull, 0.04 * cv2.arcLength(ci, True), True)
