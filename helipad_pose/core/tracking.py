@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
+import math
 
 import cv2
 import numpy as np
@@ -37,6 +38,7 @@ import numpy as np
 from .camera import Camera
 from .detection import Candidate, find_candidates, grid_to_corners, Rejection
 from .detection.checks import grid_cross_ratios, grid_weights
+from .detection.edges import median
 from .detection.lines import ideal_lines_to_normalized, SIDE_TO_LINE
 from .errors import DegenerateGeometryError
 from .frames import exp_so3, log_so3
@@ -179,9 +181,10 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
         whole = False
     if whole:
         # The whole outline in view (the usual case): every side over its full length.
-        any_vis = np.ones(12, bool)
-        s_lo, s_hi = np.full(12, 0.08), np.full(12, 0.92)
-        len_px = 0.84 * np.hypot(*(np.roll(cpx, -1, axis=0) - cpx).T)
+        any_vis = _ALL_SIDES
+        s_lo, s_hi = _S_LO, _S_HI
+        d = cpx[_NEXT12] - cpx
+        len_px = 0.84 * np.sqrt(np.einsum('ij,ij->i', d, d))
     else:
         # Where each side is in view: a coarse pass over its base points. Profiles are then
         # spread over the part in view only (in the final metres most of a side is outside).
@@ -232,14 +235,13 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
         ez = np.where(front, ec[:, 2], 1.0)
         ends.append(camera.normalized_to_ideal(ec[:, :2] / ez[:, None]))
     e_in, span = ends[0], ends[1] - ends[0]
-    u = np.linspace(0.0, 1.0, _N_PROFILE)
-    ideal = e_in[:, None, :] + u[None, :, None] * span[:, None, :]              # (P, n, 2)
-    raw = ideal.reshape(-1, 2)
+    map_x = e_in[:, :1] + _U * span[:, :1]                                  # (P, n)
+    map_y = e_in[:, 1:] + _U * span[:, 1:]
     if camera.has_distortion:
-        raw = camera.ideal_to_pixels(raw)
-    raw = raw.astype(np.float32).reshape(P, _N_PROFILE, 2)
+        raw = camera.ideal_to_pixels(np.stack([map_x.ravel(), map_y.ravel()], axis=1))
+        map_x, map_y = raw[:, 0].reshape(P, _N_PROFILE), raw[:, 1].reshape(P, _N_PROFILE)
     # One lookup for all profiles; a profile leaving the image reads NaN and is not in view.
-    vals = cv2.remap(gray, raw[..., 0], raw[..., 1], cv2.INTER_LINEAR,
+    vals = cv2.remap(gray, map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
     inside = front & np.isfinite(vals).all(axis=1)
     in_view = np.bincount(side[inside], minlength=12)
@@ -247,29 +249,30 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
         empty.in_view = in_view
         return empty
     sel = np.flatnonzero(inside)
-    vals = vals[sel]
-    pol = 1.0 if polarity == 'light' else -1.0
+    # Profiles signed so that the H's side is the bright one.
+    pv = vals[sel] if polarity == 'light' else -vals[sel]
     # Brightness drop from inside to outside (positive at the H's edge), lightly smoothed.
-    g = pol * (vals[:, :-1] - vals[:, 1:])
+    g = pv[:, :-1] - pv[:, 1:]
     gs = g.copy()
     gs[:, 1:-1] = 0.25 * g[:, :-2] + 0.5 * g[:, 1:-1] + 0.25 * g[:, 2:]
     k = np.argmax(gs[:, 1:-1], axis=1) + 1
-    g1 = gs[np.arange(len(sel)), k]
-    step = pol * (vals[:, :3].mean(axis=1) - vals[:, -3:].mean(axis=1))
+    rr = np.arange(len(sel))
+    g1 = gs[rr, k]
+    m_in, m_out = pv[:, :3].mean(axis=1), pv[:, -3:].mean(axis=1)
+    step = m_in - m_out
     good = (step >= min_contrast) & (g1 > 0) & (-gs.min(axis=1) < 0.5 * g1)
     # The edge: where the profile crosses halfway between the two sides' levels, searched in
     # the steepest stretch around the gradient peak (sub-pixel by linear interpolation).
-    level = pol * 0.5 * (vals[:, :3].mean(axis=1) + vals[:, -3:].mean(axis=1))
-    above = pol * vals > level[:, None]                       # the inside's side of the level
-    near = np.abs(np.arange(_N_PROFILE)[None, :] - (k[:, None] + 0.5)) <= 3
-    # The last inside-like sample before the first outside-like one within reach of the peak.
-    cross = above[:, :-1] & ~above[:, 1:] & near[:, :-1] & near[:, 1:]
-    has = cross.any(axis=1)
-    good &= has
+    level = 0.5 * (m_in + m_out)
+    above = pv > level[:, None]                               # the inside's side of the level
+    # The last inside-like sample before the first outside-like one within reach of the peak
+    # (samples j and j + 1 both within 3.5 of the peak's middle k + 0.5: |j - k| <= 2).
+    cross = above[:, :-1] & ~above[:, 1:] & (np.abs(_J[None, :] - k[:, None]) <= 2)
+    good &= cross.any(axis=1)
     i = np.argmax(cross, axis=1)[good]
-    vg = pol * vals[good]
+    vg = pv[good]
     lg = level[good]
-    rr = np.arange(len(i))
+    rr = rr[:len(i)]
     v0, v1 = vg[rr, i], vg[rr, i + 1]
     pos = (i + np.clip((v0 - lg) / np.maximum(v0 - v1, 1e-9), 0.0, 1.0)) / (_N_PROFILE - 1)
     # The edge point, on the profile's line in ideal pixels.
@@ -277,6 +280,13 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     edge = e_in[gi] + pos[:, None] * span[gi]
     sides = side[gi]
     return SideEdges(edge, sides, step[good], in_view, np.bincount(sides, minlength=12))
+
+
+_U = np.linspace(0.0, 1.0, _N_PROFILE)[None, :]
+_J = np.arange(_N_PROFILE - 1)
+_NEXT12 = (np.arange(12) + 1) % 12
+_ALL_SIDES = np.ones(12, bool)
+_S_LO, _S_HI = np.full(12, 0.08), np.full(12, 0.92)
 
 
 # Pose from the measured lines ------------------------------------------------------------------
@@ -341,9 +351,9 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     if measured[:4].sum() < 2 or measured[4:].sum() < 2:
         return (f'tracking: too few lines in view to fix the pose '
                 f'({" ".join(n for n, m in zip(LINE_NAMES, measured) if m) or "none"})')
-    used = measured[lab]
-    span = float(np.max(np.ptp(pts[used], axis=0)))
-    contrast = float(np.median(edges.steps[keep]))
+    pu = pts[measured[lab]]
+    span = float((pu.max(axis=0) - pu.min(axis=0)).max())
+    contrast = median(edges.steps[keep])
     K = camera.K
     partial = not (measured.all() and visible.all())
     # Lines not measured (partial view) stay as predicted and carry no weight.
@@ -645,13 +655,18 @@ def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> flo
     if not vis.any():
         vis[:] = True
     out = np.inf
-    for Xf in (X, X * (-1, -1, 1)):
-        b = Xf @ R1.T + t1
-        if np.any(b[vis, 2] <= 1e-6):
+    Xv = X[vis]
+    pav = pa[vis]
+    for R in (R1, R1 * _FLIP_XY):       # the turned answer: X (-1, -1, 1) = R diag(-1, -1, 1) X
+        b = Xv @ R.T + t1
+        if b[:, 2].min() <= 1e-6:
             continue
-        pb = camera.normalized_to_ideal(b[vis, :2] / b[vis, 2:3])
-        out = min(out, float(np.max(np.hypot(*(pa[vis] - pb).T))))
+        d = pav - camera.normalized_to_ideal(b[:, :2] / b[:, 2:3])
+        out = min(out, math.sqrt(float(np.einsum('ij,ij->i', d, d).max())))
     return out
+
+
+_FLIP_XY = np.array([-1.0, -1.0, 1.0])
 
 
 def window_search(estimator, gray: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
