@@ -94,29 +94,28 @@ def rotation_angle(R: np.ndarray) -> float:
 
 def quaternion_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
     """(x, y, z, w) unit quaternion of a rotation matrix, with w >= 0."""
-    R = np.asarray(R, dtype=float)
-    m = R
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    # In plain floats (the same operations, in the same order, as on numpy scalars: the same
+    # results, a third of the time); every published pose computes two of these.
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = \
+        np.asarray(R, dtype=float)[:3, :3].tolist()
+    tr = m00 + m11 + m22
     if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
-                      (m[1, 0] - m[0, 1]) / s, 0.25 * s])
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s,
-                      (m[2, 1] - m[1, 2]) / s])
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s,
-                      (m[0, 2] - m[2, 0]) / s])
+        s = 2.0 * math.sqrt(tr + 1.0)
+        x, y, z, w = (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        x, y, z, w = 0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        x, y, z, w = (m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s
     else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s,
-                      (m[1, 0] - m[0, 1]) / s])
-    q /= np.linalg.norm(q)
-    if q[3] < 0:
-        q = -q
-    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        x, y, z, w = (m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    return (x, y, z, w)
 
 
 def matrix_from_quaternion(q: Sequence[float]) -> np.ndarray:
