@@ -10,7 +10,7 @@ outline was traced at, self-intersecting traces, and the stages run on a window 
 from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.detection import (DetectorConfig, find_candidates, find_regions, h_outlines,
                                          refine_candidate, Region, Rejection, STAGES)
-from helipad_pose.core.detection.edges import edge_points
+from helipad_pose.core.detection.edges import blur_width, edge_points
 from helipad_pose.core.detection.shape import _looks_like_h, RETRACE_CUTS
 from helipad_pose.core.evaluation import relative_position_error
 from helipad_pose.core.image import to_gray
@@ -66,8 +66,8 @@ def test_small_h_on_a_white_sheet_with_motion_blur():
 def test_edge_width_is_measured_per_line_set_beyond_thin_strokes():
     """Check the blur measurement on a printed H with motion blur across its legs.
 
-    The edge profiles reach under half a stroke out of the H: a blur wider than that is still
-    measured in full (across the bays' sides), and only on the edges across the motion.
+    The edge profiles reach under half a stroke out of the H: a blur wider than that is
+    measured in full across the bays' sides, and only on the edges across the motion.
     """
     cam = Camera.from_fov(640, 480, 60.0)
     scene = Scene(marker=PRINTED, polarity='dark', pad_half_size=0.22, perimeter=False,
@@ -77,16 +77,20 @@ def test_edge_width_is_measured_per_line_set_beyond_thin_strokes():
         for blur in (0.0, 8.0):
             r = render(cam, R, t, scene, Imaging(motion_blur=blur, motion_angle=0.0,
                                                  blur_sigma=0.7, noise_sigma=2), seed=1)
-            edges = edge_points(to_gray(r.image), cam, cam.pixels_to_ideal(r.corners))
-            width_a, width_b = edges.width_px
+            gray, outline = to_gray(r.image), cam.pixels_to_ideal(r.corners)
+            width_a, width_b = blur_width(gray, cam, outline, -1.0)
             # The optics alone (sigma 0.7 px, and the pixels' own extent): a rise of 2-2.5 px.
             assert 1.5 < width_a < 3.0
             if blur:
                 # Across the motion: an 8 px box (10-90 %: 6.4 px) through the optics.
-                # Measured: 6.0 and 7.0 px; 3.3 and 4.9 px with the profiles alone.
+                # Measured: 6.0 and 7.0 px; the edge profiles alone show 3.3 and 4.9 px.
                 assert 5.5 < width_b < 8.0, (span, width_b)
+                assert edge_points(gray, cam, outline).width_px[1] < width_b - 1.0
             else:
                 assert 1.5 < width_b < 3.0
+    # A candidate reports the larger, in pixels.
+    cand = refine_candidate(gray, cam, outline, PRINTED, DetectorConfig())
+    assert cand.edge_width_px == pytest.approx(width_b, abs=0.3)
 
 
 def _toned_motion_blur(seed, blur_px, cam):

@@ -4,13 +4,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Callable
 
 import numpy as np
 
 from .checks import check_candidate
 from .config import DetectorConfig
-from .edges import edge_points
+from .edges import blur_width, edge_points
 from .lines import lines_from_edges
 from .regions import find_regions, Roi
 from .results import Candidate, MarkerLines, Region, Rejection, StageTimes
@@ -54,6 +55,12 @@ def refine_candidate(gray: np.ndarray, camera: Camera, outline: np.ndarray,
         poly = corners
         if moved < 0.05:
             break
+    with times.stage('edges'):
+        # The edge profiles show at most a blur of about a stroke: a wider one is measured
+        # once, around the final corners, where profiles can reach further out.
+        wide = blur_width(gray, camera, poly, fit.edges.sign)
+        widths = tuple(max(a, b) for a, b in zip(fit.edges.width_px, wide))
+        fit = replace(fit, edges=replace(fit.edges, width_px=widths))
     with times.stage('checks'):
         return check_candidate(fit, camera, marker, cfg, outline_px)
 

@@ -141,12 +141,9 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     width = np.sum((np.abs(v) < 0.4 * step[:, None]) * spacing, axis=1)
     # Per line set (even sides lie on A lines, odd ones on B lines): motion blur widens the
     # edges across its direction only. These profiles reach less than half a stroke out of the
-    # H, so a blur wider than that shows no plateau in them; the bays' sides, where profiles
-    # reach further, measure it.
-    wide = blur_width(gray, camera, outline, sign)
+    # H, so a blur wider than that shows no plateau in them: see :func:`blur_width`.
     on_a = side % 2 == 0
-    width_px = tuple(max(median(width[m]) if m.any() else 0.0, float(w))
-                     for m, w in zip((ok & on_a, ok & ~on_a), wide))
+    width_px = tuple(median(width[m]) if m.any() else 0.0 for m in (ok & on_a, ok & ~on_a))
     edge = base + off[:, None] * nrm
     support = float(ok.mean()) if len(ok) else 0.0
     return EdgeSamples(edge[ok], side[ok], step[ok], support, sign, width_px)

@@ -46,7 +46,8 @@ class EdgeSamples:
         sign: +1 when the H is brighter than its surroundings, -1 when darker.
         width_px: (A, B) median 10-90 % rise distance (blur) of the edges on the A lines (leg
             ends, cross-arm sides) and on the B lines (leg sides), pixels: motion blur widens
-            the edges across its direction only.
+            the edges across its direction only. From these profiles, which show at most a
+            blur of about a stroke; the detector widens it with :func:`edges.blur_width`.
     """
 
     points: np.ndarray
