@@ -18,6 +18,7 @@ import numpy as np
 
 from .config import DetectorConfig
 from .results import Region
+from .. import small_solvers
 from ..camera import Camera
 from ..marker import OUTLINE_CONVEX, OUTLINE_GRID_INDEX
 
@@ -303,7 +304,7 @@ def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
     A[0::2, 6:8], A[0::2, 8] = -b[:, :1] * a, -b[:, 0]
     A[1::2, 3:5], A[1::2, 5] = a, 1.0
     A[1::2, 6:8], A[1::2, 8] = -b[:, 1:] * a, -b[:, 1]
-    _, sv, vt = np.linalg.svd(A, full_matrices=False)
+    _, sv, vt = small_solvers.svd(A)
     if sv[-2] < 1e-12 * sv[0]:
         return None
     # H = Td⁻¹ Hn Ts, the normalisations being a scale about a centroid each.
