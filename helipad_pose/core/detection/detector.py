@@ -13,7 +13,7 @@ from .checks import check_candidate
 from .config import DetectorConfig
 from .edges import blur_width, edge_points
 from .lines import lines_from_edges
-from .regions import find_regions, Roi
+from .regions import find_regions, prepare_search, Roi
 from .results import Candidate, MarkerLines, Region, Rejection, StageTimes
 from .shape import grid_to_corners, h_outlines
 from ..camera import Camera
@@ -94,7 +94,8 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
     found: list[Any] = []
     model = marker.polygon()
     with times.stage('regions'):
-        regions = find_regions(gray, config, roi)
+        search = prepare_search(gray, config, roi)
+        regions = find_regions(gray, config, roi, search=search)
     times.regions += len(regions)
     tried = 0
     centres: list[np.ndarray] = []
@@ -106,7 +107,8 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
             break
         if fine:
             with times.stage('regions'):
-                small = [r for r in find_regions(gray, config, roi, config.small_window_px)
+                small = [r for r in find_regions(gray, config, roi, config.small_window_px,
+                                                 search)
                          if r.span_px <= config.small_max_px and not _seen(r, regions)]
             times.regions += len(small)
             todo = [(r, True) for r in regions] + [(r, f) for r in small for f in (False, True)]

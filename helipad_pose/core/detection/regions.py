@@ -9,6 +9,7 @@ regions, and the outer boundaries of the connected regions are traced.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import threading
 
 import cv2
@@ -35,8 +36,78 @@ def clip_roi(roi: Roi | None, shape: tuple[int, ...]) -> Roi:
     return x0, y0, x1, y1
 
 
+@dataclass(frozen=True)
+class SearchImage:
+    """The searched window, prepared once for any local-mean window (stage 1).
+
+    Attributes:
+        smooth: the window, downscaled ``scale`` times and lightly smoothed: a scratch array
+            of this thread, valid until the next :func:`prepare_search` in the thread.
+        roi: the window (x0, y0, x1, y1), full-image pixels.
+        scale: full-image pixels per pixel of ``smooth``.
+        offset: grey levels above/below the local mean that count as marking.
+        min_grad: least mean edge strength of an outline, grey levels per pixel.
+        generation: which preparation of this thread's scratch arrays it is.
+    """
+
+    smooth: np.ndarray
+    roi: Roi
+    scale: float
+    offset: float
+    min_grad: float
+    generation: int
+
+
+def prepare_search(gray: np.ndarray, cfg: DetectorConfig,
+                   roi: Roi | None = None) -> SearchImage | None:
+    """Downscale, smooth and measure the searched window; None if it is under 8 pixels.
+
+    Args:
+        gray: (H, W) float32 grey levels, the full image.
+        cfg: detector settings.
+        roi: the window (x0, y0, x1, y1), full-image pixels (None: the whole image).
+    """
+    roi = clip_roi(roi, gray.shape)
+    x0, y0, x1, y1 = roi
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    work = _workspace()
+    work.generation += 1
+    scale = 1.0
+    search = gray[y0:y1, x0:x1]
+    while max(search.shape) > cfg.max_trace_px:
+        # A 2×2 mean (the smoothing below does the rest of the anti-aliasing): pixel i covers
+        # full-resolution pixels 2i .. 2i+1, centre 2i + 0.5, as outlines are mapped back. A
+        # trailing odd row or column is left out.
+        h, w = search.shape[0] // 2, search.shape[1] // 2
+        level = work.get(f'level{scale:.0f}', (h, w))
+        search = cv2.resize(search[:2 * h, :2 * w], (w, h), dst=level,
+                            interpolation=cv2.INTER_AREA)
+        scale *= 2.0
+    sh, sw = search.shape
+    # A light smoothing keeps sensor noise from breaking the threshold into speckle (which
+    # also costs the contour tracer dearly); edges are measured on the unsmoothed image later.
+    smooth = cv2.GaussianBlur(search, (5, 5), 1.0, dst=work.get('smooth', (sh, sw)))
+    # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
+    # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
+    half = work.get('half', ((sh + 1) // 2, (sw + 1) // 2))
+    np.copyto(half, smooth[::2, ::2])
+    half_mean = cv2.blur(half, (9, 9), dst=work.get('half_mean', half.shape))
+    fine = np.abs(half[::3, ::3] - half_mean[::3, ::3]).ravel()
+    sigma = 1.4826 * float(np.partition(fine, len(fine) // 2)[len(fine) // 2])
+    offset = max(cfg.threshold_offset, 1.5 * sigma)
+    # Edge strength, grey levels per pixel (Sobel / 8), read only where it is needed: an H's
+    # outline is a step of at least min_contrast spread by blur over a few pixels, well above
+    # the typical gradient of the ground.
+    grid = _sobel_magnitude_grid(smooth, 4).ravel()
+    min_grad = max(0.12 * cfg.min_contrast,
+                   3.0 * float(np.partition(grid, len(grid) // 2)[len(grid) // 2]))
+    return SearchImage(smooth, roi, scale, offset, min_grad, work.generation)
+
+
 def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
-                 window_px: int | None = None) -> list[Region]:
+                 window_px: int | None = None,
+                 search: SearchImage | None = None) -> list[Region]:
     """Traced region outlines that could be an H, largest first.
 
     Args:
@@ -46,45 +117,27 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
             returned in full-image pixels.
         window_px: local-mean window in full-image pixels (default: ``window_fraction`` of the
             smaller side of the searched area).
+        search: ``prepare_search(gray, cfg, roi)`` made for an earlier call with another
+            window (one preparation for both windows); made here when None or outdated.
     """
-    x0, y0, x1, y1 = clip_roi(roi, gray.shape)
-    if x1 - x0 < 8 or y1 - y0 < 8:
-        return []
     work = _workspace()
-    scale = 1.0
-    search = gray[y0:y1, x0:x1]
-    while max(search.shape) > cfg.max_trace_px:
-        h, w = search.shape
-        level = work.get(f'pyramid{scale:.0f}', ((h + 1) // 2, (w + 1) // 2))
-        search = cv2.pyrDown(search, dst=level)
-        scale *= 2.0
-    sh, sw = search.shape
+    if search is None or search.generation != work.generation \
+            or search.roi != clip_roi(roi, gray.shape):
+        search = prepare_search(gray, cfg, roi)
+        if search is None:
+            return []
+    smooth, scale, offset, min_grad = search.smooth, search.scale, search.offset, search.min_grad
+    x0, y0 = search.roi[:2]
+    sh, sw = smooth.shape
     if window_px is None:
         k = int(cfg.window_fraction * min(sh, sw)) | 1
     else:
         k = int(window_px / scale) | 1
     k = max(k, 15)
-    # A light smoothing keeps sensor noise from breaking the threshold into speckle (which
-    # also costs the contour tracer dearly); edges are measured on the unsmoothed image later.
-    smooth = cv2.GaussianBlur(search, (5, 5), 1.0, dst=work.get('smooth', (sh, sw)))
     diff = cv2.subtract(smooth, local_mean(smooth, k, work.get('diff', (sh, sw))),
                         dst=work.get('diff', (sh, sw)))
-    # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
-    # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
-    half = work.get('half', ((sh + 1) // 2, (sw + 1) // 2))
-    np.copyto(half, smooth[::2, ::2])
-    half_mean = cv2.blur(half, (9, 9), dst=work.get('half_mean', half.shape))
-    fine = np.abs(half[::3, ::3] - half_mean[::3, ::3]).ravel()
-    sigma = 1.4826 * float(np.partition(fine, len(fine) // 2)[len(fine) // 2])
-    offset = max(cfg.threshold_offset, 1.5 * sigma)
     min_span = cfg.min_size_px / scale
     peak = max(2.5 * offset, cfg.min_contrast)
-    # Edge strength, grey levels per pixel (Sobel / 8), read only where it is needed: an H's
-    # outline is a step of at least min_contrast spread by blur over a few pixels, well above
-    # the typical gradient of the ground.
-    grid = _sobel_magnitude_grid(smooth, 4).ravel()
-    min_grad = max(0.12 * cfg.min_contrast,
-                   3.0 * float(np.partition(grid, len(grid) // 2)[len(grid) // 2]))
     out = []
     origin = np.array([x0, y0], dtype=np.float64)
     binary = work.get('binary', (sh, sw), np.uint8)
@@ -110,7 +163,7 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
             if not sharp:
                 continue
             pts = pts_i.astype(np.float64)
-            # Pyramid pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
+            # Traced pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
             out.append(Region(pts * scale + (scale - 1) / 2.0 + origin, sign, scale,
                               span * scale))
     out.sort(key=lambda r: -len(r.points))
@@ -128,6 +181,9 @@ class _Workspace:
 
     def __init__(self) -> None:
         self._blocks: dict[str, np.ndarray] = {}
+        #: Incremented by each :func:`prepare_search`: tells a current SearchImage from one
+        #: whose ``smooth`` array has been overwritten since.
+        self.generation = 0
 
     def get(self, name: str, shape: tuple[int, int], dtype=np.float32) -> np.ndarray:
         """Return a contiguous (h, w) array of ``dtype`` (contents undefined), reused."""
