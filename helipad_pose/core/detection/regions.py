@@ -150,17 +150,13 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
         contours, hierarchy = cv2.findContours(binary, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
         if hierarchy is None:
             continue
-        outlines = _outlines(contours, hierarchy[0], min_span, sw, sh, cfg.min_compactness)
-        # A marking stands well clear of the threshold; texture that merely crosses the
-        # threshold does not.
-        strong = []
-        for outline in outlines:
-            bx, by, bw, bh = outline[2]
+        outlines = _outlines(contours, hierarchy[0], min_span, smooth, min_grad,
+                             cfg.min_compactness)
+        for pts_i, span, (bx, by, bw, bh) in outlines:
+            # A marking stands well clear of the threshold; texture that merely crosses the
+            # threshold does not.
             lo, hi, _, _ = cv2.minMaxLoc(diff[by:by + bh, bx:bx + bw])
-            if max(-lo, hi) >= peak:
-                strong.append(outline)
-        for (pts_i, span, _), sharp in zip(strong, _sharp(strong, smooth, min_grad)):
-            if not sharp:
+            if max(-lo, hi) < peak:
                 continue
             pts = pts_i.astype(np.float64)
             # Traced pixel i covers full-resolution pixels 2i .. 2i+1 (centre 2i + 0.5).
@@ -250,13 +246,15 @@ def _sobel_magnitude_grid(img: np.ndarray, step: int) -> np.ndarray:
     return np.sqrt(gx * gx + gy * gy) / 8.0
 
 
-def _outlines(contours, hierarchy, min_span: float, width: int, height: int,
+def _outlines(contours, hierarchy, min_span: float, smooth: np.ndarray, min_grad: float,
               min_compactness: float) -> list[tuple[np.ndarray, int, tuple[int, int, int, int]]]:
     """Return (points (N, 2) int, span, bounding box) of the outer contours that could be an H.
 
-    Those that are large enough, do not fill the frame and are long for their area; tested
-    in bulk on one array of all outer outlines' points, before any per-outline work.
+    Those that are large enough, do not fill the frame, are long for their area and have a
+    sharp edge all round; tested in bulk on one array of all outer outlines' points, before
+    any per-outline work.
     """
+    height, width = smooth.shape
     lengths = np.fromiter(map(len, contours), dtype=np.intp, count=len(contours))
     keep = np.flatnonzero((hierarchy[:, 3] < 0) & (lengths >= 10))
     if not len(keep):
@@ -283,22 +281,14 @@ def _outlines(contours, hierarchy, min_span: float, width: int, height: int,
     dx, dy = nxt[:, 0] - x, nxt[:, 1] - y
     perimeter = np.add.reduceat(np.sqrt(dx * dx + dy * dy), starts)
     ok &= perimeter ** 2 >= min_compactness * np.maximum(area, 1.0)
+    if not ok.any():
+        return []
+    # Mean edge strength along each outline, read at all points at once (the most selective
+    # test on textured ground). Contour pixels on the image border have no full
+    # neighbourhood: read one pixel in.
+    grad = sobel_magnitude_at(smooth, np.clip(pts[:, 0], 1, width - 2),
+                              np.clip(pts[:, 1], 1, height - 2))
+    ok &= np.add.reduceat(grad, starts) / n >= min_grad
     return [(pts[starts[k]:ends[k]], int(span[k]),
              (int(lo[k, 0]), int(lo[k, 1]), int(size[k, 0]), int(size[k, 1])))
             for k in np.flatnonzero(ok).tolist()]
-
-
-def _sharp(outlines: list, smooth: np.ndarray, min_grad: float) -> list[bool]:
-    """Tell for each outline whether its mean edge strength reaches ``min_grad``.
-
-    All outlines' points in one gather. Contour pixels on the image border have no full
-    neighbourhood: read one pixel in.
-    """
-    if not outlines:
-        return []
-    height, width = smooth.shape
-    n = np.array([len(o[0]) for o in outlines])
-    cat = np.concatenate([o[0] for o in outlines])
-    grad = sobel_magnitude_at(smooth, np.clip(cat[:, 0], 1, width - 2),
-                              np.clip(cat[:, 1], 1, height - 2))
-    return (np.add.reduceat(grad, np.cumsum(n) - n) / n >= min_grad).tolist()
