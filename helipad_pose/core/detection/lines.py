@@ -85,65 +85,82 @@ def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
 
 def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
                          free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Four lines through edge points, constrained to meet in one (vanishing) point.
+    """Lines through edge points, the lines of each set of four meeting in one point.
 
     The lines of set A (or B) are parallel on the ground, so their images are concurrent
     (or parallel: a vanishing point at infinity, which the homogeneous form handles). Fitting
     them together lets the long, well-measured lines fix the direction of short ones (the leg
     ends). The vanishing point is the weighted least-squares point of the free fits, each
     weighted by the inverse variance of its distance to that point; every line is then the
-    total-least-squares line through it.
+    total-least-squares line through it. Both sets are fitted in the same array operations
+    (line k belongs to set k // 4), each in its own Hartley-normalised frame.
 
     Args:
-        points: (N, 2) edge points, ideal pixels; labels: (N,) line 0-3 of each.
-        free: (4, 3) the lines fitted one by one to the same points.
+        points: (N, 2) edge points, ideal pixels; labels: (N,) line 0..n-1 of each (n = 4
+            for one set, 8 for A and B).
+        free: (n, 3) the lines fitted one by one to the same points.
 
     Returns:
-        ((4, 3) concurrent lines with a² + b² = 1, (4,) their RMS point-line distances (px)).
+        ((n, 3) concurrent lines with a² + b² = 1, (n,) their RMS point-line distances (px)).
     """
-    # Hartley normalisation keeps the small eigenproblems well conditioned.
-    c = points.mean(axis=0)
-    rel = points - c
-    scale = math.sqrt(2.0) / max(math.sqrt(float(np.einsum('ij,ij->', rel, rel)) / len(rel)),
-                                 1e-9)
-    pn = rel * scale
-    cx, cy = float(c[0]), float(c[1])
-    T = np.array([[scale, 0.0, -scale * cx], [0.0, scale, -scale * cy], [0.0, 0.0, 1.0]])
-    T_inv = np.array([[1.0 / scale, 0.0, cx], [0.0, 1.0 / scale, cy], [0.0, 0.0, 1.0]])
-    L = free @ T_inv                                      # l' = T^-T l, as rows
+    n_lines = len(free)
+    n_sets = n_lines // 4
+    line_set = np.arange(n_lines) // 4
+    pset = labels // 4
+    # Hartley normalisation per set keeps the small eigenproblems well conditioned.
+    n_pts = np.bincount(pset, minlength=n_sets).astype(float)
+    c = np.stack([np.bincount(pset, points[:, 0], n_sets),
+                  np.bincount(pset, points[:, 1], n_sets)], axis=1) / n_pts[:, None]
+    rel = points - c[pset]
+    r2 = np.bincount(pset, np.einsum('ij,ij->i', rel, rel), n_sets) / n_pts
+    scale = math.sqrt(2.0) / np.maximum(np.sqrt(r2), 1e-9)                 # (sets,)
+    pn = rel * scale[pset, None]
+    T = np.zeros((n_sets, 3, 3))
+    T[:, 0, 0] = T[:, 1, 1] = scale
+    T[:, :2, 2] = -scale[:, None] * c
+    T[:, 2, 2] = 1.0
+    T_inv = np.zeros((n_sets, 3, 3))
+    T_inv[:, 0, 0] = T_inv[:, 1, 1] = 1.0 / scale
+    T_inv[:, :2, 2] = c
+    T_inv[:, 2, 2] = 1.0
+    L = np.einsum('ki,kij->kj', free, T_inv[line_set])    # l' = T^-T l, as rows
     L /= _normal_norms(L)
-    cnt = np.bincount(labels, minlength=4).astype(float)
-    cent = np.stack([np.bincount(labels, pn[:, 0], 4), np.bincount(labels, pn[:, 1], 4)],
-                    axis=1) / cnt[:, None]
+    cnt = np.bincount(labels, minlength=n_lines).astype(float)
+    cent = np.stack([np.bincount(labels, pn[:, 0], n_lines),
+                     np.bincount(labels, pn[:, 1], n_lines)], axis=1) / cnt[:, None]
     # Extent of each line's points along it (its lever for the direction).
     Ll = L[labels]
     t = (pn[:, 0] - cent[labels, 0]) * -Ll[:, 1] + (pn[:, 1] - cent[labels, 1]) * Ll[:, 0]
-    t_min = np.full(4, np.inf)
-    t_max = np.full(4, -np.inf)
+    t_min = np.full(n_lines, np.inf)
+    t_max = np.full(n_lines, -np.inf)
     np.minimum.at(t_min, labels, t)
     np.maximum.at(t_max, labels, t)
     extent = np.maximum(t_max - t_min, 1e-6)
-    w = np.ones(4)
-    v = np.zeros(3)
+    w = np.ones(n_lines)
+    v = np.zeros((n_sets, 3))
     for _ in range(2):
-        _, _, vt = svd(L * np.sqrt(w)[:, None])
-        v = vt[-1]
+        Lw = L * np.sqrt(w)[:, None]
+        for k in range(n_sets):
+            v[k] = svd(Lw[4 * k:4 * k + 4])[2][-1]
+        vl = v[line_set]
         # var(l·v) = σ²/n (offset) + σ² 12/(n L²) |lever|² (direction), σ common to all lines
-        lever = v[None, :2] - cent * v[2]
+        lever = vl[:, :2] - cent * vl[:, 2:]
         along = np.abs(lever[:, 0] * -L[:, 1] + lever[:, 1] * L[:, 0])
-        var = v[2] ** 2 / cnt + 12.0 * along ** 2 / (cnt * extent ** 2)
+        var = vl[:, 2] ** 2 / cnt + 12.0 * along ** 2 / (cnt * extent ** 2)
         w = 1.0 / np.maximum(var, 1e-18)
     # Lines through v: l = B x with B spanning v's orthogonal complement.
-    _, _, vt = svd(v.reshape(1, 3), full=True)
-    B = vt[1:].T                                          # (3, 2)
-    q = pn @ B[:2] + B[2]                                 # (N, 2): [x y 1] @ B
-    qq = np.stack([q[:, 0] * q[:, 0], q[:, 0] * q[:, 1], q[:, 1] * q[:, 1]])
-    m00, m01, m11 = (np.bincount(labels, qq[k], 4) for k in range(3))
+    B = np.stack([svd(v[k].reshape(1, 3), full=True)[2][1:].T for k in range(n_sets)])
+    Bp = B[pset]                                          # (N, 3, 2)
+    q = np.einsum('ni,nij->nj', pn, Bp[:, :2]) + Bp[:, 2]  # (N, 2): [x y 1] @ B
+    m00 = np.bincount(labels, q[:, 0] * q[:, 0], n_lines)
+    m01 = np.bincount(labels, q[:, 0] * q[:, 1], n_lines)
+    m11 = np.bincount(labels, q[:, 1] * q[:, 1], n_lines)
     # min xᵀMx subject to xᵀNx = 1 (N: a² + b² of the line): x is the null vector of M - λN
     # for the smallest root λ of det(M - λN) = 0, a quadratic, solved in its stable form (N is
     # singular when the point is at infinity: a vanishing linear term, no Cholesky needed).
-    # All four lines at once, in closed form.
-    (n00, n01), (_, n11) = (B[:2].T @ B[:2]).tolist()
+    # All lines at once, in closed form.
+    N = np.einsum('kji,kjl->kil', B[:, :2], B[:, :2])[line_set]    # (n, 2, 2)
+    n00, n01, n11 = N[:, 0, 0], N[:, 0, 1], N[:, 1, 1]
     qa = n00 * n11 - n01 * n01
     qb = -(m00 * n11 + m11 * n00 - 2.0 * m01 * n01)
     qc = m00 * m11 - m01 * m01
@@ -153,12 +170,12 @@ def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
     # Null vector from the larger row of the singular 2×2 [[p00, p01], [p01, p11]].
     first = p00 * p00 + p01 * p01 >= p01 * p01 + p11 * p11
     x = np.stack([np.where(first, -p01, p11), np.where(first, p00, -p01)], axis=1)
-    ln = x @ B.T                                          # (4, 3) normalized-frame lines
+    ln = np.einsum('kij,kj->ki', B[line_set], x)          # (n, 3) normalized-frame lines
     ln /= _normal_norms(ln)
     lnl = ln[labels]
     d = pn[:, 0] * lnl[:, 0] + pn[:, 1] * lnl[:, 1] + lnl[:, 2]
-    rms = np.sqrt(np.bincount(labels, d * d, 4) / cnt) / scale
-    lo = ln @ T                                           # back to ideal pixels: Tᵀ l
+    rms = np.sqrt(np.bincount(labels, d * d, n_lines) / cnt) / scale[line_set]
+    lo = np.einsum('ki,kij->kj', ln, T[line_set])         # back to ideal pixels: Tᵀ l
     lo /= _normal_norms(lo)
     return lo, rms
 
@@ -182,15 +199,13 @@ def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Reject
     if free is None:
         return Rejection('lines', 'too_few_points', 'too few edge points on a marker line')
     free_lines, _, kept = free
-    pts, lab = edges.points[kept], labels[kept]
-    in_a = lab < 4
-    lines_a, rms_a = fit_concurrent_lines(pts[in_a], lab[in_a], free_lines[:4])
-    lines_b, rms_b = fit_concurrent_lines(pts[~in_a], lab[~in_a] - 4, free_lines[4:])
+    lines, rms = fit_concurrent_lines(edges.points[kept], labels[kept], free_lines)
+    rms_a, rms_b = rms[:4], rms[4:]
     K = camera.K
-    na, nb = ideal_lines_to_normalized(lines_a, K), ideal_lines_to_normalized(lines_b, K)
+    both = ideal_lines_to_normalized(np.concatenate([lines, free_lines]), K)
+    na, nb = both[:4], both[4:8]
     try:
         grid = grid_from_lines(na, nb)
     except ArithmeticError:
         return Rejection('lines', 'no_intersection', 'fitted lines do not intersect')
-    return MarkerLines(na, nb, ideal_lines_to_normalized(free_lines[:4], K),
-                       ideal_lines_to_normalized(free_lines[4:], K), grid, rms_a, rms_b, edges)
+    return MarkerLines(na, nb, both[8:12], both[12:], grid, rms_a, rms_b, edges)
