@@ -125,8 +125,9 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     neg = v < 0
     cross_idx = np.argmax(~neg, axis=1)
     ok &= (cross_idx > 0) & neg[:, 0]
-    # Reject profiles that cross back (another edge within the window).
-    ok &= ~(neg & (_INDEX[None, :] >= cross_idx[:, None])).any(axis=1)
+    # Reject profiles that cross back (another edge within the window): every sample before
+    # the first crossing is below zero, so any other one below means a crossing back.
+    ok &= np.count_nonzero(neg, axis=1) == cross_idx
     ci = np.maximum(cross_idx, 1)
     r = np.arange(len(v))
     v0, v1 = v[r, ci - 1], v[r, ci]
@@ -137,8 +138,10 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     step = np.abs(step)
     # Edge width: the distance over which a clean profile stays within the middle 80 % of its
     # step (the 10-90 % rise), summed over the samples' spacing.
-    spacing = reach @ _SPACING_SPLIT
-    width = np.sum((np.abs(v) < 0.4 * step[:, None]) * spacing, axis=1)
+    # (The inner samples are spaced by the inward reach, the outer ones by the outward one.)
+    mid = np.abs(v) < 0.4 * step[:, None]
+    width = _DU * (reach[:, 0] * np.count_nonzero(mid[:, :_N_INNER], axis=1)
+                   + reach[:, 1] * np.count_nonzero(mid[:, _N_INNER:], axis=1))
     # Per line set (even sides lie on A lines, odd ones on B lines): motion blur widens the
     # edges across its direction only. These profiles reach less than half a stroke out of the
     # H, so a blur wider than that shows no plateau in them: see :func:`blur_width`.
@@ -213,7 +216,7 @@ def blur_width(gray: np.ndarray, camera: Camera, outline: np.ndarray,
         map_x, map_y = raw[:, 0].reshape(-1, N_PROFILE), raw[:, 1].reshape(-1, N_PROFILE)
     vals = cv2.remap(gray, map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    spacing = np.repeat(reach @ _SPACING_SPLIT, _N_BLUR, axis=0)
+    r_in_p, r_out_p = np.repeat(r_in, _N_BLUR), np.repeat(r_out, _N_BLUR)   # per profile
     on_a = _BLUR_ON_A
     v = -sign * vals                                    # rising from the H to the background
     q = N_PROFILE // 3
@@ -225,18 +228,19 @@ def blur_width(gray: np.ndarray, camera: Camera, outline: np.ndarray,
         # A clean profile rises once: below 10 % on the inside, above 90 % on the outside
         # (NaN, off the image, is neither).
         clean = (step > 0) & (rel[:, :3].max(axis=1) < 0.1) & (rel[:, -q:].min(axis=1) > 0.9)
-        width = np.sum(((rel > 0.1) & (rel < 0.9)) * spacing, axis=1)
+        rise = (rel > 0.1) & (rel < 0.9)
+        width = _DU * (r_in_p * np.count_nonzero(rise[:, :_N_INNER], axis=1)
+                       + r_out_p * np.count_nonzero(rise[:, _N_INNER:], axis=1))
     return tuple(median(width[m]) if m.sum() >= 3 else 0.0
                  for m in (clean & on_a, clean & ~on_a))
 
 
 _UNIT = np.linspace(-1.0, 1.0, N_PROFILE)
 _DU = 2.0 / (N_PROFILE - 1)
-_INDEX = np.arange(N_PROFILE)
+_N_INNER = int(np.count_nonzero(_UNIT < 0))
 #: Rows: the profile's inner samples (unit offset < 0) and outer ones, as multiples of each
-#: reach; the spacing of those samples per unit reach.
+#: reach.
 _UNIT_SPLIT = np.stack([np.minimum(_UNIT, 0.0), np.maximum(_UNIT, 0.0)])
-_SPACING_SPLIT = np.stack([(_UNIT < 0) * _DU, (_UNIT >= 0) * _DU]).astype(float)
 _SIDES = np.arange(12)
 _NEXT12 = (_SIDES + 1) % 12
 _LEG_ENDS = np.array(LEG_ENDS)
