@@ -530,7 +530,10 @@ class Tracker:
 
     def _full_search(self, estimator, gray, stamp, reference, mode):
         self.last_mode = mode
-        found = estimator.find_all(gray, reference)
+        # The search of a single frame (Estimator.process): the fine pass (retraces, the
+        # narrow-window regions) only when the coarse pass found no H. Searching every
+        # retrace of every region as well cost the re-verified frames of a replay 3-5x more.
+        found = estimator.find_all(gray, reference, exhaustive=False)
         if not found:
             self.last_rejection = estimator.last_rejection
             return None
