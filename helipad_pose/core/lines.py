@@ -175,7 +175,7 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
 def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: np.ndarray,
                                 count: np.ndarray, extent: np.ndarray, K: np.ndarray,
                                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Re-fit the lines of one set through their common vanishing point (closed form).
+    """Re-fit the lines of each set of four through their common vanishing point (closed form).
 
     The lines of set A (or B) are parallel on the ground, so their images meet in one point;
     fitting them through it lets the long, well-measured lines fix the direction of the short
@@ -183,10 +183,12 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     weighted by how well its direction is measured (points × extent², normalized camera
     coordinates); each line is then the total-least-squares line through it: the principal
     axis of its points' scatter about the point (parallel lines when it is at infinity).
+    Lines 4k .. 4k + 3 form set k: one set, or A and B in the same array operations.
 
     Args:
         points: (N, 2) edge points, ideal pixels; labels: (N,) line index 0..len(lines)-1.
-        lines: (n, 3) the free fits (ideal pixels), count/extent: their points and extent.
+        lines: (n, 3) the free fits (ideal pixels), n = 4 or 8; count/extent: their points
+            and extent.
         K: the camera matrix.
 
     Returns:
@@ -196,21 +198,19 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     ln = lines @ K
     ln /= np.hypot(ln[:, 0], ln[:, 1])[:, None]
     w = np.sqrt(count * extent ** 2)
-    _, _, vt = svd(ln * (w / w.max())[:, None])
-    v = K @ vt[-1]                                    # the vanishing point, ideal pixels (hom.)
+    line_set = np.arange(n) // 4
+    v = np.stack([K @ svd(ln[k:k + 4] * (w[k:k + 4] / w[k:k + 4].max())[:, None])[2][-1]
+                  for k in range(0, n, 4)])[line_set]  # vanishing points, ideal px (hom.)
     cnt, cx, cy, sxx, sxy, syy = grouped_scatter(points, labels, n)
-    if abs(v[2]) > 1e-12 * np.hypot(v[0], v[1]):
-        # Scatter about the point: S_c + N (c - v)(c - v)ᵀ.
-        ux, uy = cx - v[0] / v[2], cy - v[1] / v[2]
-        sxx, syy, sxy = sxx + cnt * ux * ux, syy + cnt * uy * uy, sxy + cnt * ux * uy
-        theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-    else:
-        theta = np.full(n, np.arctan2(v[1], v[0]))    # at infinity: all along its direction
+    finite = np.abs(v[:, 2]) > 1e-12 * np.hypot(v[:, 0], v[:, 1])
+    vz = np.where(finite, v[:, 2], 1.0)
+    # Scatter about the point: S_c + N (c - v)(c - v)ᵀ; at infinity all along its direction.
+    ux, uy = cx - v[:, 0] / vz, cy - v[:, 1] / vz
+    theta = np.where(finite, 0.5 * np.arctan2(2 * (sxy + cnt * ux * uy),
+                                              (sxx + cnt * ux * ux) - (syy + cnt * uy * uy)),
+                     np.arctan2(v[:, 1], v[:, 0]))
     nx, ny = -np.sin(theta), np.cos(theta)
-    if abs(v[2]) > 1e-12 * np.hypot(v[0], v[1]):
-        c = -(nx * v[0] + ny * v[1]) / v[2]
-    else:
-        c = -(nx * cx + ny * cy)
+    c = np.where(finite, -(nx * v[:, 0] + ny * v[:, 1]) / vz, -(nx * cx + ny * cy))
     d = points[:, 0] * nx[labels] + points[:, 1] * ny[labels] + c[labels]
     rms = np.sqrt(np.bincount(labels, d * d, n) / cnt)
     return np.stack([nx, ny, c], axis=1), rms

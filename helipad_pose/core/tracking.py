@@ -228,13 +228,11 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     reach_out = np.clip(r_out[side] * scale, 2.5, hi_px) / scale
     # The profile's two ends, imaged; a line in the plane images to a line, so the samples
     # are spread evenly between the ends in ideal pixels (then distorted for the lookup).
-    ends = []
-    for off in (-reach_in, reach_out):
-        ec = bc + off[:, None] * nrm_c
-        front &= ec[:, 2] > 1e-3
-        ez = np.where(front, ec[:, 2], 1.0)
-        ends.append(camera.normalized_to_ideal(ec[:, :2] / ez[:, None]))
-    e_in, span = ends[0], ends[1] - ends[0]
+    ec = np.concatenate([bc - reach_in[:, None] * nrm_c, bc + reach_out[:, None] * nrm_c])
+    ez = ec[:, 2]
+    front &= (ez[:P] > 1e-3) & (ez[P:] > 1e-3)
+    ends = camera.normalized_to_ideal(ec[:, :2] / np.where(np.tile(front, 2), ez, 1.0)[:, None])
+    e_in, span = ends[:P], ends[P:] - ends[:P]
     map_x = e_in[:, :1] + _U * span[:, :1]                                  # (P, n)
     map_y = e_in[:, 1:] + _U * span[:, 1:]
     if camera.has_distortion:
@@ -360,7 +358,10 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     lines = np.empty((8, 3))
     if partial:
         lines[:4], lines[4:] = _predicted_lines(marker, rotation, translation)
-    for k0 in (0, 4):
+    if measured.all():
+        # Both sets in view: each set's lines through its vanishing point.
+        fitted, rms = fit_through_vanishing_point(pts, lab, fitted, count, extent, K)
+    for k0 in (0, 4) if not measured.all() else ():
         if measured[k0:k0 + 4].all():
             # A whole set in view: its lines through one vanishing point.
             in_set = (lab >= k0) & (lab < k0 + 4)

@@ -74,8 +74,8 @@ def grid_cross_ratios(grid: np.ndarray, rms_a: np.ndarray, rms_b: np.ndarray,
     """
     wa, wb = 1.0 / (0.05 ** 2 + rms_a ** 2), 1.0 / (0.05 ** 2 + rms_b ** 2)
     grid = np.asarray(grid, dtype=float)
-    return (float(_cross_ratios(grid) @ wa / wa.sum()),
-            float(_cross_ratios(grid.transpose(1, 0, 2)) @ wb / wb.sum()))
+    cr = _cross_ratios(np.concatenate([grid, grid.transpose(1, 0, 2)]))   # rows, then columns
+    return float(cr[:4] @ wa / wa.sum()), float(cr[4:] @ wb / wb.sum())
 
 
 def grid_weights(rms_a: np.ndarray, rms_b: np.ndarray, measured_a: np.ndarray | None = None,
