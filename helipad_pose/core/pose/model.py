@@ -147,6 +147,13 @@ def translation_lsq(R: np.ndarray, X: np.ndarray, m: np.ndarray) -> np.ndarray:
     return lstsq(A, b)
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the cross product of two 3-vectors (np.cross costs ~20 µs a call on these)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def orthogonality_defect_deg(da: np.ndarray, db: np.ndarray) -> float:
     """Return |90° - the angle between two directions|, degrees (the paper's Table 1)."""
     cosang = abs(float(da @ db)) / math.sqrt(float(da @ da) * float(db @ db))

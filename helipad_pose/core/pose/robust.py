@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .model import (check_grid, covariance, jacobian_from_camera_points, jacobian_px,
+from .model import (check_grid, covariance, cross3, jacobian_from_camera_points, jacobian_px,
                     orthogonality_defect_deg, PoseEstimate, residuals_from_camera_points,
                     translation_lsq)
 from ..errors import DegenerateGeometryError
@@ -51,7 +51,7 @@ def symmetric_bisector_rotation(da: np.ndarray, db: np.ndarray) -> np.ndarray:
     a, b = a / na, b / nb
     x = (a + b) / math.sqrt(2.0)
     y = (a - b) / math.sqrt(2.0)
-    return np.column_stack([x, y, np.cross(x, y)])
+    return np.column_stack([x, y, cross3(x, y)])
 
 
 def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations, abandon_above=np.inf):
@@ -123,7 +123,7 @@ def _reflect_normal_about_sight(R: np.ndarray, t: np.ndarray) -> np.ndarray | No
     v = t / math.sqrt(t @ t)
     n = R[:, 2]
     n_alt = 2.0 * (n @ v) * v - n
-    axis = np.cross(n, n_alt)
+    axis = cross3(n, n_alt)
     s = math.sqrt(axis @ axis)
     if s < 1e-9:  # looking straight along the normal: both minima coincide
         return None
@@ -189,7 +189,7 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
     vb = vanishing_point_lsq(lines_b)
     d_a = _orient(va / math.sqrt(va @ va), g[:, 0], g[:, 3])        # toward +x
     d_b = _orient(vb / math.sqrt(vb @ vb), g[3, :], g[0, :])        # toward +y
-    directions = np.column_stack([d_a, d_b, np.cross(d_a, d_b)])
+    directions = np.column_stack([d_a, d_b, cross3(d_a, d_b)])
     defect = orthogonality_defect_deg(d_a, d_b)
     R = symmetric_bisector_rotation(d_a, d_b)
 
