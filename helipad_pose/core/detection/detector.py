@@ -99,6 +99,7 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
     times.regions += len(regions)
     tried = 0
     centres: list[np.ndarray] = []
+    verdicts: dict[int, bool | None] = {}
     # Coarse to fine: every region as traced first; then, only when that found nothing or
     # when every H is wanted, retraces (small or self-intersecting traces) and the small
     # regions a narrow local-mean window brings out (thin strokes on a white sheet).
@@ -117,7 +118,7 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
         for region, retrace in todo:
             # Lazily: a region's later outlines (other retrace cuts) are made only when the
             # earlier ones were rejected before the checks.
-            outlines = h_outlines(region, camera, model, gray, config, retrace)
+            outlines = h_outlines(region, camera, model, gray, config, retrace, verdicts)
             while True:
                 with times.stage('shape'):
                     poly = next(outlines, None)

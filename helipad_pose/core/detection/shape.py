@@ -82,40 +82,52 @@ def retrace(gray: np.ndarray, contour: np.ndarray, sign: int,
     markers whose strokes are only a few pixels wide. Full-image pixels in and out. ``cut``:
     where the threshold lies between the surroundings' level (0) and the marking's extreme (1).
     """
-    x, y, bw, bh = cv2.boundingRect(np.round(contour).astype(np.int32).reshape(-1, 1, 2))
-    span = max(bw, bh)
-    m = max(3, int(0.25 * span))
-    x0, y0 = max(x - m, 0), max(y - m, 0)
-    x1, y1 = min(x + bw + m, gray.shape[1]), min(y + bh + m, gray.shape[0])
-    # About 360 traced pixels across the H: 4× for the smallest, less for larger ones.
-    k = int(np.clip(np.ceil(360.0 / max(span, 1)), 2, 4))
-    crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)
-    crop = crop if sign > 0 else -crop
-    # The surroundings fill most of the crop (median); thin, blurred strokes never reach the
-    # marking's full level, so the first cut lies about a third of the way to the extreme.
-    sample = crop[::3, ::3].ravel()
-    part = np.partition(sample, (len(sample) // 2, int(0.99 * (len(sample) - 1))))
-    bg, fg = part[len(sample) // 2], part[int(0.99 * (len(sample) - 1))]
-    binary = (crop > bg + cut * (fg - bg)).astype(np.uint8)
-    contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
-    if not contours:
-        return None
-    centre = (contour.mean(axis=0) - [x0, y0] + 0.5) * k - 0.5
-    # The region's own outline: around its centre, and of about its area (not a ring or pad
-    # edge around it that the crop also holds, nor a speck).
-    expected = abs(cv2.contourArea(contour.astype(np.float32).reshape(-1, 1, 2))) * k * k
-    best, best_score = None, np.inf
-    for c in contours:
-        area = cv2.contourArea(c)
-        if area < 0.3 * expected or area > 3.0 * expected:
-            continue
-        if cv2.pointPolygonTest(c, tuple(map(float, centre)), True) > -k * m:
-            score = abs(np.log(area / expected))
-            if score < best_score:
-                best, best_score = c, score
-    if best is None:
-        return None
-    return (best.reshape(-1, 2).astype(np.float64) + 0.5) / k - 0.5 + [x0, y0]
+    return _RetraceCrop(gray, contour, sign).trace(cut)
+
+
+class _RetraceCrop:
+    """The upsampled crop around one region and its levels, made once for every cut."""
+
+    def __init__(self, gray: np.ndarray, contour: np.ndarray, sign: int) -> None:
+        x, y, bw, bh = cv2.boundingRect(np.round(contour).astype(np.int32).reshape(-1, 1, 2))
+        span = max(bw, bh)
+        self.m = m = max(3, int(0.25 * span))
+        self.x0, self.y0 = x0, y0 = max(x - m, 0), max(y - m, 0)
+        x1, y1 = min(x + bw + m, gray.shape[1]), min(y + bh + m, gray.shape[0])
+        # About 360 traced pixels across the H: 4× for the smallest, less for larger ones.
+        self.k = k = int(np.clip(np.ceil(360.0 / max(span, 1)), 2, 4))
+        crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)
+        self.crop = crop if sign > 0 else -crop
+        # The surroundings fill most of the crop (median); thin, blurred strokes never reach
+        # the marking's full level, so the first cut lies about a third of the way to the
+        # extreme.
+        sample = self.crop[::3, ::3].ravel()
+        part = np.partition(sample, (len(sample) // 2, int(0.99 * (len(sample) - 1))))
+        self.bg, self.fg = part[len(sample) // 2], part[int(0.99 * (len(sample) - 1))]
+        self.centre = tuple(map(float, (contour.mean(axis=0) - [x0, y0] + 0.5) * k - 0.5))
+        self.expected = abs(cv2.contourArea(contour.astype(np.float32).reshape(-1, 1, 2))) * k * k
+
+    def trace(self, cut: float) -> np.ndarray | None:
+        """Return the region's outline at ``cut``, full-image pixels, or None."""
+        binary = (self.crop > self.bg + cut * (self.fg - self.bg)).astype(np.uint8)
+        contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return None
+        # The region's own outline: around its centre, and of about its area (not a ring or
+        # pad edge around it that the crop also holds, nor a speck).
+        k, expected = self.k, self.expected
+        best, best_score = None, np.inf
+        for c in contours:
+            area = cv2.contourArea(c)
+            if area < 0.3 * expected or area > 3.0 * expected:
+                continue
+            if cv2.pointPolygonTest(c, self.centre, True) > -k * self.m:
+                score = abs(np.log(area / expected))
+                if score < best_score:
+                    best, best_score = c, score
+        if best is None:
+            return None
+        return (best.reshape(-1, 2).astype(np.float64) + 0.5) / k - 0.5 + [self.x0, self.y0]
 
 
 def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
@@ -159,7 +171,8 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
 
 
 def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarray | None,
-               cfg: DetectorConfig, fine: bool = False) -> Iterator[np.ndarray]:
+               cfg: DetectorConfig, fine: bool = False,
+               verdicts: dict[int, bool | None] | None = None) -> Iterator[np.ndarray]:
     """Return the 12-vertex H outlines of a region, if it is H-shaped.
 
     Ideal pixels, in :data:`OUTLINE_GRID_INDEX` order.
@@ -176,8 +189,15 @@ def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarr
             full-resolution crop, for regions small *at the scale they were traced at* (a
             90 px H in a halved 1280×720 frame was traced at 45 px) and for traces that
             intersect themselves; nothing for the others.
+        verdicts: the shape test's verdicts by ``id(region)``, kept by the caller while its
+            regions live: the coarse and the fine pass test a region once.
     """
-    verdict = _looks_like_h(region.points, cfg)
+    if verdicts is None:
+        verdict = _looks_like_h(region.points, cfg)
+    elif id(region) in verdicts:
+        verdict = verdicts[id(region)]
+    else:
+        verdict = verdicts[id(region)] = _looks_like_h(region.points, cfg)
     if verdict is False:
         return
     if not fine:
@@ -193,8 +213,9 @@ def h_outlines(region: Region, camera: Camera, model: np.ndarray, gray: np.ndarr
     # a thin cross arm (a real 25 px H: every edge lost at one cut, found at the others). The
     # caller refines the outlines in order while their edges or lines fail.
     seen: list[np.ndarray] = []
+    crop = _RetraceCrop(gray, region.points, region.sign)
     for cut in RETRACE_CUTS:
-        finer = retrace(gray, region.points, region.sign, cut)
+        finer = crop.trace(cut)
         # A trace that could not be judged must pass the shape test retraced.
         if finer is None or not (verdict or _looks_like_h(finer, cfg)):
             continue
