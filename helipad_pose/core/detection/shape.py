@@ -136,7 +136,7 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
     Returns None when the trace intersects itself (thin, blurred strokes) and cannot be
     judged: a finer trace may still be an H.
     """
-    ci = np.round(contour).astype(np.int32).reshape(-1, 1, 2)
+    ci = np.rint(contour).astype(np.int32).reshape(-1, 1, 2)
     area = abs(cv2.contourArea(ci))
     if area < 20:
         return False
@@ -152,9 +152,11 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
         return None
     if defects is None or len(defects) < 2:
         return False
-    d = defects.reshape(-1, 4)
-    order = np.argsort(d[:, 3])[::-1][:3].tolist()
-    depth = [float(v) / 256.0 for v in d[order, 3].tolist()]
+    d = defects.reshape(-1, 4).tolist()
+    # The three deepest bays (ties cannot change the verdict: equal second and third depths
+    # fail the test below whichever comes first).
+    order = sorted(range(len(d)), key=lambda i: d[i][3], reverse=True)[:3]
+    depth = [d[i][3] / 256.0 for i in order]
     x, y, bw, bh = cv2.boundingRect(ci)
     span = max(bw, bh)
     if (depth[1] < 0.12 * span or depth[1] < 0.35 * depth[0]
@@ -162,7 +164,7 @@ def _looks_like_h(contour: np.ndarray, cfg: DetectorConfig) -> bool | None:
         return False
     # The two bays face each other across the cross arm: their deepest points are close
     # together compared with the H's size.
-    (ax, ay), (bx, by) = contour[d[order[:2], 2]].tolist()
+    (ax, ay), (bx, by) = contour[[d[order[0]][2], d[order[1]][2]]].tolist()
     if math.hypot(ax - bx, ay - by) > 0.6 * span:
         return False
     # The hull is a quadrilateral (the four outer corners), seen in perspective.
