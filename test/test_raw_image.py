@@ -2,6 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """Image messages read from their serialised bytes agree with rclpy's own deserialiser."""
 
+import struct
+
 from helipad_pose.core.image import message_to_array
 from helipad_pose.ros.raw_image import RawCompressedImage, RawImage, read_image
 import numpy as np
@@ -75,3 +77,43 @@ def test_other_encapsulations_go_to_rclpy():
     # Not plain CDR (a made-up encapsulation id): handed to rclpy, which refuses it too.
     with pytest.raises(Exception):
         read_image(b'\x00\x42' + raw[2:])
+
+
+def _cdr(fields, big_endian=False):
+    """Plain CDR by hand: ('i'|'I'|'B', value), ('s', bytes without its NUL), ('o', bytes)."""
+    order = '>' if big_endian else '<'
+    out = bytearray(b'\x00\x00\x00\x00' if big_endian else b'\x00\x01\x00\x00')
+    for kind, value in fields:
+        if kind in 'sIio':
+            out += bytes(-(len(out) - 4) % 4)      # uint32 lengths and ints: 4-byte aligned
+        if kind == 's':
+            out += struct.pack(order + 'I', len(value) + 1) + value + b'\x00'
+        elif kind == 'o':
+            out += struct.pack(order + 'I', len(value)) + value
+        else:
+            out += struct.pack(order + kind, value)
+    return bytes(out)
+
+
+def _image_fields(frame_id=b'camera_optical', encoding=b'mono8', data=b'abcd'):
+    return [('i', -7), ('I', 123), ('s', frame_id), ('I', 2), ('I', 2), ('s', encoding),
+            ('B', 1), ('I', 2), ('o', data)]
+
+
+@pytest.mark.parametrize('frame_id', [b'', b'c', b'ca', b'cam', b'came'])  # every alignment
+def test_big_endian_encapsulation_matches_rclpy(frame_id):
+    raw = _cdr(_image_fields(frame_id=frame_id), big_endian=True)
+    ours, theirs = read_image(raw), deserialize_message(raw, Image)
+    assert isinstance(ours, RawImage)
+    assert ours.header == theirs.header and ours.header.stamp.sec == -7
+    assert [getattr(ours, f) for f in FIELDS] == [getattr(theirs, f) for f in FIELDS]
+    assert bytes(ours.data) == bytes(theirs.data) == b'abcd'
+
+
+def test_strings_end_at_the_first_nul_as_rclpy_reads_them():
+    # A C++ sender can put a NUL inside a std::string; rclpy's text stops there.
+    raw = _cdr(_image_fields(frame_id=b'cam\x00era', encoding=b'mono8\x00\xff'))
+    ours, theirs = read_image(raw), deserialize_message(raw, Image)
+    assert (theirs.header.frame_id, theirs.encoding) == ('cam', 'mono8')
+    assert isinstance(ours, RawImage)
+    assert (ours.header.frame_id, ours.encoding) == ('cam', 'mono8')

@@ -92,9 +92,11 @@ class _Reader:
         return out
 
     def string(self) -> str:
-        raw = self.octets()
-        # The length counts the terminating NUL; what comes before it is the text.
-        return bytes(raw[:-1] if len(raw) and raw[-1] == 0 else raw).decode()
+        text = bytes(self.octets())
+        # The length counts the terminating NUL. The text ends at the first NUL, as rclpy
+        # reads it (a C string): bytes a C++ sender left after an embedded NUL are not text.
+        end = text.find(0)
+        return (text if end < 0 else text[:end]).decode()
 
     def header(self) -> Header:
         sec, nanosec = self.int32(), self.uint32()
