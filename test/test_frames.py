@@ -40,6 +40,14 @@ def test_so3_exp_log(rng):
         np.testing.assert_allclose(log_so3(exp_so3(w)), w, atol=1e-9)
 
 
+@pytest.mark.parametrize('rotvec', [[np.inf, 0.0, 0.0], [0.0, -np.inf, 1.0], [1e200, 0.0, 0.0],
+                                    [np.nan, 0.0, 0.0]])
+def test_so3_exp_of_a_non_finite_angle_is_nan(rotvec):
+    # As numpy's sin and cos give it; math.sin(inf) raises ValueError, which no caller expects
+    # (a diverged Gauss-Newton step, a prediction from corrupt poses).
+    assert np.isnan(exp_so3(rotvec)).all()
+
+
 def test_down_looking_camera_from_rpy():
     ext = Extrinsics.from_rpy([0.1, 0.0, -0.05], 0.0, np.pi / 2, 0.0)
     # Optical axis (z) points down, image top (-y optical) toward the nose, image right = right.

@@ -67,6 +67,10 @@ def exp_so3(rotvec: np.ndarray) -> np.ndarray:
     theta2 = x * x + y * y + z * z
     if theta2 < 1e-16:
         a, b = 1.0, 0.5
+    elif not math.isfinite(theta2):
+        # An infinite angle (or one whose square overflows) has no rotation: NaN throughout,
+        # as numpy's sin and cos give, where math.sin would raise ValueError.
+        return np.full((3, 3), math.nan)
     else:
         theta = math.sqrt(theta2)
         a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
