@@ -93,6 +93,35 @@ def test_edge_width_is_measured_per_line_set_beyond_thin_strokes():
     assert cand.edge_width_px == pytest.approx(width_b, abs=0.3)
 
 
+def test_small_h_in_a_1280x720_frame_is_traced_at_full_resolution():
+    """Check printed H's of 20-32 px in 1280x720 frames (light motion blur, JPEG).
+
+    The wide pass traces such frames on a half-size copy, where a 24 px H is 12 px with
+    strokes of 1.5 px; the fine pass traces them at full resolution.
+    """
+    cam = Camera.from_fov(1280, 720, 60.0)
+    scene = Scene(marker=PRINTED, polarity='dark', pad_half_size=0.3, circle=False,
+                  perimeter=False, texture='asphalt')
+    found = {1000: 0, DetectorConfig().small_max_trace_px: 0}
+    for span in (20, 24, 28, 32):
+        for seed in range(4):
+            rng = np.random.default_rng(seed)
+            R, t = look_at_pose(PRINTED.size * cam.fx / span, rng.uniform(0, 40),
+                                rng.uniform(-180, 180), 0.0,
+                                (rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2)))
+            r = render(cam, R, t, scene, Imaging(motion_blur=2.0, motion_angle=rng.uniform(0, 3),
+                                                 blur_sigma=0.7, noise_sigma=3,
+                                                 jpeg_quality=85), seed=seed)
+            for limit in found:
+                est = Estimator(cam, PRINTED, config=DetectorConfig(small_max_trace_px=limit))
+                det = est.process(r.image)
+                found[limit] += (det is not None
+                                 and relative_position_error(det.position, t) < 0.10)
+    # Measured: 16 of 16 at full resolution; 8 of 16 when the fine pass is halved too.
+    assert found[DetectorConfig().small_max_trace_px] >= 15
+    assert found[1000] <= 10
+
+
 def _toned_motion_blur(seed, blur_px, cam):
     """Return a 90-120 px ICAO H at 1280x720, motion-blurred, through a gamma-2.2 tone curve.
 

@@ -31,6 +31,11 @@ class DetectorConfig:
             (full-image pixels): small H's whose local mean over the wide window is dominated
             by a white sheet or a pad around them (thin strokes that do not stand out).
         small_max_px: regions of the fine pass larger than this are left to the wide pass.
+        small_max_trace_px: the fine pass traces areas up to this size (longer side, pixels)
+            at full resolution, larger ones on half-size copies like the wide pass: a 24 px H
+            in a halved 1280×720 frame is traced at 12 px, with strokes of 1.5 px, and lost.
+            It doubles the time of a 1280×720 frame without an H (measured: 15 -> 30 ms);
+            1920×1080 frames stay halved (31 -> 76 ms at full resolution).
 
     Shape (stage 2):
         retrace_below_px: outlines smaller than this *at the scale they were traced at* are
@@ -72,6 +77,7 @@ class DetectorConfig:
     min_compactness: float = 30.0
     small_window_px: float = 41.0
     small_max_px: float = 120.0
+    small_max_trace_px: int = 1280
     retrace_below_px: float = 90.0
     min_solidity: float = 0.12
     max_solidity: float = 0.85
@@ -97,6 +103,7 @@ class DetectorConfig:
             raise ValueError('window_fraction must be in (0, 1]')
         if not 0 < self.min_solidity < self.max_solidity <= 1:
             raise ValueError('need 0 < min_solidity < max_solidity <= 1')
-        if self.max_trace_px < 64 or self.refine_iterations < 1 or self.max_candidates < 1:
-            raise ValueError('max_trace_px >= 64, refine_iterations >= 1 and '
-                             'max_candidates >= 1 are required')
+        if (min(self.max_trace_px, self.small_max_trace_px) < 64 or self.refine_iterations < 1
+                or self.max_candidates < 1):
+            raise ValueError('max_trace_px and small_max_trace_px >= 64, refine_iterations >= 1 '
+                             'and max_candidates >= 1 are required')

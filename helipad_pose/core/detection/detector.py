@@ -108,6 +108,12 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
             break
         if fine:
             with times.stage('regions'):
+                # Small H's at full resolution where the frame allows: halved, a 24 px H is
+                # traced at 12 px with strokes of 1.5 px.
+                if search is not None and search.scale > 1 and max(
+                        search.roi[2] - search.roi[0],
+                        search.roi[3] - search.roi[1]) <= config.small_max_trace_px:
+                    search = prepare_search(gray, config, roi, config.small_max_trace_px)
                 small = [r for r in find_regions(gray, config, roi, config.small_window_px,
                                                  search)
                          if r.span_px <= config.small_max_px and not _seen(r, regions)]

@@ -58,14 +58,16 @@ class SearchImage:
     generation: int
 
 
-def prepare_search(gray: np.ndarray, cfg: DetectorConfig,
-                   roi: Roi | None = None) -> SearchImage | None:
+def prepare_search(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
+                   max_trace_px: int | None = None) -> SearchImage | None:
     """Downscale, smooth and measure the searched window; None if it is under 8 pixels.
 
     Args:
         gray: (H, W) float32 grey levels, the full image.
         cfg: detector settings.
         roi: the window (x0, y0, x1, y1), full-image pixels (None: the whole image).
+        max_trace_px: windows larger than this (longer side, pixels) are halved, repeatedly
+            (default: ``cfg.max_trace_px``).
     """
     roi = clip_roi(roi, gray.shape)
     x0, y0, x1, y1 = roi
@@ -75,7 +77,8 @@ def prepare_search(gray: np.ndarray, cfg: DetectorConfig,
     work.generation += 1
     scale = 1.0
     search = gray[y0:y1, x0:x1]
-    while max(search.shape) > cfg.max_trace_px:
+    limit = cfg.max_trace_px if max_trace_px is None else max_trace_px
+    while max(search.shape) > limit:
         # A 2×2 mean (the smoothing below does the rest of the anti-aliasing): pixel i covers
         # full-resolution pixels 2i .. 2i+1, centre 2i + 0.5, as outlines are mapped back. A
         # trailing odd row or column is left out.
