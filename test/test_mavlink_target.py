@@ -234,6 +234,36 @@ def test_vehicle_state_our_clock_jumps(jump_s):
         assert s.position_ned[0] == pytest.approx(2.0 * true_boot, abs=0.05)
 
 
+@pytest.mark.parametrize('stall_s', [1.5, 4.0])
+def test_vehicle_state_after_a_link_stall(stall_s):
+    """Samples the link held back, delivered in a burst, are late, not a jump of our clock.
+
+    Restarting the clock fit from the burst's delayed samples fitted a wrong rate and answered
+    no query for seconds after a 1.5 s stall.
+    """
+    rng = np.random.default_rng(3)
+    vs = VehicleState()
+    hz, rate, stall = 50.0, 0.88, (8.0, 8.0 + stall_s)
+    answered = []
+    for k in range(int((stall[1] + 4.0) * hz)):
+        wall = k / hz
+        boot = 30.0 + rate * wall
+        receipt = 1000.0 + wall + rng.uniform(0.001, 0.020)
+        if stall[0] <= wall < stall[1]:          # held back, then 2 ms apart
+            receipt = 1000.0 + stall[1] + 0.002 * (wall - stall[0]) * hz
+        vs.add_local_position(int(boot * 1000), 2.0 * boot, 0.0, -10.0, receipt)
+        vs.add_attitude_quaternion(int(boot * 1000), [1.0, 0.0, 0.0, 0.0], receipt)
+        if wall > stall[1] + 0.2 and k % 5 == 0:
+            image = 1000.0 + wall - 0.03
+            s = vs.at(image)
+            answered.append(s is not None)
+            if s is not None:
+                true_boot = 30.0 + rate * (wall - 0.03)
+                # Within 50 ms of autopilot time (the burst stays in the fit for its window).
+                assert s.position_ned[0] == pytest.approx(2.0 * true_boot, abs=0.1), wall
+    assert all(answered), f'{answered.count(False)} of {len(answered)} queries unanswered'
+
+
 BAD_SAMPLES = [
     ('add_attitude_quaternion', ([math.nan, 0.0, 0.0, 1.0],)),
     ('add_attitude_quaternion', ([0.0, 0.0, 0.0, 0.0],)),

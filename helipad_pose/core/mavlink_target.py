@@ -93,8 +93,15 @@ REBOOT_STEP_S = 1.0
 RATE_LIMITS = (0.5, 2.0)
 #: A step of (receipt - boot time) between consecutive samples beyond this (seconds, plus what
 #: the largest allowed rate explains over their boot-time gap) means our clock jumped: sim time
-#: restarted, a bag looped, the wall clock was set. The clock fit starts again.
+#: restarted, a bag looped, the wall clock was set. The clock fit starts again. A step back is
+#: a jump at once (no delay makes a sample arrive early); a step forward is also what a link
+#: that held samples back and delivers them in a burst looks like, see CLOCK_JUMP_CONFIRM_S.
 CLOCK_JUMP_S = 1.0
+#: A step forward is a jump of our clock only when the samples of the following this many
+#: seconds (our clock) all arrive more than CLOCK_JUMP_S later than the clock fit from before
+#: it says. A burst of held-back samples drains sooner and is followed by samples on time:
+#: restarting the fit from the burst's delayed samples cost seconds of vehicle state.
+CLOCK_JUMP_CONFIRM_S = 0.5
 #: |LOCAL_POSITION_NED| beyond this (metres) is not a local position.
 MAX_LOCAL_POSITION_M = 1e7
 
@@ -111,7 +118,9 @@ class VehicleState:
     time through the fit, interpolate position linearly and attitude by slerp, and reach at most
     ``max_extrapolation_s`` (autopilot seconds) past the newest sample.
 
-    When our clock jumps (``CLOCK_JUMP_S``), the clock history before the jump is forgotten.
+    When our clock jumps (``CLOCK_JUMP_S``), the clock history before the jump is forgotten:
+    at once for a step back, after ``CLOCK_JUMP_CONFIRM_S`` for a step forward (samples that
+    the link held back and delivers in a burst look the same at first, and are no jump).
 
     Every sample must be finite (and a quaternion of unit length): an ``add_*`` call raises
     ``ValueError`` for one that is not, and stores nothing.
@@ -139,6 +148,8 @@ class VehicleState:
         self._clock: deque[tuple[float, float]] = deque()  # (boot, receipt), seconds
         self._fit: ClockFit | None = None
         self._fit_stale = True
+        # A step forward not yet judged: (our clock fit before it, receipt of its first sample).
+        self._ahead: tuple[ClockFit, float] | None = None
 
     # Samples --------------------------------------------------------------------------------
 
@@ -184,21 +195,50 @@ class VehicleState:
                 self._pos.clear()
                 self._att.clear()
                 self._clock.clear()
+                self._ahead = None
             buf.append((t, value))
             while buf and t - buf[0][0] > self.horizon_s:
                 buf.popleft()
-            if self._clock:
-                last_boot, last_receipt = self._clock[-1]
-                gap = t - last_boot
-                if abs(receipt_s - last_receipt - gap) > CLOCK_JUMP_S + \
-                        (RATE_LIMITS[1] - 1.0) * abs(gap):
-                    # A line through pairs from both sides of the jump would map image
-                    # times to the wrong vehicle state; the state itself (boot time) holds.
-                    self._clock.clear()
-            self._clock.append((t, float(receipt_s)))
+            receipt_s = float(receipt_s)
+            self._judge_clock_step(t, receipt_s)
+            self._clock.append((t, receipt_s))
             while self._clock and t - self._clock[0][0] > self.clock_window_s:
                 self._clock.popleft()
             self._fit_stale = True
+
+    def _judge_clock_step(self, t: float, receipt_s: float) -> None:
+        """Forget the clock history before a jump of our clock (see ``CLOCK_JUMP_S``).
+
+        A line through pairs from both sides of a jump would map image times to the wrong
+        vehicle state; the state itself (boot time) holds.
+        """
+        if not self._clock:
+            return
+        if self._ahead is not None:
+            before, since = self._ahead
+            late = receipt_s - (before.offset_s + before.rate * t)
+            if late > CLOCK_JUMP_S:
+                if receipt_s - since > CLOCK_JUMP_CONFIRM_S:
+                    # Ahead all along: our clock went forward at the step.
+                    self._clock = deque(c for c in self._clock if c[1] >= since)
+                    self._ahead = None
+                return
+            # On time again: the step was samples held back, not a jump (or our clock has
+            # since gone back behind the old fit, a jump after all).
+            self._ahead = None
+            if late < -CLOCK_JUMP_S:
+                self._clock.clear()
+            return
+        last_boot, last_receipt = self._clock[-1]
+        gap = t - last_boot
+        step = receipt_s - last_receipt - gap
+        allowed = CLOCK_JUMP_S + (RATE_LIMITS[1] - 1.0) * abs(gap)
+        if step < -allowed:
+            self._clock.clear()
+        elif step > allowed:
+            before = _fit_clock(self._clock, self.min_rate_span_s) or \
+                ClockFit(last_receipt - last_boot, 1.0)
+            self._ahead = (before, receipt_s)
 
     # Clock ----------------------------------------------------------------------------------
 
