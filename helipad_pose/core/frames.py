@@ -54,11 +54,6 @@ def rot_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """(3, 3) cross-product matrix of a 3-vector."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def exp_so3(rotvec: np.ndarray) -> np.ndarray:
     """Rotation matrix of a rotation vector (axis × angle, radians), Rodrigues' formula."""
     # Scalar arithmetic: the pose fits call this every iteration, where a handful of float
