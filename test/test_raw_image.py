@@ -117,3 +117,36 @@ def test_strings_end_at_the_first_nul_as_rclpy_reads_them():
     assert (theirs.header.frame_id, theirs.encoding) == ('cam', 'mono8')
     assert isinstance(ours, RawImage)
     assert (ours.header.frame_id, ours.encoding) == ('cam', 'mono8')
+
+
+def _rclpy_or_error(raw, compressed=False):
+    try:
+        return deserialize_message(raw, CompressedImage if compressed else Image)
+    except Exception as err:  # noqa: BLE001 - rclpy raises several types
+        return err
+
+
+@pytest.mark.parametrize('big_endian', [False, True])
+def test_random_messages_and_truncations_read_as_rclpy_reads_them(big_endian):
+    """Random field values, strings of any bytes (NUL, invalid UTF-8), every kind of cut."""
+    rng = np.random.default_rng(5 + big_endian)
+
+    def text():     # NUL, ASCII, UTF-8 'é' and bytes that are no UTF-8
+        return bytes(rng.choice([0, 0x61, 0x62, 0xC3, 0xA9, 0xFF], int(rng.integers(0, 9))))
+    for _ in range(300):
+        data = rng.integers(0, 256, int(rng.integers(0, 24)), dtype=np.uint8).tobytes()
+        raw = _cdr([('i', int(rng.integers(-2**31, 2**31))), ('I', int(rng.integers(0, 2**32))),
+                    ('s', text()), ('I', int(rng.integers(0, 2**32))),
+                    ('I', int(rng.integers(0, 2**32))), ('s', text()),
+                    ('B', int(rng.integers(0, 256))), ('I', int(rng.integers(0, 2**32))),
+                    ('o', data)], big_endian)
+        for cut in (len(raw), int(rng.integers(0, len(raw)))):
+            theirs = _rclpy_or_error(raw[:cut])
+            if isinstance(theirs, Exception):
+                with pytest.raises(Exception):
+                    read_image(raw[:cut])
+                continue
+            ours = read_image(raw[:cut])
+            assert ours.header == theirs.header
+            assert [getattr(ours, f) for f in FIELDS] == [getattr(theirs, f) for f in FIELDS]
+            assert bytes(ours.data) == bytes(theirs.data)
