@@ -11,7 +11,7 @@ from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.detection import (DetectorConfig, find_candidates, find_regions, h_outlines,
                                          refine_candidate, Region, Rejection, STAGES)
 from helipad_pose.core.detection.edges import blur_width, edge_points
-from helipad_pose.core.detection.shape import _looks_like_h, RETRACE_CUTS
+from helipad_pose.core.detection.shape import _looks_like_h, homography_dlt, RETRACE_CUTS
 from helipad_pose.core.evaluation import relative_position_error
 from helipad_pose.core.image import to_gray
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
@@ -258,3 +258,18 @@ def test_config_rejects_nonsense():
         DetectorConfig(edge_bias_per_width=float('nan'))
     with pytest.raises(ValueError):
         DetectorConfig(max_trace_px=10)
+
+
+def test_homography_from_four_points_is_exact():
+    H = np.array([[2.0, 0.1, 5.0], [0.2, 1.5, 3.0], [0.001, 0.002, 1.0]])
+    src = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 8.0], [0.0, 8.0]])
+    dst = np.c_[src, np.ones(4)] @ H.T
+    dst = dst[:, :2] / dst[:, 2:]
+    assert homography_dlt(src, dst) == pytest.approx(H, abs=1e-9)
+
+
+@pytest.mark.parametrize('shape', [(9, 2100), (20, 4100), (8, 8000)])
+def test_a_sliver_of_a_frame_has_no_regions(shape):
+    """Halved below 8 pixels across: nothing to trace, and no statistics of an empty sample."""
+    gray = np.random.default_rng(0).uniform(0, 255, shape).astype(np.float32)
+    assert find_regions(gray, DetectorConfig()) == []

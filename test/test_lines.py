@@ -48,3 +48,10 @@ def test_grid_from_lines_and_back(rng):
     assert abs(vp[2]) < 1e-9
     with pytest.raises(DegenerateGeometryError):
         grid_from_lines(lines_a, lines_a)
+
+
+def test_vanishing_point_of_two_lines_lies_on_both():
+    """A partial view measures two lines of a set: their meeting point, not a row vector."""
+    lines = np.array([[1.0, 0.0, -10.0], [0.0, 1.0, -20.0]])
+    v = vanishing_point_lsq(lines)
+    assert v[:2] / v[2] == pytest.approx([10.0, 20.0], abs=1e-9)

@@ -14,14 +14,19 @@ from __future__ import annotations
 import numpy as np
 
 
-def svd(a: np.ndarray, full: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return (u, s, vt) of a float64 matrix, as ``numpy.linalg.svd`` (``full``: full vt).
+def svd(a: np.ndarray, full: bool | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return (u, s, vt) of a float64 matrix, as ``numpy.linalg.svd``.
 
+    ``full``: square u and vt. None (default): vt is square whenever ``a`` has fewer rows than
+    columns, so ``vt[-1]`` is always a null vector (the callers' use: a vanishing point of two
+    lines, a homography from four points); u stays thin for tall matrices.
     Singular values descending; the singular vectors' signs are arbitrary, as numpy's are.
     """
     import cv2
-    s, u, vt = cv2.SVDecomp(np.asarray(a, dtype=np.float64),
-                            flags=cv2.SVD_FULL_UV if full else 0)
+    a = np.asarray(a, dtype=np.float64)
+    if full is None:
+        full = a.ndim == 2 and a.shape[0] < a.shape[1]
+    s, u, vt = cv2.SVDecomp(a, flags=cv2.SVD_FULL_UV if full else 0)
     return u, s.ravel(), vt
 
 

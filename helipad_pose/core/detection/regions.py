@@ -62,6 +62,8 @@ def prepare_search(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None
                    max_trace_px: int | None = None) -> SearchImage | None:
     """Downscale, smooth and measure the searched window; None if it is under 8 pixels.
 
+    Under 8 pixels on either side, before or after the downscaling.
+
     Args:
         gray: (H, W) float32 grey levels, the full image.
         cfg: detector settings.
@@ -88,6 +90,8 @@ def prepare_search(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None
                             interpolation=cv2.INTER_AREA)
         scale *= 2.0
     sh, sw = search.shape
+    if min(sh, sw) < 8:
+        return None          # a sliver of a frame (e.g. 12 x 2100) halved below any H
     # A light smoothing keeps sensor noise from breaking the threshold into speckle (which
     # also costs the contour tracer dearly); edges are measured on the unsmoothed image later.
     smooth = cv2.GaussianBlur(search, (5, 5), 1.0, dst=work.get('smooth', (sh, sw)))

@@ -328,7 +328,7 @@ def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
     A[1::2, 3:5], A[1::2, 5] = a, 1.0
     A[1::2, 6:8], A[1::2, 8] = -b[:, 1:] * a, -b[:, 1]
     _, sv, vt = small_solvers.svd(A)
-    if sv[-2] < 1e-12 * sv[0]:
+    if sv[7] < 1e-12 * sv[0]:      # rank under 8: the points do not fix a homography
         return None
     # H = Td⁻¹ Hn Ts, the normalisations being a scale about a centroid each.
     Ts = np.array([[ss, 0.0, -ss * cs[0]], [0.0, ss, -ss * cs[1]], [0.0, 0.0, 1.0]])
