@@ -401,21 +401,28 @@ def accuracy(n: int, seed0: int = 500) -> list[dict]:
     return rows
 
 
-def replay_throughput() -> list[dict]:
+def replay_throughput(runs: int = 3) -> list[dict]:
+    """Replay each bundled bag ``runs`` + 1 times in this process, reporting the median.
+
+    The first run is reported apart: it also pays the imports and rosbags' type store.
+    """
     from helipad_pose.tools.replay import load_params_file, replay_offline
+    import tempfile
     out = []
     for name, params in (('descent', {}), ('harder', load_params_file(
             ROOT / 'config' / 'helideck.yaml'))):
         bag = ROOT / 'bags' / name
         if not bag.exists():
             continue
-        import tempfile
-        with tempfile.TemporaryDirectory() as d:
-            t0 = time.perf_counter()
-            r = replay_offline(bag, Path(d), params, progress=False)
-            dt = time.perf_counter() - t0
-        out.append({'bag': name, 'frames': len(r.frames), 'seconds': dt,
-                    'fps': len(r.frames) / dt})
+        seconds = []
+        for _ in range(runs + 1):
+            with tempfile.TemporaryDirectory() as d:
+                t0 = time.perf_counter()
+                r = replay_offline(bag, Path(d), params, progress=False)
+                seconds.append(time.perf_counter() - t0)
+        warm = sorted(seconds[1:])[len(seconds[1:]) // 2]
+        out.append({'bag': name, 'frames': len(r.frames), 'seconds': warm,
+                    'fps': len(r.frames) / warm, 'first_run_fps': len(r.frames) / seconds[0]})
     return out
 
 
@@ -525,10 +532,13 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
                   'averaged vanishing point, hence its orientation, degrades most near the '
                   'vertical - the final approach.', '']
     if replay:
-        lines += ['## Replay throughput', '', '| bag | frames | seconds | frames/s |',
-                  '| --- | --- | --- | --- |']
-        lines += [f'| {r["bag"]} | {r["frames"]} | {r["seconds"]:.1f} | {r["fps"]:.1f} |'
-                  for r in replay]
+        lines += ['## Replay throughput', '',
+                  '`helipad-pose replay` in one process, median of 3 runs after a first one '
+                  '(which also pays the imports and the type store of rosbags, reported apart).', '',
+                  '| bag | frames | seconds | frames/s | first run frames/s |',
+                  '| --- | --- | --- | --- | --- |']
+        lines += [f'| {r["bag"]} | {r["frames"]} | {r["seconds"]:.2f} | {r["fps"]:.1f} '
+                  f'| {r["first_run_fps"]:.1f} |' for r in replay]
         lines.append('')
     plots = _plots(out, found)
     for p in plots:
