@@ -534,7 +534,8 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
     if replay:
         lines += ['## Replay throughput', '',
                   '`helipad-pose replay` in one process, median of 3 runs after a first one '
-                  '(which also pays the imports and the type store of rosbags, reported apart).', '',
+                  '(which also pays the imports and the type store of rosbags, reported '
+                  'apart).', '',
                   '| bag | frames | seconds | frames/s | first run frames/s |',
                   '| --- | --- | --- | --- | --- |']
         lines += [f'| {r["bag"]} | {r["frames"]} | {r["seconds"]:.2f} | {r["fps"]:.1f} '
