@@ -11,6 +11,7 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
+import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
@@ -74,7 +75,9 @@ def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
     exe = prefix / 'lib' / 'helipad_pose' / 'helipad_pose_node'
     assert exe.exists()
     site = next((install / 'lib').glob('python3*/site-packages'))
-    domain = 40 + os.getpid() % 100
+    # A domain of its own, so a concurrent run's nodes stay apart; within 1-101, where the DDS
+    # ports stay below Linux's ephemeral range.
+    domain = 1 + os.getpid() % 101
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                PYTHONPATH=f'{site}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
     proc = subprocess.Popen(
@@ -83,6 +86,16 @@ def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
                               'helipad_pose.yaml'),
          '-p', 'vehicle_frame:=vehicle'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # Drained as it comes: a full pipe would block the node, and its log explains a failure.
+    output = []
+    reader = threading.Thread(target=lambda: output.extend(proc.stdout), daemon=True)
+    reader.start()
+
+    def log() -> str:
+        if proc.poll() is not None:
+            reader.join(timeout=5)
+        return ''.join(output)
+
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node('packaging_peer', context=ctx)
@@ -95,12 +108,12 @@ def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
         ex.add_node(node)
         deadline = time.monotonic() + 60
         while not poses and time.monotonic() < deadline:
-            assert proc.poll() is None, proc.stdout.read()
+            assert proc.poll() is None, 'node exited:\n' + log()
             info_pub.publish(info_msg())
             img_pub.publish(image_msg(FRAME.image, 'bgr8'))
             for _ in range(10):
                 ex.spin_once(timeout_sec=0.05)
-        assert poses, 'no pose from the node process'
+        assert poses, 'no pose from the node process in 60 s; its log:\n' + log()
         assert poses[0].header.frame_id == 'vehicle'
         ex.shutdown()
     finally:
