@@ -15,18 +15,25 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
+from helipad_pose import Camera
+from helipad_pose.tools.render import Imaging, render, Scene
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
-from test_node import FRAME, image_msg, info_msg
+from test_node import image_msg, info_msg, R_TRUE, T_TRUE
 
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]   # a colcon build, then a node process
 
 
 ROOT = Path(__file__).resolve().parents[1]
+# Across processes a best-effort image larger than the socket's receive buffer (about 200 kB by
+# default) arrives only if every fragment does: on a loaded machine, seldom. 320x240 mono8: 77 kB.
+SMALL_CAMERA = Camera.from_intrinsics(260.0, 260.0, 159.5, 119.5, 320, 240)
+SMALL_FRAME = render(SMALL_CAMERA, R_TRUE, T_TRUE, Scene(), Imaging(blur_sigma=0.7, noise_sigma=2),
+                     seed=3)
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'helipad_pose', 'config',
                  'README.md')
 
@@ -109,8 +116,8 @@ def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
         deadline = time.monotonic() + 60
         while not poses and time.monotonic() < deadline:
             assert proc.poll() is None, 'node exited:\n' + log()
-            info_pub.publish(info_msg())
-            img_pub.publish(image_msg(FRAME.image, 'bgr8'))
+            info_pub.publish(info_msg(SMALL_CAMERA))
+            img_pub.publish(image_msg(SMALL_FRAME.image, 'mono8'))
             for _ in range(10):
                 ex.spin_once(timeout_sec=0.05)
         assert poses, 'no pose from the node process in 60 s; its log:\n' + log()
