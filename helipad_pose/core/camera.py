@@ -95,6 +95,8 @@ class Camera:
         object.__setattr__(self, 'D', D)
         object.__setattr__(self, 'width', width)
         object.__setattr__(self, 'height', height)
+        # Asked on every point mapping (several times a tracked frame): decided once.
+        object.__setattr__(self, '_distorted', bool(np.any(D != 0)))
 
     def _check_principal_point(self) -> 'Camera':
         # A full-sensor calibration has its principal point on the sensor; a region of it (an
@@ -242,7 +244,7 @@ class Camera:
     @property
     def has_distortion(self) -> bool:
         """True when any distortion coefficient is non-zero."""
-        return bool(np.any(self.D != 0))
+        return self._distorted
 
     def without_distortion(self) -> 'Camera':
         """Return the same intrinsics with zero distortion (the camera of an undistorted image)."""
@@ -303,8 +305,12 @@ class Camera:
         """(N, 2) normalized coordinates -> (N, 2) ideal (undistorted) pixels."""
         xy = np.asarray(xy, dtype=float)
         K = self.K
-        return np.stack([K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2],
-                         K[1, 1] * xy[:, 1] + K[1, 2]], axis=1)
+        x, y = xy[:, 0], xy[:, 1]
+        # Columns written into one buffer (np.stack's checks cost more than the arithmetic).
+        out = np.empty((len(xy), 2))
+        np.add(K[0, 0] * x + K[0, 1] * y, K[0, 2], out=out[:, 0])
+        np.add(K[1, 1] * y, K[1, 2], out=out[:, 1])
+        return out
 
     def ideal_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """(N, 2) ideal (undistorted) pixels -> (N, 2) normalized coordinates."""

@@ -87,7 +87,10 @@ def grid_from_lines(lines_a: np.ndarray, lines_b: np.ndarray) -> np.ndarray:
     w = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     if np.any(np.abs(w) <= 1e-12 * np.maximum(np.hypot(hx, hy), 1e-300)):
         raise DegenerateGeometryError('an A line is parallel to a B line: no intersection')
-    return np.stack([hx / w, hy / w], axis=-1)
+    out = np.empty(hx.shape + (2,))   # filled in place: np.stack costs more than the divisions
+    np.divide(hx, w, out=out[..., 0])
+    np.divide(hy, w, out=out[..., 1])
+    return out
 
 
 def lines_from_grid(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -143,9 +146,9 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
     p = np.asarray(points, dtype=float)
     lab = np.asarray(labels)
     keep = np.ones(len(p), bool)
-    lines = np.full((n_lines, 3), np.nan)
     rms = np.full(n_lines, np.inf)
     n = np.zeros(n_lines)
+    nx = ny = cx = cy = np.full(n_lines, np.nan)
     for _ in range(passes):
         w = keep.astype(float)
         n = np.bincount(lab, w, n_lines)
@@ -158,10 +161,12 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
         sxy = np.bincount(lab, w * dx * dy, n_lines)
         theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)          # direction of the major axis
         nx, ny = -np.sin(theta), np.cos(theta)
-        lines = np.stack([nx, ny, -(nx * cx + ny * cy)], axis=1)
         d = dx * nx[lab] + dy * ny[lab]
         rms = np.sqrt(np.bincount(lab, w * d * d, n_lines) / nn)
         keep = np.abs(d) <= 3.0 * rms[lab] + 0.05
+    # The last pass's lines (columns filled in place: np.stack costs more than the sums).
+    lines = np.empty((n_lines, 3))
+    lines[:, 0], lines[:, 1], lines[:, 2] = nx, ny, -(nx * cx + ny * cy)
     along = (p[:, 0] * -lines[lab, 1] + p[:, 1] * lines[lab, 0])
     hi = np.full(n_lines, -np.inf)
     lo = np.full(n_lines, np.inf)
@@ -199,7 +204,7 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     ln /= np.hypot(ln[:, 0], ln[:, 1])[:, None]
     w = np.sqrt(count * extent ** 2)
     line_set = np.arange(n) // 4
-    v = np.stack([K @ svd(ln[k:k + 4] * (w[k:k + 4] / w[k:k + 4].max())[:, None])[2][-1]
+    v = np.array([K @ svd(ln[k:k + 4] * (w[k:k + 4] / w[k:k + 4].max())[:, None])[2][-1]
                   for k in range(0, n, 4)])[line_set]  # vanishing points, ideal px (hom.)
     cnt, cx, cy, sxx, sxy, syy = grouped_scatter(points, labels, n)
     finite = np.abs(v[:, 2]) > 1e-12 * np.hypot(v[:, 0], v[:, 1])
@@ -213,4 +218,6 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     c = np.where(finite, -(nx * v[:, 0] + ny * v[:, 1]) / vz, -(nx * cx + ny * cy))
     d = points[:, 0] * nx[labels] + points[:, 1] * ny[labels] + c[labels]
     rms = np.sqrt(np.bincount(labels, d * d, n) / cnt)
-    return np.stack([nx, ny, c], axis=1), rms
+    out = np.empty((n, 3))
+    out[:, 0], out[:, 1], out[:, 2] = nx, ny, c
+    return out, rms

@@ -204,13 +204,13 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
         s_lo = s_coarse[np.maximum(first - 1, 0)]
         s_hi = s_coarse[np.minimum(last + 1, nc - 1)]
         len_px = np.hypot(*(cpx[k12, last] - cpx[k12, first]).T)
-    n_side = np.where(any_vis, np.clip((len_px / 1.5).astype(int), 4, 24), 0)
+    # np.minimum/np.maximum rather than np.clip here and below: the same values, without
+    # np.clip's dispatch (a tracked frame is mostly such per-call costs).
+    n_side = np.where(any_vis, np.minimum(np.maximum((len_px / 1.5).astype(int), 4), 24), 0)
     side = np.repeat(k12, n_side)
     P = len(side)
-    empty = SideEdges(np.zeros((0, 2)), np.zeros(0, int), np.zeros(0), np.zeros(12, int),
-                      np.zeros(12, int))
     if P == 0:
-        return empty
+        return _no_edges(np.zeros(12, int))
     start = np.cumsum(n_side) - n_side
     frac = (np.arange(P) - start[side]) / np.maximum(n_side[side] - 1, 1)
     s = s_lo[side] + frac * (s_hi - s_lo)[side]
@@ -224,14 +224,15 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     dy = fy * (nrm_c[:, 1] - bc[:, 1] / bz * nrm_c[:, 2]) / bz
     scale = np.maximum(np.hypot(dx, dy), 1e-9)
     hi_px = max(float(capture_px), 2.5)
-    reach_in = np.clip(r_in[side] * scale, 2.5, hi_px) / scale
-    reach_out = np.clip(r_out[side] * scale, 2.5, hi_px) / scale
+    reach_in = np.minimum(np.maximum(r_in[side] * scale, 2.5), hi_px) / scale
+    reach_out = np.minimum(np.maximum(r_out[side] * scale, 2.5), hi_px) / scale
     # The profile's two ends, imaged; a line in the plane images to a line, so the samples
     # are spread evenly between the ends in ideal pixels (then distorted for the lookup).
     ec = np.concatenate([bc - reach_in[:, None] * nrm_c, bc + reach_out[:, None] * nrm_c])
     ez = ec[:, 2]
     front &= (ez[:P] > 1e-3) & (ez[P:] > 1e-3)
-    ends = camera.normalized_to_ideal(ec[:, :2] / np.where(np.tile(front, 2), ez, 1.0)[:, None])
+    ez_safe = np.where(np.concatenate([front, front]), ez, 1.0)
+    ends = camera.normalized_to_ideal(ec[:, :2] / ez_safe[:, None])
     e_in, span = ends[:P], ends[P:] - ends[:P]
     map_x = e_in[:, :1] + _U * span[:, :1]                                  # (P, n)
     map_y = e_in[:, 1:] + _U * span[:, 1:]
@@ -244,8 +245,7 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     inside = front & np.isfinite(vals).all(axis=1)
     in_view = np.bincount(side[inside], minlength=12)
     if not inside.any():
-        empty.in_view = in_view
-        return empty
+        return _no_edges(in_view)
     sel = np.flatnonzero(inside)
     # Profiles signed so that the H's side is the bright one.
     pv = vals[sel] if polarity == 'light' else -vals[sel]
@@ -256,7 +256,9 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     k = np.argmax(gs[:, 1:-1], axis=1) + 1
     rr = np.arange(len(sel))
     g1 = gs[rr, k]
-    m_in, m_out = pv[:, :3].mean(axis=1), pv[:, -3:].mean(axis=1)
+    # Means of three written out (float32, the same sums as mean's).
+    m_in = (pv[:, 0] + pv[:, 1] + pv[:, 2]) / 3
+    m_out = (pv[:, -3] + pv[:, -2] + pv[:, -1]) / 3
     step = m_in - m_out
     good = (step >= min_contrast) & (g1 > 0) & (-gs.min(axis=1) < 0.5 * g1)
     # The edge: where the profile crosses halfway between the two sides' levels, searched in
@@ -272,12 +274,19 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     lg = level[good]
     rr = rr[:len(i)]
     v0, v1 = vg[rr, i], vg[rr, i + 1]
-    pos = (i + np.clip((v0 - lg) / np.maximum(v0 - v1, 1e-9), 0.0, 1.0)) / (_N_PROFILE - 1)
+    pos = (i + np.minimum(np.maximum((v0 - lg) / np.maximum(v0 - v1, 1e-9), 0.0), 1.0)) \
+        / (_N_PROFILE - 1)
     # The edge point, on the profile's line in ideal pixels.
     gi = sel[good]
     edge = e_in[gi] + pos[:, None] * span[gi]
     sides = side[gi]
     return SideEdges(edge, sides, step[good], in_view, np.bincount(sides, minlength=12))
+
+
+def _no_edges(in_view: np.ndarray) -> SideEdges:
+    """Return the measurement of no edge, ``in_view`` profiles per side in view."""
+    return SideEdges(np.zeros((0, 2)), np.zeros(0, int), np.zeros(0), in_view,
+                     np.zeros(12, int))
 
 
 _U = np.linspace(0.0, 1.0, _N_PROFILE)[None, :]
