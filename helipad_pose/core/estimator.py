@@ -17,12 +17,11 @@ import time
 import numpy as np
 
 from .camera import Camera
-from .detection import (Candidate, DetectorConfig, find_candidates, grid_to_corners, Rejection,
-                        StageTimes)
+from .detection import Candidate, DetectorConfig, find_candidates, Rejection, StageTimes
 from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
-from .marker import HMarker
+from .marker import HMarker, OUTLINE_GRID_POINTS
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
 
@@ -245,7 +244,7 @@ class Estimator:
         return Detection(
             position=est.translation, rotation=est.rotation,
             quaternion=quaternion_from_matrix(est.rotation),
-            corners=grid_to_corners(grid_px), grid=grid_px.copy(),
+            corners=grid_px.reshape(16, 2)[OUTLINE_GRID_POINTS], grid=grid_px.copy(),
             reprojection_rms=est.reprojection_rms, covariance=est.covariance,
             method=est.method, polarity=cand.polarity, cross_ratios=cand.cross_ratios,
             orthogonality_defect_deg=est.orthogonality_defect_deg, span_px=span,

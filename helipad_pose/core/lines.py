@@ -85,7 +85,7 @@ def grid_from_lines(lines_a: np.ndarray, lines_b: np.ndarray) -> np.ndarray:
     hx = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     hy = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     w = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    if np.any(np.abs(w) <= 1e-12 * np.maximum(np.hypot(hx, hy), 1e-300)):
+    if (np.abs(w) <= 1e-12 * np.maximum(np.hypot(hx, hy), 1e-300)).any():
         raise DegenerateGeometryError('an A line is parallel to a B line: no intersection')
     out = np.empty(hx.shape + (2,))   # filled in place: np.stack costs more than the divisions
     np.divide(hx, w, out=out[..., 0])
@@ -104,7 +104,7 @@ def normalise_lines(lines: np.ndarray) -> np.ndarray:
     """Return the lines scaled to unit normals (a² + b² = 1)."""
     lines = np.asarray(lines, dtype=float)
     n = np.sqrt(np.einsum('ij,ij->i', lines[:, :2], lines[:, :2]))[:, None]
-    if np.any(n < 1e-300):
+    if (n < 1e-300).any():
         raise DegenerateGeometryError('a line has a zero normal')
     return lines / n
 

@@ -33,6 +33,11 @@ OUTLINE_GRID_INDEX: tuple[tuple[int, int], ...] = (
     (0, 3), (0, 2), (1, 2), (1, 1), (0, 1), (0, 0),
 )
 
+#: The same corners as indices into the 16 grid points in row order (``grid.reshape(16, -1)``):
+#: one fancy index picks them all.
+OUTLINE_GRID_POINTS: np.ndarray = np.array([4 * i + j for i, j in OUTLINE_GRID_INDEX])
+OUTLINE_GRID_POINTS.setflags(write=False)
+
 #: Whether each outline corner is convex (True) or a re-entrant corner of the cross arm (False).
 OUTLINE_CONVEX: tuple[bool, ...] = tuple(
     not (i in (1, 2) and j in (1, 2)) for i, j in OUTLINE_GRID_INDEX)

@@ -52,4 +52,4 @@ def inv(a: np.ndarray) -> np.ndarray | None:
     """Return the inverse of a square matrix (LU), or None when it is singular."""
     import cv2
     det, out = cv2.invert(np.asarray(a, dtype=np.float64), flags=cv2.DECOMP_LU)
-    return out if det != 0 and np.all(np.isfinite(out)) else None
+    return out if det != 0 and np.isfinite(out).all() else None

@@ -36,7 +36,7 @@ import cv2
 import numpy as np
 
 from .camera import Camera
-from .detection import Candidate, find_candidates, grid_to_corners, Rejection
+from .detection import Candidate, find_candidates, Rejection
 from .detection.checks import grid_cross_ratios, grid_weights
 from .detection.edges import median
 from .detection.lines import ideal_lines_to_normalized, SIDE_TO_LINE
@@ -44,7 +44,7 @@ from .errors import DegenerateGeometryError
 from .frames import exp_so3, log_so3
 from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
                     vanishing_point_lsq)
-from .marker import HMarker
+from .marker import HMarker, OUTLINE_GRID_POINTS
 from .pose import refine_pose
 from .pose.model import orthogonality_defect_deg
 
@@ -174,9 +174,9 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     m = 3.0
     k12 = np.arange(12)
     cc = corners @ Rt + translation
-    if np.all(cc[:, 2] > 1e-3):
+    if cc[:, 2].min() > 1e-3:
         cpx = camera.normalized_to_pixels(cc[:, :2] / cc[:, 2:3])
-        whole = bool(np.all((cpx >= m) & (cpx <= (w - 1 - m, h - 1 - m))))
+        whole = bool(((cpx >= m) & (cpx <= (w - 1 - m, h - 1 - m))).all())
     else:
         whole = False
     if whole:
@@ -207,7 +207,7 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     # np.minimum/np.maximum rather than np.clip here and below: the same values, without
     # np.clip's dispatch (a tracked frame is mostly such per-call costs).
     n_side = np.where(any_vis, np.minimum(np.maximum((len_px / 1.5).astype(int), 4), 24), 0)
-    side = np.repeat(k12, n_side)
+    side = k12.repeat(n_side)
     P = len(side)
     if P == 0:
         return _no_edges(np.zeros(12, int))
@@ -246,14 +246,19 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     in_view = np.bincount(side[inside], minlength=12)
     if not inside.any():
         return _no_edges(in_view)
-    sel = np.flatnonzero(inside)
-    # Profiles signed so that the H's side is the bright one.
-    pv = vals[sel] if polarity == 'light' else -vals[sel]
+    # Profiles signed so that the H's side is the bright one (all in view: no copy to select).
+    if inside.all():
+        sel, pv = np.arange(P), vals
+    else:
+        sel = np.flatnonzero(inside)
+        pv = vals[sel]
+    if polarity != 'light':
+        pv = -pv
     # Brightness drop from inside to outside (positive at the H's edge), lightly smoothed.
     g = pv[:, :-1] - pv[:, 1:]
     gs = g.copy()
     gs[:, 1:-1] = 0.25 * g[:, :-2] + 0.5 * g[:, 1:-1] + 0.25 * g[:, 2:]
-    k = np.argmax(gs[:, 1:-1], axis=1) + 1
+    k = gs[:, 1:-1].argmax(axis=1) + 1
     rr = np.arange(len(sel))
     g1 = gs[rr, k]
     # Means of three written out (float32, the same sums as mean's).
@@ -269,7 +274,7 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     # (samples j and j + 1 both within 3.5 of the peak's middle k + 0.5: |j - k| <= 2).
     cross = above[:, :-1] & ~above[:, 1:] & (np.abs(_J[None, :] - k[:, None]) <= 2)
     good &= cross.any(axis=1)
-    i = np.argmax(cross, axis=1)[good]
+    i = cross.argmax(axis=1)[good]
     vg = pv[good]
     lg = level[good]
     rr = rr[:len(i)]
@@ -317,6 +322,8 @@ class TrackedCandidate:
     measured: np.ndarray
     partial: bool
     span_px: float
+    #: (16, 2) the candidate's grid points, raw pixels.
+    grid_px: np.ndarray = field(default_factory=lambda: np.zeros((16, 2)))
 
 
 def _predicted_lines(marker: HMarker, rotation: np.ndarray, translation: np.ndarray,
@@ -388,11 +395,12 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     weights = grid_weights(rms[:4], rms[4:], measured[:4], measured[4:], corners_only=not partial)
     # Cross ratios only from a whole grid (partial: NaN, some lines are only predicted).
     cr = grid_cross_ratios(grid, rms[:4], rms[4:]) if not partial else (np.nan, np.nan)
-    corners_px = camera.normalized_to_pixels(grid_to_corners(grid))
+    # The grid in raw pixels once (the outline corners are 12 of its points).
+    grid_px = camera.normalized_to_pixels(grid.reshape(16, 2))
     cand = Candidate(lines_a, lines_b, grid, weights, polarity, contrast,
                      float(edges.found[visible].sum() / edges.in_view[visible].sum()), cr,
-                     corners_px, lines_a, lines_b)
-    return TrackedCandidate(cand, measured, partial, span)
+                     grid_px[OUTLINE_GRID_POINTS], lines_a, lines_b)
+    return TrackedCandidate(cand, measured, partial, span, grid_px)
 
 
 # The tracker ----------------------------------------------------------------------------------
@@ -554,11 +562,11 @@ def _fits_frame(camera: Camera, marker: HMarker, R: np.ndarray, t: np.ndarray,
                 shape: tuple[int, int], margin_px: float = 2.0) -> bool:
     """Tell whether the whole outline of the H, at this pose, lies inside the image."""
     pc = marker.corners @ R.T + t
-    if np.any(pc[:, 2] <= 1e-6):
+    if pc[:, 2].min() <= 1e-6:
         return False
-    px = camera.project(pc)
+    px = camera.normalized_to_pixels(pc[:, :2] / pc[:, 2:3])      # camera.project, z > 0
     h, w = shape
-    return bool(np.all((px >= margin_px) & (px <= (w - 1 - margin_px, h - 1 - margin_px))))
+    return bool(((px >= margin_px) & (px <= (w - 1 - margin_px, h - 1 - margin_px))).all())
 
 
 def _same_pose(det, R: np.ndarray, t: np.ndarray, marker: HMarker) -> bool:
@@ -619,12 +627,12 @@ def _track_once(estimator, gray, rotation, translation, polarity, cfg):
                 '(wrong or lost association)')
     est.orthogonality_defect_deg = _defect_deg(cand, tc.measured)
     Xc = marker.grid_points @ est.rotation.T + est.translation
-    if np.any(Xc[:, 2] <= 1e-6):
+    if Xc[:, 2].min() <= 1e-6:
         return 'tracking: part of the H behind the camera'
     if tc.partial:
         grid_px = cam.project(Xc).reshape(4, 4, 2)
     else:
-        grid_px = cam.normalized_to_pixels(cand.grid.reshape(16, 2)).reshape(4, 4, 2)
+        grid_px = tc.grid_px.reshape(4, 4, 2)
     if not tc.partial:
         # The refined fit passed the estimator's check; the configured method gives the pose
         # (``paper``: its estimator on the candidate's lines, see TrackedCandidate).
@@ -660,7 +668,7 @@ def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> flo
     """
     X = marker.grid_points
     a = X @ R0.T + t0
-    if np.any(a[:, 2] <= 1e-6):
+    if a[:, 2].min() <= 1e-6:
         return np.inf
     pa = camera.normalized_to_ideal(a[:, :2] / a[:, 2:3])
     h, w = shape

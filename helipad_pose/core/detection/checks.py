@@ -52,10 +52,13 @@ def log_cross_ratio_allowance(rows: np.ndarray | list[np.ndarray], noise_px: flo
 
 def _cross_ratios(rows: np.ndarray) -> np.ndarray:
     """Cross ratios of (R, 4, 2) point rows, as :func:`~helipad_pose.core.marker.cross_ratio`."""
-    def dist(i: int, j: int) -> np.ndarray:
-        dd = rows[:, j] - rows[:, i]
-        return np.sqrt(np.einsum('ri,ri->r', dd, dd))
-    return dist(0, 1) * dist(2, 3) / (dist(0, 2) * dist(1, 3))
+    # The four distances |01|, |23|, |02|, |13| of every row in one pass.
+    dd = rows[:, _CR_TO] - rows[:, _CR_FROM]
+    d01, d23, d02, d13 = np.sqrt(np.einsum('rki,rki->kr', dd, dd))
+    return d01 * d23 / (d02 * d13)
+
+
+_CR_FROM, _CR_TO = np.array([0, 2, 0, 1]), np.array([1, 3, 2, 3])
 
 
 def edge_bias_px(width_px: float, cfg: DetectorConfig) -> float:

@@ -58,7 +58,7 @@ def check_grid(grid: np.ndarray) -> np.ndarray:
     g = np.asarray(grid, dtype=float)
     if g.shape != (4, 4, 2):
         raise DegenerateGeometryError(f'expected a (4, 4, 2) grid of points, got {g.shape}')
-    if not np.all(np.isfinite(g)):
+    if not np.isfinite(g).all():
         raise DegenerateGeometryError('grid points contain NaN or inf')
     return g
 
@@ -98,8 +98,11 @@ def jacobian_from_camera_points(Xc: np.ndarray, t: np.ndarray, focal) -> np.ndar
     iz = 1.0 / Xc[:, 2:3]
     uv = Xc[:, :2] * iz
     RX = Xc - t
-    F = np.concatenate([np.ones((n, 1)), uv, RX,
-                        (uv[:, :, None] * RX[:, None, :2]).reshape(n, 4)], axis=1)
+    F = np.empty((n, 10))
+    F[:, 0] = 1.0
+    F[:, 1:3] = uv
+    F[:, 3:6] = RX
+    F[:, 6:10] = (uv[:, :, None] * RX[:, None, :2]).reshape(n, 4)
     J = (F @ _JACOBIAN_BASIS).reshape(n, 2, 6)
     J *= (iz * np.asarray(focal, dtype=float))[:, :, None]
     return J.reshape(2 * n, 6)

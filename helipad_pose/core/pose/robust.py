@@ -74,7 +74,7 @@ def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations, abandon_above=n
         r2 = res.reshape(-1, 2)
         dist = np.sqrt(np.einsum('ij,ij->i', r2, r2))
         w_pt = w_prior[0::2] * np.minimum(1.0, huber_px / np.maximum(dist, 1e-300))
-        w = np.repeat(w_pt, 2)
+        w = w_pt.repeat(2)
         J = jacobian_from_camera_points(Xc, t, fvec)
         JtW = J.T * w
         A = JtW @ J
@@ -263,10 +263,11 @@ def refine_pose(grid: np.ndarray, marker: HMarker, rotation: np.ndarray,
     fvec = np.asarray(focal, dtype=float)
     R, t, res, w, it, _ = _refine(np.asarray(rotation, dtype=float),
                                   np.asarray(translation, dtype=float), X, m, fvec,
-                                  np.repeat(w_pts[used], 2), huber_px, max_iterations)
+                                  w_pts[used].repeat(2), huber_px, max_iterations)
     if not (R[:, 2] @ t < 0 and t[2] > 0):
         raise DegenerateGeometryError('the marker is seen from behind')
     R = _orthonormal(R)
     cov = covariance(jacobian_px(R, t, X, fvec), res, w, sigma_floor_px)
-    rms = float(np.sqrt(np.mean(res.reshape(-1, 2) ** 2) * 2))
+    # The RMS per point of np.mean over the (n, 2) residuals: the same sum, without np.mean.
+    rms = math.sqrt(float((res * res).sum()) / res.size * 2)
     return PoseEstimate(R, t, cov, rms, 'robust', 0.0, R.copy(), res, it)
