@@ -58,7 +58,7 @@ def exp_so3(rotvec: np.ndarray) -> np.ndarray:
     """Rotation matrix of a rotation vector (axis × angle, radians), Rodrigues' formula."""
     # Scalar arithmetic: the pose fits call this every iteration, where a handful of float
     # operations beat a chain of small-array calls.
-    x, y, z = (float(v) for v in np.asarray(rotvec, dtype=float).reshape(3))
+    x, y, z = np.asarray(rotvec, dtype=float).reshape(3).tolist()
     theta2 = x * x + y * y + z * z
     if theta2 < 1e-16:
         a, b = 1.0, 0.5

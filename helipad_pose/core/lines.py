@@ -126,6 +126,7 @@ def vanishing_point_lsq(lines: np.ndarray) -> np.ndarray:
 
 
 def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, passes: int = 2,
+                       scatter: tuple[np.ndarray, ...] | None = None,
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Fit total-least-squares lines through labelled points, all lines at once (closed form).
 
@@ -137,6 +138,8 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
         points: (N, 2) points (any planar units, e.g. ideal pixels).
         labels: (N,) line index of each point, 0 .. n_lines - 1.
         n_lines: number of lines.
+        scatter: optionally :func:`grouped_scatter` of all the points (the first pass's sums,
+            when the caller has them already).
 
     Returns:
         (lines (n_lines, 3) with a² + b² = 1, RMS point-line distance (n_lines,), points kept
@@ -149,16 +152,22 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
     rms = np.full(n_lines, np.inf)
     n = np.zeros(n_lines)
     nx = ny = cx = cy = np.full(n_lines, np.nan)
-    for _ in range(passes):
+    for k in range(passes):
         w = keep.astype(float)
-        n = np.bincount(lab, w, n_lines)
-        nn = np.maximum(n, 1.0)
-        cx = np.bincount(lab, w * p[:, 0], n_lines) / nn
-        cy = np.bincount(lab, w * p[:, 1], n_lines) / nn
-        dx, dy = p[:, 0] - cx[lab], p[:, 1] - cy[lab]
-        sxx = np.bincount(lab, w * dx * dx, n_lines)
-        syy = np.bincount(lab, w * dy * dy, n_lines)
-        sxy = np.bincount(lab, w * dx * dy, n_lines)
+        if k == 0 and scatter is not None:
+            # All points kept (w = 1): the very sums of grouped_scatter.
+            n, cx, cy, sxx, sxy, syy = scatter
+            nn = np.maximum(n, 1.0)
+            dx, dy = p[:, 0] - cx[lab], p[:, 1] - cy[lab]
+        else:
+            n = np.bincount(lab, w, n_lines)
+            nn = np.maximum(n, 1.0)
+            cx = np.bincount(lab, w * p[:, 0], n_lines) / nn
+            cy = np.bincount(lab, w * p[:, 1], n_lines) / nn
+            dx, dy = p[:, 0] - cx[lab], p[:, 1] - cy[lab]
+            sxx = np.bincount(lab, w * dx * dx, n_lines)
+            syy = np.bincount(lab, w * dy * dy, n_lines)
+            sxy = np.bincount(lab, w * dx * dy, n_lines)
         theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)          # direction of the major axis
         nx, ny = -np.sin(theta), np.cos(theta)
         d = dx * nx[lab] + dy * ny[lab]
@@ -179,6 +188,7 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
 
 def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: np.ndarray,
                                 count: np.ndarray, extent: np.ndarray, K: np.ndarray,
+                                scatter: tuple[np.ndarray, ...] | None = None,
                                 ) -> tuple[np.ndarray, np.ndarray]:
     """Re-fit the lines of each set of four through their common vanishing point (closed form).
 
@@ -195,6 +205,7 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
         lines: (n, 3) the free fits (ideal pixels), n = 4 or 8; count/extent: their points
             and extent.
         K: the camera matrix.
+        scatter: optionally :func:`grouped_scatter` of the points (when the caller has it).
 
     Returns:
         ((n, 3) concurrent lines, a² + b² = 1, ideal pixels; (n,) RMS point-line distances).
@@ -206,7 +217,8 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     line_set = np.arange(n) // 4
     v = np.array([K @ svd(ln[k:k + 4] * (w[k:k + 4] / w[k:k + 4].max())[:, None])[2][-1]
                   for k in range(0, n, 4)])[line_set]  # vanishing points, ideal px (hom.)
-    cnt, cx, cy, sxx, sxy, syy = grouped_scatter(points, labels, n)
+    cnt, cx, cy, sxx, sxy, syy = grouped_scatter(points, labels, n) if scatter is None \
+        else scatter
     finite = np.abs(v[:, 2]) > 1e-12 * np.hypot(v[:, 0], v[:, 1])
     vz = np.where(finite, v[:, 2], 1.0)
     # Scatter about the point: S_c + N (c - v)(c - v)ᵀ; at infinity all along its direction.

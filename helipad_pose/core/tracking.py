@@ -43,7 +43,7 @@ from .detection.lines import ideal_lines_to_normalized, SIDE_TO_LINE
 from .errors import DegenerateGeometryError
 from .frames import exp_so3, log_so3
 from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
-                    vanishing_point_lsq)
+                    grouped_scatter, vanishing_point_lsq)
 from .marker import HMarker, OUTLINE_GRID_POINTS
 from .pose import refine_pose
 from .pose.model import orthogonality_defect_deg
@@ -166,13 +166,12 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     ``min_contrast`` and no change of the opposite sign half as steep in the profile (which
     would mean another edge within reach).
     """
-    corners, seg, normal, r_in, r_out = _outline_geometry(marker)
+    corners, seg = _outline_geometry(marker)[:2]
     K = camera.K
     fx, fy = K[0, 0], K[1, 1]
     h, w = gray.shape
     Rt = rotation.T
     m = 3.0
-    k12 = np.arange(12)
     cc = corners @ Rt + translation
     if cc[:, 2].min() > 1e-3:
         cpx = camera.normalized_to_pixels(cc[:, :2] / cc[:, 2:3])
@@ -203,20 +202,22 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
         last = nc - 1 - np.argmax(vis[:, ::-1], axis=1)
         s_lo = s_coarse[np.maximum(first - 1, 0)]
         s_hi = s_coarse[np.minimum(last + 1, nc - 1)]
+        k12 = np.arange(12)
         len_px = np.hypot(*(cpx[k12, last] - cpx[k12, first]).T)
     # np.minimum/np.maximum rather than np.clip here and below: the same values, without
     # np.clip's dispatch (a tracked frame is mostly such per-call costs).
     n_side = np.where(any_vis, np.minimum(np.maximum((len_px / 1.5).astype(int), 4), 24), 0)
-    side = k12.repeat(n_side)
+    if whole:
+        # Profile counts change little from frame to frame: their layout is cached.
+        side, base, nrm_m, rin_s, rout_s = _whole_layout(marker, n_side.tobytes())
+    else:
+        side, base, nrm_m, rin_s, rout_s = _profile_layout(marker, n_side, s_lo, s_hi)
     P = len(side)
     if P == 0:
         return _no_edges(np.zeros(12, int))
-    start = np.cumsum(n_side) - n_side
-    frac = (np.arange(P) - start[side]) / np.maximum(n_side[side] - 1, 1)
-    s = s_lo[side] + frac * (s_hi - s_lo)[side]
     # Profiles in the camera frame: base point + offset along the imaged normal.
-    bc = (corners[side] + s[:, None] * seg[side]) @ Rt + translation      # (P, 3)
-    nrm_c = normal[side] @ Rt                                               # (P, 3)
+    bc = base @ Rt + translation                                            # (P, 3)
+    nrm_c = nrm_m @ Rt                                                      # (P, 3)
     front = bc[:, 2] > 1e-3
     bz = np.where(front, bc[:, 2], 1.0)
     # Local scale (ideal px per metre along the normal) bounds the reach in pixels.
@@ -224,8 +225,8 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     dy = fy * (nrm_c[:, 1] - bc[:, 1] / bz * nrm_c[:, 2]) / bz
     scale = np.maximum(np.hypot(dx, dy), 1e-9)
     hi_px = max(float(capture_px), 2.5)
-    reach_in = np.minimum(np.maximum(r_in[side] * scale, 2.5), hi_px) / scale
-    reach_out = np.minimum(np.maximum(r_out[side] * scale, 2.5), hi_px) / scale
+    reach_in = np.minimum(np.maximum(rin_s * scale, 2.5), hi_px) / scale
+    reach_out = np.minimum(np.maximum(rout_s * scale, 2.5), hi_px) / scale
     # The profile's two ends, imaged; a line in the plane images to a line, so the samples
     # are spread evenly between the ends in ideal pixels (then distorted for the lookup).
     ec = np.concatenate([bc - reach_in[:, None] * nrm_c, bc + reach_out[:, None] * nrm_c])
@@ -286,6 +287,31 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     edge = e_in[gi] + pos[:, None] * span[gi]
     sides = side[gi]
     return SideEdges(edge, sides, step[good], in_view, np.bincount(sides, minlength=12))
+
+
+def _profile_layout(marker: HMarker, n_side: np.ndarray, s_lo: np.ndarray, s_hi: np.ndarray,
+                    ) -> tuple[np.ndarray, ...]:
+    """Return the profiles' sides, base points and normals (marker frame) and their reaches.
+
+    ``n_side`` profiles spread evenly over the stretch ``s_lo`` .. ``s_hi`` (fractions of its
+    length) of each side.
+    """
+    corners, seg, normal, r_in, r_out = _outline_geometry(marker)
+    side = np.arange(12).repeat(n_side)
+    P = len(side)
+    start = np.cumsum(n_side) - n_side
+    frac = (np.arange(P) - start[side]) / np.maximum(n_side[side] - 1, 1)
+    s = s_lo[side] + frac * (s_hi - s_lo)[side]
+    return side, corners[side] + s[:, None] * seg[side], normal[side], r_in[side], r_out[side]
+
+
+@lru_cache(maxsize=32)
+def _whole_layout(marker: HMarker, n_side: bytes) -> tuple[np.ndarray, ...]:
+    """:func:`_profile_layout` over the full length of every side (read-only arrays)."""
+    out = _profile_layout(marker, np.frombuffer(n_side, dtype=int), _S_LO, _S_HI)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def _no_edges(in_view: np.ndarray) -> SideEdges:
@@ -360,7 +386,9 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     keep = visible[edges.side]
     pts = edges.points[keep]
     lab = SIDE_TO_LINE[edges.side[keep]]
-    fitted, rms, count, extent = fit_labelled_lines(pts, lab, 8)
+    # Per-line sums of all the points, shared by the free fits and the concurrent ones.
+    scatter = grouped_scatter(pts, lab, 8)
+    fitted, rms, count, extent = fit_labelled_lines(pts, lab, 8, scatter=scatter)
     measured = (count >= 5) & (extent >= cfg.min_line_extent_px)
     if measured[:4].sum() < 2 or measured[4:].sum() < 2:
         return (f'tracking: too few lines in view to fix the pose '
@@ -376,14 +404,14 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
         lines[:4], lines[4:] = _predicted_lines(marker, rotation, translation)
     if measured.all():
         # Both sets in view: each set's lines through its vanishing point.
-        fitted, rms = fit_through_vanishing_point(pts, lab, fitted, count, extent, K)
+        fitted, rms = fit_through_vanishing_point(pts, lab, fitted, count, extent, K, scatter)
     for k0 in (0, 4) if not measured.all() else ():
         if measured[k0:k0 + 4].all():
             # A whole set in view: its lines through one vanishing point.
             in_set = (lab >= k0) & (lab < k0 + 4)
             fitted[k0:k0 + 4], rms[k0:k0 + 4] = fit_through_vanishing_point(
                 pts[in_set], lab[in_set] - k0, fitted[k0:k0 + 4], count[k0:k0 + 4],
-                extent[k0:k0 + 4], K)
+                extent[k0:k0 + 4], K, tuple(x[k0:k0 + 4] for x in scatter))
     lines[measured] = ideal_lines_to_normalized(fitted[measured], K)
     lines_a, lines_b = lines[:4], lines[4:]
     try:
