@@ -80,7 +80,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     """Rotation vector (radians) of a rotation matrix; the inverse of :func:`exp_so3`."""
     q = quaternion_from_matrix(R)
     v, w = np.array(q[:3]), q[3]
-    s = np.linalg.norm(v)
+    s = math.sqrt(float(v.dot(v)))          # np.linalg.norm's own sum, without its wrapper
     if s < 1e-12:
         return 2.0 * v / max(w, 1e-12)
     return 2.0 * np.arctan2(s, w) * v / s

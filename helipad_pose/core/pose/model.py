@@ -127,7 +127,7 @@ def covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
                sigma_floor_px: float) -> np.ndarray:
     """First-order covariance σ² (Jᵀ W J)⁻¹, σ² from the residuals with a floor (pixels²)."""
     dof = max(int(np.count_nonzero(weights)) - 6, 1)
-    sigma2 = max(float(np.sum(weights * residuals ** 2)) / dof, sigma_floor_px ** 2)
+    sigma2 = max(float((weights * residuals ** 2).sum()) / dof, sigma_floor_px ** 2)
     JtJ = J.T @ (J * weights[:, None])
     JtJ_inv = inv(JtJ)
     if JtJ_inv is None:

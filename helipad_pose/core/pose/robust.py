@@ -78,7 +78,7 @@ def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations, abandon_above=n
         J = jacobian_from_camera_points(Xc, t, fvec)
         JtW = J.T * w
         A = JtW @ J
-        A.flat[::7] += 1e-12
+        A.ravel()[::7] += 1e-12            # the diagonal (A is contiguous: a view)
         step = solve(A, -(JtW @ res))
         if step is None:
             raise DegenerateGeometryError('pose refinement is singular')
