@@ -243,7 +243,8 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     # One lookup for all profiles; a profile leaving the image reads NaN and is not in view.
     vals = cv2.remap(gray, map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    inside = front & np.isfinite(vals).all(axis=1)
+    # (A sum is NaN exactly when a sample is: the grey levels are finite.)
+    inside = front & np.isfinite(vals.sum(axis=1))
     in_view = np.bincount(side[inside], minlength=12)
     if not inside.any():
         return _no_edges(in_view)
@@ -273,7 +274,7 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     above = pv > level[:, None]                               # the inside's side of the level
     # The last inside-like sample before the first outside-like one within reach of the peak
     # (samples j and j + 1 both within 3.5 of the peak's middle k + 0.5: |j - k| <= 2).
-    cross = above[:, :-1] & ~above[:, 1:] & (np.abs(_J[None, :] - k[:, None]) <= 2)
+    cross = (above[:, :-1] > above[:, 1:]) & _NEAR_PEAK[k]
     good &= cross.any(axis=1)
     i = cross.argmax(axis=1)[good]
     vg = pv[good]
@@ -321,7 +322,8 @@ def _no_edges(in_view: np.ndarray) -> SideEdges:
 
 
 _U = np.linspace(0.0, 1.0, _N_PROFILE)[None, :]
-_J = np.arange(_N_PROFILE - 1)
+#: Per gradient peak k: the samples j with |j - k| <= 2.
+_NEAR_PEAK = np.abs(np.arange(_N_PROFILE - 1)[None, :] - np.arange(_N_PROFILE)[:, None]) <= 2
 _NEXT12 = (np.arange(12) + 1) % 12
 _ALL_SIDES = np.ones(12, bool)
 _S_LO, _S_HI = np.full(12, 0.08), np.full(12, 0.92)
@@ -383,7 +385,10 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
         return (f'tracking: predicted side {worst} shows its edge on {support.min():.0%} of '
                 f'its profiles (wrong or lost association)')
     # Edge points of the sides in view, labelled by their marker line (0-3: A, 4-7: B).
-    keep = visible[edges.side]
+    if visible.all():
+        keep = slice(None)
+    else:
+        keep = visible[edges.side]
     pts = edges.points[keep]
     lab = SIDE_TO_LINE[edges.side[keep]]
     # Per-line sums of all the points, shared by the free fits and the concurrent ones.
@@ -700,12 +705,12 @@ def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> flo
         return np.inf
     pa = camera.normalized_to_ideal(a[:, :2] / a[:, 2:3])
     h, w = shape
-    vis = (pa[:, 0] >= 0) & (pa[:, 0] < w) & (pa[:, 1] >= 0) & (pa[:, 1] < h)
-    if not vis.any():
-        vis[:] = True
+    vis = ((pa >= 0) & (pa < (w, h))).all(axis=1)
+    if vis.all() or not vis.any():
+        Xv, pav = X, pa
+    else:
+        Xv, pav = X[vis], pa[vis]
     out = np.inf
-    Xv = X[vis]
-    pav = pa[vis]
     for R in (R1, R1 * _FLIP_XY):       # the turned answer: X (-1, -1, 1) = R diag(-1, -1, 1) X
         b = Xv @ R.T + t1
         if b[:, 2].min() <= 1e-6:
