@@ -215,7 +215,9 @@ def fit_through_vanishing_point(points: np.ndarray, labels: np.ndarray, lines: n
     ln /= np.hypot(ln[:, 0], ln[:, 1])[:, None]
     w = np.sqrt(count * extent ** 2)
     line_set = np.arange(n) // 4
-    v = np.array([K @ svd(ln[k:k + 4] * (w[k:k + 4] / w[k:k + 4].max())[:, None])[2][-1]
+    wr = w.reshape(-1, 4)                   # each set's weights relative to its largest
+    wl = ln * (wr / wr.max(axis=1, keepdims=True)).reshape(n)[:, None]
+    v = np.array([K @ svd(wl[k:k + 4])[2][-1]
                   for k in range(0, n, 4)])[line_set]  # vanishing points, ideal px (hom.)
     cnt, cx, cy, sxx, sxy, syy = grouped_scatter(points, labels, n) if scatter is None \
         else scatter

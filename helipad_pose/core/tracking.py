@@ -385,7 +385,8 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
         return (f'tracking: predicted side {worst} shows its edge on {support.min():.0%} of '
                 f'its profiles (wrong or lost association)')
     # Edge points of the sides in view, labelled by their marker line (0-3: A, 4-7: B).
-    if visible.all():
+    all_visible = bool(visible.all())
+    if all_visible:
         keep = slice(None)
     else:
         keep = visible[edges.side]
@@ -398,19 +399,20 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     if measured[:4].sum() < 2 or measured[4:].sum() < 2:
         return (f'tracking: too few lines in view to fix the pose '
                 f'({" ".join(n for n, m in zip(LINE_NAMES, measured) if m) or "none"})')
-    pu = pts[measured[lab]]
+    all_measured = bool(measured.all())
+    pu = pts if all_measured else pts[measured[lab]]
     span = float((pu.max(axis=0) - pu.min(axis=0)).max())
     contrast = median(edges.steps[keep])
     K = camera.K
-    partial = not (measured.all() and visible.all())
+    partial = not (all_measured and all_visible)
     # Lines not measured (partial view) stay as predicted and carry no weight.
     lines = np.empty((8, 3))
     if partial:
         lines[:4], lines[4:] = _predicted_lines(marker, rotation, translation)
-    if measured.all():
+    if all_measured:
         # Both sets in view: each set's lines through its vanishing point.
         fitted, rms = fit_through_vanishing_point(pts, lab, fitted, count, extent, K, scatter)
-    for k0 in (0, 4) if not measured.all() else ():
+    for k0 in (0, 4) if not all_measured else ():
         if measured[k0:k0 + 4].all():
             # A whole set in view: its lines through one vanishing point.
             in_set = (lab >= k0) & (lab < k0 + 4)
