@@ -346,7 +346,10 @@ class Camera:
 
     def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) normalized coordinates -> (N, 2) pixels of the raw (distorted) image."""
-        return self.normalized_to_ideal(self.distort(xy))
+        if self._distorted:
+            return self.normalized_to_ideal(self.distort(xy))
+        # Without distortion straight through (distort would return a copy).
+        return self.normalized_to_ideal(np.asarray(xy, dtype=float).reshape(-1, 2))
 
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """(N, 2) raw-image pixels -> (N, 2) undistorted normalized coordinates."""

@@ -109,16 +109,18 @@ def normalise_lines(lines: np.ndarray) -> np.ndarray:
     return lines / n
 
 
-def vanishing_point_lsq(lines: np.ndarray) -> np.ndarray:
+def vanishing_point_lsq(lines: np.ndarray, normalised: bool = False) -> np.ndarray:
     """Homogeneous least-squares vanishing point of a set of lines (unit 3-vector).
 
     The null vector of the stacked (normalised) lines: it stays well defined when the image lines
     are parallel (the vanishing point at infinity, third component 0).
 
+    ``normalised``: the lines come from :func:`normalise_lines` already.
+
     Raises:
         DegenerateGeometryError: when the lines coincide (the point is not determined).
     """
-    L = normalise_lines(lines)
+    L = lines if normalised else normalise_lines(lines)
     _, s, vt = svd(L)
     if s[1] < 1e-9 * s[0]:
         raise DegenerateGeometryError('the lines of a set coincide: no vanishing point')

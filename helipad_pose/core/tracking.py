@@ -43,7 +43,7 @@ from .detection.lines import ideal_lines_to_normalized, SIDE_TO_LINE
 from .errors import DegenerateGeometryError
 from .frames import exp_so3, log_so3
 from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
-                    grouped_scatter, vanishing_point_lsq)
+                    grouped_scatter, normalise_lines, vanishing_point_lsq)
 from .marker import HMarker, OUTLINE_GRID_POINTS
 from .pose import refine_pose
 from .pose.model import orthogonality_defect_deg
@@ -267,7 +267,7 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     m_in = (pv[:, 0] + pv[:, 1] + pv[:, 2]) / 3
     m_out = (pv[:, -3] + pv[:, -2] + pv[:, -1]) / 3
     step = m_in - m_out
-    good = (step >= min_contrast) & (g1 > 0) & (-gs.min(axis=1) < 0.5 * g1)
+    good = (step >= min_contrast) & (g1 > 0) & (gs.min(axis=1) > -0.5 * g1)
     # The edge: where the profile crosses halfway between the two sides' levels, searched in
     # the steepest stretch around the gradient peak (sub-pixel by linear interpolation).
     level = 0.5 * (m_in + m_out)
@@ -419,7 +419,10 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
             fitted[k0:k0 + 4], rms[k0:k0 + 4] = fit_through_vanishing_point(
                 pts[in_set], lab[in_set] - k0, fitted[k0:k0 + 4], count[k0:k0 + 4],
                 extent[k0:k0 + 4], K, tuple(x[k0:k0 + 4] for x in scatter))
-    lines[measured] = ideal_lines_to_normalized(fitted[measured], K)
+    if all_measured:
+        lines = ideal_lines_to_normalized(fitted, K)
+    else:
+        lines[measured] = ideal_lines_to_normalized(fitted[measured], K)
     lines_a, lines_b = lines[:4], lines[4:]
     try:
         grid = grid_from_lines(lines_a, lines_b)
@@ -688,9 +691,12 @@ def _track_once(estimator, gray, rotation, translation, polarity, cfg):
 
 def _defect_deg(cand: Candidate, measured: np.ndarray) -> float:
     """Orthogonality defect (degrees) of the vanishing directions of the measured lines."""
+    # Both sets' lines normalised in one pass (row by row, as vanishing_point_lsq would).
+    n_a = int(measured[:4].sum())
     try:
-        va = vanishing_point_lsq(cand.lines_a[measured[:4]])
-        vb = vanishing_point_lsq(cand.lines_b[measured[4:]])
+        L = normalise_lines(np.concatenate([cand.lines_a, cand.lines_b])[measured])
+        va = vanishing_point_lsq(L[:n_a], normalised=True)
+        vb = vanishing_point_lsq(L[n_a:], normalised=True)
     except DegenerateGeometryError:
         return float('nan')
     return orthogonality_defect_deg(va, vb)

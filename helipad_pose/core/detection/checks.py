@@ -101,7 +101,8 @@ def grid_weights(rms_a: np.ndarray, rms_b: np.ndarray, measured_a: np.ndarray | 
         weights *= measured_b[None, :]
     if corners_only:
         weights[1:3, 0] = weights[1:3, 3] = 0.0
-    return weights / weights[weights > 0].mean()
+    used = weights[weights > 0]
+    return weights / (used.sum() / used.size)          # their mean (np.mean's own sum)
 
 
 def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: DetectorConfig,

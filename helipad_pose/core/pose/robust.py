@@ -91,7 +91,9 @@ def _refine(R, t, X, m, fvec, w_prior, huber_px, max_iterations, abandon_above=n
         if w @ (res_new * res_new) > (w @ (res * res)) * (1 + 1e-12):
             break
         R, t, res, Xc = R_new, t_new, res_new, Xc_new
-        if np.abs(J @ step).max() < _CONVERGED_PX:
+        # (The last step, before any abandon test could apply, ends the loop anyway.)
+        if (it == max_iterations and it < _ABANDON_AFTER) \
+                or np.abs(J @ step).max() < _CONVERGED_PX:
             break
         if it >= _ABANDON_AFTER and w @ (res * res) > abandon_above:
             return R, t, res, w, it, np.inf
