@@ -41,6 +41,12 @@ from pymavlink import mavutil  # noqa: E402
 #: pymavlink's rule for a stream it has not seen: accepted if at most one minute behind ours
 #: (signing timestamps count 10 µs).
 NEW_STREAM_SLACK = 6000 * 1000
+#: What a connected UDP socket's receive reports after an ICMP error came back for a datagram
+#: it sent (port unreachable: the autopilot is not up yet; host or network administratively
+#: prohibited or unknown: a firewall, a lost route). Nothing was received and the socket still
+#: works; a new one would have a new source port, which PX4 does not answer.
+ICMP_ERRORS = frozenset({errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH,
+                         errno.EHOSTDOWN, errno.ENONET, errno.ENOPROTOOPT})
 
 
 def _check_signature(mav: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
@@ -94,7 +100,7 @@ class DatagramLink(mavutil.mavudp):
             except BlockingIOError:
                 return None
             except OSError as err:
-                if err.errno == errno.ECONNREFUSED:
+                if err.errno in ICMP_ERRORS:
                     return None
                 raise
             for msg in self.mav.parse_buffer(data) or []:
@@ -152,9 +158,9 @@ class PeerUdpClient(DatagramLink):
     def __init__(self, address: str, source_system: int, source_component: int) -> None:
         super().__init__(address, False, source_system, source_component)
         host, port = self.destination_addr
-        self.destination_addr = (socket.gethostbyname(host), port)
-        self.resolved_destination_addr = self.destination_addr[0]
         try:
+            self.destination_addr = (socket.gethostbyname(host), port)
+            self.resolved_destination_addr = self.destination_addr[0]
             self.port.connect(self.destination_addr)
         except OSError:
             self.port.close()
