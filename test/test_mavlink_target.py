@@ -264,6 +264,43 @@ def test_vehicle_state_after_a_link_stall(stall_s):
     assert all(answered), f'{answered.count(False)} of {len(answered)} queries unanswered'
 
 
+@pytest.mark.parametrize('stall_s, drain_s', [(1.5, 0.005), (1.5, 0.015), (4.0, 0.0005),
+                                              (4.0, 0.01), (10.0, 0.005), (10.0, 0.015)])
+def test_vehicle_state_while_a_backlog_drains_in_order(stall_s, drain_s):
+    """A link's backlog delivered in order gives no state of an earlier moment.
+
+    The link stalls, then delivers what it held in order, ``drain_s`` apart where the
+    autopilot sent them 20 ms apart (a slow radio emptying its buffer): while the backlog
+    arrives, the state of an earlier moment must not be given for an image (a clock offset
+    taken from the late samples did, by up to the stall's length: 0.7-9.8 s of autopilot time
+    in these cases). Measured: within 0.13 s (the end of a backlog, under ON_TIME_S late, can
+    stay in the fit), answered again within 8 s of its end.
+    """
+    rng = np.random.default_rng(11)
+    vs = VehicleState()
+    hz, stall = 50.0, (8.0, 8.0 + stall_s)
+    events = []
+    for k in range(int((stall[1] + 4.0 * stall_s + 12.0) * hz)):
+        wall = k / hz
+        receipt = wall + rng.uniform(0.001, 0.020)
+        if wall >= stall[0]:       # held back from stall[0], then drained in order
+            receipt = max(receipt, stall[1] + drain_s * (wall - stall[0]) * hz)
+        events.append((receipt, 30.0 + wall))
+    drained = max(r for r, b in events if r > b - 30.0 + 0.020)   # the last held back
+    query, answered_after = 0.0, []
+    for receipt, boot in events:       # in order of arrival, as the link delivers them
+        while query <= receipt:        # the images of 20 Hz, 30 ms old when the pose comes
+            s = vs.at(1000.0 + query - 0.03)
+            if s is not None:          # the vehicle moves 1 m a second of its boot clock
+                assert s.position_ned[0] == pytest.approx(query - 0.03 + 30.0, abs=0.15), query
+            if query > drained + 8.0:
+                answered_after.append(s is not None)
+            query += 0.05
+        vs.add_local_position(int(boot * 1000), boot, 0.0, -10.0, 1000.0 + receipt)
+        vs.add_attitude_quaternion(int(boot * 1000), [1.0, 0.0, 0.0, 0.0], 1000.0 + receipt)
+    assert answered_after and all(answered_after), answered_after.count(False)
+
+
 BAD_SAMPLES = [
     ('add_attitude_quaternion', ([math.nan, 0.0, 0.0, 1.0],)),
     ('add_attitude_quaternion', ([0.0, 0.0, 0.0, 0.0],)),

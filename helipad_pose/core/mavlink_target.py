@@ -102,6 +102,12 @@ CLOCK_JUMP_S = 1.0
 #: it says. A burst of held-back samples drains sooner and is followed by samples on time:
 #: restarting the fit from the burst's delayed samples cost seconds of vehicle state.
 CLOCK_JUMP_CONFIRM_S = 0.5
+#: ... and only if over those seconds the samples arrived at least this fraction of the clock
+#: fit's pace: a backlog drains faster (a 57600-baud radio emptying its buffer: about half).
+JUMP_PACE = 0.8
+#: After a step forward, samples are on time again when they arrive within this (seconds) of
+#: the clock fit from before it.
+ON_TIME_S = 0.1
 #: |LOCAL_POSITION_NED| beyond this (metres) is not a local position.
 MAX_LOCAL_POSITION_M = 1e7
 
@@ -112,15 +118,18 @@ class VehicleState:
     The autopilot stamps them with its boot time, whose clock need not tick at our rate (PX4's
     SIH simulator ran at 0.88x wall time). Our clock is fitted as a line of it, ``ours = offset
     + rate * boot``, over the last ``clock_window_s``: the samples are binned by boot time, the
-    least-delayed one of each bin (the lower envelope of receipt − boot) is kept, and a
-    least-squares line through them is refined once against its own residuals. With less than
-    ``min_rate_span_s`` of history the rate is taken as 1. Queries map an image time to boot
-    time through the fit, interpolate position linearly and attitude by slerp, and reach at most
-    ``max_extrapolation_s`` (autopilot seconds) past the newest sample.
+    least-delayed one of each bin (the lower envelope of receipt − boot) is kept, and the line
+    is the edge of their lower convex hull that is the clock (see ``_supporting_rate``), so
+    samples a link held back change nothing and a query while they arrive is not answered.
+    With less than ``min_rate_span_s`` of history the rate is taken as 1. Queries map an image
+    time to boot time through the fit, interpolate position linearly and attitude by slerp,
+    and reach at most ``max_extrapolation_s`` (autopilot seconds) past the newest sample.
 
     When our clock jumps (``CLOCK_JUMP_S``), the clock history before the jump is forgotten:
     at once for a step back, after ``CLOCK_JUMP_CONFIRM_S`` for a step forward (samples that
-    the link held back and delivers in a burst look the same at first, and are no jump).
+    the link held back and delivers in a burst look the same at first, and are no jump). While
+    a step forward is judged, no query is answered. Known limit: a backlog that drains at
+    ``JUMP_PACE`` or more of the autopilot's pace is taken for a jump of our clock.
 
     Every sample must be finite (and a quaternion of unit length): an ``add_*`` call raises
     ``ValueError`` for one that is not, and stores nothing.
@@ -148,8 +157,9 @@ class VehicleState:
         self._clock: deque[tuple[float, float]] = deque()  # (boot, receipt), seconds
         self._fit: ClockFit | None = None
         self._fit_stale = True
-        # A step forward not yet judged: (our clock fit before it, receipt of its first sample).
-        self._ahead: tuple[ClockFit, float] | None = None
+        # A step forward not yet judged: (our clock fit before it, receipt and boot time of its
+        # first sample).
+        self._ahead: tuple[ClockFit, float, float] | None = None
 
     # Samples --------------------------------------------------------------------------------
 
@@ -215,16 +225,20 @@ class VehicleState:
         if not self._clock:
             return
         if self._ahead is not None:
-            before, since = self._ahead
+            before, since, since_boot = self._ahead
             late = receipt_s - (before.offset_s + before.rate * t)
-            if late > CLOCK_JUMP_S:
-                if receipt_s - since > CLOCK_JUMP_CONFIRM_S:
+            if late > ON_TIME_S:
+                # Samples arriving faster than the autopilot takes them are a backlog draining,
+                # however long it lasts; after a jump of our clock they come at its rate.
+                paced = receipt_s - since >= JUMP_PACE * before.rate * (t - since_boot)
+                if late > CLOCK_JUMP_S and receipt_s - since > CLOCK_JUMP_CONFIRM_S and paced:
                     # Ahead all along: our clock went forward at the step.
                     self._clock = deque(c for c in self._clock if c[1] >= since)
                     self._ahead = None
                 return
             # On time again: the step was samples held back, not a jump (or our clock has
-            # since gone back behind the old fit, a jump after all).
+            # since gone back behind the old fit, a jump after all). Not before: the last
+            # second of a backlog would fill the clock window with samples late by up to it.
             self._ahead = None
             if late < -CLOCK_JUMP_S:
                 self._clock.clear()
@@ -238,7 +252,7 @@ class VehicleState:
         elif step > allowed:
             before = _fit_clock(self._clock, self.min_rate_span_s) or \
                 ClockFit(last_receipt - last_boot, 1.0)
-            self._ahead = (before, receipt_s)
+            self._ahead = (before, receipt_s, t)
 
     # Clock ----------------------------------------------------------------------------------
 
@@ -260,7 +274,10 @@ class VehicleState:
         """Return the vehicle's state at ``time_s`` (our clock), or None if not known then."""
         with self._lock:
             fit = self._clock_fit()
-            if fit is None or not self._pos or not self._att or not math.isfinite(time_s):
+            # While a step forward is judged, the newest samples are late (a backlog) or our
+            # clock jumped: either way the fit does not say which moment an image shows.
+            if (fit is None or self._ahead is not None or not self._pos or not self._att
+                    or not math.isfinite(time_s)):
                 return None
             t = fit.to_boot(time_s)
             p = self._interp(self._pos, t, lambda a, b, s: a + s * (b - a))
@@ -284,7 +301,14 @@ class VehicleState:
 
 
 def _fit_clock(samples: deque, min_rate_span_s: float, bin_s: float = 0.25) -> ClockFit | None:
-    """Fit ``receipt = offset + rate * boot`` to the least-delayed samples (lower envelope)."""
+    """Fit ``receipt = offset + rate * boot`` under every sample (the least-delayed ones).
+
+    The line is an edge of the lower convex hull of each bin's least-delayed sample, the one
+    of the clock (``_supporting_rate``): samples a link held back and delivers in a burst move
+    neither rate nor offset, so a query while they arrive maps to the boot time its image was
+    taken at, past the newest sample, and is not answered rather than answered with an
+    earlier moment's state.
+    """
     if not samples:
         return None
     data = np.array(samples)
@@ -292,21 +316,54 @@ def _fit_clock(samples: deque, min_rate_span_s: float, bin_s: float = 0.25) -> C
     # Work relative to the newest sample: receipts are ~1.7e9 s, boot times small.
     b0, r0 = boot.max(), receipt.max()
     x, y = boot - b0, receipt - r0
-    bins = np.floor(x / bin_s).astype(int)
-    span = x.max() - x.min()
+    keep = _lowest_per_bin(np.floor(x / bin_s).astype(int), y - x)
+    xk, yk = x[keep], y[keep]
     rate = 1.0
-    if span >= min_rate_span_s:
-        for _ in range(2):   # pick each bin's least-delayed sample under the current line, refit
-            keep = _lowest_per_bin(bins, y - rate * x)
-            rate, _ = np.polyfit(x[keep], y[keep], 1)
-        if not (RATE_LIMITS[0] <= rate <= RATE_LIMITS[1]):
+    if xk.max() - xk.min() >= min_rate_span_s:
+        rate = _supporting_rate(xk, yk, max(2, int(min_rate_span_s / bin_s)))
+        if rate is None:
             return None
-    keep = _lowest_per_bin(bins, y - rate * x)
-    # The offset from the least-delayed samples of the last second: the line is anchored where
-    # the queries are (recent), so a small rate error moves them little.
-    recent = keep[x[keep] >= -1.0]
-    offset = float(np.min(y[recent] - rate * x[recent]))
+    offset = float(np.min(y - rate * x))
     return ClockFit(offset_s=float(r0 + offset - rate * b0), rate=float(rate))
+
+
+#: How far above a candidate clock line (seconds) a bin's least-delayed sample still counts
+#: as on it: the jitter of the smallest delay within a bin.
+SUPPORT_TOL_S = 0.02
+
+
+def _supporting_rate(x: np.ndarray, y: np.ndarray, min_support: int) -> float | None:
+    """Return the slope of the clock's edge of the lower hull of (x, y), None if none is one.
+
+    Candidates: hull edges whose slope is a clock (``RATE_LIMITS``) and that at least
+    ``min_support`` points lie on (within ``SUPPORT_TOL_S``). The best supported is taken,
+    unless a well-supported edge is steeper by more than ``1 / JUMP_PACE``: a backlog drains
+    slower in our clock than the autopilot's clock ticks, so of two straight runs of samples
+    the steeper is the clock.
+    """
+    hull: list[tuple[float, float]] = []
+    for px, py in sorted(zip(x.tolist(), y.tolist())):
+        while len(hull) >= 2:
+            (ax, ay), (bx, by) = hull[-2], hull[-1]
+            if (bx - ax) * (py - ay) - (by - ay) * (px - ax) > 0.0:
+                break               # a left turn: b stays on the lower hull
+            hull.pop()
+        hull.append((px, py))
+    candidates = []                 # (support, slope)
+    for (ax, ay), (bx, by) in zip(hull, hull[1:]):
+        slope = (by - ay) / (bx - ax)
+        if RATE_LIMITS[0] <= slope <= RATE_LIMITS[1]:
+            on = int(np.count_nonzero(y - (ay + slope * (x - ax)) <= SUPPORT_TOL_S))
+            if on >= min_support:
+                candidates.append((on, slope))
+    if not candidates:
+        return None
+    best = max(candidates)
+    while True:
+        steeper = [c for c in candidates if c[1] * JUMP_PACE > best[1]]
+        if not steeper:
+            return best[1]
+        best = max(steeper)
 
 
 def _lowest_per_bin(bins: np.ndarray, residual: np.ndarray) -> np.ndarray:
