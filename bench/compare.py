@@ -401,11 +401,17 @@ def accuracy(n: int, seed0: int = 500) -> list[dict]:
     return rows
 
 
-def replay_throughput(runs: int = 3) -> list[dict]:
+#: Warm replays of each bag whose median is reported (after a first one, reported apart).
+REPLAY_RUNS = 3
+
+
+def replay_throughput(runs: int = REPLAY_RUNS) -> list[dict]:
     """Replay each bundled bag ``runs`` + 1 times in this process, reporting the median.
 
     The first run is reported apart: it also pays the imports and rosbags' type store.
     """
+    if runs < 1:
+        raise ValueError(f'runs must be at least 1, not {runs}')
     from helipad_pose.tools.replay import load_params_file, replay_offline
     import tempfile
     out = []
@@ -533,7 +539,8 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
                   'vertical - the final approach.', '']
     if replay:
         lines += ['## Replay throughput', '',
-                  '`helipad-pose replay` in one process, median of 3 runs after a first one '
+                  f'`helipad-pose replay` in one process, median of {REPLAY_RUNS} runs after '
+                  'a first one '
                   '(which also pays the imports and the type store of rosbags, reported '
                   'apart).', '',
                   '| bag | frames | seconds | frames/s | first run frames/s |',
