@@ -71,9 +71,12 @@ def test_compressed_image_matches_rclpy():
 
 def test_other_encapsulations_go_to_rclpy():
     raw = serialize_message(_image(4, 4, 'mono8', 4))
-    # Cut short: the lengths run past the end, and rclpy's deserialiser says so.
-    with pytest.raises(Exception, match='deserializ'):
+    # Cut short: the lengths run past the end; refused without rclpy's deserialiser (which
+    # refuses it too).
+    with pytest.raises(ValueError, match='cut short'):
         read_image(raw[:30])
+    with pytest.raises(Exception, match='deserializ'):
+        deserialize_message(raw[:30], Image)
     # Not plain CDR (a made-up encapsulation id): handed to rclpy, which refuses it too.
     with pytest.raises(Exception):
         read_image(b'\x00\x42' + raw[2:])

@@ -13,8 +13,8 @@ The format is plain CDR (XCDR1), what Fast DDS and Cyclone DDS send for ROS 2 me
 4-byte encapsulation header (``00 01`` little endian, ``00 00`` big endian), then the fields in
 order, each primitive aligned to its size counted from the byte after that header; a string is
 a uint32 length (its terminating NUL included) and the bytes; a sequence is a uint32 count and
-the elements. Any other encapsulation, or lengths that run past the end, go to rclpy's own
-deserialiser, which reads the message or says why it cannot.
+the elements. Lengths that run past the end are refused (``ValueError``); any other
+encapsulation goes to rclpy's own deserialiser, which reads the message or says why it cannot.
 """
 
 from __future__ import annotations
@@ -111,7 +111,9 @@ def read_image(raw: bytes | memoryview, compressed: bool = False) -> Any:
         message as rclpy deserialises it.
 
     Raises:
-        Exception: whatever rclpy's deserialiser raises for data that is not such a message.
+        ValueError: plain CDR whose lengths run past the end.
+        Exception: whatever rclpy's deserialiser raises for other data that is not such a
+            message.
     """
     r = _Reader(raw)
     if r.order is not None:
@@ -122,6 +124,11 @@ def read_image(raw: bytes | memoryview, compressed: bool = False) -> Any:
             height, width, encoding = r.uint32(), r.uint32(), r.string()
             is_bigendian, step = r.uint8(), r.uint32()
             return RawImage(header, height, width, encoding, is_bigendian, step, r.octets())
-        except (_Truncated, UnicodeDecodeError):
+        except _Truncated:
+            # rclpy would refuse it too, and its C deserialiser prints to the console each
+            # time, past the node's throttled warning: a stream of such messages floods it.
+            raise ValueError('image message cut short: its lengths run past the end (not '
+                             'deserializable)') from None
+        except UnicodeDecodeError:
             pass
     return deserialize_message(bytes(raw), CompressedImage if compressed else Image)
