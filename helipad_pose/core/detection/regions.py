@@ -85,6 +85,8 @@ def prepare_search(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None
         # full-resolution pixels 2i .. 2i+1, centre 2i + 0.5, as outlines are mapped back. A
         # trailing odd row or column is left out.
         h, w = search.shape[0] // 2, search.shape[1] // 2
+        if min(h, w) < 8:
+            return None      # a sliver of a frame (e.g. 8 x 8000) halved below any H
         level = work.get(f'level{scale:.0f}', (h, w))
         search = cv2.resize(search[:2 * h, :2 * w], (w, h), dst=level,
                             interpolation=cv2.INTER_AREA)
