@@ -165,14 +165,15 @@ def test_motion_blur_cross_ratio_allowance_follows_the_edge_width():
 def test_retrace_is_decided_at_the_traced_scale():
     """Check that the retrace is decided at the scale the outline was traced at.
 
-    A 100 px H in a 1280x720 frame is traced on the halved image at 50 px: it is retraced (at
-    full resolution), though its full-resolution extent is over retrace_below_px.
+    A 100 px H in a 1280x720 frame traced on the halved image at 50 px (frames over 1000 px
+    halved once) is retraced (at full resolution), though its full-resolution extent is over
+    retrace_below_px.
     """
     cam = Camera.from_fov(1280, 720, 60.0)
     R, t = look_at_pose(3.0 * cam.fx / 100, 20.0, 30.0)
     r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=2), seed=4)
     gray = to_gray(r.image)
-    cfg = DetectorConfig()
+    cfg = DetectorConfig(max_trace_px=1000)
     region = _region_at(gray, cfg, r.corners.mean(axis=0))
     assert region.scale == 2.0
     assert region.traced_span_px < cfg.retrace_below_px < region.span_px
@@ -190,7 +191,7 @@ def test_a_self_intersecting_trace_is_retraced_not_dropped():
     R, t = look_at_pose(3.0 * cam.fx / 50, 20.0, 30.0)
     r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=2), seed=1)
     gray = to_gray(r.image)
-    cfg = DetectorConfig()
+    cfg = DetectorConfig(max_trace_px=1000)       # traced at full resolution
     region = _region_at(gray, cfg, r.corners.mean(axis=0))
     assert _looks_like_h(region.points, cfg) is True
     # Two outline points swapped: the trace crosses itself and OpenCV's convexityDefects

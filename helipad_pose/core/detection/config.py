@@ -19,10 +19,18 @@ class DetectorConfig:
         polarity: ``auto``, ``light`` (bright H on a darker pad, ICAO) or ``dark`` (dark H).
         min_size_px: smallest H outline extent considered, pixels.
         max_trace_px: frames larger than this (longer side, pixels) are traced on a half-size
-            copy (repeatedly); the edges are still measured at full resolution.
+            copy (repeatedly); the edges are still measured at full resolution. The wide
+            pass looks for the H's that trace well coarsely (640x480 frames are traced at
+            320x240, 1280x720 at 320x180, 1920x1080 at 480x270: about half the time of a
+            full-resolution trace, and fewer outlines of clutter to test); when it finds
+            none, the fine pass traces small H's at up to ``small_max_trace_px`` and
+            retraces the outlines small at their traced scale.
         window_fraction: local-mean window as a fraction of the smaller traced image side.
         threshold_offset: grey levels above/below the local mean that count as H (raised on
             busy ground to 1.5 × the fine-scale noise).
+        clutter_trace_px: the fine-scale noise is measured on the frame at the size it would
+            be traced at with this ``max_trace_px``, halved: over the same ground whatever
+            the scale the regions are traced at.
         min_contrast: smallest H-to-background step at the edges, grey levels.
         min_compactness: smallest perimeter² / area of a traced outline (an H's is about 60,
             above 40 even at 65° tilt; a square's 16, a 5:1 bar's 29): clutter is dropped
@@ -32,8 +40,9 @@ class DetectorConfig:
             by a white sheet or a pad around them (thin strokes that do not stand out).
         small_max_px: regions of the fine pass larger than this are left to the wide pass.
         small_max_trace_px: the fine pass traces areas up to this size (longer side, pixels)
-            at full resolution, larger ones on half-size copies like the wide pass: a 24 px H
-            in a halved 1280×720 frame is traced at 12 px, with strokes of 1.5 px, and lost.
+            at full resolution, larger ones on half-size copies (never coarser than the wide
+            pass): a 24 px H in a halved 1280×720 frame is traced at 12 px, with strokes of
+            1.5 px, and lost.
             It doubles the time of a 1280×720 frame without an H (measured: 15 -> 30 ms);
             1920×1080 frames stay halved (31 -> 76 ms at full resolution).
 
@@ -70,9 +79,10 @@ class DetectorConfig:
 
     polarity: str = 'auto'
     min_size_px: float = 16.0
-    max_trace_px: int = 1000
+    max_trace_px: int = 600
     window_fraction: float = 0.25
     threshold_offset: float = 6.0
+    clutter_trace_px: int = 1000
     min_contrast: float = 12.0
     min_compactness: float = 30.0
     small_window_px: float = 41.0
@@ -103,7 +113,7 @@ class DetectorConfig:
             raise ValueError('window_fraction must be in (0, 1]')
         if not 0 < self.min_solidity < self.max_solidity <= 1:
             raise ValueError('need 0 < min_solidity < max_solidity <= 1')
-        if (min(self.max_trace_px, self.small_max_trace_px) < 64 or self.refine_iterations < 1
-                or self.max_candidates < 1):
-            raise ValueError('max_trace_px and small_max_trace_px >= 64, refine_iterations >= 1 '
-                             'and max_candidates >= 1 are required')
+        if (min(self.max_trace_px, self.small_max_trace_px, self.clutter_trace_px) < 64
+                or self.refine_iterations < 1 or self.max_candidates < 1):
+            raise ValueError('max_trace_px, small_max_trace_px and clutter_trace_px >= 64, '
+                             'refine_iterations >= 1 and max_candidates >= 1 are required')

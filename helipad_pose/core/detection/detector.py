@@ -13,7 +13,7 @@ from .checks import check_candidate
 from .config import DetectorConfig
 from .edges import blur_width, edge_points
 from .lines import lines_from_edges
-from .regions import find_regions, prepare_search, Roi
+from .regions import find_regions, prepare_search, Roi, trace_scale
 from .results import Candidate, MarkerLines, Region, Rejection, StageTimes
 from .shape import grid_to_corners, h_outlines
 from ..camera import Camera
@@ -108,11 +108,12 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
             break
         if fine:
             with times.stage('regions'):
-                # Small H's at full resolution where the frame allows: halved, a 24 px H is
-                # traced at 12 px with strokes of 1.5 px.
-                if search is not None and search.scale > 1 and max(
-                        search.roi[2] - search.roi[0],
-                        search.roi[3] - search.roi[1]) <= config.small_max_trace_px:
+                # Small H's at full resolution where the frame allows (halved, a 24 px H is
+                # traced at 12 px with strokes of 1.5 px), and never coarser than the wide
+                # pass traced.
+                if search is not None and search.scale > trace_scale(
+                        max(search.roi[2] - search.roi[0], search.roi[3] - search.roi[1]),
+                        config.small_max_trace_px):
                     search = prepare_search(gray, config, roi, config.small_max_trace_px)
                 small = [r for r in find_regions(gray, config, roi, config.small_window_px,
                                                  search)

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Stage 1, regions: bright and dark regions against a local mean, and their outlines.
 
-No fixed global threshold: the image (or a half-size copy, for large frames) is compared with
+No fixed global threshold: the image (or a copy halved once or more) is compared with
 its local mean over a window that scales with the image, once for bright and once for dark
 regions, and the outer boundaries of the connected regions are traced.
 """
@@ -80,7 +80,7 @@ def prepare_search(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None
     scale = 1.0
     search = gray[y0:y1, x0:x1]
     limit = cfg.max_trace_px if max_trace_px is None else max_trace_px
-    while max(search.shape) > limit:
+    while max(search.shape) > limit:   # as in trace_scale
         # A 2×2 mean (the smoothing below does the rest of the anti-aliasing): pixel i covers
         # full-resolution pixels 2i .. 2i+1, centre 2i + 0.5, as outlines are mapped back. A
         # trailing odd row or column is left out.
@@ -98,9 +98,14 @@ def prepare_search(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None
     # also costs the contour tracer dearly); edges are measured on the unsmoothed image later.
     smooth = cv2.GaussianBlur(search, (5, 5), 1.0, dst=work.get('smooth', (sh, sw)))
     # Raise the offset on busy ground: the H stands far above its local mean, texture does not.
-    # Clutter is measured at small scale, where large uniform areas (a pad) do not count.
-    half = work.get('half', ((sh + 1) // 2, (sw + 1) // 2))
-    np.copyto(half, smooth[::2, ::2])
+    # Clutter is measured at small scale, where large uniform areas (a pad) do not count: on
+    # the window traced at clutter_trace_px and halved (9×9 means of 18 px in frames up to
+    # that size), whatever the scale the regions are traced at (the offset measured on a
+    # 640×480 frame traced at half size was up to 1.8 times that at full size, and lost
+    # H's on cluttered ground).
+    step = max(1, int(2.0 * trace_scale(max(x1 - x0, y1 - y0), cfg.clutter_trace_px) / scale))
+    half = work.get('half', (-(-sh // step), -(-sw // step)))
+    np.copyto(half, smooth[::step, ::step])
     half_mean = cv2.blur(half, (9, 9), dst=work.get('half_mean', half.shape))
     fine = np.abs(half[::3, ::3] - half_mean[::3, ::3]).ravel()
     sigma = 1.4826 * float(np.partition(fine, len(fine) // 2)[len(fine) // 2])
@@ -112,6 +117,18 @@ def prepare_search(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None
     min_grad = max(0.12 * cfg.min_contrast,
                    3.0 * float(np.partition(grid, len(grid) // 2)[len(grid) // 2]))
     return SearchImage(smooth, roi, scale, offset, min_grad, work.generation)
+
+
+def trace_scale(extent_px: int, limit: int) -> float:
+    """Return the scale :func:`prepare_search` traces a window at: full-image pixels per pixel.
+
+    ``extent_px``: the window's longer side, pixels; it is halved while over ``limit``.
+    """
+    scale = 1.0
+    while extent_px > limit:
+        extent_px //= 2
+        scale *= 2.0
+    return scale
 
 
 def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
