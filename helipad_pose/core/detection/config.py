@@ -23,8 +23,9 @@ class DetectorConfig:
             pass looks for the H's that trace well coarsely (640x480 frames are traced at
             320x240, 1280x720 at 320x180, 1920x1080 at 480x270: about half the time of a
             full-resolution trace, and fewer outlines of clutter to test); when it finds
-            none, the fine pass traces small H's at up to ``small_max_trace_px`` and
-            retraces the outlines small at their traced scale.
+            none, the fine pass traces the frame again at up to ``small_max_trace_px``
+            (wide and narrow windows) and retraces the outlines small at their traced
+            scale: frames without an H cost more (about a quarter, measured).
         window_fraction: local-mean window as a fraction of the smaller traced image side.
         threshold_offset: grey levels above/below the local mean that count as H (raised on
             busy ground to 1.5 × the fine-scale noise).

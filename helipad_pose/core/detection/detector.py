@@ -101,8 +101,10 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
     centres: list[np.ndarray] = []
     verdicts: dict[int, bool | None] = {}
     # Coarse to fine: every region as traced first; then, only when that found nothing or
-    # when every H is wanted, retraces (small or self-intersecting traces) and the small
-    # regions a narrow local-mean window brings out (thin strokes on a white sheet).
+    # when every H is wanted, retraces (small or self-intersecting traces), the regions of
+    # the wide window traced finer where the first trace was coarser (an H 3 px from the ring
+    # around it at 65° tilt merges with the ring when halved), and the small regions a narrow
+    # local-mean window brings out (thin strokes on a white sheet).
     for fine in (False, True):
         if fine and found and not exhaustive:
             break
@@ -111,15 +113,24 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
                 # Small H's at full resolution where the frame allows (halved, a 24 px H is
                 # traced at 12 px with strokes of 1.5 px), and never coarser than the wide
                 # pass traced.
+                wide = None
                 if search is not None and search.scale > trace_scale(
                         max(search.roi[2] - search.roi[0], search.roi[3] - search.roi[1]),
                         config.small_max_trace_px):
                     search = prepare_search(gray, config, roi, config.small_max_trace_px)
+                    wide = find_regions(gray, config, roi, search=search)
                 small = [r for r in find_regions(gray, config, roi, config.small_window_px,
                                                  search)
-                         if r.span_px <= config.small_max_px and not _seen(r, regions)]
+                         if r.span_px <= config.small_max_px and not _seen(r, wide or regions)]
+            if wide is None:
+                todo = [(r, True) for r in regions]
+            else:
+                # The finer trace's regions are retraced themselves (the same crops): the
+                # coarse ones need not be.
+                times.regions += len(wide)
+                todo = [(r, f) for r in wide for f in (False, True)]
             times.regions += len(small)
-            todo = [(r, True) for r in regions] + [(r, f) for r in small for f in (False, True)]
+            todo += [(r, f) for r in small for f in (False, True)]
         else:
             todo = [(r, False) for r in regions]
         for region, retrace in todo:
