@@ -58,7 +58,10 @@ class DetectorConfig:
 
     Edges and lines (stage 3):
         min_edge_support: fraction of edge samples per candidate that must find a clean edge.
-        refine_iterations: re-sampling passes around the fitted corners.
+        refine_iterations: re-sampling passes around the fitted corners (at most; they stop
+            when the corners move less than 0.05 px). Outlines traced halved start further
+            off: with three, small far H's (45-65 px) ended less accurate (orientation error
+            p95 3.9 -> 4.0 deg, mean 1.07 -> 1.21 deg beyond 25 m); four give 3.3 and 0.92.
 
     Checks (stage 4):
         cross_ratio_tolerance: allowed relative deviation of the measured cross ratios (widened
@@ -95,7 +98,7 @@ class DetectorConfig:
     outline_fit_px: float = 2.0
     outline_fit_fraction: float = 0.04
     min_edge_support: float = 0.5
-    refine_iterations: int = 3
+    refine_iterations: int = 4
     cross_ratio_tolerance: float = 0.15
     edge_bias_px: float = 0.5
     edge_bias_per_width: float = 0.2
