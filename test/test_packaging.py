@@ -82,13 +82,16 @@ def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
     exe = prefix / 'lib' / 'helipad_pose' / 'helipad_pose_node'
     assert exe.exists()
     site = next((install / 'lib').glob('python3*/site-packages'))
-    # A domain of its own, so a concurrent run's nodes stay apart; within 1-101, where the DDS
-    # ports stay below Linux's ephemeral range.
+    # A domain and topics of its own, so the nodes of a concurrent run on the machine stay
+    # apart (a domain alone can be shared: 1-101, where the DDS ports stay below Linux's
+    # ephemeral range).
     domain = 1 + os.getpid() % 101
+    ns = f'/packaging_{os.getpid()}'
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                PYTHONPATH=f'{site}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
     proc = subprocess.Popen(
-        [str(exe), '--ros-args', '-r', 'image:=/cam/image_raw', '-r', 'camera_info:=/cam/info',
+        [str(exe), '--ros-args', '-r', f'__ns:={ns}', '-r', f'image:={ns}/cam/image_raw',
+         '-r', f'camera_info:={ns}/cam/info',
          '--params-file', str(install / 'share' / 'helipad_pose' / 'config' /
                               'helipad_pose.yaml'),
          '-p', 'vehicle_frame:=vehicle'],
@@ -107,10 +110,10 @@ def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node('packaging_peer', context=ctx)
     try:
-        img_pub = node.create_publisher(Image, '/cam/image_raw', qos_profile_sensor_data)
-        info_pub = node.create_publisher(CameraInfo, '/cam/info', qos_profile_sensor_data)
+        img_pub = node.create_publisher(Image, f'{ns}/cam/image_raw', qos_profile_sensor_data)
+        info_pub = node.create_publisher(CameraInfo, f'{ns}/cam/info', qos_profile_sensor_data)
         poses = []
-        node.create_subscription(PoseStamped, '/landing_pad/pose', poses.append, 10)
+        node.create_subscription(PoseStamped, f'{ns}/landing_pad/pose', poses.append, 10)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         deadline = time.monotonic() + 60
