@@ -21,7 +21,7 @@ from .detection import Candidate, DetectorConfig, find_candidates, Rejection, St
 from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
-from .marker import HMarker, OUTLINE_GRID_POINTS
+from .marker import grid_to_corners, HMarker
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
 
@@ -244,7 +244,7 @@ class Estimator:
         return Detection(
             position=est.translation, rotation=est.rotation,
             quaternion=quaternion_from_matrix(est.rotation),
-            corners=grid_px.reshape(16, 2)[OUTLINE_GRID_POINTS], grid=grid_px.copy(),
+            corners=grid_to_corners(grid_px), grid=grid_px.copy(),
             reprojection_rms=est.reprojection_rms, covariance=est.covariance,
             method=est.method, polarity=cand.polarity, cross_ratios=cand.cross_ratios,
             orthogonality_defect_deg=est.orthogonality_defect_deg, span_px=span,

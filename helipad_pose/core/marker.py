@@ -49,6 +49,14 @@ OUTLINE_SIDE_LINE: tuple[tuple[str, int], ...] = tuple(
     for a, b in zip(OUTLINE_GRID_INDEX, OUTLINE_GRID_INDEX[1:] + OUTLINE_GRID_INDEX[:1]))
 
 
+def grid_to_corners(grid: np.ndarray) -> np.ndarray:
+    """Return the (12, k) outline corners of a (4, 4, k) or (16, k) grid, grid units.
+
+    In :data:`OUTLINE_GRID_INDEX` order; a copy (one index picks all twelve).
+    """
+    return np.asarray(grid).reshape(16, -1)[OUTLINE_GRID_POINTS]
+
+
 def cross_ratio(points: np.ndarray) -> float | np.ndarray:
     """Cross ratio CR(a, b, c, d) = (|ab|·|cd|) / (|ac|·|bd|) of four (nearly) collinear points.
 
@@ -129,7 +137,7 @@ class HMarker:
     @cached_property
     def corners(self) -> np.ndarray:
         """(12, 3) outline corners in :data:`OUTLINE_GRID_INDEX` order, marker frame, metres."""
-        c = np.array([self.grid[i, j] for i, j in OUTLINE_GRID_INDEX])
+        c = grid_to_corners(self.grid)
         c.setflags(write=False)
         return c
 

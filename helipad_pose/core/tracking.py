@@ -44,7 +44,7 @@ from .errors import DegenerateGeometryError
 from .frames import exp_so3, log_so3
 from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
                     grouped_scatter, normalise_lines, vanishing_point_lsq)
-from .marker import HMarker, OUTLINE_GRID_POINTS
+from .marker import grid_to_corners, HMarker
 from .pose import refine_pose
 from .pose.model import orthogonality_defect_deg
 
@@ -437,7 +437,7 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     grid_px = camera.normalized_to_pixels(grid.reshape(16, 2))
     cand = Candidate(lines_a, lines_b, grid, weights, polarity, contrast,
                      float(edges.found[visible].sum() / edges.in_view[visible].sum()), cr,
-                     grid_px[OUTLINE_GRID_POINTS], lines_a, lines_b)
+                     grid_to_corners(grid_px), lines_a, lines_b)
     return TrackedCandidate(cand, measured, partial, span, grid_px)
 
 

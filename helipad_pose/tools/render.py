@@ -22,7 +22,7 @@ import numpy as np
 
 from ..core.camera import Camera
 from ..core.frames import rot_x, rot_z
-from ..core.marker import HMarker, OUTLINE_GRID_INDEX
+from ..core.marker import grid_to_corners, HMarker
 
 
 _SUPERSAMPLE = 8
@@ -338,7 +338,7 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
     Xc = scene.marker.grid_points @ R.T + t
     grid = camera.project(Xc).reshape(4, 4, 2) if np.all(Xc[:, 2] > 0) else \
         np.full((4, 4, 2), np.nan)
-    corners = np.array([grid[i, j] for i, j in OUTLINE_GRID_INDEX])
+    corners = grid_to_corners(grid)
     visible = bool(np.all(np.isfinite(corners)) and np.all(corners >= 0)
                    and np.all(corners[:, 0] <= W - 1) and np.all(corners[:, 1] <= H - 1))
     return Rendered(img, camera, R, t, corners, grid, visible)

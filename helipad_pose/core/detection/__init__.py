@@ -20,7 +20,8 @@ from .config import DetectorConfig
 from .detector import find_candidates, refine_candidate
 from .regions import find_regions
 from .results import Candidate, EdgeSamples, MarkerLines, Region, Rejection, STAGES, StageTimes
-from .shape import grid_to_corners, h_outlines
+from .shape import h_outlines
+from ..marker import grid_to_corners
 
 
 __all__ = ['Candidate', 'DetectorConfig', 'EdgeSamples', 'MarkerLines', 'Region', 'Rejection',

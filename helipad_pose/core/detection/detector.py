@@ -15,9 +15,9 @@ from .edges import blur_width, edge_points
 from .lines import lines_from_edges
 from .regions import find_regions, prepare_search, Roi, trace_scale
 from .results import Candidate, MarkerLines, Region, Rejection, StageTimes
-from .shape import grid_to_corners, h_outlines
+from .shape import h_outlines
 from ..camera import Camera
-from ..marker import HMarker
+from ..marker import grid_to_corners, HMarker
 
 
 def refine_candidate(gray: np.ndarray, camera: Camera, outline: np.ndarray,

@@ -20,7 +20,7 @@ from .config import DetectorConfig
 from .results import Region
 from .. import small_solvers
 from ..camera import Camera
-from ..marker import OUTLINE_CONVEX, OUTLINE_GRID_INDEX
+from ..marker import OUTLINE_CONVEX
 
 
 _PATTERN = ''.join('C' if c else 'X' for c in OUTLINE_CONVEX)
@@ -29,11 +29,6 @@ _PREV12, _NEXT12 = (_IDX12 - 1) % 12, (_IDX12 + 1) % 12
 #: Thresholds of the fine retrace, as fractions of the way from the surroundings' level to the
 #: marking's extreme: the first, then the others while a cut's outline fails at its edges or lines.
 RETRACE_CUTS = (0.35, 0.25, 0.5)
-
-
-def grid_to_corners(grid: np.ndarray) -> np.ndarray:
-    """(12, 2) outline corners from a (4, 4, 2) grid, in :data:`OUTLINE_GRID_INDEX` order."""
-    return np.array([grid[i, j] for i, j in OUTLINE_GRID_INDEX])
 
 
 def _signed_area(p: np.ndarray) -> float:
