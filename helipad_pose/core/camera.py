@@ -378,6 +378,6 @@ class Camera:
             DegenerateGeometryError: if a point is not in front of the camera (z <= 0).
         """
         p = np.asarray(points, dtype=float).reshape(-1, 3)
-        if np.any(p[:, 2] <= 0):
+        if (p[:, 2] <= 0).any():       # the method: np.any's dispatch costs more (hot path)
             raise DegenerateGeometryError('cannot project points at or behind the camera (z <= 0)')
         return self.normalized_to_pixels(p[:, :2] / p[:, 2:3])

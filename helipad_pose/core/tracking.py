@@ -351,7 +351,7 @@ class TrackedCandidate:
     partial: bool
     span_px: float
     #: (16, 2) the candidate's grid points, raw pixels.
-    grid_px: np.ndarray = field(default_factory=lambda: np.zeros((16, 2)))
+    grid_px: np.ndarray
 
 
 def _predicted_lines(marker: HMarker, rotation: np.ndarray, translation: np.ndarray,
@@ -602,7 +602,7 @@ def _fits_frame(camera: Camera, marker: HMarker, R: np.ndarray, t: np.ndarray,
     pc = marker.corners @ R.T + t
     if pc[:, 2].min() <= 1e-6:
         return False
-    px = camera.normalized_to_pixels(pc[:, :2] / pc[:, 2:3])      # camera.project, z > 0
+    px = camera.project(pc)
     h, w = shape
     return bool(((px >= margin_px) & (px <= (w - 1 - margin_px, h - 1 - margin_px))).all())
 
