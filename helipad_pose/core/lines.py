@@ -52,25 +52,34 @@ def fit_line(points: np.ndarray, outlier_passes: int = 2,
     return line, float(np.sqrt(np.mean(d ** 2))), points
 
 
-def grouped_scatter(points: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+def grouped_scatter(points: np.ndarray, labels: np.ndarray, n: int,
+                    weights: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """Return per-group point counts, centroids and scatter sums, in one pass each.
 
     Args:
         points: (N, 2) points.
         labels: (N,) group of each point, 0 .. n-1.
         n: the number of groups.
+        weights: optionally (N,) weight of each point (e.g. 0 for a point left out).
 
     Returns:
-        (count, cx, cy, sxx, sxy, syy), each (n,): sums of the centred products per group
-        (an empty group has count 0 and centroid 0).
+        (count, cx, cy, sxx, sxy, syy), each (n,): weighted sums of the centred products per
+        group (an empty group has count 0 and centroid 0).
     """
-    cnt = np.bincount(labels, minlength=n).astype(float)
+    x, y = points[:, 0], points[:, 1]
+    if weights is None:
+        cnt = np.bincount(labels, minlength=n).astype(float)
+        wx, wy = x, y
+    else:
+        cnt = np.bincount(labels, weights, n)
+        wx, wy = weights * x, weights * y
     safe = np.maximum(cnt, 1.0)
-    cx = np.bincount(labels, points[:, 0], n) / safe
-    cy = np.bincount(labels, points[:, 1], n) / safe
-    dx, dy = points[:, 0] - cx[labels], points[:, 1] - cy[labels]
-    return (cnt, cx, cy, np.bincount(labels, dx * dx, n), np.bincount(labels, dx * dy, n),
-            np.bincount(labels, dy * dy, n))
+    cx = np.bincount(labels, wx, n) / safe
+    cy = np.bincount(labels, wy, n) / safe
+    dx, dy = x - cx[labels], y - cy[labels]
+    wdx, wdy = (dx, dy) if weights is None else (weights * dx, weights * dy)
+    return (cnt, cx, cy, np.bincount(labels, wdx * dx, n), np.bincount(labels, wdx * dy, n),
+            np.bincount(labels, wdy * dy, n))
 
 
 def grid_from_lines(lines_a: np.ndarray, lines_b: np.ndarray) -> np.ndarray:
@@ -156,20 +165,11 @@ def fit_labelled_lines(points: np.ndarray, labels: np.ndarray, n_lines: int, pas
     nx = ny = cx = cy = np.full(n_lines, np.nan)
     for k in range(passes):
         w = keep.astype(float)
-        if k == 0 and scatter is not None:
-            # All points kept (w = 1): the very sums of grouped_scatter.
-            n, cx, cy, sxx, sxy, syy = scatter
-            nn = np.maximum(n, 1.0)
-            dx, dy = p[:, 0] - cx[lab], p[:, 1] - cy[lab]
-        else:
-            n = np.bincount(lab, w, n_lines)
-            nn = np.maximum(n, 1.0)
-            cx = np.bincount(lab, w * p[:, 0], n_lines) / nn
-            cy = np.bincount(lab, w * p[:, 1], n_lines) / nn
-            dx, dy = p[:, 0] - cx[lab], p[:, 1] - cy[lab]
-            sxx = np.bincount(lab, w * dx * dx, n_lines)
-            syy = np.bincount(lab, w * dy * dy, n_lines)
-            sxy = np.bincount(lab, w * dx * dy, n_lines)
+        # The first pass keeps every point (w = 1): the caller's sums, when it has them.
+        n, cx, cy, sxx, sxy, syy = scatter if k == 0 and scatter is not None else \
+            grouped_scatter(p, lab, n_lines, w)
+        nn = np.maximum(n, 1.0)
+        dx, dy = p[:, 0] - cx[lab], p[:, 1] - cy[lab]
         theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)          # direction of the major axis
         nx, ny = -np.sin(theta), np.cos(theta)
         d = dx * nx[lab] + dy * ny[lab]
