@@ -4,6 +4,7 @@
 
 import errno
 import socket
+import time
 
 from helipad_pose.ros import mavlink_link
 from helipad_pose.ros.mavlink_link import open_connection
@@ -47,10 +48,10 @@ def test_udpout_survives_an_icmp_error(code):
             # Still the same socket, and it hears the autopilot.
             heartbeat = link.mav.heartbeat_encode(6, 8, 0, 0, 4).pack(link.mav)
             autopilot.sendto(heartbeat, bridge)
-            for _ in range(1000):
+            deadline = time.monotonic() + 10.0
+            msg = None
+            while msg is None and time.monotonic() < deadline:
                 msg = link.recv_msg()
-                if msg is not None:
-                    break
             assert msg is not None and msg.get_type() == 'HEARTBEAT'
             assert link.port.getsockname() == bridge
         finally:
