@@ -104,6 +104,7 @@ CLOCK_JUMP_S = 1.0
 CLOCK_JUMP_CONFIRM_S = 0.5
 #: ... and only if over those seconds the samples arrived at least this fraction of the clock
 #: fit's pace: a backlog drains faster (a 57600-baud radio emptying its buffer: about half).
+#: The clock fit tells a backlog's run of samples from the clock's by the same pace.
 JUMP_PACE = 0.8
 #: After a step forward, samples are on time again when they arrive within this (seconds) of
 #: the clock fit from before it.
