@@ -181,7 +181,8 @@ def make_runner(name: str, size: str, seed: int = 0, ground: str = 'textured'):
 def detector_on(name: str, size: str, img: np.ndarray):
     """Return a callable running detector ``name`` (detection + pose) on ``img``.
 
-    For helipad_pose it carries its ``estimator`` (per-stage times in ``last_times``).
+    For helipad_pose it carries ``search``, the same call returning its outcome (per-stage
+    times).
     """
     cam = camera_for(size)
     if name == 'helipad_pose':
@@ -189,7 +190,7 @@ def detector_on(name: str, size: str, img: np.ndarray):
 
         def run_h():
             return est.process(img)
-        run_h.estimator = est
+        run_h.search = lambda: est.search(img, exhaustive=False)
         return run_h
     if name == 'helipad_pose_tracking':
         return tracking_on(cam, img)
@@ -231,8 +232,8 @@ def tracking_on(cam: Camera, img: np.ndarray):
 
     def run():
         tracker.start(R0, t0, 0.0, det.polarity)
-        found = tracker.process(est, est.prepare(img), 1 / 30)
-        return found if tracker.last_mode == 'tracked' else None
+        out = tracker.process(est, est.prepare(img), 1 / 30)
+        return out.detection if out.mode == 'tracked' else None
     return run
 
 
@@ -252,13 +253,12 @@ def time_runner(run, repeats: int) -> tuple[float, float, bool]:
 
 def _stage_split(run, repeats: int) -> tuple[dict[str, float], float]:
     """Return the mean ms per detector stage of helipad_pose, and per call, over ``repeats``."""
-    est = run.estimator
     total = StageTimes()
     elapsed = 0.0
     for _ in range(repeats):
-        run()
-        total.add(est.last_times)
-        elapsed += est.last_elapsed_ms
+        out = run.search()
+        total.add(out.times)
+        elapsed += out.elapsed_ms
     return {k: v / repeats for k, v in total.ms.items()}, elapsed / repeats
 
 

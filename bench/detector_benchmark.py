@@ -96,8 +96,8 @@ def run(n_pos: int, n_neg: int, seed0: int = 1000) -> dict:
         marker = HMarker() if case.marker == 'icao' else HMarker.helideck()
         for method in results:
             est = Estimator(case.camera, marker, method=method)
-            det = est.process(case.image)
-            ms = est.last_elapsed_ms
+            found = est.search(case.image, exhaustive=False)
+            det, ms = found.best, found.elapsed_ms
             if not case.positive:
                 negatives[method] += det is not None
                 continue

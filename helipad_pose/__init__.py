@@ -23,7 +23,7 @@ _EXPORTS = {
     'ImageFormatError': 'errors', 'MarkerError': 'errors',
     'Extrinsics': 'frames',
     'HMarker': 'marker',
-    'Detection': 'estimator', 'Estimator': 'estimator',
+    'Detection': 'estimator', 'Estimator': 'estimator', 'SearchOutcome': 'estimator',
     'PoseEstimate': 'pose', 'estimate_pose': 'pose',
 }
 

@@ -32,12 +32,13 @@ def main() -> None:
         t = -R @ np.array([0.4, 0.1, h])
         image = render(cam, R, t, Scene(texture='asphalt'),
                        Imaging(blur_sigma=0.7, noise_sigma=2.0, colour=True), seed=k).image
-        result = pipe.process(image, cam, k / 15.0)
+        outcome = pipe.process(image, cam, k / 15.0)
+    result = outcome.result
     if result is None or not result.detection.partial:
-        raise SystemExit(f'no partial detection at the end: {pipe.last_rejection}')
+        raise SystemExit(f'no partial detection at the end: {outcome.rejection}')
     OUT.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(OUT), draw_detection(image, result.detection, cam, pipe.config.marker))
-    print(f'{OUT}: {pipe.last_mode}, lines {" ".join(result.detection.visible_lines)}')
+    print(f'{OUT}: {outcome.mode}, lines {" ".join(result.detection.visible_lines)}')
 
 
 if __name__ == '__main__':

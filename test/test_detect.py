@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Detector + estimator on rendered images with exact ground truth, negatives and bad input."""
 
+from concurrent.futures import ThreadPoolExecutor
 import zlib
 
 from helipad_pose import Camera, Estimator, HMarker, ImageFormatError
@@ -111,10 +112,10 @@ def test_paper_method_through_the_detector(camera):
     # accurate -- never a wrong answer.
     R, t = look_at_pose(10.0, 0.0, 0.0)
     r = render(camera, R, t, Scene(), Imaging(blur_sigma=0.7), seed=3)
-    est = Estimator(camera, method='paper')
-    det = est.process(r.image)
+    found = Estimator(camera, method='paper').search(r.image, exhaustive=False)
+    det = found.best
     if det is None:
-        assert 'paper' in est.last_rejection
+        assert 'paper' in found.rejection
     else:
         pos, rot = _errors(det, r)
         assert pos < 0.01 and rot < 1.0, (pos, rot)
@@ -131,9 +132,9 @@ def test_no_detection_without_an_h(scene, camera):
     for k in range(4):
         R, t = look_at_pose(rng.uniform(6, 40), rng.uniform(0, 60), rng.uniform(-180, 180))
         r = render(camera, R, t, scene, Imaging(blur_sigma=0.8, noise_sigma=4), seed=k)
-        est = Estimator(camera, scene.marker)
-        assert est.process(r.image) is None
-        assert est.last_rejection
+        found = Estimator(camera, scene.marker).search(r.image)
+        assert found.detections == () and found.best is None
+        assert found.rejection
 
 
 def test_other_marker_proportions_are_rejected(camera):
@@ -154,7 +155,7 @@ def test_several_markers_best_first(camera):
     right = render(camera, R2, t2, Scene(), Imaging(noise_sigma=2), seed=2).image
     both = left.copy()
     both[:, 320:] = right[:, 320:]
-    found = Estimator(camera).process_all(both)
+    found = Estimator(camera).search(both).detections
     assert len(found) == 2
     assert found[0].score >= found[1].score
     assert found[0].distance == pytest.approx(np.linalg.norm(t), rel=0.01)
@@ -170,6 +171,35 @@ def test_symmetry_choice_is_consistent(camera):
     assert det.rotation[1, 1] < 0  # marker +y has a component toward image up (-y optical)
     det_ref = est.process(r.image, reference_rotation=R)
     assert rotation_angle(det_ref.rotation.T @ R) < np.radians(1.0)
+
+
+def test_one_estimator_serves_several_threads(camera):
+    """Give each thread its own outcome: the same numbers as one call after another.
+
+    Two threads search a mix of images with and without an H through one estimator (OpenCV
+    releases the GIL, so their searches overlap); every outcome must be the one a single
+    thread gets for that image.
+    """
+    images = []
+    for k, (dist, tilt, az) in enumerate([(12.0, 30.0, 20.0), (25.0, 45.0, -70.0),
+                                          (8.0, 0.0, 140.0)]):
+        R, t = look_at_pose(dist, tilt, az)
+        images.append(render(camera, R, t, Scene(), Imaging(noise_sigma=2), seed=k).image)
+        images.append(render(camera, R, t, Scene(show_h=False, letters=True),
+                             Imaging(noise_sigma=2), seed=k).image)
+    est = Estimator(camera)
+    alone = [est.search(img, exhaustive=False) for img in images]
+    assert [o.best is not None for o in alone] == [True, False] * 3
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        shared = list(pool.map(lambda img: est.search(img, exhaustive=False), images * 3))
+    for k, out in enumerate(shared):
+        ref = alone[k % len(images)]
+        assert out.rejection == ref.rejection
+        assert len(out.detections) == len(ref.detections)
+        for d, d_ref in zip(out.detections, ref.detections):
+            np.testing.assert_array_equal(d.position, d_ref.position)
+            np.testing.assert_array_equal(d.corners, d_ref.corners)
+        assert out.times.accepted == len(out.detections) and out.elapsed_ms > 0
 
 
 ENCODINGS = ['mono8', 'mono16', 'bgr8', 'rgb8', 'bgra8', 'rgba8']

@@ -242,13 +242,13 @@ def test_stage_times_are_reported():
     cam = Camera.from_fov(640, 480, 60.0)
     R, t = look_at_pose(12.0, 30.0, 10.0)
     r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3), seed=0)
-    est = Estimator(cam)
-    assert est.process(r.image) is not None
-    times = est.last_times
+    found = Estimator(cam).search(r.image, exhaustive=False)
+    assert found.best is not None
+    times = found.times
     assert set(times.ms) == set(STAGES)
     assert all(v >= 0 for v in times.ms.values())
     assert times.ms['regions'] > 0 and times.ms['edges'] > 0 and times.ms['verify'] > 0
-    assert sum(times.ms.values()) <= est.last_elapsed_ms * 1.05
+    assert sum(times.ms.values()) <= found.elapsed_ms * 1.05
     assert times.regions >= 1 and times.shapes >= 1 and times.accepted == 1
 
 

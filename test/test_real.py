@@ -41,7 +41,7 @@ def test_real_printed_pads():
         assert image is not None, name
         if est is None:
             est = Estimator(Camera.from_fov(image.shape[1], image.shape[0], 55.0), PRINTED_H)
-        dets = est.process_all(image)
+        dets = est.search(image).detections
         inside = [d for d in dets
                   if (d.corners[:, 0] >= x1 - 2).all() and (d.corners[:, 0] <= x2 + 2).all()
                   and (d.corners[:, 1] >= y1 - 2).all() and (d.corners[:, 1] <= y2 + 2).all()]

@@ -155,8 +155,8 @@ def test_wrong_prior_never_gives_a_pose(height, offset_x):
         assert isinstance(out, str), f'{name}: a pose from a wrong prior'
         tracker = Tracker()
         tracker.start(Rw, tw, 0.0)
-        assert tracker.process(est, gray, 1 / 15) is None, name
-        assert tracker.last_rejection
+        out = tracker.process(est, gray, 1 / 15)
+        assert out.detection is None and out.rejection, name
     # The right prior, and the same one turned by 180° (the H's symmetry), do give the pose.
     for Rp in (R, R @ rot_z(np.pi)):
         det = track_frame(est, gray, Rp, t, 'light', TrackingConfig())
@@ -177,8 +177,9 @@ def test_a_jolt_in_the_final_metres_is_followed():
                    (R @ rot_z(np.radians(2.0)), t)):                 # 2° turn
         tracker = Tracker()
         tracker.start(Rp, tp, 0.0)
-        det = tracker.process(est, gray, 1 / 15)
-        assert det is not None and det.partial, tracker.last_rejection
+        out = tracker.process(est, gray, 1 / 15)
+        det = out.detection
+        assert det is not None and det.partial and out.mode == 'tracked (partial)', out.rejection
         assert max(_errors(det, R, t)) < 0.2
 
 
@@ -188,17 +189,18 @@ def test_lost_prior_falls_back_to_a_full_search():
     est = Estimator(CAM)
     tracker = Tracker()
     first = tracker.process(est, est.prepare(_frame(R, t).image), 0.0)
-    assert first is not None and tracker.last_mode == 'full search'
+    assert first.detection is not None and first.mode == 'full search'
     second = tracker.process(est, est.prepare(_frame(R, t, seed=1).image), 1 / 15)
-    assert second is not None and tracker.last_mode == 'tracked'
+    assert second.detection is not None and second.mode == 'tracked'
     # The camera jumps: the H is now elsewhere in the image, smaller and turned.
     R2, t2 = look_at_pose(16.0, 30.0, 80.0, 10.0, (-0.25, -0.15))
     third = tracker.process(est, est.prepare(_frame(R2, t2, seed=2).image), 2 / 15)
-    assert third is not None and tracker.last_mode in ('window search', 'full search')
-    assert max(_errors(third, R2, t2)) < 0.5
+    assert third.detection is not None and third.mode in ('window search', 'full search')
+    assert max(_errors(third.detection, R2, t2)) < 0.5
     # Nothing in view: nothing reported, and the track is gone.
     empty = render(CAM, R2, t2, Scene(texture='smooth', show_h=False), IMAGING).image
-    assert tracker.process(est, est.prepare(empty), 3 / 15) is None
+    lost = tracker.process(est, est.prepare(empty), 3 / 15)
+    assert lost.detection is None and 'full search' in lost.rejection
     assert tracker.predict(4 / 15) is None
 
 
@@ -226,21 +228,24 @@ def test_reverification_drops_an_unconfirmed_lock():
     est = Estimator(CAM)
     tracker = Tracker(TrackingConfig(reverify_interval_s=interval))
     R, t = _overhead(5.0)
-    assert tracker.process(est, est.prepare(_frame(R, t).image), 0.0) is not None
-    assert tracker.last_mode == 'full search'
+    first = tracker.process(est, est.prepare(_frame(R, t).image), 0.0)
+    assert first.detection is not None and first.mode == 'full search'
     assert Estimator(CAM).process(_occluded(R, t, 1)) is None      # the full search: no H
-    results, modes = [], []
+    results, modes, reasons = [], [], []
     for k in range(1, 12):
         stamp = k / 15
-        det = tracker.process(est, est.prepare(_occluded(R, t, k)), stamp)
-        results.append((stamp, det))
-        modes.append(tracker.last_mode)
+        out = tracker.process(est, est.prepare(_occluded(R, t, k)), stamp)
+        results.append((stamp, out.detection))
+        modes.append(out.mode)
+        reasons.append(out.rejection)
     tracked = [s for s, d in results if d is not None]
     dropped = [s for s, d in results if d is None]
     assert tracked and tracked[0] == 1 / 15            # the tracker alone would follow it
     # ... but not past the first frame at or after the interval (15 Hz frames)
     assert dropped and dropped[0] <= interval + 1 / 15 + 1e-9
     assert all(d is None for s, d in results if s >= dropped[0])
+    first_drop = [s for s, _ in results].index(dropped[0])
+    assert 'lock dropped' in reasons[first_drop], reasons
     assert tracker.locks_dropped >= 1
     assert 're-verification' in modes
 
@@ -252,8 +257,9 @@ def test_reverification_confirms_a_good_lock():
     modes = []
     for k in range(8):
         R, t = _overhead(5.0 - 0.05 * k)
-        assert tracker.process(est, est.prepare(_frame(R, t, seed=k).image), k / 15) is not None
-        modes.append(tracker.last_mode)
+        out = tracker.process(est, est.prepare(_frame(R, t, seed=k).image), k / 15)
+        assert out.detection is not None and out.rejection == '', out.rejection
+        modes.append(out.mode)
     assert modes.count('re-verification') >= 2 and modes.count('tracked') >= 3
     assert tracker.locks_dropped == 0
 

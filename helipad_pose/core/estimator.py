@@ -11,7 +11,7 @@ grid are numbered for the reported answer.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import time
 
 import numpy as np
@@ -81,6 +81,29 @@ class Detection:
         return float(np.linalg.norm(self.position))
 
 
+@dataclass(frozen=True)
+class SearchOutcome:
+    """What the search of one image gave (returned, so that one estimator serves many threads).
+
+    Attributes:
+        detections: every H found, best first (highest score).
+        rejection: why nothing was found ('' when something was): the first candidate's
+            rejection, or 'no H-shaped outline'.
+        elapsed_ms: wall time of the search, milliseconds.
+        times: time per detector stage, and how many candidates each passed on.
+    """
+
+    detections: tuple[Detection, ...]
+    rejection: str
+    elapsed_ms: float
+    times: StageTimes
+
+    @property
+    def best(self) -> Detection | None:
+        """Return the best detection, or None."""
+        return self.detections[0] if self.detections else None
+
+
 class Estimator:
     """Finds H markings in images from one calibrated camera and estimates their poses.
 
@@ -111,38 +134,33 @@ class Estimator:
         self.config = config or DetectorConfig()
         self.max_reprojection_px = float(max_reprojection_px)
         self.heading_hint = hint / np.linalg.norm(hint)
-        #: Why the last candidate was rejected (for diagnostics), or '' after a detection.
-        self.last_rejection = ''
-        #: Wall time of the last call, milliseconds.
-        self.last_elapsed_ms = 0.0
-        #: Time per detector stage in the last call, and how many candidates each passed on.
-        self.last_times = StageTimes()
 
     def process(self, image: np.ndarray, encoding: str | None = None,
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
-        """Return the best detection in ``image``, or None.
+        """Return the best detection in ``image``, or None (:meth:`search` says why).
 
-        Small or thin-stroked outlines are retraced only when no H was found as traced (the
-        search for every H is :meth:`process_all`).
+        Small or thin-stroked outlines are retraced only when no H was found as traced.
 
         Raises:
             ImageFormatError: for images that cannot be interpreted.
         """
-        found = self.process_all(image, encoding, reference_rotation, exhaustive=False)
-        return found[0] if found else None
+        return self.search(image, encoding, reference_rotation, exhaustive=False).best
 
-    def process_all(self, image: np.ndarray, encoding: str | None = None,
-                    reference_rotation: np.ndarray | None = None,
-                    exhaustive: bool = True) -> list[Detection]:
-        """Return every H detected in ``image``, best first.
+    def search(self, image: np.ndarray, encoding: str | None = None,
+               reference_rotation: np.ndarray | None = None, *,
+               exhaustive: bool = True) -> SearchOutcome:
+        """Search ``image`` for every H: the detections best first, or why there is none.
 
-        With ``exhaustive=False``, outlines stop being refined once one H is found.
+        With ``exhaustive=False`` outlines stop being refined once one H is found (what
+        :meth:`process` does). The outcome's time includes the conversion (:meth:`prepare`).
+
+        Raises:
+            ImageFormatError: for images that cannot be interpreted or are not the
+                calibration's size.
         """
         t0 = time.perf_counter()
-        detections = self.find_all(self.prepare(image, encoding), reference_rotation,
-                                   exhaustive)
-        self.last_elapsed_ms = (time.perf_counter() - t0) * 1e3
-        return detections
+        out = self.search_gray(self.prepare(image, encoding), reference_rotation, exhaustive)
+        return replace(out, elapsed_ms=(time.perf_counter() - t0) * 1e3)
 
     def prepare(self, image: np.ndarray, encoding: str | None = None) -> np.ndarray:
         """Convert an image to the float32 grey levels the detector works on, size-checked.
@@ -160,24 +178,26 @@ class Estimator:
                 f'{cam.width}x{cam.height}')
         return gray
 
-    def find_all(self, gray: np.ndarray, reference_rotation: np.ndarray | None = None,
-                 exhaustive: bool = True) -> list[Detection]:
-        """Return every H in a grey image from :meth:`prepare` (a full search), best first.
+    def search_gray(self, gray: np.ndarray, reference_rotation: np.ndarray | None = None,
+                    exhaustive: bool = True) -> SearchOutcome:
+        """Search a grey image from :meth:`prepare` for every H (see :meth:`search`).
 
         ``exhaustive=False`` skips the fine pass (retraces, the narrow-window regions) once
         the coarse pass has found an H.
         """
+        t0 = time.perf_counter()
         rejections: list[Rejection] = []
-        self.last_times = StageTimes()
+        times = StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
                                      lambda c: self.verify(c, reference_rotation),
-                                     times=self.last_times, exhaustive=exhaustive)
+                                     times=times, exhaustive=exhaustive)
         detections.sort(key=lambda d: -d.score)
         if detections:
-            self.last_rejection = ''
+            rejection = ''
         else:
-            self.last_rejection = str(rejections[0]) if rejections else 'no H-shaped outline'
-        return detections
+            rejection = str(rejections[0]) if rejections else 'no H-shaped outline'
+        return SearchOutcome(tuple(detections), rejection,
+                             (time.perf_counter() - t0) * 1e3, times)
 
     def reprojection_limit(self, span_px: float) -> float:
         """Return the largest accepted RMS reprojection error for an H ``span_px`` wide, pixels."""

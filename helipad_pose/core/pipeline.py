@@ -199,11 +199,11 @@ class Pipeline:
             if est is not self._tracked_estimator:     # a new calibration: a new track
                 self._tracker.reset()
                 self._tracked_estimator = est
-            det = self._tracker.process(est, est.prepare(image, encoding), stamp, ref)
-            rejection, mode = self._tracker.last_rejection, self._tracker.last_mode
+            tracked = self._tracker.process(est, est.prepare(image, encoding), stamp, ref)
+            det, rejection, mode = tracked.detection, tracked.rejection, tracked.mode
         else:
-            det = est.process(image, encoding=encoding, reference_rotation=ref)
-            rejection, mode = est.last_rejection, 'full search'
+            found = est.search(image, encoding, ref, exhaustive=False)
+            det, rejection, mode = found.best, found.rejection, 'full search'
         elapsed_ms = (time.perf_counter() - t0) * 1e3
         result = None
         if det is not None:

@@ -41,6 +41,7 @@ from .detection.checks import grid_cross_ratios, grid_weights
 from .detection.edges import median
 from .detection.lines import ideal_lines_to_normalized, SIDE_TO_LINE
 from .errors import DegenerateGeometryError
+from .estimator import Detection, Estimator
 from .frames import exp_so3, log_so3
 from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
                     grouped_scatter, normalise_lines, vanishing_point_lsq)
@@ -450,6 +451,22 @@ class _State:
     translation: np.ndarray
 
 
+@dataclass(frozen=True)
+class TrackOutcome:
+    """What one frame of a track gave.
+
+    Attributes:
+        detection: the H, or None.
+        rejection: why there is none ('' with a detection).
+        mode: how the frame was processed: 'full search', 're-verification', 'tracked',
+            'tracked (partial)' or 'window search'.
+    """
+
+    detection: Detection | None
+    rejection: str
+    mode: str
+
+
 @dataclass
 class Tracker:
     """Tracking state of one image stream (one camera), and the per-frame policy.
@@ -459,11 +476,6 @@ class Tracker:
     """
 
     config: TrackingConfig = field(default_factory=TrackingConfig)
-    #: How the last frame was processed: 'full search', 're-verification', 'tracked',
-    #: 'tracked (partial)', 'window search', or '' before the first frame.
-    last_mode: str = ''
-    #: Why the last frame gave nothing, or '' after a detection.
-    last_rejection: str = ''
     #: Locks dropped by a re-verification that contradicted them (since construction).
     locks_dropped: int = 0
     _history: list[_State] = field(default_factory=list, init=False, repr=False)
@@ -513,17 +525,21 @@ class Tracker:
         self._polarity = polarity
         self._verified_stamp = stamp
 
-    def _accept(self, det, stamp: float, verified: bool):
+    def _accept(self, det: Detection, stamp: float, mode: str, verified: bool) -> TrackOutcome:
         self._history = (self._history + [_State(stamp, det.rotation, det.position)])[-2:]
         self._polarity = det.polarity
         if verified:
             self._verified_stamp = stamp
-        self.last_rejection = ''
-        return det
+        return TrackOutcome(det, '', mode)
 
-    def process(self, estimator, gray: np.ndarray, stamp: float,
-                reference: np.ndarray | None = None):
-        """Detect the H in one frame (``gray`` from :meth:`Estimator.prepare`), or None.
+    def _lost(self, rejection: str, mode: str) -> TrackOutcome:
+        """Forget the track: nothing in this frame, and why."""
+        self.reset()
+        return TrackOutcome(None, rejection, mode)
+
+    def process(self, estimator: Estimator, gray: np.ndarray, stamp: float,
+                reference: np.ndarray | None = None) -> TrackOutcome:
+        """Detect the H in one frame (``gray`` from :meth:`Estimator.prepare`).
 
         Args:
             estimator: the :class:`~helipad_pose.core.estimator.Estimator` of this camera.
@@ -540,25 +556,22 @@ class Tracker:
             return self._full_search(estimator, gray, stamp, reference, 'full search')
         R_p, t_p = prediction
         whole = _fits_frame(estimator.camera, estimator.marker, R_p, t_p, gray.shape)
-        searched = False
+        searched = None
         if stamp - self._verified_stamp >= cfg.reverify_interval_s:
-            found = self._full_search(estimator, gray, stamp, R_p, 're-verification')
-            if found is not None:
-                if not _same_pose(found, R_p, t_p, estimator.marker):
+            searched = self._full_search(estimator, gray, stamp, R_p, 're-verification')
+            if searched.detection is not None:
+                if not _same_pose(searched.detection, R_p, t_p, estimator.marker):
                     self.locks_dropped += 1
-                return found
+                return searched
             if whole:
                 # The whole H should be in view and a full search does not see it: whatever
                 # the track follows, it is not trusted any longer.
                 self.locks_dropped += 1
-                self.reset()
-                self.last_rejection = ('re-verification: no H where the track predicts one '
-                                       f'({self.last_rejection}); lock dropped')
-                return None
+                return self._lost('re-verification: no H where the track predicts one '
+                                  f'({searched.rejection}); lock dropped', searched.mode)
             # The H is larger than the frame: the full search cannot confirm it. Try again
             # after another interval; until then the per-frame checks decide.
             self._verified_stamp = stamp
-            searched = True
         det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg)
         if isinstance(det, str) and not whole:
             # Part of the H: no full search can take over, so look once more with twice the
@@ -566,34 +579,29 @@ class Tracker:
             det = track_frame(estimator, gray, R_p, t_p, self._polarity,
                               replace(cfg, capture_px=2 * cfg.capture_px))
         if not isinstance(det, str):
-            self.last_mode = 'tracked (partial)' if det.partial else 'tracked'
-            return self._accept(det, stamp, verified=False)
+            return self._accept(det, stamp, 'tracked (partial)' if det.partial else 'tracked',
+                                verified=False)
         reason = det
         if whole:
             found = window_search(estimator, gray, R_p, t_p, cfg)
             if found is not None:
-                self.last_mode = 'window search'
-                return self._accept(found, stamp, verified=False)
-        if searched:                 # this frame's full search already found nothing
-            self.reset()
-            self.last_rejection = f'{reason}; full search: {self.last_rejection}'
-            return None
-        found = self._full_search(estimator, gray, stamp, R_p, 'full search')
-        if found is None:
-            self.reset()
-            self.last_rejection = f'{reason}; full search: {self.last_rejection}'
-        return found
+                return self._accept(found, stamp, 'window search', verified=False)
+        if searched is None:
+            searched = self._full_search(estimator, gray, stamp, R_p, 'full search')
+            if searched.detection is not None:
+                return searched
+        # (A frame re-verified above is not searched twice: that search found nothing.)
+        return self._lost(f'{reason}; full search: {searched.rejection}', searched.mode)
 
-    def _full_search(self, estimator, gray, stamp, reference, mode):
-        self.last_mode = mode
+    def _full_search(self, estimator: Estimator, gray: np.ndarray, stamp: float,
+                     reference: np.ndarray | None, mode: str) -> TrackOutcome:
         # The search of a single frame (Estimator.process): the fine pass (retraces, the
         # narrow-window regions) only when the coarse pass found no H. Searching every
         # retrace of every region as well cost the re-verified frames of a replay 3-5x more.
-        found = estimator.find_all(gray, reference, exhaustive=False)
-        if not found:
-            self.last_rejection = estimator.last_rejection
-            return None
-        return self._accept(found[0], stamp, verified=True)
+        found = estimator.search_gray(gray, reference, exhaustive=False)
+        if found.best is None:
+            return TrackOutcome(None, found.rejection, mode)
+        return self._accept(found.best, stamp, mode, verified=True)
 
 
 def _fits_frame(camera: Camera, marker: HMarker, R: np.ndarray, t: np.ndarray,

@@ -105,12 +105,13 @@ def cmd_detect(args: argparse.Namespace) -> int:
     for path in args.images:
         try:
             image = read_image_file(path)
-            det = estimator.process(image)
+            found = estimator.search(image, exhaustive=False)
         except HelipadError as err:
             _error(str(err) if path in str(err) else f'{path}: {err}')
             status = 1
             continue
-        rec = _record(path, det, estimator.last_elapsed_ms)
+        det = found.best
+        rec = _record(path, det, found.elapsed_ms)
         if args.json:
             print(json.dumps(rec), flush=True)
         elif det is None:

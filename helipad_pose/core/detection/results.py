@@ -91,7 +91,7 @@ class Rejection:
     Attributes:
         stage: 'edges', 'lines', 'checks', 'pose' or 'verify'.
         reason: a short key ('edge_support', 'cross_ratio', 'reprojection' ...).
-        message: what a person reads (diagnostics, ``Estimator.last_rejection``).
+        message: what a person reads (diagnostics, ``SearchOutcome.rejection``).
     """
 
     stage: str
