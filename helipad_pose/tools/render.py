@@ -7,7 +7,9 @@ seed. The scene is the marker plane (z = 0 of the marker frame, metres): texture
 the touchdown/positioning circle, perimeter lines parallel to the H edges, the H, and optional
 distractor letters. Polygons are rasterised with supersampling (antialiasing by coverage), the
 ideal pinhole image is warped through the lens distortion of the camera, then optical and motion
-blur, gain, noise and JPEG are applied.
+blur, gain, noise and JPEG are applied. Real-light effects (:mod:`.effects`: overexposure,
+glint, legs, shadows, low light, worn paint, motion blur, rolling shutter) are optional and
+change no plain render.
 
 Ground truth is ``camera_R_marker`` / ``camera_t_marker`` (marker frame -> camera optical
 frame) and the exact pixel positions (distorted) of the 12 corners and 16 grid points.
@@ -15,17 +17,23 @@ frame) and the exact pixel positions (distorted) of the 12 corners and 16 grid p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 
+from .camera_effects import camera_stage, srgb_encode
+from .effects import Effects
+from .ground_effects import GroundEffects
+from .markings import letters, rect, ring, t_polygon, x_polygon
 from ..core.camera import Camera
 from ..core.frames import rot_x, rot_z
 from ..core.marker import grid_to_corners, HMarker
 
 
 _SUPERSAMPLE = 8
+#: Scene.decoy values: markings painted instead of (or beside) the H, for negatives.
+DECOYS = ('X', 'T')
 
 
 @dataclass(frozen=True)
@@ -33,7 +41,8 @@ class Scene:
     """What is on the ground, and how it looks. Colours are BGR, 0-255.
 
     ``polarity='light'`` is the ICAO marking (white H on a dark pad); ``'dark'`` a printed pad
-    (dark H on a light pad).
+    (dark H on a light pad). ``decoy`` paints an 'X' or a 'T' of the H's size and strokes at
+    its place (with ``show_h=False``: a negative that looks like a marking).
     """
 
     marker: HMarker = field(default_factory=HMarker)
@@ -46,6 +55,11 @@ class Scene:
     texture: str = 'grass'                     # 'grass', 'asphalt', 'smooth', 'flat'
     h_colour: tuple[int, int, int] | None = None
     pad_colour: tuple[int, int, int] | None = None
+    decoy: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.decoy is not None and self.decoy not in DECOYS:
+            raise ValueError(f'decoy must be one of {DECOYS} or None, got {self.decoy!r}')
 
 
 @dataclass(frozen=True)
@@ -73,6 +87,10 @@ class Rendered:
     corners: np.ndarray           # (12, 2) raw-image pixels, HMarker.corners order
     grid: np.ndarray              # (4, 4, 2) raw-image pixels of A_i ∩ B_j
     visible: bool                 # every corner inside the image
+    #: What the effects did, measured on this render (shares of the H's area: ``legs_h``,
+    #: ``h_clipped``, ``h_bare``, ``h_building_shadow``, ``h_vehicle_shadow``, ``h_glint``;
+    #: ``clipped``: of the image). Empty without effects.
+    measured: dict[str, float] = field(default_factory=dict)
 
     @property
     def span_px(self) -> float:
@@ -114,48 +132,6 @@ def _clip_near(poly_c: np.ndarray, near: float) -> np.ndarray:
     return np.array(out) if out else np.zeros((0, 3))
 
 
-def _rect(x0, y0, x1, y1):
-    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
-
-
-def _ring(radius_in: float, radius_out: float, n: int = 180) -> list[np.ndarray]:
-    """Return an annulus as quadrilateral segments (each a convex polygon)."""
-    a = np.linspace(0, 2 * np.pi, n + 1)
-    polys = []
-    for k in range(n):
-        c0, s0, c1, s1 = np.cos(a[k]), np.sin(a[k]), np.cos(a[k + 1]), np.sin(a[k + 1])
-        polys.append(np.array([[radius_in * c0, radius_in * s0],
-                               [radius_out * c0, radius_out * s0],
-                               [radius_out * c1, radius_out * s1],
-                               [radius_in * c1, radius_in * s1]]))
-    return polys
-
-
-def _letters(marker: HMarker, pad: float, rng: np.random.Generator) -> list[np.ndarray]:
-    """Distractor strokes beside the pad: an 'E', an 'L', a 'T' and a few parallel bars."""
-    s = marker.size / 3.0
-    w = 0.12 * marker.size
-    polys = []
-    x0 = pad + 0.6 * s
-    y0 = rng.uniform(-pad / 2, pad / 2)
-    # E
-    polys += [_rect(x0, y0, x0 + w, y0 + 2 * s), _rect(x0, y0, x0 + s, y0 + w),
-              _rect(x0, y0 + s - w / 2, x0 + 0.8 * s, y0 + s + w / 2),
-              _rect(x0, y0 + 2 * s - w, x0 + s, y0 + 2 * s)]
-    # L
-    x1 = -pad - 1.6 * s
-    polys += [_rect(x1, y0, x1 + w, y0 + 2 * s), _rect(x1, y0, x1 + s, y0 + w)]
-    # T
-    y2 = pad + 0.6 * s
-    polys += [_rect(-s / 2, y2 + 2 * s - w, s / 2, y2 + 2 * s),
-              _rect(-w / 2, y2, w / 2, y2 + 2 * s)]
-    # parallel bars (like a runway threshold)
-    for k in range(4):
-        xb = -1.5 * s + k * 0.8 * s
-        polys.append(_rect(xb, -pad - 2.2 * s, xb + w * 1.5, -pad - 0.6 * s))
-    return polys
-
-
 def _texture(kind: str, rng: np.random.Generator, size: int = 512) -> np.ndarray:
     """Return a tileable grey/colour ground texture (BGR float32, 0-255)."""
     if kind == 'flat':
@@ -177,30 +153,39 @@ def _texture(kind: str, rng: np.random.Generator, size: int = 512) -> np.ndarray
     return np.clip(out, 0, 255)
 
 
+def pad_half_size(scene: Scene) -> float:
+    """Return half the pad's side, metres."""
+    mk = scene.marker
+    return scene.pad_half_size or 1.75 * (0.5 * np.hypot(mk.height, mk.width))
+
+
 def _layers(scene: Scene, rng: np.random.Generator):
-    """(colour BGR, [convex-or-simple polygons in metres]) in painting order."""
+    """(name, colour BGR, [convex-or-simple polygons in metres]) in painting order."""
     mk = scene.marker
     half_diag = 0.5 * np.hypot(mk.height, mk.width)
-    pad = scene.pad_half_size or 1.75 * half_diag
+    pad = pad_half_size(scene)
     light = scene.polarity == 'light'
     pad_col = scene.pad_colour or ((60, 62, 58) if light else (235, 235, 232))
     h_col = scene.h_colour or ((238, 240, 240) if light else (30, 30, 34))
-    layers = [(pad_col, [_rect(-pad, -pad, pad, pad)])]
+    layers = [('pad', pad_col, [rect(-pad, -pad, pad, pad)])]
     if scene.circle:
         r_in = 1.15 * half_diag  # the H sits inside the circle with clearance, as painted
         width = 0.1 * mk.size
         circ_col = (40, 200, 230) if light else (40, 40, 40)
-        layers.append((circ_col, _ring(r_in, r_in + width)))
+        layers.append(('circle', circ_col, ring(r_in, r_in + width)))
     if scene.perimeter:
         wp = 0.08 * mk.size
         pcol = (235, 235, 235) if light else (40, 40, 40)
         e = pad - 0.05 * mk.size
-        layers.append((pcol, [_rect(-e, e - wp, e, e), _rect(-e, -e, e, -e + wp),
-                              _rect(-e, -e, -e + wp, e), _rect(e - wp, -e, e, e)]))
+        layers.append(('perimeter', pcol, [rect(-e, e - wp, e, e), rect(-e, -e, e, -e + wp),
+                                           rect(-e, -e, -e + wp, e), rect(e - wp, -e, e, e)]))
     if scene.letters:
-        layers.append((h_col, _letters(mk, pad, rng)))
+        layers.append(('letters', h_col, letters(mk, pad, rng)))
+    if scene.decoy is not None:
+        layers.append(('decoy', h_col, [x_polygon(mk) if scene.decoy == 'X'
+                                        else t_polygon(mk)]))
     if scene.show_h:
-        layers.append((h_col, [mk.polygon()]))
+        layers.append(('h', h_col, [mk.polygon()]))
     return layers
 
 
@@ -234,28 +219,21 @@ def _rasterise(polys_px: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray
     return cov
 
 
-def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
-           scene: Scene = Scene(), imaging: Imaging = Imaging(), seed: int = 0) -> Rendered:
-    """Render the scene seen by ``camera`` with the marker at (``rotation``, ``translation``).
+#: Raw-to-canvas sampling maps of the last few cameras (undistorting every pixel is most of
+#: a distorted render's time; a benchmark renders many frames with one lens).
+_CANVAS_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray | None, int, int]] = {}
 
-    Args:
-        camera: intrinsics, distortion and image size (width, height must be set).
-        rotation: ``camera_R_marker`` (3, 3).
-        translation: H centre in the camera optical frame, metres.
-        scene, imaging: what is on the ground and how the sensor degrades it.
-        seed: seeds the texture, the distractors and the noise.
 
-    Returns:
-        The image (uint8, grey (H, W) or BGR (H, W, 3)) with exact ground truth.
+def _canvas(camera: Camera) -> tuple[np.ndarray, np.ndarray | None, int, int]:
+    """Return (lo, raw-to-canvas map or None, canvas width, canvas height) for a camera.
+
+    The ideal (undistorted) canvas is large enough for every raw pixel's undistorted
+    position; its pixel (0, 0) is the ideal pixel ``lo``.
     """
-    rng = np.random.default_rng(seed)
-    R = np.asarray(rotation, dtype=float)
-    t = np.asarray(translation, dtype=float)
     W, H = camera.width, camera.height
-    if W <= 0 or H <= 0:
-        raise ValueError('camera width and height must be set to render')
-
-    # Ideal (undistorted) canvas large enough for every raw pixel's undistorted position.
+    key = (camera.K.tobytes(), camera.D.tobytes(), camera.distortion_model, W, H)
+    if key in _CANVAS_CACHE:
+        return _CANVAS_CACHE[key]
     if camera.has_distortion:
         uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
         ideal = camera.pixels_to_ideal(np.stack([uu.ravel(), vv.ravel()], axis=1))
@@ -263,14 +241,46 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
         hi = np.ceil(ideal.max(axis=0)) + 2
         lo = np.maximum(lo, [-W, -H])
         hi = np.minimum(hi, [2 * W, 2 * H])
+        map_xy = (ideal - lo).astype(np.float32).reshape(H, W, 2)
     else:
-        ideal = None
         lo, hi = np.array([0.0, 0.0]), np.array([W - 1.0, H - 1.0])
-    cw, ch = int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1
+        map_xy = None
+    out = (lo, map_xy, int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1)
+    if len(_CANVAS_CACHE) >= 6:
+        _CANVAS_CACHE.pop(next(iter(_CANVAS_CACHE)))
+    _CANVAS_CACHE[key] = out
+    return out
+
+
+def _to_raw(canvas: np.ndarray, map_xy: np.ndarray | None, W: int, H: int) -> np.ndarray:
+    """Lens distortion: sample the ideal canvas at each raw pixel's undistorted position."""
+    if map_xy is None:
+        return canvas[:H, :W]
+    return cv2.remap(canvas, map_xy[..., 0], map_xy[..., 1], cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+
+
+def _project_polys(polys: list[np.ndarray], R: np.ndarray, t: np.ndarray,
+                   K: np.ndarray) -> list[np.ndarray]:
+    """Return marker-plane polygons (metres) in canvas pixels, clipped before the camera."""
+    polys_px = []
+    for p in polys:
+        P = np.column_stack([p, np.zeros(len(p))]) @ R.T + t
+        P = _clip_near(P, 1e-3)
+        if len(P) < 3:
+            continue
+        q = P @ K.T
+        polys_px.append(q[:, :2] / q[:, 2:3])
+    return polys_px
+
+
+def _ground(camera: Camera, R: np.ndarray, t: np.ndarray, scene: Scene,
+            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return (textured ground on the canvas, BGR float32; sky mask; canvas K)."""
+    lo, _, cw, ch = _canvas(camera)
     K = camera.K.copy()
     K[0, 2] -= lo[0]
     K[1, 2] -= lo[1]
-
     # Ground: a homography from the marker plane to the canvas, tileable texture.
     Hm = K @ np.column_stack([R[:, 0], R[:, 1], t])
     tex = _texture(scene.texture, rng)
@@ -290,30 +300,11 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
     # The ray hits the plane at depth s = (n·t)/(n·ray) > 0 only when n·ray has the sign of n·t.
     sky = (denom * float(n_cam @ t)) <= 1e-9
     canvas[sky] = (215, 200, 180)
+    return canvas, sky, K
 
-    for colour, polys in _layers(scene, rng):
-        polys_px = []
-        for p in polys:
-            P = np.column_stack([p, np.zeros(len(p))]) @ R.T + t
-            P = _clip_near(P, 1e-3)
-            if len(P) < 3:
-                continue
-            q = P @ K.T
-            polys_px.append(q[:, :2] / q[:, 2:3])
-        cov = _rasterise(polys_px, (ch, cw))
-        if cov is None:
-            continue
-        cov[sky] = 0
-        canvas += cov[..., None] * (np.asarray(colour, np.float32) - canvas)
 
-    # Lens distortion: sample the ideal canvas at each raw pixel's undistorted position.
-    if ideal is not None:
-        map_xy = (ideal - lo).astype(np.float32).reshape(H, W, 2)
-        img = cv2.remap(canvas, map_xy[..., 0], map_xy[..., 1], cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE)
-    else:
-        img = canvas[:H, :W]
-
+def _sensor(img: np.ndarray, imaging: Imaging, rng: np.random.Generator) -> np.ndarray:
+    """Apply ``imaging`` to a raw image in grey levels (float, BGR or already grey); uint8."""
     if imaging.blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), imaging.blur_sigma)
     if imaging.motion_blur > 1:
@@ -325,7 +316,7 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
             x, y = c + s * d
             k[int(round(y)), int(round(x))] += 1
         img = cv2.filter2D(img, -1, k / k.sum())
-    if not imaging.colour:
+    if not imaging.colour and img.ndim == 3:
         img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     img = img * imaging.gain + imaging.offset
     if imaging.noise_sigma > 0:
@@ -334,6 +325,68 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
     if imaging.jpeg_quality is not None:
         ok, buf = cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, int(imaging.jpeg_quality)])
         img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    return img
+
+
+def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
+           scene: Scene = Scene(), imaging: Imaging = Imaging(), seed: int = 0,
+           effects: Effects | None = None) -> Rendered:
+    """Render the scene seen by ``camera`` with the marker at (``rotation``, ``translation``).
+
+    Args:
+        camera: intrinsics, distortion and image size (width, height must be set).
+        rotation: ``camera_R_marker`` (3, 3).
+        translation: H centre in the camera optical frame, metres.
+        scene, imaging: what is on the ground and how the sensor degrades it.
+        seed: seeds the texture, the distractors and the noise (the effects draw from a
+            stream of their own, so a render with effects has the same texture and noise).
+        effects: real-light effects (see :class:`~helipad_pose.tools.effects.Effects`); with
+            any, the image is formed in linear light and ``imaging.blur_sigma`` blurs there.
+
+    Returns:
+        The image (uint8, grey (H, W) or BGR (H, W, 3)) with exact ground truth.
+    """
+    rng = np.random.default_rng(seed)
+    R = np.asarray(rotation, dtype=float)
+    t = np.asarray(translation, dtype=float)
+    W, H = camera.width, camera.height
+    if W <= 0 or H <= 0:
+        raise ValueError('camera width and height must be set to render')
+    canvas, sky, K = _ground(camera, R, t, scene, rng)
+    _, map_xy, _, _ = _canvas(camera)
+    fx = effects if effects is not None and effects.active else None
+    ground = None
+    if fx is not None:
+        fx_rng = np.random.default_rng([seed, 0xEFFEC7])
+        ground = GroundEffects(fx, scene.marker, pad_half_size(scene), K, R, t, sky.shape, sky,
+                               fx_rng)
+        h_cov = _rasterise(_project_polys([scene.marker.polygon()], R, t, K), sky.shape)
+        ground.h_cov = np.zeros(sky.shape, np.float32) if h_cov is None else h_cov
+        ground.h_cov[sky] = 0
+
+    for name, colour, polys in _layers(scene, rng):
+        cov = _rasterise(_project_polys(polys, R, t, K), sky.shape)
+        if cov is None:
+            continue
+        cov[sky] = 0
+        if ground is not None:
+            ground.paint_layer(name, canvas, cov, colour, polys)
+        else:
+            canvas += cov[..., None] * (np.asarray(colour, np.float32) - canvas)
+
+    measured: dict[str, float] = {}
+    if ground is None:
+        img = _sensor(_to_raw(canvas, map_xy, W, H), imaging, rng)
+    else:
+        lin = _to_raw(ground.shade(canvas), map_xy, W, H)
+        if not imaging.colour:
+            # A monochrome sensor: one sample (one noise draw) of the grey radiance per pixel.
+            lin = cv2.cvtColor(lin, cv2.COLOR_BGR2GRAY)
+        h_mask = _to_raw(ground.h_cov, map_xy, W, H)
+        lin, measured = camera_stage(lin, fx, imaging.blur_sigma, h_mask,
+                                     camera.project(t[None])[0], fx_rng)
+        measured.update(ground.measured)
+        img = _sensor(srgb_encode(lin) * 255.0, replace(imaging, blur_sigma=0.0), rng)
 
     Xc = scene.marker.grid_points @ R.T + t
     grid = camera.project(Xc).reshape(4, 4, 2) if np.all(Xc[:, 2] > 0) else \
@@ -341,7 +394,7 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
     corners = grid_to_corners(grid)
     visible = bool(np.all(np.isfinite(corners)) and np.all(corners >= 0)
                    and np.all(corners[:, 0] <= W - 1) and np.all(corners[:, 1] <= H - 1))
-    return Rendered(img, camera, R, t, corners, grid, visible)
+    return Rendered(img, camera, R, t, corners, grid, visible, measured)
 
 
 def random_view(rng: np.random.Generator, camera: Camera, distance: tuple[float, float],
