@@ -4,9 +4,10 @@
 
 import math
 
-from helipad_pose.core.evaluation import (HALF_TURN, orientation_error_deg, percentile,
+from helipad_pose.core.evaluation import (orientation_error_deg, percentile,
                                           position_error, relative_position_error, view_tilt_deg)
 from helipad_pose.core.frames import exp_so3
+from helipad_pose.core.marker import HALF_TURN
 from helipad_pose.tools.render import look_at_pose
 import numpy as np
 import pytest

@@ -3,7 +3,8 @@
 """Marker geometry: grid, corners, cross ratios, validation."""
 
 from helipad_pose import HMarker, MarkerError
-from helipad_pose.core.marker import cross_ratio, OUTLINE_CONVEX, OUTLINE_SIDE_LINE
+from helipad_pose.core.frames import rot_z
+from helipad_pose.core.marker import cross_ratio, HALF_TURN, OUTLINE_CONVEX, OUTLINE_SIDE_LINE
 import numpy as np
 import pytest
 
@@ -38,6 +39,14 @@ def test_grid_and_corners_layout():
     # 12 sides: 6 on A lines, 6 on B lines, every line used.
     assert sorted(set(OUTLINE_SIDE_LINE)) == [('A', i) for i in range(4)] + \
         [('B', j) for j in range(4)]
+
+
+def test_half_turn_maps_the_h_onto_itself():
+    """Turn every grid point by HALF_TURN: the grid read backwards (the 180° symmetry)."""
+    m = HMarker(height=3.0, width=1.8, stroke=0.4, crossbar=0.3)
+    np.testing.assert_array_equal(m.grid @ HALF_TURN, m.grid[::-1, ::-1] + 0.0)
+    np.testing.assert_allclose(HALF_TURN, rot_z(np.pi), atol=1e-15)
+    assert not HALF_TURN.flags.writeable
 
 
 def test_cross_ratio_is_projective_invariant():

@@ -11,6 +11,7 @@ import cv2
 from helipad_pose import Camera, Estimator
 from helipad_pose.core.frames import rot_z, rotation_angle
 from helipad_pose.core.lines import fit_labelled_lines
+from helipad_pose.core.marker import HALF_TURN
 from helipad_pose.core.pipeline import Pipeline, PipelineConfig
 from helipad_pose.core.tracking import track_frame, Tracker, TrackingConfig
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
@@ -22,7 +23,6 @@ import pytest
 CAM = Camera.from_intrinsics(400.0, 400.0, 319.5, 239.5, 640, 480)
 SCENE = Scene(texture='smooth')
 IMAGING = Imaging(blur_sigma=0.7, noise_sigma=1.0)
-FLIP = np.diag([-1.0, -1.0, 1.0])
 
 
 def _overhead(height: float, offset_x: float = 0.0, yaw_deg: float = 20.0):
@@ -35,7 +35,7 @@ def _errors(det, R, t):
     """(position error as % of range, orientation error in degrees, modulo the 180° turn)."""
     pos = 100 * np.linalg.norm(det.position - t) / np.linalg.norm(t)
     rot = np.degrees(min(rotation_angle(det.rotation.T @ R),
-                         rotation_angle((det.rotation @ FLIP).T @ R)))
+                         rotation_angle((det.rotation @ HALF_TURN).T @ R)))
     return pos, rot
 
 
@@ -158,7 +158,7 @@ def test_wrong_prior_never_gives_a_pose(height, offset_x):
         out = tracker.process(est, gray, 1 / 15)
         assert out.detection is None and out.rejection, name
     # The right prior, and the same one turned by 180° (the H's symmetry), do give the pose.
-    for Rp in (R, R @ rot_z(np.pi)):
+    for Rp in (R, R @ HALF_TURN):
         det = track_frame(est, gray, Rp, t, 'light', TrackingConfig())
         assert not isinstance(det, str), det
         assert max(_errors(det, R, t)) < 0.5

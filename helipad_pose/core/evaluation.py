@@ -15,11 +15,7 @@ from typing import Iterable
 import numpy as np
 
 from .frames import rotation_angle
-
-
-#: The H's symmetry: a half turn about the marker z axis maps the marking onto itself, so R and
-#: R @ HALF_TURN are the same observation.
-HALF_TURN = np.diag([-1.0, -1.0, 1.0])
+from .marker import HALF_TURN
 
 
 def position_error(estimate: np.ndarray, truth: np.ndarray) -> float:

@@ -25,6 +25,12 @@ from .errors import MarkerError
 #: light pad, e.g. printed), or ``auto`` (either).
 POLARITIES = ('auto', 'light', 'dark')
 
+#: The H's symmetry, a half turn about the marker z axis (x and y negated): the marking maps onto
+#: itself, so the rotations R and R @ HALF_TURN are the same observation, and the points
+#: X @ HALF_TURN (rows, marker frame) are the same points of the H turned.
+HALF_TURN: np.ndarray = np.diag([-1.0, -1.0, 1.0])
+HALF_TURN.setflags(write=False)
+
 #: Indices (i, j) into the 4×4 grid of the 12 outline corners, counter-clockwise seen from +z,
 #: starting at the bottom-left outer corner. The other four grid points, (1, 0), (1, 3), (2, 0),
 #: (2, 3), lie on the outer leg edges at the cross-arm heights and are not corners.

@@ -45,7 +45,7 @@ from .estimator import Detection, Estimator
 from .frames import exp_so3, log_so3
 from .lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_lines,
                     grouped_scatter, normalise_lines, vanishing_point_lsq)
-from .marker import grid_to_corners, HMarker
+from .marker import grid_to_corners, HALF_TURN, HMarker
 from .pose import refine_pose
 from .pose.model import orthogonality_defect_deg
 
@@ -624,8 +624,7 @@ def _same_pose(det, R: np.ndarray, t: np.ndarray, marker: HMarker) -> bool:
     a = X @ det.rotation.T + det.position
     b = X @ R.T + t
     tol = 0.5 * min(marker.stroke, marker.crossbar)
-    flip = X * (-1, -1, 1)
-    c = flip @ R.T + t
+    c = X @ HALF_TURN @ R.T + t
     return bool(min(np.abs(a - b).max(), np.abs(a - c).max()) < tol)
 
 
@@ -727,16 +726,13 @@ def _image_motion(camera: Camera, marker: HMarker, R0, t0, R1, t1, shape) -> flo
     else:
         Xv, pav = X[vis], pa[vis]
     out = np.inf
-    for R in (R1, R1 * _FLIP_XY):       # the turned answer: X (-1, -1, 1) = R diag(-1, -1, 1) X
+    for R in (R1, R1 @ HALF_TURN):      # and the turned answer
         b = Xv @ R.T + t1
         if b[:, 2].min() <= 1e-6:
             continue
         d = pav - camera.normalized_to_ideal(b[:, :2] / b[:, 2:3])
         out = min(out, math.sqrt(float(np.einsum('ij,ij->i', d, d).max())))
     return out
-
-
-_FLIP_XY = np.array([-1.0, -1.0, 1.0])
 
 
 def window_search(estimator, gray: np.ndarray, rotation: np.ndarray, translation: np.ndarray,

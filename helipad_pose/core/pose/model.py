@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from ..errors import DegenerateGeometryError
+from ..marker import HALF_TURN
 from ..small_solvers import inv, lstsq
 
 
@@ -168,9 +169,8 @@ def flip_symmetric(estimate: PoseEstimate) -> PoseEstimate:
 
     Position and covariance are unchanged; the marker x and y axes change sign.
     """
-    Rz = np.diag([-1.0, -1.0, 1.0])
-    dirs = estimate.directions @ Rz
-    return PoseEstimate(estimate.rotation @ Rz, estimate.translation.copy(),
+    dirs = estimate.directions @ HALF_TURN
+    return PoseEstimate(estimate.rotation @ HALF_TURN, estimate.translation.copy(),
                         estimate.covariance.copy(), estimate.reprojection_rms, estimate.method,
                         estimate.orthogonality_defect_deg, dirs, estimate.residuals,
                         estimate.iterations)
