@@ -1,0 +1,152 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The tracker: per stream, which frames are tracked, searched or re-verified, and its state."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .config import TrackingConfig
+from .frame import track_frame
+from .prediction import fits_frame, predict_pose, same_pose, TrackState
+from .window import window_search
+from ..estimator import Detection, Estimator
+
+
+@dataclass(frozen=True)
+class TrackOutcome:
+    """What one frame of a track gave.
+
+    Attributes:
+        detection: the H, or None.
+        rejection: why there is none ('' with a detection).
+        mode: how the frame was processed: 'full search', 're-verification', 'tracked',
+            'tracked (partial)' or 'window search'.
+    """
+
+    detection: Detection | None
+    rejection: str
+    mode: str
+
+
+@dataclass
+class Tracker:
+    """Tracking state of one image stream (one camera), and the per-frame policy.
+
+    Use :meth:`process` for every frame of the stream, in order; it falls back to the
+    estimator's full search whenever there is nothing to track or tracking fails.
+    """
+
+    config: TrackingConfig = field(default_factory=TrackingConfig)
+    #: Locks dropped by a re-verification that contradicted them (since construction).
+    locks_dropped: int = 0
+    _history: list[TrackState] = field(default_factory=list, init=False, repr=False)
+    _verified_stamp: float = field(default=-np.inf, init=False, repr=False)
+    _polarity: str = field(default='light', init=False, repr=False)
+
+    def reset(self) -> None:
+        """Forget the track (the next frame is searched in full)."""
+        self._history.clear()
+        self._verified_stamp = -np.inf
+
+    def predict(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Predict the pose at image time ``stamp``, or None without a recent enough prior.
+
+        Constant velocity over the last two estimates, or the last one alone
+        (:func:`~.prediction.predict_pose`).
+        """
+        return predict_pose(self._history, stamp, self.config.max_prior_age_s)
+
+    def start(self, rotation: np.ndarray, translation: np.ndarray, stamp: float,
+              polarity: str = 'light') -> None:
+        """Start a track from a known pose at image time ``stamp`` (e.g. from another sensor).
+
+        The next frames are tracked from it, and the re-verification interval counts from
+        ``stamp``: a wrong start is refused by the per-frame checks or dropped by the first
+        full search.
+        """
+        self.reset()
+        self._history = [TrackState(stamp, np.asarray(rotation, float),
+                                    np.asarray(translation, float))]
+        self._polarity = polarity
+        self._verified_stamp = stamp
+
+    def _accept(self, det: Detection, stamp: float, mode: str, verified: bool) -> TrackOutcome:
+        self._history = (self._history + [TrackState(stamp, det.rotation, det.position)])[-2:]
+        self._polarity = det.polarity
+        if verified:
+            self._verified_stamp = stamp
+        return TrackOutcome(det, '', mode)
+
+    def _lost(self, rejection: str, mode: str) -> TrackOutcome:
+        """Forget the track: nothing in this frame, and why."""
+        self.reset()
+        return TrackOutcome(None, rejection, mode)
+
+    def process(self, estimator: Estimator, gray: np.ndarray, stamp: float,
+                reference: np.ndarray | None = None) -> TrackOutcome:
+        """Detect the H in one frame (``gray`` from :meth:`Estimator.prepare`).
+
+        Args:
+            estimator: the :class:`~helipad_pose.core.estimator.Estimator` of this camera.
+            gray: the frame, float32 grey levels.
+            stamp: its acquisition time, seconds (orders frames and ages the prior).
+            reference: rotation that resolves the 180° symmetry of a full search.
+        """
+        cfg = self.config
+        if self._history and stamp < self._history[-1].stamp:
+            self.reset()            # time went backwards (a bag restarted): start afresh
+        prediction = self.predict(stamp)
+        if prediction is None:
+            self.reset()
+            return self._full_search(estimator, gray, stamp, reference, 'full search')
+        R_p, t_p = prediction
+        whole = fits_frame(estimator.camera, estimator.marker, R_p, t_p, gray.shape)
+        searched = None
+        if stamp - self._verified_stamp >= cfg.reverify_interval_s:
+            searched = self._full_search(estimator, gray, stamp, R_p, 're-verification')
+            if searched.detection is not None:
+                if not same_pose(searched.detection, R_p, t_p, estimator.marker):
+                    self.locks_dropped += 1
+                return searched
+            if whole:
+                # The whole H should be in view and a full search does not see it: whatever
+                # the track follows, it is not trusted any longer.
+                self.locks_dropped += 1
+                return self._lost('re-verification: no H where the track predicts one '
+                                  f'({searched.rejection}); lock dropped', searched.mode)
+            # The H is larger than the frame: the full search cannot confirm it. Try again
+            # after another interval; until then the per-frame checks decide.
+            self._verified_stamp = stamp
+        det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg)
+        if isinstance(det, str) and not whole:
+            # Part of the H: no full search can take over, so look once more with twice the
+            # capture range (a jolt between frames), the same checks.
+            det = track_frame(estimator, gray, R_p, t_p, self._polarity,
+                              replace(cfg, capture_px=2 * cfg.capture_px))
+        if not isinstance(det, str):
+            return self._accept(det, stamp, 'tracked (partial)' if det.partial else 'tracked',
+                                verified=False)
+        reason = det
+        if whole:
+            found = window_search(estimator, gray, R_p, t_p, cfg)
+            if found is not None:
+                return self._accept(found, stamp, 'window search', verified=False)
+        if searched is None:
+            searched = self._full_search(estimator, gray, stamp, R_p, 'full search')
+            if searched.detection is not None:
+                return searched
+        # (A frame re-verified above is not searched twice: that search found nothing.)
+        return self._lost(f'{reason}; full search: {searched.rejection}', searched.mode)
+
+    def _full_search(self, estimator: Estimator, gray: np.ndarray, stamp: float,
+                     reference: np.ndarray | None, mode: str) -> TrackOutcome:
+        # The search of a single frame (Estimator.process): the fine pass (retraces, the
+        # narrow-window regions) only when the coarse pass found no H. Searching every
+        # retrace of every region as well cost the re-verified frames of a replay 3-5x more.
+        found = estimator.search_gray(gray, reference, exhaustive=False)
+        if found.best is None:
+            return TrackOutcome(None, found.rejection, mode)
+        return self._accept(found.best, stamp, mode, verified=True)
