@@ -95,44 +95,9 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     ``min_contrast`` and no change of the opposite sign half as steep in the profile (which
     would mean another edge within reach).
     """
-    corners, seg = _outline_geometry(marker)[:2]
-    K = camera.K
-    fx, fy = K[0, 0], K[1, 1]
-    h, w = gray.shape
     Rt = rotation.T
-    m = 3.0
-    cc = corners @ Rt + translation
-    if cc[:, 2].min() > 1e-3:
-        cpx = camera.normalized_to_pixels(cc[:, :2] / cc[:, 2:3])
-        whole = bool(((cpx >= m) & (cpx <= (w - 1 - m, h - 1 - m))).all())
-    else:
-        whole = False
-    if whole:
-        # The whole outline in view (the usual case): every side over its full length.
-        any_vis = _ALL_SIDES
-        s_lo, s_hi = _S_LO, _S_HI
-        d = cpx[_NEXT12] - cpx
-        len_px = 0.84 * np.sqrt(np.einsum('ij,ij->i', d, d))
-    else:
-        # Where each side is in view: a coarse pass over its base points. Profiles are then
-        # spread over the part in view only (in the final metres most of a side is outside).
-        nc = 33
-        s_coarse = np.linspace(0.08, 0.92, nc)
-        cb = (corners[:, None, :] + s_coarse[None, :, None] * seg[:, None, :]) @ Rt \
-            + translation
-        zc = cb[..., 2]
-        front_c = zc > 1e-3
-        cpx = camera.normalized_to_pixels((cb[..., :2] / np.where(front_c, zc, 1.0)[..., None])
-                                          .reshape(-1, 2)).reshape(12, nc, 2)
-        vis = front_c & (cpx[..., 0] >= m) & (cpx[..., 0] <= w - 1 - m) \
-            & (cpx[..., 1] >= m) & (cpx[..., 1] <= h - 1 - m)
-        any_vis = vis.any(axis=1)
-        first = np.argmax(vis, axis=1)
-        last = nc - 1 - np.argmax(vis[:, ::-1], axis=1)
-        s_lo = s_coarse[np.maximum(first - 1, 0)]
-        s_hi = s_coarse[np.minimum(last + 1, nc - 1)]
-        k12 = np.arange(12)
-        len_px = np.hypot(*(cpx[k12, last] - cpx[k12, first]).T)
+    whole, any_vis, s_lo, s_hi, len_px = _sides_in_view(camera, marker, Rt, translation,
+                                                        gray.shape)
     # np.minimum/np.maximum rather than np.clip here and below: the same values, without
     # np.clip's dispatch (a tracked frame is mostly such per-call costs).
     n_side = np.where(any_vis, np.minimum(np.maximum((len_px / 1.5).astype(int), 4), 24), 0)
@@ -144,6 +109,84 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     P = len(side)
     if P == 0:
         return _no_edges(np.zeros(12, int))
+    front, e_in, span = _profile_ends(camera, base, nrm_m, rin_s, rout_s, Rt, translation,
+                                      capture_px)
+    vals = _read_profiles(gray, camera, e_in, span)
+    # (A sum is NaN exactly when a sample is: the grey levels are finite.)
+    inside = front & np.isfinite(vals.sum(axis=1))
+    in_view = np.bincount(side[inside], minlength=12)
+    if not inside.any():
+        return _no_edges(in_view)
+    # Profiles signed so that the H's side is the bright one (all in view: no copy to select).
+    if inside.all():
+        sel, pv = np.arange(P), vals
+    else:
+        sel = np.flatnonzero(inside)
+        pv = vals[sel]
+    if polarity != 'light':
+        pv = -pv
+    good, pos, step = _edge_positions(pv, min_contrast)
+    # The edge point, on the profile's line in ideal pixels.
+    gi = sel[good]
+    edge = e_in[gi] + pos[:, None] * span[gi]
+    sides = side[gi]
+    return SideEdges(edge, sides, step[good], in_view, np.bincount(sides, minlength=12))
+
+
+def _sides_in_view(camera: Camera, marker: HMarker, Rt: np.ndarray, translation: np.ndarray,
+                   shape: tuple[int, int],
+                   ) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return where the pose places the outline sides in view, for spreading the profiles.
+
+    Returns:
+        whole: whether the whole outline is in view; then per side (12,): whether any of it is
+        in view, the stretch in view as fractions of its length (lowest, highest) and that
+        stretch's image length, pixels.
+    """
+    corners, seg = _outline_geometry(marker)[:2]
+    h, w = shape
+    m = 3.0
+    cc = corners @ Rt + translation
+    if cc[:, 2].min() > 1e-3:
+        cpx = camera.normalized_to_pixels(cc[:, :2] / cc[:, 2:3])
+        whole = bool(((cpx >= m) & (cpx <= (w - 1 - m, h - 1 - m))).all())
+    else:
+        whole = False
+    if whole:
+        # The whole outline in view (the usual case): every side over its full length.
+        d = cpx[_NEXT12] - cpx
+        return True, _ALL_SIDES, _S_LO, _S_HI, 0.84 * np.sqrt(np.einsum('ij,ij->i', d, d))
+    # Where each side is in view: a coarse pass over its base points. Profiles are then
+    # spread over the part in view only (in the final metres most of a side is outside).
+    nc = 33
+    s_coarse = np.linspace(0.08, 0.92, nc)
+    cb = (corners[:, None, :] + s_coarse[None, :, None] * seg[:, None, :]) @ Rt + translation
+    zc = cb[..., 2]
+    front_c = zc > 1e-3
+    cpx = camera.normalized_to_pixels((cb[..., :2] / np.where(front_c, zc, 1.0)[..., None])
+                                      .reshape(-1, 2)).reshape(12, nc, 2)
+    vis = front_c & (cpx[..., 0] >= m) & (cpx[..., 0] <= w - 1 - m) \
+        & (cpx[..., 1] >= m) & (cpx[..., 1] <= h - 1 - m)
+    first = np.argmax(vis, axis=1)
+    last = nc - 1 - np.argmax(vis[:, ::-1], axis=1)
+    k12 = np.arange(12)
+    return (False, vis.any(axis=1), s_coarse[np.maximum(first - 1, 0)],
+            s_coarse[np.minimum(last + 1, nc - 1)],
+            np.hypot(*(cpx[k12, last] - cpx[k12, first]).T))
+
+
+def _profile_ends(camera: Camera, base: np.ndarray, nrm_m: np.ndarray, rin_s: np.ndarray,
+                  rout_s: np.ndarray, Rt: np.ndarray, translation: np.ndarray,
+                  capture_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the profiles' ends: (P,) in front of the camera, (P, 2) inner end, (P, 2) span.
+
+    Ideal pixels. Each profile crosses its base point (marker frame) along the imaged normal,
+    its reaches (``rin_s`` into the H, ``rout_s`` out of it, metres) bounded to 2.5 px ..
+    ``capture_px`` in the image.
+    """
+    K = camera.K
+    fx, fy = K[0, 0], K[1, 1]
+    P = len(base)
     # Profiles in the camera frame: base point + offset along the imaged normal.
     bc = base @ Rt + translation                                            # (P, 3)
     nrm_c = nrm_m @ Rt                                                      # (P, 3)
@@ -163,34 +206,37 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     front &= (ez[:P] > 1e-3) & (ez[P:] > 1e-3)
     ez_safe = np.where(np.concatenate([front, front]), ez, 1.0)
     ends = camera.normalized_to_ideal(ec[:, :2] / ez_safe[:, None])
-    e_in, span = ends[:P], ends[P:] - ends[:P]
+    return front, ends[:P], ends[P:] - ends[:P]
+
+
+def _read_profiles(gray: np.ndarray, camera: Camera, e_in: np.ndarray, span: np.ndarray,
+                   ) -> np.ndarray:
+    """Return the (P, 21) grey levels along the profiles (NaN outside the image)."""
+    P = len(e_in)
     map_x = e_in[:, :1] + _U * span[:, :1]                                  # (P, n)
     map_y = e_in[:, 1:] + _U * span[:, 1:]
     if camera.has_distortion:
         raw = camera.ideal_to_pixels(np.stack([map_x.ravel(), map_y.ravel()], axis=1))
         map_x, map_y = raw[:, 0].reshape(P, _N_PROFILE), raw[:, 1].reshape(P, _N_PROFILE)
     # One lookup for all profiles; a profile leaving the image reads NaN and is not in view.
-    vals = cv2.remap(gray, map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
+    return cv2.remap(gray, map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    # (A sum is NaN exactly when a sample is: the grey levels are finite.)
-    inside = front & np.isfinite(vals.sum(axis=1))
-    in_view = np.bincount(side[inside], minlength=12)
-    if not inside.any():
-        return _no_edges(in_view)
-    # Profiles signed so that the H's side is the bright one (all in view: no copy to select).
-    if inside.all():
-        sel, pv = np.arange(P), vals
-    else:
-        sel = np.flatnonzero(inside)
-        pv = vals[sel]
-    if polarity != 'light':
-        pv = -pv
+
+
+def _edge_positions(pv: np.ndarray, min_contrast: float,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return where profiles signed bright inside cross their edge.
+
+    Returns:
+        (N,) whether each has its edge, the edges' positions along theirs (0 inner end .. 1
+        outer end, one per True), and (N,) each profile's inside-to-outside step.
+    """
     # Brightness drop from inside to outside (positive at the H's edge), lightly smoothed.
     g = pv[:, :-1] - pv[:, 1:]
     gs = g.copy()
     gs[:, 1:-1] = 0.25 * g[:, :-2] + 0.5 * g[:, 1:-1] + 0.25 * g[:, 2:]
     k = gs[:, 1:-1].argmax(axis=1) + 1
-    rr = np.arange(len(sel))
+    rr = np.arange(len(pv))
     g1 = gs[rr, k]
     # Means of three written out (float32, the same sums as mean's).
     m_in = (pv[:, 0] + pv[:, 1] + pv[:, 2]) / 3
@@ -212,11 +258,7 @@ def measure_sides(gray: np.ndarray, camera: Camera, marker: HMarker, rotation: n
     v0, v1 = vg[rr, i], vg[rr, i + 1]
     pos = (i + np.minimum(np.maximum((v0 - lg) / np.maximum(v0 - v1, 1e-9), 0.0), 1.0)) \
         / (_N_PROFILE - 1)
-    # The edge point, on the profile's line in ideal pixels.
-    gi = sel[good]
-    edge = e_in[gi] + pos[:, None] * span[gi]
-    sides = side[gi]
-    return SideEdges(edge, sides, step[good], in_view, np.bincount(sides, minlength=12))
+    return good, pos, step
 
 
 def _profile_layout(marker: HMarker, n_side: np.ndarray, s_lo: np.ndarray, s_hi: np.ndarray,
