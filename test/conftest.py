@@ -9,9 +9,15 @@ import os
 # the bridge sets it too, before its own import).
 os.environ.setdefault('MAVLINK20', '1')
 
-from helipad_pose import Camera  # noqa: E402, I100
+from helipad_pose import Camera, HMarker  # noqa: E402, I100
+from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+
+
+#: A printed H 4.877 cm tall in the ICAO proportions (0.6 as wide, strokes 2/15 of its height).
+SMALL_H = HMarker(height=0.04877, width=0.6 * 0.04877, stroke=0.04877 * 0.4 / 3,
+                  crossbar=0.04877 * 0.4 / 3)
 
 
 @pytest.fixture
@@ -30,3 +36,23 @@ def distorted_camera():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def small_h_views(distorted_camera):
+    """Return the 4.9 cm H dark on a light sheet, seen 45, 90 and 125 px tall (0.6-0.2 m away).
+
+    (marker, camera, the three renders): the distorted camera, off the vertical and the image
+    centre.
+    """
+    views = []
+    for span, tilt, azimuth, seed in ((45, 20.0, 30.0, 1), (90, 35.0, -60.0, 2),
+                                      (125, 10.0, 120.0, 3)):
+        R, t = look_at_pose(distorted_camera.fx * SMALL_H.height / span, tilt, azimuth, 0.0,
+                            (0.1, -0.05))
+        views.append(render(distorted_camera, R, t,
+                            Scene(marker=SMALL_H, polarity='dark', perimeter=False,
+                                  texture='asphalt'),
+                            Imaging(blur_sigma=0.7, noise_sigma=2.0, colour=True), seed=seed))
+    assert [40 < v.span_px < 150 for v in views] == [True] * 3, [v.span_px for v in views]
+    return SMALL_H, distorted_camera, views

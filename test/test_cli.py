@@ -90,6 +90,33 @@ def test_marker_and_method_options(files):
     assert p.returncode == 2 and 'stroke' in p.stderr
 
 
+def test_a_printed_h_of_4_9_cm(small_h_views, tmp_path):
+    """Measure a 4.9 cm H, 45-125 px tall, 0.2-0.6 m away, given its size on the command line."""
+    marker, camera, views = small_h_views
+    cam = tmp_path / 'camera.yaml'
+    cam.write_text(yaml.safe_dump(camera.to_dict()))
+    paths = []
+    for k, view in enumerate(views):
+        paths.append(str(tmp_path / f'{k}.png'))
+        cv2.imwrite(paths[-1], view.image)
+    size = ['--marker-height', repr(marker.height), '--marker-width', repr(marker.width),
+            '--marker-stroke', repr(marker.stroke), '--marker-crossbar', repr(marker.crossbar)]
+    p = _cli('detect', *paths, '--camera-info', str(cam), '--json', *size)
+    assert p.returncode == 0, p.stderr
+    for line, view in zip(p.stdout.splitlines(), views):
+        rec = json.loads(line)
+        assert rec['detected'] is True, (rec, view.span_px)
+        error = np.linalg.norm(np.array(rec['position']) - view.translation)
+        assert error < 0.005 * np.linalg.norm(view.translation), (error, view.span_px)
+        # The corners where they are, numbered for either answer of the H's half turn.
+        corners = np.array(rec['corners'])
+        assert min(np.abs(c - view.corners).max()
+                   for c in (corners, np.roll(corners, 6, axis=0))) < 1.0
+    # Its height alone leaves the ICAO strokes (0.4 m) on it: refused, saying why.
+    p = _cli('detect', paths[0], '--camera-info', str(cam), '--marker-height', '0.04877')
+    assert p.returncode == 2 and 'cross-arm thickness (0.4 m)' in _one_line(p.stderr)
+
+
 def test_console_script_is_installed():
     try:
         eps = metadata.entry_points(group='console_scripts')

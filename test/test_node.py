@@ -168,6 +168,30 @@ def test_pose_in_vehicle_frame(rpy, translation):
         h.close()
 
 
+def test_a_printed_h_of_4_9_cm_by_its_parameters(small_h_views):
+    """Give the pose of a 4.9 cm H (45-125 px, 0.2-0.6 m away) once the marker is set to it.
+
+    Set one by one at runtime, strokes first: each step is a consistent H.
+    """
+    marker, camera, views = small_h_views
+    h = Harness()
+    try:
+        for name in ('stroke', 'crossbar', 'width', 'height'):
+            res = h.node.set_parameters([Parameter(f'marker.{name}',
+                                                   value=float(getattr(marker, name)))])
+            assert res[0].successful, (name, res[0].reason)
+        h.connect()
+        h.send_info(info_msg(camera))
+        for k, view in enumerate(views):
+            # A second apart: each frame searched afresh, not tracked from the one before.
+            h.send(image_msg(view.image, 'bgr8', stamp=(100 + k, 0)), info=False)
+            assert h.spin_until(lambda: len(h.cam_poses) > k), h.node.stats.last_rejection
+            _check_vehicle_pose(h.cam_poses[k], Extrinsics.identity(), view.rotation,
+                                view.translation, tol=0.005)
+    finally:
+        h.close()
+
+
 def _encoded(encoding):
     bgr = FRAME.image
     gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)

@@ -13,6 +13,7 @@ from helipad_pose import HMarker, MarkerError
 from helipad_pose.core.params import (BRIDGE_PARAMS, checked_values, default_values,
                                       marker_from_values, MARKER_PARAMS, NODE_PARAMS, Param,
                                       unknown_names)
+from helipad_pose.core.pipeline import PipelineConfig
 import pytest
 import yaml
 
@@ -42,7 +43,8 @@ def test_marker_defaults_are_the_icao_h():
 
 
 @pytest.mark.parametrize('name, value, words', [
-    ('marker.height', -1.0, 'marker.height must be in [0.05, 100]'),
+    ('marker.height', -1.0, 'marker.height must be in [0.005, 100]'),
+    ('marker.stroke', 0.0, 'marker.stroke must be in [0.0005, 50]'),
     ('max_reprojection_px', math.nan, 'max_reprojection_px must be in'),
     ('method', 'magic', 'method must be one of robust, paper'),
     ('heading_hint', [0.0, 1.0], 'heading_hint must be 3 finite numbers'),
@@ -74,6 +76,22 @@ def test_checks_normalise_and_ignore_names_of_others():
 def test_inconsistent_marker_is_refused():
     with pytest.raises(MarkerError):
         marker_from_values({'marker.width': 0.7})   # two 0.4 m legs do not fit in 0.7 m
+
+
+def test_any_marker_size_from_a_centimetre():
+    """Take any H from 1 cm to 100 m; smaller, or with strokes that do not fit, say why."""
+    for height in (0.01, 0.04877, 100.0):
+        dims = {'marker.height': height, 'marker.width': 0.6 * height,
+                'marker.stroke': height * 0.4 / 3, 'marker.crossbar': height * 0.4 / 3}
+        assert marker_from_values(dims) == HMarker(height, 0.6 * height, height * 0.4 / 3,
+                                                   height * 0.4 / 3)
+        assert PipelineConfig.from_values(dims).marker.height == height
+    with pytest.raises(ValueError, match=r'marker.height must be in \[0.005, 100\]'):
+        marker_from_values({'marker.height': 0.004, 'marker.width': 0.003,
+                            'marker.stroke': 0.0005, 'marker.crossbar': 0.0005})
+    with pytest.raises(MarkerError, match='narrower than the width'):
+        marker_from_values({'marker.height': 0.04877, 'marker.width': 0.03,
+                            'marker.stroke': 0.016, 'marker.crossbar': 0.0065})
 
 
 def test_every_number_has_a_range_and_every_string_choice_is_stated():

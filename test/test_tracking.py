@@ -8,7 +8,7 @@ associations.
 """
 
 import cv2
-from helipad_pose import Camera, Estimator
+from helipad_pose import Camera, Estimator, HMarker
 from helipad_pose.core.frames import rot_z, rotation_angle
 from helipad_pose.core.lines import fit_labelled_lines
 from helipad_pose.core.marker import HALF_TURN
@@ -102,6 +102,43 @@ def test_final_descent_keeps_estimating(offset_x, low):
     assert any(n.startswith('A') for n in last.visible_lines)
     # The full search alone cannot see an H larger than the frame.
     assert Estimator(CAM).process(_frame(runs[-1][1], runs[-1][2]).image) is None
+
+
+def test_a_printed_h_is_tracked_as_the_icao_h_at_its_scale(small_h_views):
+    """Track a 4.9 cm H approached from 45 to 130 px through a pipeline set to its size.
+
+    Nothing but the pose is measured in metres: every frame gives the pose of the 3 m ICAO H
+    seen from 61.5 times as far (the same image), scaled, and the same processing.
+    """
+    marker, cam, _ = small_h_views
+    scale = HMarker().height / marker.height
+    dims = np.array([marker.height, marker.width, marker.stroke, marker.crossbar])
+    np.testing.assert_allclose(scale * dims, [3.0, 1.8, 0.4, 0.4], rtol=1e-12)   # the ICAO H
+    small = Pipeline(PipelineConfig.from_values({
+        'marker.height': marker.height, 'marker.width': marker.width,
+        'marker.stroke': marker.stroke, 'marker.crossbar': marker.crossbar}))
+    icao = Pipeline(PipelineConfig.default())
+    errors = []
+    for k in range(8):
+        span = 45 * (130 / 45) ** (k / 7)
+        R, t = look_at_pose(cam.fx * marker.height / span, 20.0, 30.0 + 2 * k, 0.0, (0.1, -0.05))
+        outcomes = []
+        for pipe, m, tk in ((small, marker, t), (icao, HMarker(), scale * t)):
+            view = render(cam, R, tk, Scene(marker=m, polarity='dark', perimeter=False,
+                                            texture='asphalt'),
+                          Imaging(blur_sigma=0.7, noise_sigma=2.0, colour=True), seed=k)
+            outcomes.append(pipe.process(view.image, cam, k / 15))
+        got, ref = outcomes
+        assert got.result is not None, got.rejection
+        assert got.mode == ref.mode
+        det, det_ref = got.result.detection, ref.result.detection
+        np.testing.assert_allclose(scale * det.position, det_ref.position, rtol=1e-6)
+        np.testing.assert_allclose(det.rotation, det_ref.rotation, atol=1e-6)
+        np.testing.assert_allclose(det.corners, det_ref.corners, atol=1e-4)
+        errors.append(_errors(det, R, t))
+    pos, rot = np.array(errors).T
+    # Measured: 0.009-0.086 % of range and 0.06-0.51°.
+    assert pos.max() < 0.5 and rot.max() < 1.5, errors
 
 
 def test_partial_view_is_flagged_and_less_certain():

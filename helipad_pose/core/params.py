@@ -84,12 +84,18 @@ def _table(*params: Param) -> dict[str, Param]:
 
 _ICAO = HMarker()
 
-#: The marking's geometry, metres; declared by the node and the bridge alike.
+#: The marking's geometry, metres; declared by the node and the bridge alike. Any H from a
+#: printed one (a 1 cm ICAO H is 6 mm wide) to 100 m: nothing is measured in metres but the
+#: pose, whose scale the H sets. The strokes' floor is a tenth of the smallest H; what bounds
+#: them is the H's own geometry (two leg strokes narrower than the width, the cross arm
+#: thinner than the height), which :class:`~helipad_pose.core.marker.HMarker` checks.
 MARKER_PARAMS = _table(
-    Param('marker.height', _ICAO.height, 'H height (leg length), metres', (0.05, 100.0)),
-    Param('marker.width', _ICAO.width, 'H width, metres', (0.05, 100.0)),
-    Param('marker.stroke', _ICAO.stroke, 'leg stroke width, metres', (0.005, 50.0)),
-    Param('marker.crossbar', _ICAO.crossbar, 'cross-arm thickness, metres', (0.005, 50.0)),
+    Param('marker.height', _ICAO.height, 'H height (leg length), metres', (0.005, 100.0)),
+    Param('marker.width', _ICAO.width, 'H width, metres', (0.005, 100.0)),
+    Param('marker.stroke', _ICAO.stroke,
+          'leg stroke width, metres (two strokes narrower than the width)', (0.0005, 50.0)),
+    Param('marker.crossbar', _ICAO.crossbar,
+          'cross-arm thickness, metres (less than the height)', (0.0005, 50.0)),
 )
 
 #: ``helipad_pose_node`` (and offline replay, which runs the node's pipeline).
