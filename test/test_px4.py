@@ -20,11 +20,12 @@ import math
 import threading
 import time
 
-from helipad_pose.tools import px4_sim
 from helipad_pose.tools.processes import (bridge_command, node_command, start_process,
                                           stop_process)
-from helipad_pose.tools.px4_sim import (CameraLoop, find_px4, flight_params, FlightOptions,
-                                        LTEST_PARAMS, precision_land, Px4Sitl, TruthLink)
+from helipad_pose.tools.sim import px4_sitl
+from helipad_pose.tools.sim.fly_px4 import FlightOptions
+from helipad_pose.tools.sim.px4_sitl import find_px4, flight_params, LTEST_PARAMS, Px4Sitl
+from helipad_pose.tools.sim.px4_truth import TruthLink
 import numpy as np
 import pytest
 
@@ -32,7 +33,7 @@ import pytest
 PX4_DIR = find_px4()
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.ros]
 if PX4_DIR is None:
-    pytestmark.append(pytest.mark.skip(reason=px4_sim.missing_reason()))
+    pytestmark.append(pytest.mark.skip(reason=px4_sitl.missing_reason()))
 
 #: The flight ``helipad-pose sim-px4`` makes by default: 480x360 camera with a 120° lens (it
 #: sees the whole 3 m H down to about 1.4 m), PLD_FAPPR_ALT about there, and a bridge
@@ -289,14 +290,17 @@ def test_px4_local_ned_landing_target_pose_within_5cm(run):
 def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path, profile):
     """Precision-land (auto:precland) on the node's poses from the rendered camera, 6 m off.
 
-    The camera renders SIH's true state; the node's poses and PX4's target are checked against
-    the truth, and the touchdown against the pad. With px4_angles the landing target estimator
-    makes the target from the tangents.
+    The flight's own descent (tools/sim) with the PX4 driver on the module's PX4: the camera
+    renders SIH's true state; the node's poses and PX4's target are checked against the truth,
+    and the touchdown against the pad. With px4_angles the landing target estimator makes the
+    target from the tangents.
     """
-    from helipad_pose.core.marker import HMarker
-    from helipad_pose.tools.render import Scene
-    from helipad_pose.tools.sim_camera import (down_extrinsics, IMAGE_TOPIC, INFO_TOPIC, Pad,
-                                               wide_camera)
+    from helipad_pose.tools.sim.camera import RenderedView, SimCamera
+    from helipad_pose.tools.sim.flight import descend, Flight
+    from helipad_pose.tools.sim.px4 import Px4
+    from helipad_pose.tools.sim.report import FlightResult
+    from helipad_pose.tools.sim.ros_side import RosSide
+    from helipad_pose.tools.sim.world import Pad
     _airborne(run)
     run.probe.set_bridge(profile=profile)
     if profile == 'px4_angles':
@@ -305,54 +309,46 @@ def test_px4_precision_landing_on_the_rendered_camera(run, tmp_path, profile):
         run.sim.command('landing_target_estimator', 'start')
     _hover(run, 0.5)
     here = run.truth.latest().position_ned
-    pad = Pad(here[0] + 4.5, here[1] + 4.0, 0.0, yaw=0.5)
-    extrinsics = down_extrinsics()
-    node = start_process(node_command(extrinsics, IMAGE_TOPIC, INFO_TOPIC, HMarker()),
+    plan = FLIGHT.plan()
+    plan.world.pad = Pad(here[0] + 4.5, here[1] + 4.0, 0.0, yaw=0.5)
+    node = start_process(node_command(plan.extrinsics, '/camera/image_raw',
+                                      '/camera/camera_info', plan.world.scene.marker),
                          tmp_path / 'node.log')
-    # A flat ground and a small image keep the renderer near the frame period on two cores.
-    loop = CameraLoop(run.truth, pad, FLIGHT.rate_hz, extrinsics=extrinsics,
-                      camera=wide_camera(FLIGHT.width, FLIGHT.height, FLIGHT.hfov_deg),
-                      scene=Scene(texture=FLIGHT.texture))
+    flight = Flight(plan, Px4.running(run.sim, run.truth, profile), tmp_path)
+    flight.ros = RosSide('px4_test_camera')
+    result = FlightResult(options={}, autopilot=flight.driver.name, profile=profile)
     try:
-        result = precision_land(run.sim, run.truth, loop, acquire_timeout=60.0,
-                                land_timeout=150.0)
-        det_err = np.array(loop.detection_errors()).reshape(-1, 2)
+        # A flat ground and a small image keep the renderer near the frame period on two cores.
+        flight.camera = SimCamera(flight.ros.node, RenderedView(plan.world, plan.camera,
+                                                                plan.extrinsics), plan.rate_hz)
+        flight.camera.start(flight.driver.truth)
+        flight.driver.prepare_descent(flight.camera, lambda: None)
+        land_t0 = descend(flight, result, timeout_s=150.0)
+        flight.driver.finish(result, plan.world, land_t0)
     finally:
-        loop.close()
+        if flight.camera is not None:
+            flight.camera.stop()
+        flight.ros.close()
         stop_process(node)
         if profile == 'px4_angles':
             run.sim.command('landing_target_estimator', 'stop', check=False)
-    print(f'{profile}: touchdown {result.touchdown_ned.round(2)} vs pad '
-          f'{result.pad_ned.round(2)}: {result.touchdown_error_m:.2f} m, '
-          f'{result.time_to_land_s:.0f} s, {result.images} images, {result.detections} '
-          f'detections, H last seen at {result.lost_height_m:.2f} m; bridge '
-          f'{loop.bridge_status}; PX4: {result.refusals}')
-    track = np.array(result.track, dtype=float)
-    np.savetxt(tmp_path / 'track.csv', track, delimiter=',', fmt='%.4f',
-               header='wall_s,true_n,true_e,true_d,target_x_abs,target_y_abs,px4_n,px4_e,px4_d')
-    # In PX4's local frame the pad sits where the truth puts it plus PX4's own position error:
-    # the target it was given against that (the node and bridge's share), and where PX4 came
-    # down against its own target (its estimator's and landing controller's share).
-    offset = track[:, 6:8] - track[:, 1:3]
-    target_error = np.linalg.norm(track[:, 4:6] - (result.pad_ned[:2] + offset), axis=1)
-    px4_miss = np.linalg.norm(track[-1, 6:8] - track[-1, 4:6])
-    print(f'target in PX4 frame minus the pad there (m): median '
-          f'{np.nanmedian(target_error):.2f}, last {target_error[-1]:.2f}; PX4 landed '
-          f'{px4_miss:.2f} m from its own target; its position minus the truth at touchdown '
-          f'{offset[-1].round(2)}')
-    for lo, hi in ((0, 3), (3, 8), (8, 20)):
-        sel = det_err[(det_err[:, 0] >= lo) & (det_err[:, 0] < hi), 1]
-        print(f'node pose error vs truth at {lo}-{hi} m: median '
-              f'{np.median(sel) if len(sel) else math.nan:.3f} m ({len(sel)} poses)')
+    extras = result.extras
+    print(f'{profile}: touchdown {result.touchdown}, {result.time_to_land_s:.0f} s, '
+          f'{result.frames} images, {result.detections} detections, H last seen at '
+          f'{result.last_detection_height} m; node error {result.node_error_m}; bridge '
+          f'{result.bridge}; target error {extras.get("target_error_m")}, PX4 landed '
+          f'{extras.get("own_target_miss_m")} m from its own target, its position minus the '
+          f'truth at touchdown {extras.get("estimate_minus_truth_at_touchdown")}; PX4: '
+          f'{extras["warnings"]}')
     assert result.detections > 20
-    # The camera and the node: the H centre within 5 cm of the truth (median over the flight).
-    assert np.median(det_err[:, 1]) < 0.05
+    # The camera and the node: the H centre within 5 cm of the truth (median per height band).
+    assert result.node_error_m and max(result.node_error_m.values()) < 0.05
     # What PX4 was told: the pad, within 0.3 m in its own frame (measured 0.11-0.24 m). Through
     # the landing target estimator 0.6 m (measured 0.21-0.41 m): its filter settles during
     # the approach and its ray turns with PX4's attitude estimate (0.1-0.2 m off at 12 m).
-    assert np.nanmedian(target_error) < (0.3 if profile == 'px4_local_ned' else 0.6)
+    assert extras['target_error_m']['median'] < (0.3 if profile == 'px4_local_ned' else 0.6)
     # Touchdown: the issue asks for 0.5 m. PX4 SIH comes down 0.09-0.9 m from the true pad
     # centre here (1.2 m once at load 14 on two cores): its landing controller ends 0.15-1.2 m
     # from its own target, and its position estimate is off the truth by up to 0.5 m (README,
     # PX4 section). On the pad, well inside its 6 m square:
-    assert result.touchdown_error_m < 1.5
+    assert result.touchdown['error_m'] < 1.5

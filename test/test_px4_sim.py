@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import socket
 
-from helipad_pose.tools import px4_sim
-from helipad_pose.tools.px4_sim import (_project, _unproject, find_px4, instance_ports,
-                                        parse_listener)
+from helipad_pose.tools.sim import px4_sitl
+from helipad_pose.tools.sim.px4_sitl import find_px4, instance_ports, parse_listener
+from helipad_pose.tools.sim.px4_truth import _project, _unproject
 import numpy as np
 import pytest
 
@@ -61,10 +61,10 @@ def test_instance_ports_shift_by_the_instance():
 
 
 def test_free_instance_skips_a_busy_port():
-    first = px4_sim.free_instance()
+    first = px4_sitl.free_instance()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(('127.0.0.1', instance_ports(first)['sih_remote']))
-        assert px4_sim.free_instance() > first
+        assert px4_sitl.free_instance() > first
 
 
 def test_find_px4_takes_an_explicit_path_or_the_environment(tmp_path, monkeypatch):
@@ -74,10 +74,10 @@ def test_find_px4_takes_an_explicit_path_or_the_environment(tmp_path, monkeypatc
     (fake / 'bin' / 'px4').write_text('')
     (fake / 'etc' / 'init.d-posix' / 'rcS').write_text('')
     assert find_px4(fake) == fake.resolve()
-    monkeypatch.setenv(px4_sim.ENV_VAR, str(fake))
+    monkeypatch.setenv(px4_sitl.ENV_VAR, str(fake))
     assert find_px4() == fake.resolve()
     # An explicit wrong path or variable is not silently replaced by another.
     assert find_px4(tmp_path / 'nowhere') is None
-    monkeypatch.setenv(px4_sim.ENV_VAR, str(tmp_path / 'nowhere'))
+    monkeypatch.setenv(px4_sitl.ENV_VAR, str(tmp_path / 'nowhere'))
     assert find_px4() is None
-    assert 'nowhere' in px4_sim.missing_reason() and 'HELIPAD_PX4' in px4_sim.missing_reason()
+    assert 'nowhere' in px4_sitl.missing_reason() and 'HELIPAD_PX4' in px4_sitl.missing_reason()

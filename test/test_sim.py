@@ -1,17 +1,27 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""``helipad-pose sim`` without a simulator: SITL lookup, options, the tap, the report.
+"""The flights' parts without a simulator: SITL lookup, options, the relay, events, the report.
 
 The flights themselves are in test_sitl.py.
 """
 
+import math
 import socket
 import stat
 import time
+from types import SimpleNamespace
 
 from helipad_pose.tools.cli import build_parser
-from helipad_pose.tools.sim import (find_sitl, FlightResult, LandingTargetTap, options_from_args,
-                                    SimError, SimOptions, write_report)
+from helipad_pose.tools.sim import fly_px4
+from helipad_pose.tools.sim.ardupilot import find_sitl
+from helipad_pose.tools.sim.autopilot import SimError
+from helipad_pose.tools.sim.camera import FrameRecord
+from helipad_pose.tools.sim.events import FlightHooks, HeightTrigger, Occlusion
+from helipad_pose.tools.sim.fly_ardupilot import options_from_args, SimOptions
+from helipad_pose.tools.sim.relay import LandingTargetTap, TO_AUTOPILOT
+from helipad_pose.tools.sim.report import (add_camera, add_touchdown, FlightResult,
+                                           format_result, TrackPoint, write_report)
+from helipad_pose.tools.sim.world import NED_R_MARKER_NORTH, Pad, PadPose, VehiclePose, World
 import numpy as np
 from pymavlink import mavutil
 import pytest
@@ -96,22 +106,172 @@ def test_the_tap_relays_both_ways_and_times_each_landing_target():
             time.sleep(0.01)
         (arrival, m), = tap.targets
         assert arrival == 42 and m.distance == pytest.approx(9.5)
+        # A relay that drops what goes to the autopilot: the next target neither arrives nor
+        # is timed; the one after it, passed again, is the next to arrive.
+        dropped = []
+
+        def drop_to_autopilot(direction, datagram):
+            if direction == TO_AUTOPILOT:
+                dropped.append(datagram)
+                return False
+            return True
+        tap.passes = drop_to_autopilot
+        bridge.mav.landing_target_send(2, 0, 12, 0.1, -0.2, 9.5, 0.1, 0.2)
+        end = time.monotonic() + 5.0
+        while not dropped and time.monotonic() < end:
+            time.sleep(0.01)
+        assert len(dropped) == 1
+        tap.passes = lambda direction, datagram: True
+        bridge.mav.landing_target_send(3, 0, 12, 0.1, -0.2, 9.5, 0.1, 0.2)
+        data, _ = autopilot.recvfrom(65535)
+        assert mavutil.mavlink.MAVLink(None).parse_buffer(data)[0].time_usec == 3
+        end = time.monotonic() + 5.0
+        while len(tap.targets) < 2 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert [m.time_usec for _, m in tap.targets] == [123456, 3]
     finally:
         bridge.close()
         autopilot.close()
         tap.close()
 
 
+def _descent(pad_north=6.1, pad_east=2.9, seconds=30.0):
+    """Return a straight descent from (0, 0, 20 m) to rest at 0.09 m on the given point."""
+    t = np.linspace(0.0, seconds, 61)
+    return [TrackPoint(float(ti), pad_north * ti / seconds, pad_east * ti / seconds,
+                       max(20.0 - 0.8 * ti, 0.09)) for ti in t]
+
+
+def test_touchdown_error_and_time_to_land_from_the_track():
+    r = FlightResult(options={})
+    add_touchdown(r, _descent(), World(Pad(6.0, 3.0, 0.0, math.radians(30.0))), land_t0=0.0)
+    assert r.touchdown['error_north_m'] == pytest.approx(0.1, abs=1e-9)
+    assert r.touchdown['error_east_m'] == pytest.approx(-0.1, abs=1e-9)
+    assert r.touchdown['error_m'] == pytest.approx(0.141, abs=1e-3)
+    assert r.touchdown['resting_height_m'] == pytest.approx(0.09)
+    # 20 m at 0.8 m/s reaches the ground at 25 s: the first sample within 5 cm of rest.
+    assert r.time_to_land_s == pytest.approx(25.0)
+    assert r.pad['yaw_deg'] == pytest.approx(30.0) and len(r.pad['outline_ne']) == 13
+    assert r.track[0] == [0.0, 0.0, 0.0, 20.0]
+
+
+class _Drifting:
+    """A pad moving north at 0.2 m/s from the world's epoch (the seam a moving deck uses)."""
+
+    def at(self, time_s):
+        return PadPose(np.array([0.2 * time_s, 0.0, 0.0]), NED_R_MARKER_NORTH)
+
+
+def test_a_moving_pad_is_scored_where_it_is_at_touchdown():
+    world = World(_Drifting(), epoch_s=10.0)
+    r = FlightResult(options={})
+    track = [TrackPoint(p.time_s + 10.0, p.north, p.east, p.height) for p in _descent(6.0, 0.0)]
+    add_touchdown(r, track, world, land_t0=10.0)
+    # At touchdown (40 s on the clock, 30 s after the epoch) the pad is 6 m north.
+    assert r.pad['north'] == pytest.approx(6.0)
+    assert r.touchdown['error_m'] == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(np.array(r.pad['outline_ne'])[:, 0].mean(), 6.0, atol=0.5)
+
+
+def _pose(t, height):
+    return VehiclePose(t, np.array([0.0, 0.0, -height]), np.eye(3), int(t * 1e9))
+
+
+def _pose_msg(x, y, z):
+    return SimpleNamespace(pose=SimpleNamespace(position=SimpleNamespace(x=x, y=y, z=z)))
+
+
+def test_the_camera_record_matches_targets_to_frames_by_microsecond():
+    """Frames stamped with sub-microsecond parts still pair with time_usec (floored)."""
+    world = World(Pad(0.0, 0.0))
+    frames, detections, targets = [], {}, []
+    for k in range(20):                       # 10 Hz from 1 s before LAND, 19 m down to 0.5
+        t = 99.0 + 0.1 * k
+        pose = VehiclePose(t, np.array([0.0, 0.0, -(19.0 - k)]), np.eye(3),
+                           int(t * 1e9) + 123)   # not a whole microsecond
+        hidden = 12 <= k < 15
+        frames.append(FrameRecord(pose, hidden, True, 100.0, 20.0))
+        if not hidden and k < 18:
+            # The node's pose (FLU) 1 cm off the truth, (0, 0, height) FRD straight below.
+            detections[pose.stamp_ns] = _pose_msg(0.01, 0.0, -(19.0 - k))
+            arrival = pose.stamp_ns + 80_000_000   # 80 ms later at the autopilot
+            targets.append((arrival, SimpleNamespace(time_usec=pose.stamp_ns // 1000)))
+    r = FlightResult(options={})
+    add_camera(r, frames, detections, targets, world, land_t0=100.0,
+               hide_window=(frames[12].time_s, frames[15].time_s))
+    assert (r.frames, r.detections, r.targets_sent) == (20, 15, 15)
+    assert r.frame_rate_hz == pytest.approx(10.0)
+    assert r.last_detection_height == r.last_target_height == pytest.approx(2.0)
+    assert r.latency_ms['median'] == pytest.approx(80.0, abs=0.01)
+    assert r.node_error_m == {'0-3 m': pytest.approx(0.01), '3-8 m': pytest.approx(0.01),
+                              '8-30 m': pytest.approx(0.01)}
+    assert r.hidden['hidden_frames'] == 3 and r.hidden['targets_from_hidden_frames'] == 0
+    assert r.hidden['detections_in_hidden_frames'] == 0
+    assert r.hidden['first_target_after_s'] == pytest.approx(0.0, abs=1e-6)
+    assert r.hidden['end_s'] - r.hidden['start_s'] == pytest.approx(0.3)
+
+
+def test_a_height_trigger_fires_once_after_it_is_armed():
+    trigger = HeightTrigger(10.0)
+    assert not trigger.check(_pose(1.0, 5.0))   # not armed: the climb does not count
+    trigger.arm(2.0)
+    assert not trigger.check(_pose(2.0, 5.0))   # not later than the arming instant
+    assert not trigger.check(_pose(3.0, 12.0))
+    assert trigger.check(_pose(4.0, 9.9))
+    assert not trigger.check(_pose(5.0, 8.0))
+    assert trigger.fired.time_s == 4.0
+
+
+def test_the_occlusion_hides_for_its_duration_from_its_height():
+    hide = Occlusion(10.0, 3.0)
+    hide.trigger.arm(0.0)
+    seen = [hide(_pose(t, 20.0 - t)) for t in np.arange(0.0, 20.0, 0.5)]
+    hidden_times = [t for t, h in zip(np.arange(0.0, 20.0, 0.5), seen) if h]
+    assert hide.window == (10.0, 13.0)
+    assert hidden_times == [10.0, 10.5, 11.0, 11.5, 12.0, 12.5]
+
+
+def test_flight_hooks_run_at_heights_and_events():
+    hooks, calls = FlightHooks(), []
+    hooks.at_height(8.0, lambda flight, pose: calls.append(('8 m', pose.time_s)))
+    hooks.on('touchdown', lambda flight, pose: calls.append(('touchdown', pose.time_s)))
+    with pytest.raises(ValueError, match='event'):
+        hooks.on('takeoff', lambda flight, pose: None)
+    hooks.poll(None, _pose(0.5, 5.0))           # before LAND: height actions are not armed
+    hooks.fire('land', None, _pose(1.0, 20.0))
+    for t in range(2, 20):
+        hooks.poll(None, _pose(float(t), 20.0 - t))
+    hooks.fire('touchdown', None, _pose(21.0, 0.1))
+    assert calls == [('8 m', 12.0), ('touchdown', 21.0)]
+
+
 def test_report_and_plots_from_a_flight_record(tmp_path):
-    r = FlightResult(options=vars(SimOptions()).copy())
+    r = FlightResult(options=vars(SimOptions()).copy(), autopilot='ArduCopter SITL',
+                     profile='ardupilot_body_frd')
+    add_touchdown(r, _descent(), World(Pad(6.0, 3.0, 0.0, math.radians(30.0))), land_t0=0.0)
     r.land_start = {'north': 0.0, 'east': 0.0, 'height': 20.0, 'horizontal_offset_m': 6.7}
-    r.touchdown = {'north': 6.1, 'east': 2.9, 'error_north_m': 0.1, 'error_east_m': -0.1,
-                   'error_m': 0.141, 'resting_height_m': 0.09}
     t = np.linspace(0, 30, 61)
-    r.track = [[ti, 6 * ti / 30, 3 * ti / 30, 20 - 2 * ti / 3] for ti in t]
     r.phases = [[ti, 20 - 2 * ti / 3, ti < 27, 10 < ti < 13] for ti in t]
     r.statustexts = [[0.5, 19.7, 'PrecLand: Init Complete'], [29, 0.7, 'PrecLand: Target Lost']]
+    r.node_error_m = {'0-3 m': 0.001, '3-8 m': 0.006}
     write_report(r, tmp_path)
     for f in ('report.json', 'summary.txt', 'track.png', 'altitude.png'):
         assert (tmp_path / f).stat().st_size > 0
-    assert 'touchdown error 0.141 m' in (tmp_path / 'summary.txt').read_text()
+    text = (tmp_path / 'summary.txt').read_text()
+    assert 'touchdown error 0.141 m' in text and 'time to land 25.0 s' in text
+    assert '1 mm (0-3 m), 6 mm (3-8 m)' in text
+    assert 'baseline' in format_result(FlightResult(options={}))
+
+
+def test_px4_command_line_options():
+    args = build_parser().parse_args([
+        'sim-px4', '--pad-offset', '3', '-2', '--pad-yaw', '45', '--profile', 'px4_angles',
+        '--final-approach-alt', '1.5', '--param', 'MPC_LAND_SPEED=0.4'])
+    o = fly_px4.options_from_args(args)
+    assert (o.pad_north, o.pad_east, o.pad_yaw_deg, o.profile) == (3.0, -2.0, 45.0, 'px4_angles')
+    assert o.px4()['PLD_FAPPR_ALT'] == 1.5 and o.px4()['MPC_LAND_SPEED'] == 0.4
+    plan = o.plan()
+    assert plan.bridge_params == {'max_age_s': 0.6} and plan.world.scene.texture == 'flat'
+    assert (plan.camera.width, plan.camera.height) == (480, 360)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(['sim-px4', '--param', 'MPC_LAND_SPEED'])

@@ -15,9 +15,9 @@ from helipad_pose.core.frames import Extrinsics, FLU_TO_FRD, matrix_from_rpy
 from helipad_pose.core.image import message_to_array
 from helipad_pose.core.marker import HMarker
 from helipad_pose.tools.render import render
-from helipad_pose.tools.sim_camera import (camera_view, down_extrinsics, IMAGE_TOPIC, INFO_TOPIC,
-                                           Pad, pad_in_body_frd, SimCamera, VehiclePose,
-                                           wide_camera)
+from helipad_pose.tools.sim.camera import (down_extrinsics, IMAGE_TOPIC, INFO_TOPIC,
+                                           RenderedView, SimCamera, wide_camera)
+from helipad_pose.tools.sim.world import camera_view, Pad, pad_in_body_frd, VehiclePose, World
 import numpy as np
 import pytest
 import rclpy
@@ -114,8 +114,8 @@ def test_frames_are_paced_by_the_simulator_clock_and_stamped_with_the_pose_time(
     ros = _Listener()
     try:
         hidden_from = 0.5
-        cam = SimCamera(ros.node, Pad(), rate_hz=10.0, hidden=lambda p: p.time_s >= hidden_from,
-                        pose_topic=None)
+        view = RenderedView(World(Pad()), hidden=lambda p: p.time_s >= hidden_from)
+        cam = SimCamera(ros.node, view, rate_hz=10.0, pose_topic=None)
         ros.spin_until(lambda: cam.image_pub.get_subscription_count() > 0, 5.0)
         published = []
         for k in range(51):   # 50 Hz of simulated time for 1 s: 10 frames are due (t = 0..0.9)

@@ -11,7 +11,9 @@ bridge. Every flight starts with the pad more than 6 m off the vertical.
 """
 
 from helipad_pose.tools.processes import executable, ProcessError
-from helipad_pose.tools.sim import find_sitl, run_flight, SimError, SimOptions
+from helipad_pose.tools.sim.ardupilot import find_sitl
+from helipad_pose.tools.sim.autopilot import SimError
+from helipad_pose.tools.sim.fly_ardupilot import run_flight, SimOptions
 import pytest
 
 
@@ -78,7 +80,7 @@ def test_each_ardupilot_profile_lands_on_the_pad(flights, name):
     texts = [t for _, _, t in r.statustexts]
     assert 'PrecLand: Init Complete' in texts
     assert r.targets_sent > 100 and r.detections >= r.targets_sent
-    assert r.precland['acquired_messages'] > 100
+    assert r.extras['precland']['acquired_messages'] > 100
     # The camera held its rate in simulated time.
     assert r.frame_rate_hz >= 0.9 * RATE_HZ
     assert r.frames_skipped <= 0.1 * r.frames
@@ -130,5 +132,6 @@ def test_the_loop_delay_and_the_height_the_target_is_lost_are_measured(flights):
     # LANDING_TARGET, lower still, unless it touched down first.
     assert 0.0 < r.last_detection_height < 3.0
     assert r.last_target_height <= r.last_detection_height + 1e-9
-    if r.target_lost_height is not None:
-        assert r.target_lost_height < r.last_detection_height
+    lost = r.extras['target_lost_height']
+    if lost is not None:
+        assert lost < r.last_detection_height

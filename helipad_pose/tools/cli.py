@@ -244,15 +244,15 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument('--out', default='out/demo')
     d.set_defaults(func=cmd_demo)
 
-    from . import sim  # the closed loop with ArduCopter SITL: its options live with it
+    from .sim import fly_ardupilot  # the closed loop with ArduCopter SITL (its options)
     s = sub.add_parser('sim', help='precision landing with ArduCopter SITL in the loop')
-    sim.add_arguments(s)
-    s.set_defaults(func=sim.cmd_sim)
+    fly_ardupilot.add_arguments(s)
+    s.set_defaults(func=fly_ardupilot.cmd_sim)
 
-    from . import px4_sim  # the closed loop with PX4 SITL (SIH)
+    from .sim import fly_px4  # the closed loop with PX4 SITL (SIH)
     x = sub.add_parser('sim-px4', help='precision landing with PX4 SITL (SIH) in the loop')
-    px4_sim.add_arguments(x)
-    x.set_defaults(func=px4_sim.cmd_sim_px4)
+    fly_px4.add_arguments(x)
+    x.set_defaults(func=fly_px4.cmd_sim_px4)
     return parser
 
 

@@ -1,0 +1,314 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The ArduCopter SITL driver: boot with precision landing on, GUIDED take-off, LAND.
+
+ArduCopter SITL (an external program: its path comes from ``--sitl`` or ``HELIPAD_SITL``) runs
+in a scratch folder with precision landing on from boot (``PLND_ENABLED 1``, ``PLND_TYPE 1`` in
+an extra defaults file). This process is its ground station on SERIAL0 (TCP,
+:class:`~.ardupilot_link.GroundStation`): it streams the simulator's *true* state
+(``SIM_STATE``) and clock (``SYSTEM_TIME``: the flight clock, and ``/clock`` for the node and the
+bridge, which run with ``use_sim_time``), arms, takes off, switches to LAND and reads
+STATUSTEXT. SERIAL1 carries the companion link to the flight's relay.
+
+SITL does not wait for the camera: rendering costs wall time, which the simulator turns into
+camera delay at its speed-up. ``speedup=None`` (auto) measures the render time in the hover and
+picks the speed-up at which the frame rate holds (below 1 on a slow or busy machine), and
+follows the load during the descent. After touchdown the dataflash log's ``PL`` messages are
+read into the report.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+import shutil
+import socket
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from .ardupilot_link import GroundStation
+from .autopilot import Autopilot, Check, SimError, wait_until
+from .relay import LandingTargetTap
+from .report import FlightResult, TrackPoint
+from .world import VehiclePose, World
+from ..processes import port_free
+
+
+#: ArduCopter flight modes used here.
+MODE_GUIDED, MODE_LAND = 4, 9
+HOME = (-35.363261, 149.165230, 584.0)   # lat, lon (deg), ground altitude (m AMSL)
+ARDUPILOT_PROFILES = ('ardupilot_body_frd', 'ardupilot_angles')
+
+
+def find_sitl(explicit: str | os.PathLike | None = None) -> Path:
+    """Find the ``arducopter`` SITL binary.
+
+    ``explicit``, else ``$HELIPAD_SITL``, else ``../shared/sitl`` next to the current directory
+    or to this source tree. Each may name the binary or the folder holding it.
+
+    Raises:
+        SimError: when none of them holds an executable ``arducopter`` (the reason lists where
+            it looked).
+    """
+    if explicit:
+        candidates = [Path(explicit)]
+    elif os.environ.get('HELIPAD_SITL'):
+        candidates = [Path(os.environ['HELIPAD_SITL'])]
+    else:
+        candidates = [Path.cwd().parent / 'shared' / 'sitl',
+                      Path(__file__).resolve().parents[4] / 'shared' / 'sitl']
+    for c in candidates:
+        binary = c / 'arducopter' if c.is_dir() else c
+        if binary.is_file() and os.access(binary, os.X_OK):
+            return binary.resolve()
+    where = ', '.join(str(c) for c in candidates)
+    raise SimError(f'ArduCopter SITL not found (looked at {where}); give --sitl PATH or set '
+                   'HELIPAD_SITL to the folder holding the arducopter binary')
+
+
+_instance_lock = threading.Lock()
+_instances_taken: set[int] = set()
+
+
+def _pick_instance(first: int = 3, last: int = 60) -> int:
+    """Pick the first SITL instance from ``first`` whose ports (5760 + 10 N ...) are free."""
+    with _instance_lock:
+        for n in range(first, last):
+            base = 5760 + 10 * n
+            if n in _instances_taken:
+                continue
+            if all(port_free(base + k, socket.SOCK_STREAM) for k in range(0, 4)) and \
+                    port_free(9005 + 10 * n, socket.SOCK_DGRAM):
+                _instances_taken.add(n)
+                return n
+    raise SimError(f'no free SITL instance between {first} and {last}')
+
+
+class ArduCopter(Autopilot):
+    """ArduCopter SITL, flown from its ground-station link.
+
+    Args:
+        binary: the ``arducopter`` executable (:func:`find_sitl`).
+        heading_deg: the vehicle's yaw at take-off (SITL's home heading).
+        wind: ``SIM_WIND_SPD`` (m/s), ``SIM_WIND_DIR`` (where it blows from, deg),
+            ``SIM_WIND_TURB`` (m/s).
+        plnd_lag: ``PLND_LAG``, seconds.
+        params: more parameters in effect at boot, name -> value.
+        speedup: SITL's speed-up while the camera runs; None: automatic (see the module).
+        max_speedup: cap of the automatic speed-up.
+        boot_speedup: while the EKF settles and during the climb (and the baseline's descent).
+        instance: SITL ``-I`` (None: the first free from 3).
+        progress: told each step in a few words.
+    """
+
+    name = 'ArduCopter SITL'
+    sim_time = True
+
+    def __init__(self, binary: Path, heading_deg: float = 0.0,
+                 wind: tuple[float, float, float] = (0.0, 0.0, 0.0), plnd_lag: float = 0.1,
+                 params: dict[str, float] | None = None, speedup: float | None = None,
+                 max_speedup: float = 2.0, boot_speedup: float = 5.0,
+                 instance: int | None = None,
+                 progress: Callable[[str], None] = lambda s: None) -> None:
+        self.binary = Path(binary)
+        self.heading_deg = heading_deg
+        self.wind = wind
+        self.plnd_lag = plnd_lag
+        self.params = dict(params or {})
+        self.speedup, self.max_speedup, self.boot_speedup = speedup, max_speedup, boot_speedup
+        self.instance = instance
+        self.progress = progress
+        self._picked = False
+        self._with_camera = False
+        self.scratch: Path | None = None
+        self.gcs: GroundStation | None = None
+        self.camera: Any = None
+        self.speedups: list[float] = []
+        self._next_adapt = 0.0
+
+    # Start and links ------------------------------------------------------------------------
+
+    def start(self, out: Path, procs: Any, relay: LandingTargetTap | None) -> None:
+        self.scratch = out / 'sitl'
+        if self.scratch.exists():
+            shutil.rmtree(self.scratch)   # parameters must come from the defaults files at boot
+        self.scratch.mkdir()
+        if self.instance is None:
+            self.instance, self._picked = _pick_instance(), True
+        wind_speed, wind_dir, turbulence = self.wind
+        params = {'PLND_ENABLED': 1, 'PLND_TYPE': 1, 'PLND_LAG': self.plnd_lag,
+                  'SERIAL1_PROTOCOL': 2, 'SIM_WIND_SPD': wind_speed, 'SIM_WIND_DIR': wind_dir,
+                  'SIM_WIND_TURB': turbulence, 'LOG_DISARMED': 0, **self.params}
+        (self.scratch / 'helipad.parm').write_text(
+            ''.join(f'{k} {v}\n' for k, v in params.items()))
+        defaults = f'{self.binary.parent / "copter.parm"},helipad.parm' \
+            if (self.binary.parent / 'copter.parm').exists() else 'helipad.parm'
+        home = ','.join(str(v) for v in (*HOME, self.heading_deg))
+        argv = [str(self.binary), '--model', '+', '--speedup', str(self.boot_speedup),
+                '--defaults', defaults, '--home', home, '-I', str(self.instance),
+                '--serial0', 'tcp:0']
+        if relay is not None:
+            argv += ['--serial1', f'udpclient:127.0.0.1:{relay.sitl_port}']
+        self._with_camera = relay is not None
+        procs.start('sitl', argv, out / 'sitl.log', cwd=self.scratch)
+        self.progress(f'SITL instance {self.instance} started in {self.scratch}')
+
+    def connect(self, on_clock: Callable[[int], None] | None, check: Check) -> None:
+        """Connect the ground station on SERIAL0 (SITL waits for it); wait for the EKF's GPS."""
+        gcs = self.gcs = GroundStation(5760 + 10 * self.instance, HOME,
+                                       time.monotonic() + 120.0, on_clock=on_clock)
+        gcs.speedup = self.boot_speedup
+        wait_until(gcs.heartbeat.is_set, 'the autopilot heartbeat', 60, check)
+        mav = gcs.mavutil.mavlink
+        gcs.message_interval(mav.MAVLINK_MSG_ID_SIM_STATE, 50)
+        gcs.message_interval(mav.MAVLINK_MSG_ID_SYSTEM_TIME, 50)
+        gcs.message_interval(mav.MAVLINK_MSG_ID_GPS_RAW_INT, 2)
+        wait_until(lambda: gcs.latest() is not None, 'SIM_STATE', 30, check,
+                   every=lambda: gcs.message_interval(mav.MAVLINK_MSG_ID_SIM_STATE, 50))
+        wait_until(lambda: any('using GPS' in t for t in gcs.texts_since(0))
+                   and gcs.gps_fix >= 3, 'the EKF to use GPS', 180, check)
+        self.progress('EKF using GPS; arming')
+
+    def truth(self) -> VehiclePose | None:
+        return self.gcs.latest() if self.gcs is not None else None
+
+    def now_ns(self) -> int:
+        return self.gcs.sim_now_ns()
+
+    # The flight -------------------------------------------------------------------------------
+
+    def take_off(self, altitude: float, check: Check) -> None:
+        gcs, mav = self.gcs, self.gcs.mavutil.mavlink
+        gcs.set_mode(MODE_GUIDED)
+        wait_until(lambda: gcs.mode == MODE_GUIDED, 'GUIDED', 30, check,
+                   every=lambda: gcs.set_mode(MODE_GUIDED))
+        wait_until(lambda: gcs.armed, 'arming', 120, check,
+                   every=lambda: gcs.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+        gcs.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude)
+        wait_until(lambda: gcs.height() >= altitude - 0.3, f'the climb to {altitude:g} m', 180,
+                   check)
+        self.progress(f'at {gcs.height():.1f} m')
+        # The baseline: nothing has to keep up with the simulator.
+        self._set_speedup((self.speedup or 1.0) if self._with_camera
+                          else (self.speedup or self.boot_speedup), check)
+
+    def prepare_descent(self, camera: Any | None, check: Check) -> None:
+        """Settle in the hover for 2 simulated seconds; then the automatic speed-up."""
+        gcs = self.gcs
+        t_hover = gcs.sim_time_s
+        wait_until(lambda: gcs.sim_time_s - t_hover >= 2.0, 'the hover', 60, check)
+        if camera is not None and self.speedup is None:
+            self.camera = camera
+            self._set_speedup(self._auto_speedup(), check)
+            self.progress(f'render {camera.stats.render_ms():.0f} ms/frame (median): speed-up '
+                          f'{gcs.speedup:.2f}')
+
+    def land(self, check: Check) -> None:
+        gcs = self.gcs
+        gcs.set_mode(MODE_LAND)
+        wait_until(lambda: gcs.mode == MODE_LAND, 'LAND', 30, check,
+                   every=lambda: gcs.set_mode(MODE_LAND))
+
+    def landed(self) -> bool:
+        """Disarmed (ArduCopter disarms once it has been on the ground for a while)."""
+        return not self.gcs.armed
+
+    def while_descending(self, camera: Any | None) -> None:
+        """Follow the machine's load with the automatic speed-up, every 2 s of wall time."""
+        if self.camera is None or time.monotonic() < self._next_adapt:
+            return
+        self._next_adapt = time.monotonic() + 2.0
+        gcs, value = self.gcs, self._auto_speedup()
+        if abs(value - gcs.speedup) > 0.15 * gcs.speedup:
+            gcs.set_param('SIM_SPEEDUP', value)
+            gcs.speedup = value
+            self.speedups.append(value)
+
+    def _auto_speedup(self) -> float:
+        """Choose the speed-up at which 9 frames in 10 render in 80 % of a frame period.
+
+        The period is simulated time; the node runs alongside, on the other core. The 90th
+        percentile of the last 20 frames, not their median: on a loaded machine render times
+        vary twofold within seconds, and at the median's speed-up 4-21 % of the frames were
+        skipped (load 5-8 on two cores).
+        """
+        render_ms = self.camera.stats.render_ms(last=20, percentile=90.0)
+        value = 0.8 * 1e3 * self.camera.period_s / max(render_ms, 1.0)
+        return round(float(np.clip(value, 0.05, self.max_speedup)), 2)
+
+    def _set_speedup(self, value: float, check: Check) -> None:
+        gcs, value = self.gcs, round(value, 2)
+        gcs.set_param('SIM_SPEEDUP', value)
+        wait_until(lambda: abs(gcs.params.get('SIM_SPEEDUP', -1) - value) < 1e-3,
+                   'SIM_SPEEDUP', 20, check, every=lambda: gcs.set_param('SIM_SPEEDUP', value))
+        gcs.speedup = value
+
+    # The record -------------------------------------------------------------------------------
+
+    def track(self) -> list[TrackPoint]:
+        with self.gcs.lock:
+            return list(self.gcs.track)
+
+    def messages(self) -> list[tuple[float, float, str]]:
+        with self.gcs.lock:
+            return list(self.gcs.texts)
+
+    def setup(self) -> str:
+        speed, direction, turbulence = self.wind
+        return (f'vehicle heading {self.heading_deg:g} deg; wind {speed:g} m/s from '
+                f'{direction:g} deg (turbulence {turbulence:g} m/s); PLND_LAG {self.plnd_lag:g} s')
+
+    def finish(self, result: FlightResult, world: World, land_t0: float) -> None:
+        """Add the dataflash log's PL messages and the precision-landing STATUSTEXTs."""
+        result.speedups = list(self.speedups)
+        log_file, precland = read_dataflash(self.scratch, land_t0)
+        lost = [h for _, h, s in result.statustexts if 'Target Lost' in s]
+        result.extras = {'precland': precland, 'log_file': log_file,
+                         'target_lost_height': round(lost[-1], 2) if lost else None}
+        result.notes = [f'"Target Lost" at {result.extras["target_lost_height"]} m; PL log '
+                        f'messages: {precland.get("messages", 0)} '
+                        f'({precland.get("acquired_messages", 0)} with the target acquired)']
+        result.notes += [f'  {t:7.2f} s  {h:6.2f} m  {s}' for t, h, s in result.statustexts
+                         if 'PrecLand' in s or 'Land' in s or 'Disarm' in s]
+
+    def disconnect(self) -> None:
+        if self.gcs is not None:
+            self.gcs.close()
+
+    def close(self) -> None:
+        """Give the instance back (SITL itself is one of the flight's processes)."""
+        if self._picked:
+            with _instance_lock:
+                _instances_taken.discard(self.instance)
+
+
+def read_dataflash(scratch: Path, land_t0: float) -> tuple[str, dict]:
+    """Summarise the newest dataflash log's PL messages (times: sim seconds since LAND)."""
+    logs = sorted((scratch / 'logs').glob('*.BIN'), key=lambda p: p.stat().st_mtime)
+    if not logs:
+        return '', {'messages': 0}
+    from pymavlink import DFReader
+
+    log = DFReader.DFReader_binary(str(logs[-1]), zero_time_base=True)
+    rows = []
+    while True:
+        m = log.recv_match(type=['PL'])
+        if m is None:
+            break
+        rows.append(m.to_dict())
+    summary: dict = {'messages': len(rows)}
+    if rows:
+        summary['fields'] = sorted(k for k in rows[0] if k != 'mavpackettype')
+        acquired = [r for r in rows if r.get('TAcq')]
+        summary['acquired_messages'] = len(acquired)
+        if acquired:
+            summary['first_acquired_s'] = round(acquired[0]['TimeUS'] / 1e6 - land_t0, 2)
+            last = acquired[-1]
+            summary['last_acquired_s'] = round(last['TimeUS'] / 1e6 - land_t0, 2)
+            summary['last_estimate_xy'] = [round(last.get('pX', math.nan), 3),
+                                           round(last.get('pY', math.nan), 3)]
+    return str(logs[-1]), summary

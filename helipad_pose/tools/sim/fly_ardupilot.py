@@ -1,0 +1,189 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""``helipad-pose sim``: a closed-loop precision landing with ArduCopter SITL.
+
+The common flight (:mod:`.flight`) with the ArduCopter driver (:mod:`.ardupilot`): the pad is
+placed ``pad_offset`` metres from the take-off point, so at the start of the descent it is that
+far off the vertical; the camera is a 640x480, 100° pinhole mounted as ``camera_*``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict, dataclass, field
+import math
+import os
+from pathlib import Path
+import sys
+from typing import Callable
+
+from .ardupilot import ArduCopter, ARDUPILOT_PROFILES, find_sitl
+from .autopilot import SimError
+from .camera import wide_camera
+from .events import Occlusion
+from .flight import FlightPlan, fly, run_command
+from .report import FlightResult
+from .world import Pad, World
+from ...core.frames import Extrinsics
+
+
+@dataclass
+class SimOptions:
+    """One flight. Distances in metres, angles in degrees, NED/FRD frames.
+
+    ``profile`` None flies the baseline: the same flight without camera, node or bridge.
+    """
+
+    profile: str | None = 'ardupilot_body_frd'
+    pad_offset: tuple[float, float] = (6.0, 3.0)    # pad north, east of the take-off point
+    pad_yaw_deg: float = 30.0                      # heading of the H's legs, from north
+    altitude: float = 20.0                         # take-off height above the pad
+    heading_deg: float = 0.0                       # the vehicle's yaw at take-off (SITL home)
+    wind_speed: float = 0.0                        # SIM_WIND_SPD, m/s
+    wind_dir_deg: float = 0.0                      # SIM_WIND_DIR: where it blows from
+    wind_turbulence: float = 0.0                   # SIM_WIND_TURB, m/s
+    camera_translation: tuple[float, float, float] = (0.0, 0.0, 0.0)   # body FLU
+    camera_rpy: tuple[float, float, float] = (0.0, 90.0, 0.0)          # camera link, body FLU
+    rate_hz: float = 15.0                          # camera frames per simulated second
+    speedup: float | None = None                   # SITL speed-up while the camera matters;
+    #                                                None: the fastest at which frames hold
+    max_speedup: float = 2.0                       # cap for the automatic speed-up
+    boot_speedup: float = 5.0                      # while the EKF settles and during the climb
+    plnd_lag: float = 0.1                          # PLND_LAG, seconds
+    hide_at: float | None = None                   # hide the H when descending through this
+    hide_for: float = 3.0                          # ... for this long (simulated seconds)
+    timeout_s: float = 600.0                       # whole flight, wall seconds
+    instance: int | None = None                    # SITL -I (None: the first free from 3)
+    extra_params: dict[str, float] = field(default_factory=dict)
+
+    def check(self) -> None:
+        """Raise SimError for options that cannot make a flight."""
+        if self.profile is not None and self.profile not in ARDUPILOT_PROFILES:
+            raise SimError(f'profile must be one of {", ".join(ARDUPILOT_PROFILES)} '
+                           f'(or none for the baseline), got {self.profile!r}')
+        if not 3.0 <= self.altitude <= 100.0:
+            raise SimError('altitude must be within 3..100 m')
+        if not 1.0 <= self.rate_hz <= 50.0:
+            raise SimError('rate_hz must be within 1..50')
+        speedups = (self.speedup or 1.0, self.boot_speedup, self.max_speedup)
+        if not all(0.05 <= v <= 20 for v in speedups):
+            raise SimError('speed-ups must be within 0.05..20')
+        if self.wind_speed < 0 or self.wind_turbulence < 0:
+            raise SimError('wind speed and turbulence must be >= 0')
+        if not 0.0 <= self.plnd_lag <= 0.25:
+            raise SimError("PLND_LAG must be within 0..0.25 s (ArduPilot's range)")
+
+    @property
+    def extrinsics(self) -> Extrinsics:
+        r, p, y = (math.radians(v) for v in self.camera_rpy)
+        return Extrinsics.from_rpy(self.camera_translation, r, p, y)
+
+    @property
+    def pad(self) -> Pad:
+        return Pad(self.pad_offset[0], self.pad_offset[1], 0.0, math.radians(self.pad_yaw_deg))
+
+    def plan(self) -> FlightPlan:
+        """Return the common flight these options describe."""
+        occlusion = Occlusion(self.hide_at, self.hide_for) if self.hide_at is not None else None
+        return FlightPlan(World(self.pad), wide_camera(), self.extrinsics, self.rate_hz,
+                          self.altitude, self.profile, occlusion=occlusion,
+                          timeout_s=self.timeout_s)
+
+
+def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = None,
+               progress: Callable[[str], None] = lambda s: None) -> FlightResult:
+    """Fly once with ArduCopter SITL; logs, ``report.json``, the summary and plots in ``out``.
+
+    Raises:
+        SimError: when SITL is missing or a step times out.
+        ProcessError: when a process is missing, dies, or does not stop.
+    """
+    options.check()
+    driver = ArduCopter(find_sitl(sitl), options.heading_deg,
+                        (options.wind_speed, options.wind_dir_deg, options.wind_turbulence),
+                        options.plnd_lag, options.extra_params, options.speedup,
+                        options.max_speedup, options.boot_speedup, options.instance, progress)
+    return fly(driver, options.plan(), out, asdict(options), progress)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options of ``helipad-pose sim`` to a parser."""
+    d = SimOptions()
+    p.add_argument('--sitl', help='arducopter binary or its folder (default: $HELIPAD_SITL, '
+                                  'then ../shared/sitl)')
+    p.add_argument('--out', default='out/sim', help='output folder (default %(default)s)')
+    p.add_argument('--profile', default=d.profile,
+                   choices=ARDUPILOT_PROFILES + ('baseline',),
+                   help='LANDING_TARGET form, or baseline: no camera, node or bridge')
+    p.add_argument('--pad-offset', type=float, nargs=2, default=d.pad_offset,
+                   metavar=('NORTH', 'EAST'), help='pad centre from the take-off point, m')
+    p.add_argument('--pad-yaw', type=float, default=d.pad_yaw_deg, metavar='DEG',
+                   help='heading of the H legs, degrees from north')
+    p.add_argument('--altitude', type=float, default=d.altitude, help='start height, m')
+    p.add_argument('--heading', type=float, default=d.heading_deg, metavar='DEG',
+                   help='vehicle yaw at take-off, degrees from north')
+    p.add_argument('--wind', type=float, nargs=2, default=(d.wind_speed, d.wind_dir_deg),
+                   metavar=('SPEED', 'FROM_DEG'), help='SIM_WIND_SPD (m/s), SIM_WIND_DIR')
+    p.add_argument('--turbulence', type=float, default=d.wind_turbulence,
+                   help='SIM_WIND_TURB, m/s')
+    p.add_argument('--camera-translation', type=float, nargs=3, default=d.camera_translation,
+                   metavar=('X', 'Y', 'Z'), help='camera in the body frame (FLU), m')
+    p.add_argument('--camera-rpy', type=float, nargs=3, default=d.camera_rpy,
+                   metavar=('ROLL', 'PITCH', 'YAW'),
+                   help='camera link roll/pitch/yaw in the body frame (FLU), degrees; '
+                        '0 90 0 looks straight down')
+    p.add_argument('--rate', type=float, default=d.rate_hz, help='camera Hz (simulated time)')
+    p.add_argument('--speedup', default='auto', metavar='X|auto',
+                   help='SITL speed-up during the descent; auto (default): the fastest at '
+                        'which the camera holds its frame rate, measured in the hover')
+    p.add_argument('--max-speedup', type=float, default=d.max_speedup,
+                   help='cap of the automatic speed-up')
+    p.add_argument('--boot-speedup', type=float, default=d.boot_speedup,
+                   help='SITL speed-up while the EKF settles and during the climb')
+    p.add_argument('--plnd-lag', type=float, default=d.plnd_lag, help='PLND_LAG, s')
+    p.add_argument('--hide-at', type=float, metavar='HEIGHT',
+                   help='hide the H when descending through HEIGHT m ...')
+    p.add_argument('--hide-for', type=float, default=d.hide_for, metavar='S',
+                   help='... for S simulated seconds')
+    p.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                   help='more ArduPilot parameters in effect at boot (repeatable)')
+    p.add_argument('--instance', type=int, help='SITL instance -I (default: first free from 3)')
+    p.add_argument('--timeout', type=float, default=d.timeout_s, help='wall seconds')
+
+
+def options_from_args(args: argparse.Namespace) -> SimOptions:
+    """Build the flight's options from parsed ``helipad-pose sim`` arguments."""
+    extra = {}
+    for item in args.param:
+        name, sep, value = item.partition('=')
+        try:
+            extra[name.strip()] = float(value)
+        except ValueError:
+            sep = ''
+        if not sep or not name.strip():
+            raise SimError(f'--param wants NAME=VALUE with a number, got {item!r}')
+    try:
+        speedup = None if args.speedup == 'auto' else float(args.speedup)
+    except ValueError:
+        raise SimError(f'--speedup wants a number or auto, got {args.speedup!r}') from None
+    return SimOptions(
+        profile=None if args.profile == 'baseline' else args.profile,
+        pad_offset=tuple(args.pad_offset), pad_yaw_deg=args.pad_yaw, altitude=args.altitude,
+        heading_deg=args.heading,
+        wind_speed=args.wind[0], wind_dir_deg=args.wind[1], wind_turbulence=args.turbulence,
+        camera_translation=tuple(args.camera_translation), camera_rpy=tuple(args.camera_rpy),
+        rate_hz=args.rate, speedup=speedup, max_speedup=args.max_speedup,
+        boot_speedup=args.boot_speedup,
+        plnd_lag=args.plnd_lag, hide_at=args.hide_at, hide_for=args.hide_for,
+        timeout_s=args.timeout, instance=args.instance, extra_params=extra)
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """``helipad-pose sim``: fly once, print the summary; the report and plots go to --out."""
+    try:
+        options = options_from_args(args)
+    except SimError as err:
+        print(f'helipad-pose: error: {err}', file=sys.stderr)
+        return 2
+    return run_command('sim', args.out, lambda progress: run_flight(
+        options, Path(args.out), args.sitl, progress), 'sitl/logs, *.log')

@@ -1,0 +1,232 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The record of one flight, the same for every autopilot: what it measured, as text and JSON.
+
+Positions are true (the simulator's) in the world NED frame from the take-off point, metres;
+times are flight-clock seconds since the LAND switch. :func:`write_report` leaves
+``report.json``, ``summary.txt``, ``track.png`` and ``altitude.png`` in the flight's folder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+import json
+import math
+from pathlib import Path
+from typing import Any, NamedTuple, Sequence
+
+import numpy as np
+
+from .camera import detection_errors, FrameRecord
+from .world import NED_R_MARKER_NORTH, pad_in_body_frd, VehiclePose, World
+
+
+class TrackPoint(NamedTuple):
+    """One true position of the vehicle: flight-clock seconds, metres north, east, up."""
+
+    time_s: float
+    north: float
+    east: float
+    height: float
+
+
+#: Height bands (m) the node's pose error is summarised over.
+ERROR_BANDS = ((0.0, 3.0), (3.0, 8.0), (8.0, 30.0))
+
+
+@dataclass
+class FlightResult:
+    """What one flight measured (JSON-serialisable through :meth:`to_dict`)."""
+
+    options: dict
+    autopilot: str = ''
+    profile: str | None = None                       # None: the baseline, no camera or bridge
+    setup: str = ''                                  # the autopilot's own set-up, one line
+    pad: dict = field(default_factory=dict)          # at touchdown: north, east, yaw, outline
+    land_start: dict = field(default_factory=dict)   # sim time, position, offset to the pad
+    touchdown: dict = field(default_factory=dict)    # position, error to the pad centre
+    time_to_land_s: float = math.nan                 # LAND switch -> touchdown, flight clock
+    frames: int = 0
+    frames_skipped: int = 0
+    frame_rate_hz: float = math.nan                  # per flight-clock second, during LAND
+    detections: int = 0
+    node_error_m: dict = field(default_factory=dict)  # median |node pose - truth| per band
+    targets_sent: int = 0
+    latency_ms: dict = field(default_factory=dict)   # camera (true pose) -> autopilot socket
+    speedup_measured: float = math.nan               # flight clock / wall time during LAND
+    speedups: list = field(default_factory=list)     # automatic changes during LAND
+    statustexts: list = field(default_factory=list)  # [time since LAND, height, text]
+    hidden: dict = field(default_factory=dict)
+    last_detection_height: float | None = None
+    last_target_height: float | None = None          # of the last LANDING_TARGET's image
+    bridge: dict = field(default_factory=dict)       # the bridge's last diagnostics
+    extras: dict = field(default_factory=dict)       # the autopilot's own figures
+    notes: list = field(default_factory=list)        # ... and their summary lines
+    track: list = field(default_factory=list)        # [t, north, east, height]
+    phases: list = field(default_factory=list)       # [t, height, detected, hidden]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def land_start(pose: VehiclePose, world: World) -> dict:
+    """Describe where the descent starts: position, height and the pad's offset."""
+    pad = world.pad_at(pose.time_s)
+    d = pad.position_ned - pose.position_ned
+    return {'north': round(float(pose.position_ned[0]), 3),
+            'east': round(float(pose.position_ned[1]), 3),
+            'height': round(pose.height, 3),
+            'horizontal_offset_m': round(float(math.hypot(d[0], d[1])), 3),
+            'pad_in_body_frd': [round(float(v), 3) for v in pad_in_body_frd(pose, pad)]}
+
+
+def add_touchdown(result: FlightResult, track: Sequence[TrackPoint], world: World,
+                  land_t0: float) -> None:
+    """Add the touchdown, the pad there and then, and the track since 2 s before LAND.
+
+    Touchdown is the last sample (the vehicle at rest); the time to land runs to the first
+    sample within 5 cm of the resting height (the body origin sits a few centimetres above the
+    ground on the landing gear).
+    """
+    descent = [s for s in track if s.time_s >= land_t0]
+    if not descent:
+        raise ValueError('no true position during the descent')
+    ground = min(s.height for s in descent)
+    first = next(s for s in descent if s.height <= ground + 0.05)
+    last = descent[-1]
+    pad = world.pad_at(last.time_s)
+    err_n, err_e = last.north - pad.position_ned[0], last.east - pad.position_ned[1]
+    result.touchdown = {'north': round(last.north, 3), 'east': round(last.east, 3),
+                        'error_north_m': round(float(err_n), 3),
+                        'error_east_m': round(float(err_e), 3),
+                        'error_m': round(float(math.hypot(err_n, err_e)), 3),
+                        'resting_height_m': round(ground, 3)}
+    result.time_to_land_s = round(first.time_s - land_t0, 2)
+    heading = pad.rotation_ned_marker @ NED_R_MARKER_NORTH.T    # the pad's turn about down
+    yaw = math.atan2(heading[1, 0], heading[0, 0])
+    result.pad = {'north': round(float(pad.position_ned[0]), 3),
+                  'east': round(float(pad.position_ned[1]), 3),
+                  'yaw_deg': round(math.degrees(yaw), 2),
+                  'outline_ne': world.outline_ned(last.time_s)[:, :2].round(3).tolist()}
+    result.track = [[round(s.time_s - land_t0, 3), round(s.north, 3), round(s.east, 3),
+                     round(s.height, 3)] for s in track if s.time_s >= land_t0 - 2]
+
+
+def add_camera(result: FlightResult, frames: list[FrameRecord], detections: dict[int, Any],
+               targets: list[tuple[int, Any]], world: World, land_t0: float,
+               hide_window: tuple[float, float] | None = None) -> None:
+    """Add the camera's, the node's and the relay's share of the record.
+
+    Args:
+        result: the record to fill.
+        frames: every published frame.
+        detections: the node's poses by image stamp.
+        targets: (arrival ns on the flight clock, LANDING_TARGET) as the relay passed them.
+        world: the pad (for the node's pose error).
+        land_t0: the LAND switch, flight-clock seconds.
+        hide_window: when the H was hidden, flight-clock seconds.
+    """
+    detected = set(detections)
+    result.frames = len(frames)
+    result.detections = len(detected)
+    landing = [f for f in frames if f.time_s >= land_t0]
+    if len(landing) > 1:
+        result.frame_rate_hz = round((len(landing) - 1) / (landing[-1].time_s - landing[0].time_s),
+                                     2)
+    result.phases = [[round(f.time_s - land_t0, 3), round(f.height, 3), f.stamp_ns in detected,
+                      f.hidden] for f in frames if f.time_s >= land_t0 - 2]
+    seen = [f for f in landing if f.stamp_ns in detected]
+    result.last_detection_height = round(seen[-1].height, 2) if seen else None
+    errors = np.array(detection_errors(frames, detections, world)).reshape(-1, 2)
+    for lo, hi in ERROR_BANDS:
+        sel = errors[(errors[:, 0] >= lo) & (errors[:, 0] < hi), 1]
+        if sel.size:
+            result.node_error_m[f'{lo:g}-{hi:g} m'] = round(float(np.median(sel)), 4)
+    _add_targets(result, frames, targets)
+    if hide_window is not None:
+        _add_hidden(result, frames, detected, targets, land_t0, hide_window)
+
+
+def _add_targets(result: FlightResult, frames: list[FrameRecord],
+                 targets: list[tuple[int, Any]]) -> None:
+    # Camera-to-autopilot delay: from the instant the rendered pose was true (the image stamp)
+    # to the LANDING_TARGET's arrival at the autopilot's socket, on the flight clock.
+    result.targets_sent = len(targets)
+    by_usec = _frames_by_usec(frames)
+    sent = [by_usec[m.time_usec] for _, m in targets if m.time_usec in by_usec]
+    if sent:
+        result.last_target_height = round(sent[-1].height, 2)
+    delays = np.array([(arrival - m.time_usec * 1000) / 1e6 for arrival, m in targets])
+    if delays.size:
+        result.latency_ms = {
+            'median': round(float(np.median(delays)), 1),
+            'p90': round(float(np.percentile(delays, 90)), 1),
+            'max': round(float(delays.max()), 1),
+            'render_wall_median': round(float(np.median([f.render_ms for f in frames])), 1)}
+
+
+def _add_hidden(result: FlightResult, frames: list[FrameRecord], detected: set[int],
+                targets: list[tuple[int, Any]], land_t0: float,
+                window: tuple[float, float]) -> None:
+    h0, h1 = window
+    hidden = [f for f in frames if f.hidden]
+    by_usec = _frames_by_usec(frames)
+    sent = [by_usec[m.time_usec] for _, m in targets if m.time_usec in by_usec]
+    sent_hidden = [f for f in sent if f.hidden]
+    after = [f.time_s for f in sent if f.time_s >= h1]
+    result.hidden = {'start_s': round(h0 - land_t0, 3), 'end_s': round(h1 - land_t0, 3),
+                     'hidden_frames': len(hidden),
+                     'targets_from_hidden_frames': len(sent_hidden),
+                     'detections_in_hidden_frames': len({f.stamp_ns for f in hidden} & detected),
+                     'first_target_after_s': round(after[0] - h1, 3) if after else None}
+
+
+def _frames_by_usec(frames: list[FrameRecord]) -> dict[int, FrameRecord]:
+    """Index frames by their stamp in whole microseconds, as LANDING_TARGET's time_usec."""
+    return {f.stamp_ns // 1000: f for f in frames}
+
+
+def format_result(r: FlightResult) -> str:
+    """Summarise a flight in a few human-readable lines."""
+    pad = r.pad or {}
+    lines = [f'{r.autopilot or "autopilot"}, profile: '
+             f'{r.profile or "baseline (no camera, no bridge)"}; pad at '
+             f'({pad.get("north", math.nan):g}, {pad.get("east", math.nan):g}) m N/E, yaw '
+             f'{pad.get("yaw_deg", math.nan):g} deg' + (f'; {r.setup}' if r.setup else ''),
+             f'LAND from {r.land_start.get("height", math.nan):.1f} m, pad '
+             f'{r.land_start.get("horizontal_offset_m", math.nan):.2f} m off the vertical',
+             f'touchdown error {r.touchdown.get("error_m", math.nan):.3f} m '
+             f'(N {r.touchdown.get("error_north_m", math.nan):+.3f}, '
+             f'E {r.touchdown.get("error_east_m", math.nan):+.3f}); time to land '
+             f'{r.time_to_land_s:.1f} s; flight clock / wall {r.speedup_measured:.2f}'
+             + (f' (automatic speed-up: {len(r.speedups)} changes within {min(r.speedups):g}..'
+                f'{max(r.speedups):g} as the load changed)' if r.speedups else '')]
+    if r.profile:
+        lat = r.latency_ms
+        errors = ', '.join(f'{v * 1000:.0f} mm ({k})' for k, v in r.node_error_m.items())
+        lines += [f'frames {r.frames} ({r.frame_rate_hz} Hz during LAND, {r.frames_skipped} '
+                  f'skipped), detections {r.detections}, LANDING_TARGET sent {r.targets_sent}',
+                  f'node pose against the truth, median: {errors or "no detections"}',
+                  f'camera-to-autopilot delay (flight clock): median {lat.get("median")} ms '
+                  f'(p90 {lat.get("p90")}, max {lat.get("max")}); render '
+                  f'{lat.get("render_wall_median")} ms wall per frame',
+                  f'last detection at {r.last_detection_height} m, last LANDING_TARGET from '
+                  f'{r.last_target_height} m']
+        if r.hidden:
+            lines.append(f'pad hidden {r.hidden["start_s"]:.1f}..{r.hidden["end_s"]:.1f} s: '
+                         f'{r.hidden["targets_from_hidden_frames"]} targets from '
+                         f'{r.hidden["hidden_frames"]} hidden frames; first target '
+                         f'{r.hidden["first_target_after_s"]} s after it reappeared')
+    lines += list(r.notes)
+    return '\n'.join(lines) + '\n'
+
+
+def write_report(r: FlightResult, out: Path) -> None:
+    """``report.json``, ``summary.txt``, ``track.png`` and ``altitude.png`` in ``out``."""
+    from .figures import plot_altitude, plot_track
+
+    (out / 'report.json').write_text(json.dumps(r.to_dict(), indent=1, default=float))
+    (out / 'summary.txt').write_text(format_result(r))
+    if r.track:
+        plot_track(r, out / 'track.png')
+        plot_altitude(r, out / 'altitude.png')
