@@ -42,40 +42,14 @@ from helipad_pose.core.pose import estimate_pose, grid_from_lines
 from helipad_pose.core.tracking import Tracker
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
+from report import write_section
+from tags import AprilTagDetector, pupil_apriltags
 
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = {'640x480': (640, 480), '1280x720': (1280, 720), '1920x1080': (1920, 1080)}
 MARKER_PX = 160          # the marker's extent in every frame, pixels
 TAG_SIZE = 1.0           # metres, ArUco / AprilTag black square
-
-try:
-    import pupil_apriltags
-except ImportError:  # bench extra not installed
-    pupil_apriltags = None
-
-
-if pupil_apriltags is not None:
-    class AprilTagDetector(pupil_apriltags.Detector):
-        """pupil_apriltags.Detector that frees its C objects in the order the library needs.
-
-        pupil-apriltags 1.0.4's ``__del__`` destroys the tag families first, then the detector,
-        whose destroy (``apriltag_detector_clear_families`` -> ``quick_decode_uninit``) reads
-        and writes the freed families: a use-after-free that corrupts the heap. It showed as a
-        glibc abort or segfault later, in unrelated code, once the benchmark had dropped a few
-        detectors. Here the detector goes first, then the families.
-        """
-
-        def __del__(self):
-            ptr, self.tag_detector_ptr = getattr(self, 'tag_detector_ptr', None), None
-            if ptr is None:
-                return
-            self.libc.apriltag_detector_destroy.restype = None
-            self.libc.apriltag_detector_destroy(ptr)
-            for family, tf in self.tag_families.items():
-                destroy = getattr(self.libc, f'{family}_destroy')
-                destroy.restype = None
-                destroy(tf)
 
 
 def camera_for(size: str) -> Camera:
@@ -603,7 +577,8 @@ def main(argv=None) -> int:
     replay = [] if args.quick else replay_throughput()
     text = write_report(args.out, speed, memory, acc, replay, args)
     name = 'BENCHMARKS.md' if not args.quick else 'BENCHMARKS_quick.md'
-    (args.out / name).write_text(text + '\n')
+    # Its own section: the issue-17 benchmarks keep theirs in the same file (report.py).
+    write_section(args.out / name, 'compare', text)
     print(text)
     return 0
 

@@ -14,6 +14,7 @@ sys.path.insert(0, str(ROOT / 'bench'))
 
 compare = importlib.import_module('compare')
 detector_benchmark = importlib.import_module('detector_benchmark')
+tags = importlib.import_module('tags')
 
 
 @pytest.mark.slow
@@ -40,14 +41,14 @@ def test_compare_quick(tmp_path):
     assert max(r['robust_pos'] for r in found) < 0.05
 
 
-@pytest.mark.skipif(compare.pupil_apriltags is None, reason='bench extra not installed')
+@pytest.mark.skipif(tags.pupil_apriltags is None, reason='bench extra not installed')
 def test_apriltag_detector_is_freed_before_its_families():
     """The C detector's destroy reads its families: they must still be alive then.
 
     pupil-apriltags' own order (families first) is a use-after-free that corrupted the heap
     of the full benchmark run.
     """
-    det = compare.AprilTagDetector(families='tag36h11')
+    det = tags.AprilTagDetector(families='tag36h11')
     real = det.libc
     calls = []
 
