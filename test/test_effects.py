@@ -346,3 +346,23 @@ def test_conditions_spread_over_their_stated_ranges():
 def test_bad_effect_parameters_are_refused(bad):
     with pytest.raises(ValueError):
         bad()
+
+
+def test_a_tag_is_painted_cell_by_cell_on_its_sheet():
+    cells = ((1, 1, 1, 1, 1), (1, 0, 1, 0, 1), (1, 0, 0, 1, 1), (1, 1, 0, 0, 1), (1, 1, 1, 1, 1))
+    R, t = _overhead(8.0)
+    scene = Scene(texture='flat', show_h=False, circle=False, perimeter=False, pad=False,
+                  tag=cells, tag_side=2.0)
+    img = render(CAM, R, t, scene, Imaging()).image
+    c = 2.0 / 5
+    for i, row in enumerate(cells):
+        for j, ink in enumerate(row):
+            centre = np.array([-1.0 + (j + 0.5) * c, 1.0 - (i + 0.5) * c, 0.0])
+            u, v = np.round(CAM.project((centre @ R.T + t)[None])[0]).astype(int)
+            assert (img[v, u] < 60) == bool(ink), (i, j, img[v, u])
+    # The quiet zone (2 cells of paper) and the ground beyond it.
+    for x, expect_paper in ((1.0 + 0.5 * c, True), (1.0 + 1.5 * c, True), (1.0 + 2.5 * c, False)):
+        u, v = np.round(CAM.project((np.array([x, 0.0, 0.0]) @ R.T + t)[None])[0]).astype(int)
+        assert (img[v, u] > 200) == expect_paper
+    with pytest.raises(ValueError):
+        render(CAM, R, t, Scene(tag=((1, 1), (1, 1))), Imaging())

@@ -132,28 +132,34 @@ def add_legs(lin: np.ndarray, legs: Legs, h_mask: np.ndarray,
              target: np.ndarray) -> tuple[np.ndarray, float]:
     """Composite the legs over a linear image; return it and the share of the H they cover.
 
-    The legs' length is solved (bisection) so that their sharp shape covers
-    ``legs.h_fraction`` of ``h_mask`` (the H's coverage in this image, 0-1); the share
-    returned is that of the defocused legs as composited.
+    The legs' length is solved (bisection) so that, defocused, they cover
+    ``legs.h_fraction`` of ``h_mask`` (the H's coverage in this image, 0-1), evaluated on the
+    H's bounding box only; the share returned is that of the legs as composited.
     """
     shape = lin.shape[:2]
-    # The length is solved on a grid 4x coarser (the share of the H changes little).
-    step = 4
-    coarse = (max(1, shape[0] // step), max(1, shape[1] // step))
-    h_coarse = cv2.resize(h_mask, coarse[::-1], interpolation=cv2.INTER_AREA)
-    cv, cu = np.mgrid[0:coarse[0], 0:coarse[1]].astype(np.float32)
-    cu, cv = (cu + 0.5) * shape[1] / coarse[1] - 0.5, (cv + 0.5) * shape[0] / coarse[0] - 0.5
-    total = max(float(h_coarse.sum()), 1e-9)
+    psf = pillbox(legs.defocus_px) if legs.defocus_px > 0 else None
+    rows, cols = np.nonzero(h_mask > 0)
+    pad = psf.shape[0] if psf is not None else 1
+    if len(rows):
+        r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, shape[0])
+        c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, shape[1])
+    else:
+        r0, r1, c0, c1 = 0, 1, 0, 1
+    cv, cu = np.mgrid[r0:r1, c0:c1].astype(np.float32)
+    h_box = h_mask[r0:r1, c0:c1]
+    total = max(float(h_box.sum()), 1e-9)
 
     def cover(reach: float) -> float:
         alpha = _leg_shape(legs, shape, cu, cv, target, reach)[0]
-        return float((alpha * h_coarse).sum()) / total
+        if psf is not None:
+            alpha = cv2.filter2D(alpha, -1, psf, borderType=cv2.BORDER_REPLICATE)
+        return float((alpha * h_box).sum()) / total
 
     lo, hi = 0.0, 2.0
     if legs.h_fraction <= 0:
         hi = 0.0
     elif cover(hi) > legs.h_fraction:
-        for _ in range(12):
+        for _ in range(16):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if cover(mid) < legs.h_fraction else (lo, mid)
     vv, uu = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float32)
@@ -165,7 +171,6 @@ def add_legs(lin: np.ndarray, legs: Legs, h_mask: np.ndarray,
             + 3.0 * legs.radiance * np.exp(-((across - 0.35) / 0.12) ** 2)
     else:
         radiance = np.full(shape, legs.radiance, np.float32)
-    psf = pillbox(legs.defocus_px) if legs.defocus_px > 0 else None
     if psf is not None:
         # Premultiplied: the defocused leg is the blur of its radiance times its coverage.
         premult = cv2.filter2D(alpha * radiance, -1, psf, borderType=cv2.BORDER_REPLICATE)

@@ -79,3 +79,37 @@ def t_polygon(marker: HMarker) -> np.ndarray:
     h, w, s, c = marker.height / 2, marker.width / 2, marker.stroke / 2, marker.crossbar
     return np.array([[-s, -h], [s, -h], [s, h - c], [w, h - c], [w, h], [-w, h],
                      [-w, h - c], [-s, h - c]])
+
+
+def tag_layers(cells: tuple[tuple[int, ...], ...], side: float,
+               quiet_cells: float = 2.0) -> list[tuple[str, list[np.ndarray]]]:
+    """Return a square fiducial (ArUco, AprilTag) as layers: sheet, ink, paper cells by row.
+
+    ``cells`` is the tag's grid including its black border (1 = ink), row 0 at marker +y and
+    column 0 at -x (the tag image seen from above); ``side`` the black square's side, metres,
+    centred on the marker origin; ``quiet_cells`` the white margin of the sheet around it.
+    The black square is inked whole and the white cells painted over it in runs along each
+    row (runs in a row never touch, so each row is one layer without shared edges).
+    """
+    n = len(cells)
+    if n < 3 or any(len(row) != n for row in cells):
+        raise ValueError('tag cells must be a square grid of at least 3 x 3')
+    c = side / n
+    h = side / 2
+    m = h + quiet_cells * c
+    layers = [('sheet', [rect(-m, -m, m, m)]), ('ink', [rect(-h, -h, h, h)])]
+    for i, row in enumerate(cells):
+        y1 = h - i * c
+        runs, j = [], 0
+        while j < n:
+            if row[j]:
+                j += 1
+                continue
+            k = j
+            while k < n and not row[k]:
+                k += 1
+            runs.append(rect(-h + j * c, y1 - c, -h + k * c, y1))
+            j = k
+        if runs:
+            layers.append(('paper', runs))
+    return layers

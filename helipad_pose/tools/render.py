@@ -25,7 +25,7 @@ import numpy as np
 from .camera_effects import camera_stage, srgb_encode
 from .effects import Effects
 from .ground_effects import GroundEffects
-from .markings import letters, rect, ring, t_polygon, x_polygon
+from .markings import letters, rect, ring, t_polygon, tag_layers, x_polygon
 from ..core.camera import Camera
 from ..core.frames import rot_x, rot_z
 from ..core.marker import grid_to_corners, HMarker
@@ -56,6 +56,11 @@ class Scene:
     h_colour: tuple[int, int, int] | None = None
     pad_colour: tuple[int, int, int] | None = None
     decoy: str | None = None
+    pad: bool = True                           # False: no pad square (a sheet on the ground)
+    #: A square fiducial printed on a white sheet at the marker's place: its cells with the
+    #: black border (1 = ink), and the black square's side, metres (see markings.tag_layers).
+    tag: tuple[tuple[int, ...], ...] | None = None
+    tag_side: float = 1.0
 
     def __post_init__(self) -> None:
         if self.decoy is not None and self.decoy not in DECOYS:
@@ -167,7 +172,7 @@ def _layers(scene: Scene, rng: np.random.Generator):
     light = scene.polarity == 'light'
     pad_col = scene.pad_colour or ((60, 62, 58) if light else (235, 235, 232))
     h_col = scene.h_colour or ((238, 240, 240) if light else (30, 30, 34))
-    layers = [('pad', pad_col, [rect(-pad, -pad, pad, pad)])]
+    layers = [('pad', pad_col, [rect(-pad, -pad, pad, pad)])] if scene.pad else []
     if scene.circle:
         r_in = 1.15 * half_diag  # the H sits inside the circle with clearance, as painted
         width = 0.1 * mk.size
@@ -184,6 +189,10 @@ def _layers(scene: Scene, rng: np.random.Generator):
     if scene.decoy is not None:
         layers.append(('decoy', h_col, [x_polygon(mk) if scene.decoy == 'X'
                                         else t_polygon(mk)]))
+    if scene.tag is not None:
+        colours = {'sheet': (235, 235, 232), 'ink': (30, 30, 34), 'paper': (235, 235, 232)}
+        layers += [(name, colours[name], polys)
+                   for name, polys in tag_layers(scene.tag, scene.tag_side)]
     if scene.show_h:
         layers.append(('h', h_col, [mk.polygon()]))
     return layers
