@@ -18,6 +18,7 @@ frame) and the exact pixel positions (distorted) of the 12 corners and 16 grid p
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+import threading
 
 import cv2
 import numpy as np
@@ -231,6 +232,7 @@ def _rasterise(polys_px: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray
 #: Raw-to-canvas sampling maps of the last few cameras (undistorting every pixel is most of
 #: a distorted render's time; a benchmark renders many frames with one lens).
 _CANVAS_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray | None, int, int]] = {}
+_CANVAS_LOCK = threading.Lock()
 
 
 def _canvas(camera: Camera) -> tuple[np.ndarray, np.ndarray | None, int, int]:
@@ -241,8 +243,10 @@ def _canvas(camera: Camera) -> tuple[np.ndarray, np.ndarray | None, int, int]:
     """
     W, H = camera.width, camera.height
     key = (camera.K.tobytes(), camera.D.tobytes(), camera.distortion_model, W, H)
-    if key in _CANVAS_CACHE:
-        return _CANVAS_CACHE[key]
+    with _CANVAS_LOCK:
+        cached = _CANVAS_CACHE.get(key)
+    if cached is not None:
+        return cached
     if camera.has_distortion:
         uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
         ideal = camera.pixels_to_ideal(np.stack([uu.ravel(), vv.ravel()], axis=1))
@@ -255,9 +259,10 @@ def _canvas(camera: Camera) -> tuple[np.ndarray, np.ndarray | None, int, int]:
         lo, hi = np.array([0.0, 0.0]), np.array([W - 1.0, H - 1.0])
         map_xy = None
     out = (lo, map_xy, int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1)
-    if len(_CANVAS_CACHE) >= 6:
-        _CANVAS_CACHE.pop(next(iter(_CANVAS_CACHE)))
-    _CANVAS_CACHE[key] = out
+    with _CANVAS_LOCK:    # the simulated camera renders in threads of its own
+        if len(_CANVAS_CACHE) >= 6:
+            _CANVAS_CACHE.pop(next(iter(_CANVAS_CACHE)))
+        _CANVAS_CACHE[key] = out
     return out
 
 
