@@ -205,21 +205,21 @@ def expose(lin: np.ndarray, sensor: Sensor, rng: np.random.Generator,
     return np.clip(x, 0.0, 1.0).astype(np.float32), clipped
 
 
-def camera_stage(lin: np.ndarray, effects: Effects, blur_sigma: float,
-                 h_mask: np.ndarray | None, h_centre: np.ndarray,
+def camera_stage(lin: np.ndarray, effects: Effects, blur_sigma: float, h_mask: np.ndarray,
+                 h_centre: np.ndarray,
                  rng: np.random.Generator) -> tuple[np.ndarray, dict[str, float]]:
     """Apply the camera's effects to the raw linear image; return it (0-1) and measurements.
 
-    ``h_mask`` is the H's coverage in the raw image (None when not needed), ``h_centre`` its
-    centre there, pixels. Measurements: ``legs_h`` (share of the H the legs cover),
-    ``h_clipped`` (share of the H's pixels clipped), ``clipped`` (of the whole image).
+    ``h_mask`` is the H's coverage in the raw image (where it is, or would be in a negative),
+    ``h_centre`` its centre there, pixels. Measurements: ``legs_h`` (share of the H the legs
+    cover), ``h_clipped`` (share of the H's pixels clipped), ``clipped`` (of the whole image).
     """
     measured: dict[str, float] = {}
     if effects.motion is not None:
         lin = motion_blur(lin, effects.motion)
     if effects.rolling_shutter is not None:
         lin = rolling_shutter(lin, effects.rolling_shutter)
-    if effects.legs is not None and h_mask is not None:
+    if effects.legs is not None:
         lin, measured['legs_h'] = add_legs(lin, effects.legs, h_mask, h_centre)
     if blur_sigma > 0:
         lin = cv2.GaussianBlur(lin, (0, 0), blur_sigma)
@@ -227,7 +227,6 @@ def camera_stage(lin: np.ndarray, effects: Effects, blur_sigma: float,
     lin, clipped = expose(lin, sensor, rng)
     white = clipped.all(axis=-1) if clipped.ndim == 3 else clipped
     measured['clipped'] = float(white.mean())
-    if h_mask is not None:
-        h = h_mask > 0.5
-        measured['h_clipped'] = float(white[h].mean()) if h.any() else 0.0
+    h = h_mask > 0.5
+    measured['h_clipped'] = float(white[h].mean()) if h.any() else 0.0
     return lin, measured

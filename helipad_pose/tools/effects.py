@@ -304,9 +304,3 @@ class Effects:
     def active(self) -> bool:
         """Whether any effect is set (an empty Effects renders as no effects at all)."""
         return any(getattr(self, f.name) is not None for f in fields(self))
-
-    @property
-    def on_ground(self) -> bool:
-        """Whether any effect changes the pad's radiance (needs the ground coordinates)."""
-        return any(x is not None for x in (self.weathered, self.worn, self.wet,
-                                           self.building_shadow, self.vehicle_shadow))
