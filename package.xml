@@ -22,6 +22,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python-pymavlink</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>

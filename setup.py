@@ -21,9 +21,9 @@ setup(
     # What the code imports beyond the standard library and ROS itself (rclpy and the message
     # packages come from the ROS install, or the ros-jazzy-* wheels in requirements.txt).
     install_requires=['setuptools', 'numpy', 'opencv-python-headless', 'PyYAML', 'pymavlink',
-                      'rosbags',
+                      'rosbags', 'matplotlib',
                       'pyserial'],  # serial MAVLink links (pymavlink imports it lazily)
-    extras_require={'bench': ['matplotlib', 'pupil-apriltags']},
+    extras_require={'bench': ['pupil-apriltags']},
     zip_safe=True,
     maintainer='helipad_pose developers',
     maintainer_email='helipad_pose@users.noreply.github.com',

@@ -17,8 +17,8 @@ Measures, in one run on one machine:
     python bench/compare.py                 # the full run, writes docs/BENCHMARKS.md + plots
     python bench/compare.py --quick --out /tmp/bench   # a smoke run
 
-Needs the ``bench`` extra (``pip install -r requirements-bench.txt``) for AprilTag and plots;
-without it those parts are skipped and say so.
+Needs the ``bench`` extra (``pip install -r requirements-bench.txt``) for AprilTag; without it
+that part is skipped and says so.
 """
 
 from __future__ import annotations
@@ -532,31 +532,22 @@ def write_report(out: Path, speed, memory, acc, replay, args) -> str:
 
 
 def _plots(out: Path, found: list[dict]) -> list[Path]:
-    try:
-        import matplotlib
-        matplotlib.use('Agg')
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return []
-    paths = []
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    from helipad_pose.tools.plots import figure, save
+
+    fig, axes = figure((1100, 420), ncols=2)
     for name, marker in (('robust', 'o'), ('paper', 'x'), ('solvepnp', '.')):
         rows = [r for r in found if name + '_pos' in r]
         axes[0].scatter([r['dist'] for r in rows], [100 * r[name + '_pos'] for r in rows],
                         marker=marker, label=name, s=14)
         axes[1].scatter([r['tilt'] for r in rows], [r[name + '_rot'] for r in rows],
                         marker=marker, label=name, s=14)
-    axes[0].set(xlabel='range (m)', ylabel='position error (% of range)', yscale='log')
-    axes[1].set(xlabel='tilt (deg)', ylabel='orientation error (deg)', yscale='log')
+    axes[0].set(title='Position error against range', xlabel='range (m)',
+                ylabel='position error (% of range)', yscale='log')
+    axes[1].set(title='Orientation error against tilt', xlabel='tilt (deg)',
+                ylabel='orientation error (deg)', yscale='log')
     for a in axes:
-        a.legend()
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    p = out / 'accuracy.png'
-    fig.savefig(p, dpi=90)
-    plt.close(fig)
-    paths.append(p)
-    return paths
+        a.legend(title='method', fontsize='small')
+    return [save(fig, out / 'accuracy.png')]
 
 
 def main(argv=None) -> int:

@@ -20,6 +20,7 @@ THIRD_PARTY = {
     'numpy': ('numpy', 'python3-numpy'),
     'cv2': ('opencv-python-headless', 'python3-opencv'),
     'yaml': ('PyYAML', 'python3-yaml'),
+    'matplotlib': ('matplotlib', 'python3-matplotlib'),
     'pymavlink': ('pymavlink', 'python-pymavlink'),
     'rosbags': ('rosbags', 'python3-rosbags-pip'),
 }

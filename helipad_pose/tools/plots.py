@@ -1,100 +1,97 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""Small PNG plots drawn with OpenCV (no plotting library needed at run time)."""
+"""The package's plots: matplotlib figures written as PNG, one look for all of them.
+
+Every figure has a title above the axes, axis labels with their units, a light grid, and a
+legend whose entries show the line or the marker they name. Figures are made with
+:class:`matplotlib.figure.Figure` and the Agg canvas, not ``pyplot``: no display, and no global
+state, so flights and replays in threads may draw at the same time.
+"""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
-import cv2
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 import numpy as np
 
 
-_COLOURS = [(200, 90, 20), (30, 120, 230), (40, 160, 40), (20, 20, 200), (150, 150, 150)]
+#: Colours by index, as the callers number them (tab10's blue, orange, green, red, grey).
+COLOURS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:red', 'tab:gray')
+DPI = 100
 
 
-def _nice_ticks(lo: float, hi: float, n: int = 5) -> np.ndarray:
-    if not math.isfinite(lo) or not math.isfinite(hi) or hi <= lo:
-        hi = lo + 1.0
-    step = 10 ** math.floor(math.log10((hi - lo) / n))
-    for m in (1, 2, 5, 10):
-        if (hi - lo) / (step * m) <= n:
-            step *= m
-            break
-    return np.arange(math.ceil(lo / step) * step, hi + 1e-9 * step, step)
+def figure(size: tuple[int, int] = (720, 440), ncols: int = 1) -> tuple[Figure, list]:
+    """Return a new figure of ``size`` (width, height) pixels and its ``ncols`` axes."""
+    fig = Figure(figsize=(size[0] / DPI, size[1] / DPI), dpi=DPI, layout='constrained')
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, ncols, squeeze=False)[0]
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return fig, list(axes)
 
 
-def plot(path: str | Path, series: Sequence[tuple],
-         title: str, xlabel: str, ylabel: str, size: tuple[int, int] = (720, 440),
-         equal_aspect: bool = False) -> Path:
-    """Write a PNG plot.
+def save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG file; the path."""
+    path = Path(path)
+    fig.savefig(path, format='png')
+    return path
+
+
+def plot(path: str | Path, series: Sequence[tuple], title: str, xlabel: str, ylabel: str,
+         **options: Any) -> Path:
+    """Write a PNG plot of lines and points (:func:`line_figure`'s); the path."""
+    return save(line_figure(series, title, xlabel, ylabel, **options), path)
+
+
+def line_figure(series: Sequence[tuple], title: str, xlabel: str, ylabel: str,
+                size: tuple[int, int] = (720, 440), equal_aspect: bool = False,
+                vlines: tuple[str, Sequence[tuple[float, str]]] | None = None,
+                yscale: str = 'linear') -> Figure:
+    """Return a figure of lines and points.
 
     Args:
-        path: the PNG file to write.
-        series: (label, x, y, style[, colour index]) with style 'o' (points) or '-' (line).
-        title: the title above the plot.
+        series: (label, x, y, style[, colour index]) with style ``'-'`` (a line), ``'o'``
+            (points) or ``'O'`` (a few large points: positions to mark); non-finite values are
+            left out; an empty label, or nothing finite to draw, keeps it out of the legend.
+        title: the title above the axes.
         xlabel: the x axis label, with its unit.
         ylabel: the y axis label, with its unit.
         size: (width, height) of the image, pixels.
-        equal_aspect: one metre is as long on both axes (maps, top views).
+        equal_aspect: one unit is as long on both axes (maps, top views).
+        vlines: (legend label, [(x, text), ...]): dotted vertical lines, each with its text
+            along it at the top, one legend entry for all (events in time).
+        yscale: ``'linear'`` or ``'log'``.
     """
-    W, H = size
-    left, right, top, bottom = 80, 20, 40, 60
-    img = np.full((H, W, 3), 255, np.uint8)
-    xs = np.concatenate([np.asarray(s[1], float) for s in series]) if series else np.zeros(1)
-    ys = np.concatenate([np.asarray(s[2], float) for s in series]) if series else np.zeros(1)
-    ok = np.isfinite(xs) & np.isfinite(ys)
-    xs, ys = (xs[ok], ys[ok]) if ok.any() else (np.zeros(1), np.zeros(1))
-    x0, x1 = float(xs.min()), float(xs.max())
-    y0, y1 = min(0.0, float(ys.min())), float(ys.max())
-    if x1 <= x0:
-        x1 = x0 + 1
-    if y1 <= y0:
-        y1 = y0 + 1
-    y1 += 0.05 * (y1 - y0)
-    if equal_aspect:  # widen the narrower range about its centre
-        sx = (x1 - x0) / (W - left - right)
-        sy = (y1 - y0) / (H - top - bottom)
-        if sx < sy:
-            c, half = 0.5 * (x0 + x1), 0.5 * sy * (W - left - right)
-            x0, x1 = c - half, c + half
-        else:
-            c, half = 0.5 * (y0 + y1), 0.5 * sx * (H - top - bottom)
-            y0, y1 = c - half, c + half
-
-    def px(x, y):
-        return (int(left + (x - x0) / (x1 - x0) * (W - left - right)),
-                int(H - bottom - (y - y0) / (y1 - y0) * (H - top - bottom)))
-
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    for t in _nice_ticks(x0, x1):
-        p = px(t, y0)
-        cv2.line(img, (p[0], top), (p[0], H - bottom), (235, 235, 235), 1)
-        cv2.putText(img, f'{t:g}', (p[0] - 12, H - bottom + 18), font, 0.4, (60, 60, 60), 1,
-                    cv2.LINE_AA)
-    for t in _nice_ticks(y0, y1):
-        p = px(x0, t)
-        cv2.line(img, (left, p[1]), (W - right, p[1]), (235, 235, 235), 1)
-        cv2.putText(img, f'{t:g}', (8, p[1] + 4), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
-    cv2.rectangle(img, (left, top), (W - right, H - bottom), (120, 120, 120), 1)
+    fig, (ax,) = figure(size)
     for k, (label, x, y, style, *ci) in enumerate(series):
-        colour = _COLOURS[(ci[0] if ci else k) % len(_COLOURS)]
+        colour = COLOURS[(ci[0] if ci else k) % len(COLOURS)]
         x, y = np.asarray(x, float), np.asarray(y, float)
         keep = np.isfinite(x) & np.isfinite(y)
-        pts = [px(a, b) for a, b in zip(x[keep], y[keep])]
-        if style == '-' and len(pts) > 1:
-            cv2.polylines(img, [np.array(pts, np.int32).reshape(-1, 1, 2)], False, colour, 2,
-                          cv2.LINE_AA)
+        label = label if keep.any() else ''   # nothing drawn: nothing to name in the legend
+        if style == '-':   # over the points: a track stays visible through its samples
+            ax.plot(x[keep], y[keep], '-', color=colour, linewidth=1.5, zorder=2.5,
+                    label=label or None)
+        elif style == 'O':
+            ax.plot(x[keep], y[keep], 'o', color=colour, markersize=9, markeredgecolor='white',
+                    zorder=3, label=label or None)
         else:
-            for p in pts:
-                cv2.circle(img, p, 3, colour, -1, cv2.LINE_AA)
-        cv2.putText(img, label, (W - right - 230, top + 18 + 18 * k), font, 0.45, colour, 1,
-                    cv2.LINE_AA)
-    cv2.putText(img, title, (left, 26), font, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, xlabel, (W // 2 - 60, H - 16), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, ylabel, (8, top - 10), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    path = Path(path)
-    cv2.imwrite(str(path), img)
-    return path
+            ax.plot(x[keep], y[keep], 'o', color=colour, markersize=3.5, label=label or None)
+    if vlines is not None:
+        for k, (x, text) in enumerate(vlines[1]):
+            ax.axvline(x, color='0.5', linestyle=':', linewidth=1.2,
+                       label=vlines[0] if k == 0 else None)
+            ax.annotate(text, (x, 1.0), xycoords=('data', 'axes fraction'), rotation=90,
+                        ha='right', va='top', fontsize='x-small', color='0.35',
+                        xytext=(-2, -4), textcoords='offset points')
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_yscale(yscale)
+    if equal_aspect:
+        ax.set_aspect('equal', adjustable='datalim')
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend(loc='best', fontsize='small', framealpha=0.85)
+    return fig
