@@ -16,6 +16,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <!-- ... and the Python libraries (keys of rosdistro's rosdep/python.yaml; python-pymavlink
        installs pymavlink with pip). rosbags has no rosdep key: rosdep/helipad_pose.yaml
        defines python3-rosbags-pip (add it to the rosdep sources, see the README). -->

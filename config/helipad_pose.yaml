@@ -39,6 +39,7 @@
     reverify_interval_s: 0.5   # full-frame search at least this often while tracking
     qos_depth: 5               # read-only; frames queued before the callback
     subscribe_compressed: false  # read-only
+    publish_markers: true      # landing_pad/markers for RViz, while subscribed
 
     # mavlink_bridge
     connection: udpout:127.0.0.1:14550   # udpin:HOST:PORT, tcp:HOST:PORT, or a serial device

@@ -28,7 +28,7 @@ THIRD_PARTY = {
 INDIRECT = {'pyserial': 'python3-serial'}
 # ROS packages: the rosdep key is the package name.
 ROS = {'rclpy', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'rcl_interfaces',
-       'rosgraph_msgs', 'sensor_msgs', 'std_msgs'}
+       'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'visualization_msgs'}
 
 
 def _imported_top_levels() -> set[str]:

@@ -143,6 +143,9 @@ NODE_PARAMS = MARKER_PARAMS | _table(
           'few frames, so one late take does not lose a frame (the worker still processes '
           'only the newest)', (1, 100), read_only=True),
     Param('subscribe_compressed', False, 'also subscribe image/compressed', read_only=True),
+    Param('publish_markers', True, 'publish the H outline and the landing point as '
+          'visualization_msgs/MarkerArray on landing_pad/markers (vehicle frame, for RViz) '
+          'while something subscribes; false: never'),
 )
 
 #: ``mavlink_bridge``.

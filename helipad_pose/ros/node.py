@@ -25,8 +25,10 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from visualization_msgs.msg import MarkerArray
 
 from .common import declare_parameters, pose_msg, spin_node, updated_values
+from .markers import landing_markers
 from .raw_image import read_image
 from .stamps import stamp_to_ns
 from .stats import NodeStats
@@ -61,6 +63,7 @@ class HelipadPoseNode(Node):
             raise HelipadError(f'invalid parameters: {err}') from err
         self._lock = threading.Lock()
         self._pipeline = Pipeline(config)
+        self._publish_markers = bool(values['publish_markers'])
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         depth = int(values['qos_depth'])
@@ -88,6 +91,7 @@ class HelipadPoseNode(Node):
         self.pose_cov_pub = self.create_publisher(PoseWithCovarianceStamped,
                                                   'landing_pad/pose_with_covariance', 10)
         self.camera_pose_pub = self.create_publisher(PoseStamped, 'landing_pad/camera_pose', 10)
+        self.markers_pub = self.create_publisher(MarkerArray, 'landing_pad/markers', 10)
         self.debug_pub = self.create_publisher(Image, '~/debug_image', sensor_qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -112,6 +116,7 @@ class HelipadPoseNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         with self._lock:
             self._pipeline = Pipeline(config)
+            self._publish_markers = bool(values['publish_markers'])
         self._infos.set_rectified(config.rectified)
         return SetParametersResult(successful=True)
 
@@ -213,6 +218,12 @@ class HelipadPoseNode(Node):
         self.pose_pub.publish(vehicle)
         self.pose_cov_pub.publish(with_cov)
         self.camera_pose_pub.publish(cam)
+        with self._lock:
+            markers = self._publish_markers
+        if markers and self.markers_pub.get_subscription_count() > 0:
+            self.markers_pub.publish(landing_markers(
+                header.stamp, config.vehicle_frame, result.vehicle_rotation,
+                result.vehicle_position, config.marker))
 
     def _publish_debug(self, header, image, encoding, result, camera, config) -> None:
         if encoding in ('bgr8', None) and image.ndim == 3 and image.shape[2] == 3:
