@@ -17,6 +17,10 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <!-- launch/landing.launch.py -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <!-- ... and the Python libraries (keys of rosdistro's rosdep/python.yaml; python-pymavlink
        installs pymavlink with pip). rosbags has no rosdep key: rosdep/helipad_pose.yaml
        defines python3-rosbags-pip (add it to the rosdep sources, see the README). -->

@@ -17,6 +17,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     # What the code imports beyond the standard library and ROS itself (rclpy and the message
     # packages come from the ROS install, or the ros-jazzy-* wheels in requirements.txt).

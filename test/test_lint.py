@@ -18,7 +18,7 @@ import pytest
 
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = ['helipad_pose', 'test', 'bench', 'scripts', 'setup.py']
+SOURCES = ['helipad_pose', 'test', 'bench', 'scripts', 'launch', 'setup.py']
 
 
 def _python_files():

@@ -26,14 +26,16 @@ THIRD_PARTY = {
 }
 # Imported by pymavlink for serial links (the README's main example), not by our code.
 INDIRECT = {'pyserial': 'python3-serial'}
-# ROS packages: the rosdep key is the package name.
+# ROS packages: the rosdep key is the package name (launch, launch_ros, ament_index_python:
+# the launch file's, installed with a full ROS install).
 ROS = {'rclpy', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'rcl_interfaces',
-       'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'visualization_msgs'}
+       'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'visualization_msgs', 'launch', 'launch_ros',
+       'ament_index_python'}
 
 
 def _imported_top_levels() -> set[str]:
     names = set()
-    for path in (ROOT / 'helipad_pose').rglob('*.py'):
+    for path in [*(ROOT / 'helipad_pose').rglob('*.py'), *(ROOT / 'launch').glob('*.py')]:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 names.update(a.name.split('.')[0] for a in node.names)

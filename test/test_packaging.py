@@ -35,7 +35,7 @@ SMALL_CAMERA = Camera.from_intrinsics(260.0, 260.0, 159.5, 119.5, 320, 240)
 SMALL_FRAME = render(SMALL_CAMERA, R_TRUE, T_TRUE, Scene(), Imaging(blur_sigma=0.7, noise_sigma=2),
                      seed=3)
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'helipad_pose', 'config',
-                 'README.md')
+                 'launch', 'README.md')
 
 
 @pytest.fixture(scope='module')
@@ -66,6 +66,7 @@ def test_install_layout(workspace):
             'helipad_pose').exists()
     assert (prefix / 'share' / 'helipad_pose' / 'package.xml').exists()
     assert (prefix / 'share' / 'helipad_pose' / 'config' / 'helipad_pose.yaml').exists()
+    assert (prefix / 'share' / 'helipad_pose' / 'launch' / 'landing.launch.py').exists()
     for exe in ('helipad_pose_node', 'helipad-pose'):
         path = prefix / 'lib' / 'helipad_pose' / exe
         assert path.exists() and os.access(path, os.X_OK), exe
