@@ -131,7 +131,12 @@ def test_the_loop_delay_and_the_height_the_target_is_lost_are_measured(flights):
     # partial views goes lower); the autopilot says "Target Lost" 2 s after the last
     # LANDING_TARGET, lower still, unless it touched down first.
     assert 0.0 < r.last_detection_height < 3.0
-    assert r.last_target_height <= r.last_detection_height + 1e-9
+    # Every LANDING_TARGET comes from a detection, so the last one is from the last detected
+    # frame or one before it: the bridge refuses a pose within 50 ms of the one it sent last
+    # (max_rate_hz), and on a loaded machine the node's poses can come that close (a flight
+    # at load 6: its last detection at 0.52 m, its last target from 0.54 m, one frame before).
+    assert r.last_detection_height - 1e-9 <= r.last_target_height \
+        <= r.last_detection_height + 0.1
     lost = r.extras['target_lost_height']
     if lost is not None:
         assert lost < r.last_detection_height
