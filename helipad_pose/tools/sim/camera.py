@@ -278,11 +278,6 @@ class SimCamera:
         if self._thread is not None:
             self._thread.join(timeout=5.0)
 
-    def detected(self, stamp_ns: int) -> bool:
-        """Tell whether the node published a pose for the frame stamped ``stamp_ns``."""
-        with self._lock:
-            return stamp_ns in self.stats.detections
-
     def frames(self) -> list[FrameRecord]:
         with self._lock:
             return list(self.stats.frames)
