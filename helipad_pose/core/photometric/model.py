@@ -1,0 +1,412 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The blurred H as an image: intensities of the H model and their derivatives.
+
+The H is the union of three disjoint rectangles of the marker plane (two legs, the cross arm),
+each the product of two strips between parallel marker lines (the A lines of constant y, the B
+lines of constant x). Blur is linear, so the blurred H is the sum of the three blurred
+rectangles; a strip between the lines ``lo`` and ``hi`` blurred by a Gaussian is
+``Φ(e_lo) - Φ(e_hi)``, where ``e`` is the signed image distance of the pixel to the projected
+line over the blur's width along the line's normal (positive toward increasing marker x or y);
+a rectangle is the product of its two strips where its projected sides meet at a right angle,
+and in general the probability that a correlated pair of normals (the blur along the two
+sides' normals) falls between the strips' limits: the product plus a corner term
+(:func:`corner_term`) at each of the twelve corners.
+
+Each line's distance is exact in the undistorted (normalized) image: a pixel's ray ``x̃ =
+(x, y, 1)`` meets the marker plane at ``G x̃ = (X, Y, 1) / z`` with ``G = [r1 r2 t]⁻¹`` and ``z``
+its depth, so ``c = (G x̃)·L`` is the line's equation ``X - x_k`` (or ``Y - y_k``) over the
+depth: linear in ``x̃``, a straight line. Its gradient in raw pixels is ``g = J_nᵀ ∇c`` with
+``J_n`` the derivative of the normalized coordinates by the raw pixel (lens distortion bends
+the lines; locally, over a few blur widths, they are straight), and the blur's width along the
+normal is ``√(gᵀ Σ g) / |g|`` for a blur covariance ``Σ`` in raw pixels, so ``e = c / √(gᵀ Σ g)``.
+
+Pose perturbations follow :mod:`helipad_pose.core.pose.model`: ``t <- t + δt``, ``R <- exp(ω) R``
+(the rotation vector applied on the camera side), parameters ``[δt, ω]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gauss import corner_term, normal_cdf, normal_pdf
+from ..errors import DegenerateGeometryError
+from ..marker import HMarker
+from ..pose.model import cross3
+
+
+#: The marker line each of the eight distances belongs to: B1..B4 (x), then A1..A4 (y).
+LINE_NAMES = ('B1', 'B2', 'B3', 'B4', 'A1', 'A2', 'A3', 'A4')
+
+#: Which way a dilation of the H moves each line, in its distance's sign: the legs' outer
+#: and inner sides outward, the cross arm's ends with the legs' inner sides (so the three
+#: rectangles still only touch), the leg ends and the arm's sides outward.
+DILATION_SIGN = np.array([1.0, -1.0, 1.0, -1.0, -1.0, -1.0, 1.0, 1.0])
+
+#: The rectangles' twelve corners (the H outline's): (B line, A line, sign). A rectangle
+#: blurred is P(a1 <= u1 <= b1, a2 <= u2 <= b2) for two correlated standard normals (the blur
+#: along the two sides' normals), which is Φ2(b1, b2) - Φ2(a1, b2) - Φ2(b1, a2) + Φ2(a1, a2)
+#: with a = -e_low, b = -e_high of each strip: the sign is + for (high, high) and (low, low).
+_CORNERS = np.array([(1, 4, 1), (0, 4, -1), (1, 7, -1), (0, 7, 1),      # left leg
+                     (3, 4, 1), (2, 4, -1), (3, 7, -1), (2, 7, 1),      # right leg
+                     (2, 5, 1), (1, 5, -1), (2, 6, -1), (1, 6, 1)])     # cross arm
+
+#: Beyond this many blur widths from a corner along either side, a corner's term is below
+#: 1e-5 of the contrast (it is largest where both distances are small).
+_CORNER_REACH = 4.5
+
+#: The corners' signs in the inclusion-exclusion.
+_CORNER_SIGN = _CORNERS[:, 2].astype(float)
+
+#: Pixels evaluated at once (see :meth:`HModel.evaluate`).
+_CHUNK = 1024
+
+
+@dataclass(frozen=True)
+class Pixels:
+    """The pixels a fit reads, with what the model needs of each.
+
+    Attributes:
+        uv: (N, 2) raw-image pixel coordinates.
+        xy: (N, 2) their undistorted normalized coordinates.
+        jac: (N, 2, 2) or (1, 2, 2): d(x, y)/d(u, v) at each pixel (one for all without lens
+            distortion).
+        values: (N,) the image's grey levels there.
+        clip: (N,) +1 where the image is clipped at its saturation, -1 at its black level,
+            0 elsewhere (None: nowhere).
+    """
+
+    uv: np.ndarray
+    xy: np.ndarray
+    jac: np.ndarray
+    values: np.ndarray
+    clip: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.uv)
+
+    def subset(self, keep: np.ndarray) -> 'Pixels':
+        """Return the pixels selected by a boolean mask or an index array."""
+        jac = self.jac if len(self.jac) == 1 else self.jac[keep]
+        clip = None if self.clip is None else self.clip[keep]
+        return Pixels(self.uv[keep], self.xy[keep], jac, self.values[keep], clip)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The H model at a set of pixels for one pose and blur.
+
+    Attributes:
+        h: (N,) the blurred H indicator, 0 (background) .. 1 (inside the H).
+        in_front: (N,) the pixel's ray meets the marker plane in front of the camera.
+        distance: (N, 8) signed distances to the eight lines (:data:`LINE_NAMES`), blur widths.
+        d_pose: (N, 6) dh/d[δt, ω], or None when not asked for.
+        d_blur: (N, 3) dh/d(Σ_uu, Σ_uv, Σ_vv), or None.
+        d_dilation: (N,) dh/d(dilation), or None.
+        ring: (N,) the blurred ring around the H (:mod:`.surround`), when one is modelled.
+    """
+
+    h: np.ndarray
+    in_front: np.ndarray
+    distance: np.ndarray
+    d_pose: np.ndarray | None
+    d_blur: np.ndarray | None
+    d_dilation: np.ndarray | None
+    ring: np.ndarray | None = None
+
+
+def plane_inverse(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """Return G = [r1 r2 t]⁻¹, from normalized rays to marker-plane points over depth.
+
+    Raises:
+        DegenerateGeometryError: the camera centre lies in the marker plane (or the pose is not
+            finite).
+    """
+    r1, r2, t = rotation[:, 0], rotation[:, 1], np.asarray(translation, dtype=float)
+    # The inverse by cross products: its rows are (r2 × t, t × r1, r1 × r2) / det.
+    rows = np.array([cross3(r2, t), cross3(t, r1), cross3(r1, r2)])
+    det = float(rows[2] @ t)
+    if not np.all(np.isfinite(rows)) or not np.isfinite(det):
+        raise DegenerateGeometryError('pose contains NaN or inf')
+    if not abs(det) > 1e-9 * max(float(np.sqrt(t @ t)), 1e-12):
+        raise DegenerateGeometryError('camera centre in the marker plane: the H is seen edge-on')
+    return rows / det
+
+
+class HModel:
+    """Intensities of a blurred H of the given dimensions (see the module docstring).
+
+    Args:
+        marker: the H's dimensions, metres.
+    """
+
+    def __init__(self, marker: HMarker) -> None:
+        self.marker = marker
+        # Marker coordinate of each line: x of B1..B4, y of A1..A4.
+        self.coords = np.concatenate([marker.line_x, marker.line_y])
+        # Which row of G x̃ each line's equation uses: X (row 0) for B, Y (row 1) for A.
+        self.axis = np.array([0, 0, 0, 0, 1, 1, 1, 1])
+        self._is_b = (self.axis == 0).astype(float)
+
+    def lines(self, G: np.ndarray) -> np.ndarray:
+        """(8, 3) the lines' homogeneous coefficients in normalized coordinates (c = l·x̃)."""
+        return G[self.axis] - self.coords[:, None] * G[2][None, :]
+
+    def evaluate(self, rotation: np.ndarray, translation: np.ndarray, blur: np.ndarray,
+                 pixels: Pixels, derivatives: bool = True, dilation: float = 0.0,
+                 corners: bool = True) -> Evaluation:
+        """Return the blurred H at ``pixels`` for a pose and a blur covariance.
+
+        Args:
+            rotation, translation: ``camera_R_marker``, ``camera_t_marker`` (metres).
+            blur: (2, 2) the total blur covariance in raw pixels² (optics, motion and the
+                pixel's own area), symmetric positive definite.
+            pixels: where to evaluate.
+            derivatives: also return the derivatives by the pose, the blur and the dilation.
+            dilation: every side of the H moved outward by this many raw pixels (bloom, ink
+                spread, a tone curve's shift of a blurred edge; negative: thinner strokes).
+            corners: with the corner terms (without: the plain products of strips, enough to
+                tell which pixels are near an edge).
+
+        Raises:
+            DegenerateGeometryError: a pose that is not finite or sees the plane edge-on.
+        """
+        terms = _PoseTerms(self, rotation, translation, blur, pixels.jac, derivatives)
+        N = len(pixels)
+        if N <= _CHUNK:
+            return self._evaluate(terms, pixels, derivatives, dilation, corners)
+        # In blocks of equal size: numpy's temporaries for more pixels come from fresh pages
+        # each time, whose first touch costs more than the arithmetic (3-4x on this work).
+        edges = np.linspace(0, N, -(-N // _CHUNK) + 1).astype(int)
+        parts = [self._evaluate(terms, pixels.subset(slice(a, b)), derivatives, dilation,
+                                corners) for a, b in zip(edges[:-1], edges[1:])]
+        return Evaluation(*(None if getattr(parts[0], f) is None else
+                            np.concatenate([getattr(p, f) for p in parts])
+                            for f in ('h', 'in_front', 'distance', 'd_pose', 'd_blur',
+                                      'd_dilation')))
+
+    def _evaluate(self, terms: '_PoseTerms', pixels: Pixels, derivatives: bool,
+                  dilation: float, corners: bool) -> Evaluation:
+        """:meth:`evaluate` on one block of pixels."""
+        G = terms.G
+        q = pixels.xy @ G[:, :2].T + G[:, 2]           # (N, 3): (X, Y, 1) / depth
+        in_front = q[:, 2] > 0
+        c = q[:, self.axis] - self.coords[None, :] * q[:, 2:3]      # (N, 8)
+        M3, P3, n, g_norm, g = terms.per_pixel(pixels.jac)
+        inv_sqrt_n = 1.0 / np.sqrt(n)
+        shift = dilation * DILATION_SIGN
+        e = (c + shift * g_norm) * inv_sqrt_n
+        cdf = normal_cdf(e)
+        # Strips: legs in y (A4..A1), arm in y (A3..A2), left (B1..B2), arm (B2..B3) and
+        # right (B3..B4) in x.
+        legs_y = cdf[:, 7] - cdf[:, 4]
+        arm_y = cdf[:, 6] - cdf[:, 5]
+        left_x = cdf[:, 0] - cdf[:, 1]
+        arm_x = cdf[:, 1] - cdf[:, 2]
+        right_x = cdf[:, 2] - cdf[:, 3]
+        legs_x = left_x + right_x
+        h = legs_y * legs_x + arm_y * arm_x
+        if corners:
+            corner_terms = _CornerTerms(e, cdf, M3, n, terms)
+            h += corner_terms.value
+        all_in_front = bool(in_front.all())
+        if not all_in_front:
+            h[~in_front] = 0.0
+        if not derivatives:
+            return Evaluation(h, in_front, e, None, None, None)
+        pdf = normal_pdf(e)
+        # dh/de for each line: + pdf · (the other strip) for a strip's low line, - for its high.
+        other = np.empty_like(e)
+        other[:, 0], other[:, 1], other[:, 2] = legs_y, arm_y - legs_y, legs_y - arm_y
+        other[:, 3], other[:, 4], other[:, 5] = -legs_y, -legs_x, -arm_x
+        other[:, 6], other[:, 7] = arm_x, legs_x
+        dh_de = pdf * other
+        if corners:
+            dh_de += corner_terms.d_e
+        if not all_in_front:
+            dh_de[~in_front] = 0.0
+        # e = (c + s δ |g|) / √n: de = (dc + s δ d|g|) / √n - e dn / (2 n).
+        w = dh_de * inv_sqrt_n
+        d_pose = self._through_c(terms.R, G, q, w)
+        u = -0.5 * dh_de * e * inv_sqrt_n ** 2
+        d_pose += _contract(u, M3, terms.Qn)                         # Σ_k u_k dn_k
+        if dilation:
+            d_pose += _contract(w * shift / (2.0 * g_norm), P3, terms.Qn)   # ... d|g_k|
+        # dn/dΣ = (g_u², 2 g_u g_v, g_v²) with g = Jᵀ l.
+        gg = np.stack([g[..., 0] ** 2, 2.0 * g[..., 0] * g[..., 1], g[..., 1] ** 2], axis=-1)
+        d_blur = u @ gg[0] if len(gg) == 1 else np.einsum('nk,nkb->nb', u, gg)
+        d_dilation = (w * DILATION_SIGN * g_norm).sum(axis=1)
+        if corners:
+            corner_terms.add_rho_derivatives(d_pose, d_blur)
+        if not all_in_front:
+            d_pose[~in_front] = 0.0
+        return Evaluation(h, in_front, e, d_pose, d_blur, d_dilation)
+
+    def _through_c(self, R: np.ndarray, G: np.ndarray, q: np.ndarray, w: np.ndarray
+                   ) -> np.ndarray:
+        """(N, 6) Σ_k w_k dc_k/d[δt, ω] for the eight line equations c_k = q_axis - x_k q_3.
+
+        dq = -G (dHm q) with dHm = [ω × r1, ω × r2, δt]: dq/dδt = -q_3 G, dq/dω = G [m]×
+        with m = r1 q_1 + r2 q_2. With v = W G, W = (Σ_B w, Σ_A w, -Σ w x): -q_3 v and v × m.
+        """
+        W = np.column_stack([w @ self._is_b, w @ (1.0 - self._is_b), -(w @ self.coords)])
+        v = W @ G
+        m = q[:, :2] @ R[:, :2].T
+        out = np.empty((len(q), 6))
+        out[:, :3] = -q[:, 2:3] * v
+        out[:, 3] = v[:, 1] * m[:, 2] - v[:, 2] * m[:, 1]
+        out[:, 4] = v[:, 2] * m[:, 0] - v[:, 0] * m[:, 2]
+        out[:, 5] = v[:, 0] * m[:, 1] - v[:, 1] * m[:, 0]
+        return out
+
+
+class _PoseTerms:
+    """What an evaluation's blocks share.
+
+    The lines of a pose, their derivatives, and (for one J_n shared by all pixels) the blur
+    along each line and the corners' correlations.
+    """
+
+    def __init__(self, model: HModel, R: np.ndarray, t: np.ndarray, blur: np.ndarray,
+                 jac: np.ndarray, derivatives: bool) -> None:
+        self.R, self.blur = R, blur
+        self.G = plane_inverse(R, t)
+        self.L = L = model.lines(self.G)                             # (8, 3)
+        self.L3 = _outer3(L[:, :2], L[:, :2])                        # (3, 8)
+        self.shared = self._per_pixel(jac) if len(jac) == 1 else None
+        # The corners' correlations at the mean J_n (exact when it is shared).
+        jac_mean = jac.mean(axis=0)
+        m = _sym3((jac_mean @ blur @ jac_mean.T)[None])[0]
+        b, a = _CORNERS[:, 0], _CORNERS[:, 1]
+        self.Lba = _outer3(L[b, :2], L[a, :2])                       # (3, 12)
+        nb, na = m @ self.L3[:, b], m @ self.L3[:, a]
+        self.rho_corner = (m @ self.Lba) / np.sqrt(nb * na)
+        if not derivatives:
+            return
+        dl = _line_derivatives(R, self.G, L)                         # (8, 2, 6)
+        self.Qn = _products(L[:, :2], dl, L[:, :2], dl)              # (3, 8, 6): dn = M3 Qn
+        # dρ/d[δt, ω] of each corner: d(l_bᵀ M l_a) = dl_bᵀ M l_a + l_bᵀ M dl_a.
+        rho, root = self.rho_corner, np.sqrt(nb * na)
+        d_num = np.einsum('i,ikp->kp', m, _products(L[b, :2], dl[b], L[a, :2], dl[a]))
+        dn = np.einsum('i,ikp->kp', m, self.Qn)
+        self.drho_pose = d_num / root[:, None] - 0.5 * rho[:, None] * (
+            dn[b] / nb[:, None] + dn[a] / na[:, None])
+        # ... and by (Σ_uu, Σ_uv, Σ_vv) through M = J Σ Jᵀ (g = Jᵀ l).
+        gb, ga = L[b, :2] @ jac_mean, L[a, :2] @ jac_mean
+        self.drho_blur = _outer3(gb, ga).T / root[:, None] - 0.5 * rho[:, None] * (
+            _outer3(gb, gb).T / nb[:, None] + _outer3(ga, ga).T / na[:, None])
+
+    def per_pixel(self, jac: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(M3, P3, n, |g|, g) for a block's J_n: the shared ones when J_n is shared."""
+        return self.shared if self.shared is not None else self._per_pixel(jac)
+
+    def _per_pixel(self, jac: np.ndarray) -> tuple[np.ndarray, ...]:
+        # M = J Σ Jᵀ and P = J Jᵀ as (m00, m01, m11): every line's gᵀ Σ g = lᵀ M l.
+        M3 = _sym3(jac @ self.blur @ jac.transpose(0, 2, 1))
+        P3 = _sym3(jac @ jac.transpose(0, 2, 1))
+        g = np.einsum('nij,ki->nkj', jac, self.L[:, :2])             # (N|1, 8, 2)
+        return M3, P3, M3 @ self.L3, np.sqrt(P3 @ self.L3), g
+
+
+class _CornerTerms:
+    """The twelve corners' correction to the products of strips, for the pixels near one.
+
+    Each corner's correlation is that of the blur along its two sides' normals,
+    ρ = l_bᵀ M l_a / √(n_b n_a) (0 where the sides meet at a right angle in the image). Its
+    derivatives are taken at the mean J_n (exact without lens distortion, which changes it
+    slowly across the image).
+    """
+
+    def __init__(self, e: np.ndarray, cdf: np.ndarray, M3: np.ndarray, n: np.ndarray,
+                 terms: _PoseTerms) -> None:
+        N = len(e)
+        self.value = 0.0
+        self.d_e = 0.0
+        self.coef = None
+        self.terms = terms
+        b, a = _CORNERS[:, 0], _CORNERS[:, 1]
+        near_line = np.abs(e) < _CORNER_REACH
+        near = near_line[:, b] & near_line[:, a] & (np.abs(terms.rho_corner) > 1e-4)[None, :]
+        rows, cols = np.nonzero(near)
+        if len(rows) == 0:
+            return
+        cb, ca = b[cols], a[cols]
+        if len(M3) > 1:
+            rho = (np.einsum('ij,ji->i', M3[rows], terms.Lba[:, cols])
+                   / np.sqrt(n[rows, cb] * n[rows, ca]))
+        else:
+            rho = terms.rho_corner[cols]
+        rho = np.clip(rho, -0.999, 0.999)
+        xs, ys = -e[rows, cb], -e[rows, ca]
+        # Φ(x) = Φ(-e) = 1 - Φ(e).
+        T, dx, dy = corner_term(xs, ys, rho, 1.0 - cdf[rows, cb], 1.0 - cdf[rows, ca])
+        s = _CORNER_SIGN[cols]
+        self.value = np.bincount(rows, s * T, N)
+        self.d_e = (np.bincount(rows * 8 + cb, -s * dx, N * 8)
+                    + np.bincount(rows * 8 + ca, -s * dy, N * 8)).reshape(N, 8)
+        # ∂Φ2/∂ρ is the bivariate normal density.
+        c2 = 1.0 - rho * rho
+        density = np.exp(-(xs * xs - 2.0 * rho * xs * ys + ys * ys) / (2.0 * c2)) \
+            / (2.0 * np.pi * np.sqrt(c2))
+        self.coef = np.zeros((N, 12))
+        self.coef[rows, cols] = s * density
+
+    def add_rho_derivatives(self, d_pose: np.ndarray, d_blur: np.ndarray) -> None:
+        """Add the corners' dependence through ρ to the pose and blur derivatives."""
+        if self.coef is not None:
+            d_pose += self.coef @ self.terms.drho_pose
+            d_blur += self.coef @ self.terms.drho_blur
+
+
+def _sym3(M: np.ndarray) -> np.ndarray:
+    """(N, 3) the entries (m00, m01, m11) of symmetric (N, 2, 2) matrices."""
+    return np.column_stack([M[:, 0, 0], M[:, 0, 1], M[:, 1, 1]])
+
+
+def _outer3(p: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """(3, K) the coefficients of pᵀ M r on (m00, m01, m11) for rows p, r of (K, 2)."""
+    return np.array([p[:, 0] * r[:, 0], p[:, 0] * r[:, 1] + p[:, 1] * r[:, 0],
+                     p[:, 1] * r[:, 1]])
+
+
+def _line_derivatives(R: np.ndarray, G: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """(8, 2, 6) d l_12/d[δt, ω] of the eight lines (their normalized-plane normals).
+
+    With c = lᵀ x̃ and l = Gᵀ L_marker: dl = -(lᵀ dHm) G, so dl/dδt_j = -l_j G_3 and
+    dl/dω = -(r1 × l) ⊗ G_1 - (r2 × l) ⊗ G_2 (G_i the rows of G).
+    """
+    dl = np.empty((8, 2, 6))
+    dl[:, :, :3] = -G[2, :2][None, :, None] * L[:, None, :]
+    r1xl, r2xl = _cross_rows(R[:, 0], L), _cross_rows(R[:, 1], L)
+    dl[:, :, 3:] = -(G[0, :2][None, :, None] * r1xl[:, None, :]
+                     + G[1, :2][None, :, None] * r2xl[:, None, :])
+    return dl
+
+
+def _cross_rows(v: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """(K, 3) v × L_k for every row of L (np.cross's checks cost more on these sizes)."""
+    out = np.empty_like(L)
+    out[:, 0] = v[1] * L[:, 2] - v[2] * L[:, 1]
+    out[:, 1] = v[2] * L[:, 0] - v[0] * L[:, 2]
+    out[:, 2] = v[0] * L[:, 1] - v[1] * L[:, 0]
+    return out
+
+
+def _products(p: np.ndarray, dp: np.ndarray, r: np.ndarray, dr: np.ndarray) -> np.ndarray:
+    """(3, K, 6) the coefficients of d(pᵀ M r) on (m00, m01, m11) for M fixed.
+
+    p, r: (K, 2) vectors; dp, dr: (K, 2, 6) their derivatives.
+    """
+    p0, p1, r0, r1 = p[:, 0, None], p[:, 1, None], r[:, 0, None], r[:, 1, None]
+    return np.stack([dp[:, 0] * r0 + p0 * dr[:, 0],
+                     dp[:, 0] * r1 + p0 * dr[:, 1] + dp[:, 1] * r0 + p1 * dr[:, 0],
+                     dp[:, 1] * r1 + p1 * dr[:, 1]])
+
+
+def _contract(u: np.ndarray, M3: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """(N, 6) Σ_k u_k Σ_i M3_i Q_ik for u (N, 8), per-pixel M3 (N|1, 3), per-line Q (3, 8, 6)."""
+    if len(M3) == 1:
+        return u @ np.einsum('i,ikp->kp', M3[0], Q)
+    return sum(M3[:, i, None] * (u @ Q[i]) for i in range(3))

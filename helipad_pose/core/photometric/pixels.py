@@ -1,0 +1,320 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Which pixels a photometric fit reads, their normalized coordinates, and the image's noise.
+
+The fit reads a band of raw-image pixels around the projected H edges (never the whole frame),
+subsampled on a regular lattice when the H is large, only pixels in view, the clipped ones
+flagged (:func:`select_band`). Each pixel is undistorted once: a lattice of exactly undistorted
+points per camera (every :data:`LATTICE_STEP_PX` pixels), bilinear interpolation between them,
+then a Newton step on the forward distortion, which also gives the distortion's derivative at
+the pixel (the model's ``J_n``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import cv2
+import numpy as np
+
+from .model import DILATION_SIGN, HModel, Pixels
+from .results import PhotometricError
+from ..camera import Camera
+from ..marker import HMarker
+
+
+#: Spacing of the exactly undistorted lattice the per-pixel undistortion starts from, pixels.
+LATTICE_STEP_PX = 8
+
+#: The band keeps pixels whose band-blurred H lies within (ε, 1 - ε): within 3 band σ of an edge.
+_BAND_EPS = 0.00135
+
+#: The pixels in a ring this wide beyond the band are kept for the noise (at most
+#: _QUIET_MAX of them): the 5x5 boxes of :func:`noise_sigma` around them miss the band's
+#: edges ...
+QUIET_RING_PX = 3.0
+_QUIET_MAX = 2000
+#: ... when the band is expected to hold fewer pixels than this (a small H).
+_QUIET_BELOW = 1500
+
+#: The noise is measured as each pixel's deviation from the mean of the 5x5 pixels around it.
+_NOISE_BOX = 5
+
+#: The 20th percentile of |z| for a standard normal z.
+_Q20_HALF_NORMAL = 0.2533
+
+
+class Undistorter:
+    """Raw pixels -> normalized coordinates and their derivative, for one camera."""
+
+    def __init__(self, camera: Camera) -> None:
+        self.camera = camera
+        self._Kinv = np.linalg.inv(camera.K)
+        self._lattice = None
+        w, h = max(camera.width, 1), max(camera.height, 1)
+        border = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1], [w / 2, 0],
+                           [w / 2, h - 1], [0, h / 2], [w - 1, h / 2]], dtype=float)
+        if camera.has_distortion:
+            step = LATTICE_STEP_PX
+            self._us = np.arange(0, w + step, step, dtype=float)
+            self._vs = np.arange(0, h + step, step, dtype=float)
+            uu, vv = np.meshgrid(self._us, self._vs)
+            xy = camera.pixels_to_normalized(np.column_stack([uu.ravel(), vv.ravel()]))
+            self._lattice = xy.reshape(len(self._vs), len(self._us), 2)
+            seen = xy
+        else:
+            seen = self._linear(border)
+        # Normalized points beyond this box (the image's, widened by a quarter) cannot be in
+        # view: a lens model is only trusted there.
+        lo, hi = seen.min(axis=0), seen.max(axis=0)
+        self.domain = (lo - 0.25 * (hi - lo), hi + 0.25 * (hi - lo))
+
+    def approximate(self, uv: np.ndarray) -> np.ndarray:
+        """(N, 2) normalized coordinates to about 0.01 px (enough to choose pixels)."""
+        if self._lattice is None:
+            return self._linear(uv)
+        step = LATTICE_STEP_PX
+        fu = np.clip(uv[:, 0] / step, 0, len(self._us) - 1.000001)
+        fv = np.clip(uv[:, 1] / step, 0, len(self._vs) - 1.000001)
+        iu, iv = fu.astype(int), fv.astype(int)
+        au, av = (fu - iu)[:, None], (fv - iv)[:, None]
+        lat = self._lattice
+        top = lat[iv, iu] * (1 - au) + lat[iv, iu + 1] * au
+        bottom = lat[iv + 1, iu] * (1 - au) + lat[iv + 1, iu + 1] * au
+        return top * (1 - av) + bottom * av
+
+    def exact(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (N, 2) normalized coordinates and (N|1, 2, 2) d(x, y)/d(u, v) at ``uv``."""
+        Kinv = self._Kinv
+        if self._lattice is None:
+            return self._linear(uv), Kinv[None, :2, :2].copy()
+        target = uv @ Kinv[:2, :2].T + Kinv[:2, 2]          # distorted normalized coordinates
+        xy = self.approximate(uv)
+        # One Newton step from within 0.01 px leaves 1e-8 px (the error squares); the same
+        # derivative, 0.01 px away, is exact to 1e-5 relative for the model's J_n.
+        jd_inv = _inverse_2x2(self._distortion_jacobian(xy))
+        xy = xy - np.einsum('nij,nj->ni', jd_inv, self.camera.distort(xy) - target)
+        # d(x, y)/d(u, v) = (d distort / d xy)⁻¹ K⁻¹ (the 2x2 block of K⁻¹).
+        return xy, jd_inv @ Kinv[:2, :2]
+
+    def _linear(self, uv: np.ndarray) -> np.ndarray:
+        Kinv = self._Kinv
+        return uv @ Kinv[:2, :2].T + Kinv[:2, 2]
+
+    def _distortion_jacobian(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2, 2) d distort / d(x, y) by central differences (the model is a polynomial)."""
+        h = 1e-6
+        out = np.empty((len(xy), 2, 2))
+        for j in range(2):
+            d = np.zeros(2)
+            d[j] = h
+            out[:, :, j] = (self.camera.distort(xy + d) - self.camera.distort(xy - d)) / (2 * h)
+        return out
+
+
+def _inverse_2x2(m: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) inverses of (N, 2, 2) matrices, in closed form."""
+    det = m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
+    out = np.empty_like(m)
+    out[:, 0, 0] = m[:, 1, 1]
+    out[:, 0, 1] = -m[:, 0, 1]
+    out[:, 1, 0] = -m[:, 1, 0]
+    out[:, 1, 1] = m[:, 0, 0]
+    return out / det[:, None, None]
+
+
+@dataclass(frozen=True)
+class Band:
+    """The pixels a fit reads and where they came from.
+
+    Attributes:
+        pixels: the band's pixels in view (clipped ones flagged, or left out).
+        stride: the lattice spacing they were read on, pixels.
+        clipped_fraction: fraction of the band's pixels in view that are clipped.
+        centre, extent: their mean position and the diagonal of their bounding box, pixels.
+        quiet_uv: (M, 2) lattice pixels beyond the band (the H's interior and a ring around
+            it), for the noise.
+    """
+
+    pixels: Pixels
+    stride: int
+    clipped_fraction: float
+    centre: np.ndarray
+    extent: float
+    quiet_uv: np.ndarray
+
+    def every(self, k: int) -> 'Band':
+        """Return the band with every ``k``-th of its pixels (itself for k <= 1)."""
+        if k <= 1:
+            return self
+        return Band(self.pixels.subset(slice(0, None, k)), self.stride, self.clipped_fraction,
+                    self.centre, self.extent, self.quiet_uv)
+
+
+def select_band(model: HModel, undistorter: Undistorter, image: np.ndarray,
+                rotation: np.ndarray, translation: np.ndarray, extent_px: np.ndarray,
+                core_px: float, final_extent_px: np.ndarray, final_core_px: float,
+                max_pixels: int, clip_levels: tuple[float, float], min_pixels: int,
+                censor: bool = True) -> Band:
+    """Return the pixels within ``extent_px`` (inside, outside) of the projected H edges.
+
+    In view; those at or beyond ``clip_levels`` = (black, saturation) flagged as clipped
+    (``censor``) or left out. Within ``core_px`` of an edge, where a blurred edge's slope
+    (and nearly all the pose's information) is, every pixel of a lattice is read; beyond
+    it, every other one in both directions. The lattice's stride keeps a band
+    ``final_extent_px`` wide with a core of ``final_core_px`` under ``max_pixels`` pixels.
+    The projected outline drawn thick on the lattice picks the pixels to classify exactly
+    (:func:`_classify`), so the cost follows the band, not the H's box.
+
+    Raises:
+        PhotometricError: no band pixel in view, or fewer than ``min_pixels`` unclipped.
+    """
+    h, w = image.shape
+    sides = outline_sides(model.marker, undistorter, rotation, translation)
+    inside = [(p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
+              for p in sides]
+    if not any(k.any() for k in inside):
+        raise PhotometricError('out_of_view', 'no part of the H outline is in the image')
+    in_view = sum(float(np.linalg.norm(np.diff(p[k], axis=0), axis=1).sum())
+                  for p, k in zip(sides, inside))
+    core = 2.0 * final_core_px
+    expected = in_view * (core + (final_extent_px.sum() - core) / 4.0)
+    stride = max(1, math.ceil(math.sqrt(expected / max_pixels)))
+    # A small H's band has too few flat pixels for the noise: read a ring beyond it too.
+    reach = float(extent_px.max()) + 1.0 + (QUIET_RING_PX if expected < _QUIET_BELOW else 0.0)
+    grid = _near_outline(sides, stride, reach, w, h)
+    in_band, quiet, line_px = _classify(model, undistorter, rotation, translation, grid,
+                                        extent_px)
+    in_core = line_px <= core_px
+    sparse = ((grid[:, 0] // stride) % 2 == 0) & ((grid[:, 1] // stride) % 2 == 0)
+    uv = grid[in_band & (in_core | sparse)]
+    if len(uv) == 0:
+        raise PhotometricError('too_few_pixels', 'no pixel near the H edges (an H too small)')
+    values = image[uv[:, 1].astype(int), uv[:, 0].astype(int)]
+    clip = np.where(values >= clip_levels[1], 1, np.where(values <= clip_levels[0], -1, 0))
+    clipped = clip != 0
+    if np.count_nonzero(~clipped) < min_pixels:
+        raise PhotometricError('too_few_pixels', f'{np.count_nonzero(~clipped)} unclipped '
+                               f'pixels near the H edges in view (need {min_pixels})')
+    if not censor:
+        uv, clip = uv[~clipped], clip[~clipped]
+    quiet_uv = grid[quiet]
+    if len(quiet_uv) > _QUIET_MAX:
+        quiet_uv = quiet_uv[np.linspace(0, len(quiet_uv) - 1, _QUIET_MAX).astype(int)]
+    return Band(read_pixels(image, uv, undistorter, clip.astype(np.int8)), stride,
+                float(clipped.mean()), uv.mean(axis=0),
+                float(np.hypot(*np.ptp(uv, axis=0))) or 1.0, quiet_uv)
+
+
+def outline_sides(marker: HMarker, undistorter: Undistorter, rotation: np.ndarray,
+                  translation: np.ndarray, samples: int = 64) -> list[np.ndarray]:
+    """Return the projected H outline as polylines of raw pixels, one per visible run.
+
+    Each of the 12 sides sampled at ``samples`` points; a point behind the camera or beyond
+    the lens model's domain (:attr:`Undistorter.domain`) ends a run (the final metres:
+    parts of the H behind the camera or far out of view).
+    """
+    c = marker.corners
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    pts = np.concatenate([c[k] + s * (c[(k + 1) % 12] - c[k]) for k in range(12)])
+    P = pts @ rotation.T + translation
+    z = P[:, 2]
+    ok = z > 1e-6
+    xy = np.full((len(P), 2), np.inf)
+    xy[ok] = P[ok, :2] / z[ok, None]
+    lo, hi = undistorter.domain
+    ok &= np.all((xy >= lo) & (xy <= hi), axis=1)
+    runs = []
+    for k in range(12):
+        side = slice(k * samples, (k + 1) * samples)
+        good = np.flatnonzero(ok[side])
+        if len(good) < 2:
+            continue
+        # Consecutive samples form a run.
+        for run in np.split(good, np.flatnonzero(np.diff(good) > 1) + 1):
+            if len(run) >= 2:
+                runs.append(undistorter.camera.normalized_to_pixels(xy[side][run]))
+    return runs
+
+
+def _near_outline(sides: list[np.ndarray], stride: int, reach_px: float, width: int,
+                  height: int) -> np.ndarray:
+    """(N, 2) the pixels of the ``stride`` lattice within about ``reach_px`` of the polylines.
+
+    The polylines drawn ``2 reach`` thick on a mask of the lattice over their box.
+    """
+    allp = np.vstack(sides)
+    lo = np.maximum(np.floor((allp.min(axis=0) - reach_px) / stride), 0).astype(int)
+    hi = np.minimum(np.ceil((allp.max(axis=0) + reach_px) / stride),
+                    [(width - 1) // stride, (height - 1) // stride]).astype(int)
+    if np.any(hi < lo):
+        return np.zeros((0, 2))
+    mask = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
+    scale = 16.0 / stride        # cv2 draws with 4 fractional bits
+    lines = [np.round((p - lo * stride) * scale).astype(np.int32) for p in sides]
+    thickness = 2 * math.ceil(reach_px / stride) + 1
+    cv2.polylines(mask, lines, False, 1, thickness=thickness, lineType=cv2.LINE_8, shift=4)
+    vv, uu = np.nonzero(mask)
+    return np.column_stack([(uu + lo[0]) * stride, (vv + lo[1]) * stride]).astype(float)
+
+
+def _classify(model: HModel, undistorter: Undistorter, rotation: np.ndarray,
+              translation: np.ndarray, uv: np.ndarray, extent_px: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tell which pixels are near an H edge, which beyond, and how far from a line each is.
+
+    Near: within ``extent_px`` (inside, outside) of an edge; beyond: on the marker plane in
+    front of the camera but further; the distance to the nearest of the eight lines, pixels
+    (approximate geometry).
+
+    The H model dilated by (outside - inside) / 2 and blurred by (inside + outside) / 6
+    lies strictly between ε and 1 - ε in the band.
+    """
+    if len(uv) == 0:
+        return np.zeros(0, bool), np.zeros(0, bool), np.zeros(0)
+    xy = undistorter.approximate(uv)
+    jac = np.linalg.inv(undistorter.camera.K)[None, :2, :2]
+    sigma = extent_px.sum() / 6.0
+    shift = 0.5 * (extent_px[1] - extent_px[0])
+    ev = model.evaluate(rotation, translation, sigma * sigma * np.eye(2),
+                        Pixels(uv, xy, jac, np.zeros(len(uv))), False, shift, corners=False)
+    edge = (ev.h > _BAND_EPS) & (ev.h < 1.0 - _BAND_EPS)
+    line_px = np.abs(ev.distance * sigma - shift * DILATION_SIGN).min(axis=1)
+    return ev.in_front & edge, ev.in_front & ~edge, line_px
+
+
+def read_pixels(image: np.ndarray, uv: np.ndarray, undistorter: Undistorter,
+                clip: np.ndarray | None = None) -> Pixels:
+    """Return the pixels at integer positions ``uv`` with their grey levels and geometry."""
+    xy, jac = undistorter.exact(uv)
+    ui, vi = uv[:, 0].astype(int), uv[:, 1].astype(int)
+    return Pixels(uv, xy, jac, image[vi, ui].astype(float), clip)
+
+
+def noise_sigma(image: np.ndarray, uv: np.ndarray) -> float:
+    """Return the image noise's standard deviation at pixels ``uv``, grey levels.
+
+    Each pixel's deviation from the mean of the 5x5 pixels around it (pixels nearer the image
+    border are skipped); the noise is the 20th percentile of their sizes over the one white
+    noise would give (0.2533 √(1 - 1/25) σ). Edges, texture and occluders among the pixels
+    only make deviations larger, so a low quantile ignores them while they are under about
+    three quarters of the pixels (a median would need half). Unlike a finer high-pass
+    (Immerkær's 3x3 mask) it still sees noise that JPEG has smoothed (blur 1.5 px, noise 6,
+    JPEG 85: 5.6 for 5.7 measured against the noise-free render, where the 3x3 mask says
+    2.5). NaN for fewer than 16 pixels.
+    """
+    h, w = image.shape
+    r = _NOISE_BOX // 2
+    ui, vi = uv[:, 0].astype(int), uv[:, 1].astype(int)
+    keep = (ui >= r) & (ui < w - r) & (vi >= r) & (vi < h - r)
+    ui, vi = ui[keep], vi[keep]
+    if len(ui) < 16:
+        return math.nan
+    total = np.zeros(len(ui))
+    for dv in range(-r, r + 1):
+        for du in range(-r, r + 1):
+            total += image[vi + dv, ui + du]
+    n = _NOISE_BOX * _NOISE_BOX
+    dev = np.abs(image[vi, ui] - total / n)
+    return float(np.percentile(dev, 20) / (_Q20_HALF_NORMAL * math.sqrt(1.0 - 1.0 / n)))
