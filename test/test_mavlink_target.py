@@ -8,9 +8,9 @@ way the autopilot receives them.
 
 import math
 
+from helipad_pose.core.autopilot import (landing_target_fields, PROFILES, VehicleSample,
+                                         VehicleState)
 from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix
-from helipad_pose.core.mavlink_target import (landing_target_fields, PROFILES, VehicleSample,
-                                              VehicleState)
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 import pytest

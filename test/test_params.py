@@ -107,7 +107,7 @@ def test_every_number_has_a_range_and_every_string_choice_is_stated():
 
 def test_choices_are_the_cores_own():
     from helipad_pose.core.detection import DetectorConfig
-    from helipad_pose.core.mavlink_target import PROFILES
+    from helipad_pose.core.autopilot import PROFILES
     from helipad_pose.core.pose import METHODS
     assert NODE_PARAMS['method'].choices == METHODS
     assert BRIDGE_PARAMS['profile'].choices == PROFILES

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import math
 from typing import Any, Iterable, Mapping
 
+from .autopilot import PROFILES
 from .marker import HMarker, POLARITIES
-from .mavlink_target import PROFILES
 from .pose import DEFAULT_HEADING_HINT, METHODS
 
 

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """``mavlink_bridge``: forwards each fresh landing-site pose to the autopilot as LANDING_TARGET.
 
-A thin rclpy layer over :mod:`helipad_pose.mavlink_target` and pymavlink. It subscribes to the
+A thin rclpy layer over :mod:`helipad_pose.core.autopilot` and pymavlink. It subscribes to the
 node's ``landing_pad/pose`` (vehicle body frame, FLU), fills LANDING_TARGET the way the chosen
 autopilot reads it (``profile``), and keeps the link healthy: HEARTBEAT at 1 Hz as an onboard
 controller, the autopilot's heartbeat tracked, reconnection with backoff, optional MAVLink 2
@@ -43,7 +43,7 @@ from rclpy.node import Node  # noqa: E402
 from .common import declare_parameters, spin_node, updated_values  # noqa: E402
 from .mavlink_link import open_connection, PeerUdpServer, verify_signature_first  # noqa: E402
 from .stamps import stamp_to_ns  # noqa: E402
-from ..core.mavlink_target import landing_target_fields, VehicleState  # noqa: E402
+from ..core.autopilot import landing_target_fields, VehicleState  # noqa: E402
 from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
 
 
