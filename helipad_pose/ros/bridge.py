@@ -24,9 +24,7 @@ the monotonic clock.
 from __future__ import annotations
 
 from collections import deque
-import hashlib
 import os
-from pathlib import Path
 import threading
 import time
 from typing import Any
@@ -36,19 +34,17 @@ os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from pymavlink import mavutil  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
+from .bridge_link import BridgeLink, Link, load_signing_key  # noqa: E402
 from .common import declare_parameters, spin_node, updated_values  # noqa: E402
-from .mavlink_link import open_connection, PeerUdpServer, verify_signature_first  # noqa: E402
+from .mavlink_link import PeerUdpServer  # noqa: E402
 from .stamps import stamp_to_ns  # noqa: E402
 from ..core.autopilot import landing_target_fields, VehicleState  # noqa: E402
 from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # noqa: E402
 
 
-MSG_ID_ATTITUDE_QUATERNION = 31
-MSG_ID_LOCAL_POSITION_NED = 32
 #: A pose stamped further than this in the future (image stamp minus our clock, seconds) is
 #: refused: it is a clock fault, and sending it would make every fresh pose after it look old.
 FUTURE_TOLERANCE_S = 0.05
@@ -56,53 +52,7 @@ COUNTS = ('sent', 'stale', 'future', 'rate_limited', 'no_vehicle_state', 'reject
           'bad_inbound', 'bad_vehicle_state', 'other_autopilots', 'link_errors')
 
 
-def load_signing_key(key: str, key_file: str) -> bytes | None:
-    """Return the 32-byte signing secret from a parameter or a file, or None when neither is set.
-
-    Raises:
-        ValueError: for an unreadable file or an empty secret in it.
-    """
-    text: str | bytes = key
-    if key_file:
-        try:
-            raw = Path(key_file).read_bytes()
-        except OSError as err:
-            raise ValueError(f'cannot read signing key file {key_file}: {err.strerror}') from err
-        if len(raw) == 32:
-            return raw
-        text = raw.decode('utf-8', errors='replace').strip()
-        if not text:
-            raise ValueError(f'signing key file {key_file} is empty')
-    if not text:
-        return None
-    text = str(text).strip()
-    try:
-        if len(text) == 64:
-            return bytes.fromhex(text)
-    except ValueError:
-        pass
-    return hashlib.sha256(text.encode()).digest()
-
-
-class _Link:
-    """One pymavlink connection, opened and reopened with backoff by the link thread.
-
-    ``conn`` is replaced only under ``lock``, and every use of the connection (send, receive)
-    holds ``lock``: pymavlink's objects are not thread-safe, the pose callback sends while the
-    link thread receives. Reading ``conn is None`` without the lock is a single reference read.
-    """
-
-    def __init__(self) -> None:
-        self.conn: Any = None
-        self.lock = threading.Lock()
-        self.backoff = 0.5
-        self.next_try = 0.0
-        self.opened_at = 0.0
-        self.reconnects = 0
-        self.last_error = ''
-
-
-class MavlinkBridge(Node):
+class MavlinkBridge(BridgeLink, Node):
     """The MAVLink bridge node (see the module docstring and the README)."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -113,7 +63,7 @@ class MavlinkBridge(Node):
         # Appended by the link thread, queried by the pose callback: VehicleState holds its
         # own lock around every deque (see its docstring).
         self.vehicle = VehicleState()
-        self.link = _Link()
+        self.link = Link()
         # Written by the link thread only (replaced under link.lock on a relock); the executor
         # reads whole references, each once per use.
         self.autopilot: tuple[int, int] | None = None   # (system, component) locked onto
@@ -193,218 +143,6 @@ class MavlinkBridge(Node):
         """Ask the link thread to apply ``request`` ('relock' or 'streams'), executor side."""
         with self._requests_lock:
             self._requests.add(request)
-
-    # Link (link thread) ---------------------------------------------------------------------
-
-    def _apply_requests(self) -> None:
-        """Apply the executor's posted requests (link thread, before opening or a message)."""
-        with self._requests_lock:
-            requests, self._requests = self._requests, set()
-        if 'relock' in requests:
-            # Lock onto the new target_system, with none of the old vehicle's state. Under
-            # link.lock: a pose composed with the old state is then not sent (_on_pose).
-            with self.link.lock:
-                self.autopilot = self.last_heartbeat = None
-                self.vehicle = VehicleState()
-        if requests:
-            self._requested_streams = False
-
-    def _open_link(self) -> None:
-        self._apply_requests()
-        v = self._values
-        conn = open_connection(v['connection'], v['baud'], v['source_system'],
-                               v['source_component'])
-        key = load_signing_key(v['signing.key'], v['signing.key_file'])
-        if key is not None:
-            conn.setup_signing(key, sign_outgoing=True,
-                               allow_unsigned_callback=lambda mav, msg_id: False,
-                               link_id=v['signing.link_id'])
-            verify_signature_first(conn)
-        with self.link.lock:
-            self.link.conn = conn
-            self.link.opened_at = time.monotonic()
-            self.link.reconnects += 1
-            self.link.backoff = 0.5
-        self._requested_streams = False
-        self.get_logger().info(f'MAVLink link open on {v["connection"]}'
-                               + (' (signed)' if key is not None else ''))
-
-    def _close_link(self, reason: str) -> None:
-        with self.link.lock:
-            conn, self.link.conn = self.link.conn, None
-        if conn is not None:
-            try:
-                conn.close()
-            except Exception:  # noqa: BLE001 - closing a broken link may fail any way
-                pass
-            self.get_logger().warning(f'MAVLink link closed: {reason}')
-
-    def _link_failed(self, err: Exception, opening: bool = False) -> None:
-        self._count('link_errors')
-        self.link.last_error = f'{type(err).__name__}: {err}'
-        if opening:
-            self.get_logger().error(
-                f'cannot open MAVLink link {self._values["connection"]}: '
-                f'{self.link.last_error}; retrying in {self.link.backoff:.1f} s',
-                throttle_duration_sec=5.0)
-        else:
-            self._close_link(self.link.last_error)
-        self.link.next_try = time.monotonic() + self.link.backoff
-        self.link.backoff = min(self.link.backoff * 2, 10.0)
-
-    def _run_link(self) -> None:
-        next_heartbeat = 0.0
-        while self._running:
-            now = time.monotonic()
-            if self.link.conn is None:
-                if now < self.link.next_try:
-                    time.sleep(0.05)
-                    continue
-                try:
-                    self._open_link()
-                    next_heartbeat = 0.0
-                except Exception as err:  # noqa: BLE001 - no route, port in use, no device
-                    self._link_failed(err, opening=True)
-                    continue
-            try:
-                if now >= next_heartbeat:
-                    self._send_heartbeat()
-                    next_heartbeat = now + 1.0
-                got = self._receive_some()
-            except Exception as err:  # noqa: BLE001 - unplugged serial, socket errors
-                self._link_failed(err)
-                continue
-            if not got:
-                time.sleep(0.002)
-
-    def _send_heartbeat(self) -> None:
-        with self.link.lock:
-            conn = self.link.conn
-            if conn is None:
-                return
-            conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                                    mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                    mavutil.mavlink.MAV_STATE_ACTIVE)
-            if getattr(conn, 'portdead', False):
-                # pymavlink's serial write swallows the error of a vanished device.
-                raise OSError(f'serial device {self._values["connection"]} is gone')
-
-    def _receive_some(self) -> bool:
-        got = False
-        for _ in range(50):
-            with self.link.lock:
-                conn = self.link.conn
-                if conn is None:
-                    return got
-                msg = conn.recv_msg()
-                source = conn.last_source if isinstance(conn, PeerUdpServer) else None
-            if msg is None:
-                return got
-            got = True
-            self._handle_inbound(msg, conn, source)
-        return got
-
-    def _handle_inbound(self, msg: Any, conn: Any, source: tuple[str, int] | None) -> None:
-        """Handle one inbound message (link thread); ``source`` is its UDP address on udpin."""
-        self._apply_requests()
-        kind = msg.get_type()
-        if kind == 'BAD_DATA':
-            self._count('bad_inbound')
-            return
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if kind == 'HEARTBEAT':
-            if msg.type in (mavutil.mavlink.MAV_TYPE_GCS,
-                            mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER) or \
-                    msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID:
-                return  # not an autopilot
-            if self._accept_autopilot(src, conn, source):
-                self.last_heartbeat = time.monotonic()
-                self._request_streams()
-            return
-        if src != self.autopilot or (source is not None and source != conn.peer):
-            return      # not from the autopilot we listen to
-        receipt_ns = self.get_clock().now().nanoseconds   # the clock of the image stamps
-        if receipt_ns <= 0:
-            return      # use_sim_time before the first /clock: no time to align anything to
-        receipt = receipt_ns * 1e-9
-        try:
-            if kind == 'LOCAL_POSITION_NED':
-                self.vehicle.add_local_position(msg.time_boot_ms, msg.x, msg.y, msg.z, receipt)
-            elif kind == 'ATTITUDE_QUATERNION':
-                self.vehicle.add_attitude_quaternion(msg.time_boot_ms,
-                                                     [msg.q1, msg.q2, msg.q3, msg.q4], receipt)
-            elif kind == 'ATTITUDE':
-                self.vehicle.add_attitude(msg.time_boot_ms, msg.roll, msg.pitch, msg.yaw,
-                                          receipt)
-            elif kind == 'TIMESYNC' and self._values['timesync'] and msg.tc1 == 0:
-                # PX4 maps time_usec (the image stamp) to its own time through the offset it
-                # measures from these answers: they must be on the stamps' clock, ours.
-                with self.link.lock:
-                    if self.link.conn is not None:
-                        self.link.conn.mav.timesync_send(receipt_ns, msg.ts1)
-        except ValueError as err:   # a NaN position, a zero quaternion: refused, counted
-            self._count('bad_vehicle_state')
-            self.get_logger().warning(f'vehicle state refused: {err}',
-                                      throttle_duration_sec=5.0)
-
-    def _accept_autopilot(self, src: tuple[int, int], conn: Any,
-                          source: tuple[str, int] | None) -> bool:
-        """Tell whether an autopilot heartbeat is the one we listen to; locks onto the first one.
-
-        With ``target_system`` 0 the first autopilot heard is locked onto for the node's life
-        (or until ``target_system`` changes): with two systems on the link, following the last
-        heartbeat would compose poses with the wrong vehicle's state. On udpin the autopilot's
-        address becomes the link's only peer; another address takes over only once the
-        current one has been silent for ``heartbeat_timeout_s`` (the autopilot restarted).
-        """
-        want = self._values['target_system']
-        if self.autopilot is None and (not want or src[0] == want):
-            self.autopilot = src
-            how = 'target_system' if want else 'target_system 0: the first autopilot heard'
-            self.get_logger().info(f'locked onto autopilot system {src[0]} component {src[1]} '
-                                   f'({how}); others are ignored')
-        if src != self.autopilot:
-            self._count('other_autopilots')
-            listening = (f'system {want}' if self.autopilot is None else
-                         f'system {self.autopilot[0]} component {self.autopilot[1]}')
-            self.get_logger().warning(
-                f'ignoring autopilot system {src[0]} component {src[1]}: listening to '
-                f'{listening}', throttle_duration_sec=10.0)
-            return False
-        if isinstance(conn, PeerUdpServer) and source != conn.peer:
-            silent = (self.last_heartbeat is None or time.monotonic() - self.last_heartbeat
-                      > self._values['heartbeat_timeout_s'])
-            if conn.peer is not None and not silent:
-                self._count('other_autopilots')
-                return False
-            conn.peer = source
-            self.get_logger().info(f'answering the autopilot at {source[0]}:{source[1]}')
-        return True
-
-    def _request_streams(self) -> None:
-        if self._requested_streams or self._values['profile'] != 'px4_local_ned':
-            return
-        interval_us = 1e6 / self._values['request_vehicle_state_hz']
-        with self.link.lock:
-            conn = self.link.conn
-            if conn is None:
-                return
-            for msg_id in (MSG_ID_LOCAL_POSITION_NED, MSG_ID_ATTITUDE_QUATERNION):
-                conn.mav.command_long_send(
-                    self.autopilot[0], self.autopilot[1],
-                    mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval_us,
-                    0, 0, 0, 0, 0)
-        self._requested_streams = True
-
-    def link_up(self) -> bool:
-        """Tell whether the link is open and the autopilot's heartbeat on it is fresh.
-
-        A heartbeat heard before the link was reopened does not count.
-        """
-        last = self.last_heartbeat
-        return (self.link.conn is not None and last is not None
-                and last >= self.link.opened_at
-                and time.monotonic() - last < self._values['heartbeat_timeout_s'])
 
     # Poses (executor) -----------------------------------------------------------------------
 
