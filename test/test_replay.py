@@ -16,8 +16,8 @@ from helipad_pose.ros.node import HelipadPoseNode
 from helipad_pose.ros.player import replay_realtime
 from helipad_pose.tools.recordings import (IMAGE_TOPIC, INFO_TOPIC, recordings, TRUTH_TOPIC,
                                            write_bag)
-from helipad_pose.tools.replay import (CAMERA_POSE_TOPIC, load_params_file, POSE_COV_TOPIC,
-                                       POSE_TOPIC, replay_offline, ReplayError)
+from helipad_pose.tools.replay import load_params_file, replay_offline, ReplayError
+from helipad_pose.tools.replay_outputs import CAMERA_POSE_TOPIC, POSE_COV_TOPIC, POSE_TOPIC
 import numpy as np
 import pytest
 import rclpy
@@ -258,7 +258,7 @@ def test_bags_of_jazzy_types_share_one_typestore(tmp_path):
 
 def test_frame_errors_follow_a_truth_attached_later():
     """A frame's errors, read before and after its truth is attached, are those of the truth."""
-    from helipad_pose.tools.replay import Estimate, FrameResult, Truth
+    from helipad_pose.tools.replay_results import Estimate, FrameResult, Truth
     est = Estimate(np.array([0.0, 0.0, 10.1]), np.eye(3), np.zeros(3), np.eye(3), np.eye(6), 0.2)
     frame = FrameResult(1, estimate=est)
     assert np.isnan(frame.position_error) and np.isnan(frame.orientation_error_deg)

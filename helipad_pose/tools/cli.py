@@ -132,7 +132,8 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a bag offline (report) or in real time (onto the ROS graph)."""
-    from .replay import format_summary, load_params_file, replay_offline
+    from .replay import load_params_file, replay_offline
+    from .replay_outputs import format_summary
 
     try:
         params = load_params_file(args.params_file)

@@ -128,7 +128,8 @@ def _target_errors(targets: list, result) -> list[float]:
 def run_demo(bag: Path, out: Path) -> int:
     """Run the demo; returns the exit status."""
     from ..ros.bags import BagError
-    from .replay import format_summary, replay_offline
+    from .replay import replay_offline
+    from .replay_outputs import format_summary
 
     if not bag.exists():
         raise BagError(f'bag not found: {bag}')

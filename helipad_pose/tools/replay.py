@@ -18,12 +18,8 @@ recorded timing is :mod:`helipad_pose.ros.player`.
 from __future__ import annotations
 
 import contextlib
-import csv
-from dataclasses import dataclass, field
-import json
-import math
+from dataclasses import dataclass
 from pathlib import Path
-import shutil
 import sys
 import time
 from typing import Any, Iterator
@@ -31,15 +27,15 @@ from typing import Any, Iterator
 import numpy as np
 
 from .decoding import decode_checked
+from .replay_outputs import OUTPUT_TOPICS, OutputBag, write_csv, write_report
+from .replay_results import Estimate, FrameResult, Rejection, ReplayResult, Truth
 from ..core.camera import Camera
 from ..core.camera_info import CameraInfoStore
 from ..core.errors import HelipadError, ImageFormatError
-from ..core.evaluation import (orientation_error_deg, percentile, position_error,
-                               relative_position_error, view_tilt_deg)
-from ..core.frames import matrix_from_quaternion, PoseFields, quaternion_from_matrix
+from ..core.frames import matrix_from_quaternion
 from ..core.image import message_to_array
 from ..core.params import NODE_PARAMS, unknown_names
-from ..core.pipeline import Pipeline, PipelineConfig, Result
+from ..core.pipeline import Pipeline, PipelineConfig
 from ..core.yamlfile import load_yaml_file, YamlFileError
 from ..ros import bags
 from ..ros.stamps import stamp_to_ns
@@ -49,10 +45,6 @@ COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
 IMAGE_TYPES = ('sensor_msgs/msg/Image', COMPRESSED_TYPE)
 INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 TRUTH_TYPE = 'geometry_msgs/msg/PoseStamped'
-POSE_TOPIC = '/landing_pad/pose'
-POSE_COV_TOPIC = '/landing_pad/pose_with_covariance'
-CAMERA_POSE_TOPIC = '/landing_pad/camera_pose'
-OUTPUT_TOPICS = (POSE_TOPIC, POSE_COV_TOPIC, CAMERA_POSE_TOPIC)
 
 
 class ReplayError(HelipadError):
@@ -112,130 +104,6 @@ def _flatten(params: dict, prefix: str = '') -> dict:
     return out
 
 
-# Results --------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Rejection:
-    """Why a message gave no pose (or no ground truth): the stage and a one-line reason.
-
-    Stages: ``message`` (its CDR data does not deserialise), ``image`` (does not decode, too
-    large, truncated), ``calibration`` (no usable camera_info), ``detection`` (the pipeline's
-    verdict), ``truth`` (a ground-truth pose that is not a pose), ``camera_info``.
-    """
-
-    stage: str
-    reason: str
-
-    def __str__(self) -> str:
-        return f'{self.stage}: {self.reason}'
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """One frame's answer: the H in the camera optical frame and in the vehicle frame (FLU)."""
-
-    camera_position: np.ndarray
-    camera_rotation: np.ndarray
-    vehicle_position: np.ndarray
-    vehicle_rotation: np.ndarray
-    vehicle_covariance: np.ndarray
-    rms_px: float
-
-    @classmethod
-    def from_result(cls, result: Result) -> 'Estimate':
-        d = result.detection
-        return cls(d.position, d.rotation, result.vehicle_position, result.vehicle_rotation,
-                   result.vehicle_covariance, float(d.reprojection_rms))
-
-
-@dataclass(frozen=True)
-class Truth:
-    """The recorded true pose of the H (camera optical frame), stamped like its image."""
-
-    position: np.ndarray
-    rotation: np.ndarray
-
-
-@dataclass
-class FrameResult:
-    """One image of the bag: an estimate or the rejection, and the ground truth if any."""
-
-    stamp_ns: int
-    elapsed_ms: float = 0.0
-    estimate: Estimate | None = None
-    rejection: Rejection | None = None
-    truth: Truth | None = None
-    truth_rejection: Rejection | None = None
-    # The errors of (estimate, truth), computed once: the summary, the CSV and the plots all
-    # read them (four times each), and a frame's truth is attached after its estimate.
-    _errors: tuple = field(default=(None, None, ()), init=False, repr=False, compare=False)
-
-    @property
-    def detected(self) -> bool:
-        return self.estimate is not None
-
-    def _error(self) -> tuple[float, float, float]:
-        """(position error m, relative position error, orientation error deg); NaN without both."""
-        e, t, errors = self._errors
-        if e is self.estimate and t is self.truth and errors:
-            return errors
-        if self.estimate is None or self.truth is None:
-            errors = (math.nan, math.nan, math.nan)
-        else:
-            est, truth = self.estimate, self.truth
-            errors = (position_error(est.camera_position, truth.position),
-                      relative_position_error(est.camera_position, truth.position),
-                      orientation_error_deg(est.camera_rotation, truth.rotation))
-        self._errors = (self.estimate, self.truth, errors)
-        return errors
-
-    @property
-    def position_error(self) -> float:
-        """|estimate - truth|, metres (camera frame); NaN without both."""
-        return self._error()[0]
-
-    @property
-    def relative_position_error(self) -> float:
-        """|estimate - truth| / range; NaN without both."""
-        return self._error()[1]
-
-    @property
-    def orientation_error_deg(self) -> float:
-        """Angle between estimate and truth modulo the H's 180° symmetry, degrees."""
-        return self._error()[2]
-
-
-@dataclass
-class ReplayResult:
-    frames: list[FrameResult] = field(default_factory=list)
-    image_topic: str = ''
-    truth_topic: str | None = None
-    out_dir: Path | None = None
-    #: Messages that could not be used and belong to no frame (a damaged camera_info, a
-    #: ground truth without a readable stamp).
-    skipped: list[Rejection] = field(default_factory=list)
-
-    def summary(self) -> dict:
-        """Return counts and error statistics (errors where truth and estimate both exist)."""
-        f = self.frames
-        det = [r for r in f if r.detected]
-        ms = [r.elapsed_ms for r in f] or [0.0]
-        return {
-            'frames': len(f), 'detections': len(det),
-            'detection_ratio': len(det) / len(f) if f else 0.0,
-            'position_error_pct_median': 100 * percentile(
-                (r.relative_position_error for r in det), 50),
-            'position_error_pct_p95': 100 * percentile(
-                (r.relative_position_error for r in det), 95),
-            'orientation_error_deg_median': percentile(
-                (r.orientation_error_deg for r in det), 50),
-            'orientation_error_deg_p95': percentile((r.orientation_error_deg for r in det), 95),
-            'ms_per_frame_median': percentile(ms, 50), 'ms_per_frame_p95': percentile(ms, 95),
-            'messages_skipped': len(self.skipped) + sum(r.truth_rejection is not None
-                                                        for r in f),
-        }
-
-
 # The replay -------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -267,7 +135,7 @@ def replay_offline(bag: str | Path, out_dir: str | Path, params: dict | None = N
         with _output_bag(out_dir / 'replay_bag', reader, write_bag) as writer:
             result = _replay(reader, topics, Pipeline(config), fallback, writer, progress)
     result.out_dir = out_dir
-    _write_csv(result, out_dir / 'frames.csv')
+    write_csv(result, out_dir / 'frames.csv')
     if topics.truth is not None:
         write_report(result, out_dir)
     return result
@@ -310,11 +178,13 @@ def _pick_topics(reader: Any, bag: Path, image_topic: str | None, truth_topic: s
 
 
 @contextlib.contextmanager
-def _output_bag(path: Path, reader: Any, enabled: bool) -> Iterator['_OutputBag | None']:
+def _output_bag(path: Path, reader: Any, enabled: bool) -> Iterator['OutputBag | None']:
     if not enabled:
         yield None
         return
-    out = _OutputBag(path, reader)
+    if path.exists() and not path.is_dir():
+        raise ReplayError(f'{path} exists and is not a bag folder')
+    out = OutputBag(path, reader)
     try:
         yield out
     finally:
@@ -322,7 +192,7 @@ def _output_bag(path: Path, reader: Any, enabled: bool) -> Iterator['_OutputBag 
 
 
 def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, fallback: Camera | None,
-            writer: '_OutputBag | None', progress: bool) -> ReplayResult:
+            writer: 'OutputBag | None', progress: bool) -> ReplayResult:
     """Return every message in time order: copied, and images processed as they come."""
     result = ReplayResult(image_topic=topics.image, truth_topic=topics.truth)
     truths: dict[int, Truth | Rejection] = {}
@@ -446,120 +316,3 @@ def _progress(done: int, total: int, t0: float) -> None:
     end = '\n' if done >= total else ''
     print(f'\r  [{bar}] {done}/{total} frames  {rate:5.1f} fps', end=end, file=sys.stderr,
           flush=True)
-
-
-class _OutputBag:
-    """The input bag's messages plus the node's pose topics (MCAP, rosbag2 version 9)."""
-
-    def __init__(self, path: Path, reader: Any) -> None:
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            raise ReplayError(f'{path} exists and is not a bag folder')
-        self.bag = bags.BagWriter(path)
-        try:
-            self.conns = {c.id: self.bag.add_like(c, reader) for c in reader.connections
-                          if c.topic not in OUTPUT_TOPICS}
-            T = 'geometry_msgs/msg/'
-            self.pose = self.bag.add(POSE_TOPIC, T + 'PoseStamped')
-            self.cov = self.bag.add(POSE_COV_TOPIC, T + 'PoseWithCovarianceStamped')
-            self.cam = self.bag.add(CAMERA_POSE_TOPIC, T + 'PoseStamped')
-        except Exception:
-            self.bag.close()
-            raise
-
-    def copy(self, conn: Any, timestamp: int, raw: bytes) -> None:
-        out = self.conns.get(conn.id)
-        if out is not None:
-            self.bag.write_raw(out, timestamp, raw)
-
-    def poses(self, timestamp: int, header: Any, est: Estimate, config: PipelineConfig) -> None:
-        """Write the node's three pose messages for one frame, stamped like its image."""
-        stamp = stamp_to_ns(header.stamp)
-        vehicle = bags.header(stamp, config.vehicle_frame)
-        fields = PoseFields.from_matrix(est.vehicle_rotation, est.vehicle_position)
-        self.bag.write(self.pose, timestamp, bags.pose_stamped(vehicle, fields))
-        self.bag.write(self.cov, timestamp, bags.pose_with_covariance_stamped(
-            vehicle, fields, est.vehicle_covariance))
-        self.bag.write(self.cam, timestamp, bags.pose_stamped(
-            bags.header(stamp, header.frame_id),
-            PoseFields.from_matrix(est.camera_rotation, est.camera_position)))
-
-    def close(self) -> None:
-        self.bag.close()
-
-
-# Reporting ------------------------------------------------------------------------------------
-
-CSV_COLUMNS = ['stamp_ns', 'detected', 'elapsed_ms', 'rms_px', 'cam_x', 'cam_y', 'cam_z',
-               'veh_x', 'veh_y', 'veh_z', 'veh_qx', 'veh_qy', 'veh_qz', 'veh_qw', 'true_x',
-               'true_y', 'true_z', 'position_error_m', 'orientation_error_deg', 'rejection',
-               'truth_rejection']
-
-
-def _write_csv(result: ReplayResult, path: Path) -> None:
-    nan3, nan4 = [math.nan] * 3, [math.nan] * 4
-    with open(path, 'w', newline='') as fh:
-        w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
-        for r in result.frames:
-            e = r.estimate
-            cam = e.camera_position if e is not None else nan3
-            veh = e.vehicle_position if e is not None else nan3
-            q = quaternion_from_matrix(e.vehicle_rotation) if e is not None else nan4
-            tru = r.truth.position if r.truth is not None else nan3
-            rms = e.rms_px if e is not None else math.nan
-            w.writerow([r.stamp_ns, int(r.detected), f'{r.elapsed_ms:.3f}', f'{rms:.4f}',
-                        *[f'{v:.5f}' for v in (*cam, *veh, *q, *tru)],
-                        f'{r.position_error:.5f}', f'{r.orientation_error_deg:.4f}',
-                        str(r.rejection or ''), str(r.truth_rejection or '')])
-
-
-def write_report(result: ReplayResult, out_dir: Path) -> dict:
-    """Summary JSON, a text table and the three PNG plots."""
-    from .plots import plot
-
-    s = result.summary()
-    (out_dir / 'summary.json').write_text(json.dumps(s, indent=2))
-    (out_dir / 'summary.txt').write_text(format_summary(s))
-    det = [r for r in result.frames if r.detected and r.truth is not None]
-    rng = np.array([np.linalg.norm(r.truth.position) for r in det])
-    perr = np.array([100 * r.relative_position_error for r in det])
-    tilt = np.array([view_tilt_deg(r.truth.rotation) for r in det])
-    oerr = np.array([r.orientation_error_deg for r in det])
-    plot(out_dir / 'position_error_vs_range.png', [('estimate', rng, perr, 'o')],
-         'Position error vs range', 'range (m)', 'position error (% of range)')
-    plot(out_dir / 'orientation_error_vs_tilt.png', [('estimate', tilt, oerr, 'o')],
-         'Orientation error vs tilt (modulo 180 deg)', 'tilt (deg)', 'orientation error (deg)')
-    t0 = result.frames[0].stamp_ns if result.frames else 0
-    all_truth = [r for r in result.frames if r.truth is not None]
-    tt = np.array([(r.stamp_ns - t0) * 1e-9 for r in all_truth])
-    te = np.array([(r.stamp_ns - t0) * 1e-9 for r in det])
-    series = []
-    for k, axis in enumerate('xyz'):
-        series.append((f'true {axis}', tt, np.array([r.truth.position[k] for r in all_truth]),
-                       '-', k))
-    for k, axis in enumerate('xyz'):
-        series.append((f'estimated {axis}', te,
-                       np.array([r.estimate.camera_position[k] for r in det]), 'o', k))
-    plot(out_dir / 'trajectory.png', series, 'Landing site in the camera frame',
-         'time (s)', 'position (m)', size=(820, 460))
-    return s
-
-
-def format_summary(s: dict) -> str:
-    """Format a replay summary as a readable table."""
-    rows = [
-        ('frames', f'{s["frames"]}'),
-        ('detections', f'{s["detections"]} ({100 * s["detection_ratio"]:.1f} %)'),
-        ('position error, median / p95', f'{s["position_error_pct_median"]:.3f} % / '
-                                         f'{s["position_error_pct_p95"]:.3f} % of range'),
-        ('orientation error, median / p95', f'{s["orientation_error_deg_median"]:.3f} / '
-                                            f'{s["orientation_error_deg_p95"]:.3f} deg'),
-        ('time per frame, median / p95', f'{s["ms_per_frame_median"]:.1f} / '
-                                         f'{s["ms_per_frame_p95"]:.1f} ms'),
-    ]
-    if s.get('messages_skipped'):
-        rows.append(('messages skipped', f'{s["messages_skipped"]} (see frames.csv)'))
-    w = max(len(k) for k, _ in rows)
-    return '\n'.join(f'{k:<{w}}  {v}' for k, v in rows) + '\n'
