@@ -6,6 +6,7 @@ import importlib
 from pathlib import Path
 import sys
 
+import cv2
 import pytest
 
 
@@ -13,6 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'bench'))
 
 compare = importlib.import_module('compare')
+compare_scenes = importlib.import_module('compare_scenes')
 detector_benchmark = importlib.import_module('detector_benchmark')
 tags = importlib.import_module('tags')
 
@@ -21,20 +23,20 @@ tags = importlib.import_module('tags')
 def test_compare_quick(tmp_path):
     assert compare.main(['--quick', '--out', str(tmp_path)]) == 0
     text = (tmp_path / 'BENCHMARKS_quick.md').read_text()
-    for ground in compare.GROUNDS:
+    for ground in compare_scenes.GROUNDS:
         assert f'| 1 | 640x480 | {ground} | helipad_pose |' in text
         assert f'| 1 | 640x480 | {ground} | aruco |' in text
     import json
     res = json.loads((tmp_path / 'results.json').read_text())
     speed = {(r['threads'], r['ground'], r['detector']): r for r in res['speed']}
-    for ground in compare.GROUNDS:
+    for ground in compare_scenes.GROUNDS:
         h = speed[('1', ground, 'helipad_pose')]
         assert h['detected'] and speed[('1', ground, 'aruco')]['detected']
         assert h['median_ms'] > 0
         # The cost split by stage adds up to most of the same calls' time (the rest: image
         # conversion and bookkeeping).
         assert 0.5 * h['stages_call_ms'] < sum(h['stages_ms'].values()) <= h['stages_call_ms']
-        if compare.pupil_apriltags is not None:
+        if tags.pupil_apriltags is not None:
             assert speed[('1', ground, 'apriltag')]['detected']
     found = [r for r in res['accuracy'] if r['found']]
     assert len(found) >= 4
@@ -88,23 +90,23 @@ def test_scenes_have_the_same_marker_size(size):
     from helipad_pose import Estimator
     import numpy as np
 
-    img_h, cam = compare.h_scene(size, 0)
-    img_t, _, _, _ = compare.tag_scene(size, 0, compare.cv2.aruco.DICT_4X4_50)
+    img_h, cam = compare_scenes.h_scene(size, 0)
+    img_t, _, _, _ = compare_scenes.tag_scene(size, 0, cv2.aruco.DICT_4X4_50)
     assert img_h.shape[:2] == img_t.shape[:2] == (cam.height, cam.width)
     det = Estimator(cam).process(img_h)
     assert det is not None
     g = det.grid
     h_px = np.mean([np.linalg.norm(g[0, j] - g[3, j]) for j in (0, 3)])  # the two outer legs
-    aruco = compare.cv2.aruco.ArucoDetector(
-        compare.cv2.aruco.getPredefinedDictionary(compare.cv2.aruco.DICT_4X4_50),
-        compare.cv2.aruco.DetectorParameters())
+    aruco = cv2.aruco.ArucoDetector(
+        cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+        cv2.aruco.DetectorParameters())
     corners, ids, _ = aruco.detectMarkers(img_t)
     assert ids is not None and len(corners) == 1
     q = corners[0].reshape(4, 2)
     tag_px = np.mean([np.linalg.norm(q[i] - q[(i + 1) % 4]) for i in range(4)])
     assert abs(h_px - tag_px) < 0.1 * tag_px, (h_px, tag_px)
     for px in (h_px, tag_px):
-        assert 0.8 * compare.MARKER_PX < px <= 1.05 * compare.MARKER_PX, px
+        assert 0.8 * compare_scenes.MARKER_PX < px <= 1.05 * compare_scenes.MARKER_PX, px
 
 
 conditions_benchmark = importlib.import_module('conditions_benchmark')
