@@ -1,6 +1,6 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""The layering rule of the package's folders: core (no ROS) <- ros <- tools."""
+"""The layering rule of the package's folders, core (no ROS) <- ros <- tools, and its sizes."""
 
 from pathlib import Path
 import subprocess
@@ -79,3 +79,59 @@ def test_floors_import_only_downward():
                 rest = module.split('.', 1)[1] if '.' in module else ''
                 assert any(rest == o or rest.startswith(o + '.') for o in ok), (
                     f'{path.relative_to(ROOT)} imports {module}')
+
+
+#: Rooms of the house: no module over this many lines, no function over MAX_FUNCTION_LINES.
+MAX_MODULE_LINES = 450
+MAX_FUNCTION_LINES = 80
+#: Functions over the limit while their owners rework them (path -> function names). Remove an
+#: entry once it is split: test_size_exceptions_are_still_needed fails on one nothing needs.
+SIZE_EXCEPTIONS = {
+    # The detector, being redesigned (issue 17).
+    'helipad_pose/core/detection/detector.py': {'find_candidates'},
+    'helipad_pose/core/detection/edges.py': {'edge_points'},
+    'helipad_pose/core/detection/lines.py': {'fit_concurrent_lines'},
+}
+
+
+def _oversized(path: Path) -> tuple[int, dict[str, int]]:
+    """Return a source file's line count and its functions over MAX_FUNCTION_LINES (lines)."""
+    import ast
+    text = path.read_text()
+    long = {}
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            length = node.end_lineno - node.lineno + 1       # def line to the last, no decorators
+            if length > MAX_FUNCTION_LINES:
+                long[node.name] = max(length, long.get(node.name, 0))
+    return len(text.splitlines()), long
+
+
+def _sources() -> list[Path]:
+    return sorted([*(ROOT / 'helipad_pose').rglob('*.py'), *(ROOT / 'bench').glob('*.py')])
+
+
+def test_no_module_over_450_lines_and_no_function_over_80():
+    """Keep every module of the package and the benchmarks under the size limits."""
+    over = []
+    for path in _sources():
+        rel = str(path.relative_to(ROOT))
+        allowed = SIZE_EXCEPTIONS.get(rel, set())
+        lines, long = _oversized(path)
+        if lines > MAX_MODULE_LINES:
+            over.append(f'{rel}: {lines} lines')
+        over += [f'{rel}: {name}() {n} lines' for name, n in long.items() if name not in allowed]
+    assert not over, (f'over {MAX_MODULE_LINES} lines a module or {MAX_FUNCTION_LINES} a '
+                      'function: ' + '; '.join(over))
+
+
+def test_size_exceptions_are_still_needed():
+    """Drop an exception once its module is split: the list only shrinks."""
+    unneeded = []
+    for rel, allowed in SIZE_EXCEPTIONS.items():
+        path = ROOT / rel
+        if not path.exists():
+            unneeded.append(f'{rel} (gone)')
+            continue
+        unneeded += [f'{rel}: {name}()' for name in allowed if name not in _oversized(path)[1]]
+    assert not unneeded, 'remove from SIZE_EXCEPTIONS: ' + ', '.join(unneeded)
