@@ -3,4 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
+# The tests also run the benchmarks' AprilTag 3 regression: the bench extra (pupil-apriltags).
+.venv/bin/python -m pip install -q -r requirements-bench.txt
 PATH="$PWD/.venv/bin:$PATH" .venv/bin/python -m pytest -q test "$@"
