@@ -52,15 +52,18 @@ def test_small_h_on_a_white_sheet_with_motion_blur():
             det = Estimator(cam, PRINTED).process(r.image)
             total += 1
             if det is not None:
-                # Found where it is, and measured: range within 10 % at 20-40 px.
+                # Found where it is, and measured: range within 10 % at 20-40 px (never a
+                # wrong pose: one of 36 was 12 % off before the poses were gated).
                 assert np.abs(det.corners.mean(axis=0) - r.corners.mean(axis=0)).max() < 3.0
-                ok = relative_position_error(det.position, t) < 0.10
-                found += ok
-                small_found += ok and span <= 28
-    # Measured: 31 of 36 (13 of 18 at 20-28 px); before the narrow-window pass and the
-    # area-matched retrace, 20 of 36.
-    assert found >= 28, found
-    assert small_found >= 11, small_found
+                assert relative_position_error(det.position, t) < 0.10, (span, seed)
+                found += 1
+                small_found += span <= 28
+    # Measured: 26 of 36 (8 of 18 at 20-28 px); of the H's of 20-24 px, four are not traced
+    # and four are refused for their orientation (three a toss-up with the planar pose's
+    # mirror, one too uncertain); before the narrow-window pass and the area-matched retrace,
+    # 20 of 36.
+    assert found >= 25, found
+    assert small_found >= 7, small_found
 
 
 def test_edge_width_is_measured_per_line_set_beyond_thin_strokes():
@@ -115,11 +118,13 @@ def test_small_h_in_a_1280x720_frame_is_traced_at_full_resolution():
             for limit in found:
                 est = Estimator(cam, PRINTED, config=DetectorConfig(small_max_trace_px=limit))
                 det = est.process(r.image)
-                found[limit] += (det is not None
-                                 and relative_position_error(det.position, t) < 0.10)
-    # Measured: 16 of 16 at full resolution; 8 of 16 when the fine pass is halved too.
-    assert found[DetectorConfig().small_max_trace_px] >= 15
-    assert found[1000] <= 10
+                if det is not None:
+                    assert relative_position_error(det.position, t) < 0.10, (span, seed)
+                    found[limit] += 1
+    # Measured: 12 of 16 at full resolution (the others refused as orientation-ambiguous:
+    # 20-24 px seen nearly straight down); 4 of 16 when the fine pass is halved too.
+    assert found[DetectorConfig().small_max_trace_px] >= 11
+    assert found[1000] <= 7
 
 
 def _toned_motion_blur(seed, blur_px, cam):

@@ -86,12 +86,7 @@ MAX_MODULE_LINES = 450
 MAX_FUNCTION_LINES = 80
 #: Functions over the limit while their owners rework them (path -> function names). Remove an
 #: entry once it is split: test_size_exceptions_are_still_needed fails on one nothing needs.
-SIZE_EXCEPTIONS = {
-    # The detector, being redesigned (issue 17).
-    'helipad_pose/core/detection/detector.py': {'find_candidates'},
-    'helipad_pose/core/detection/edges.py': {'edge_points'},
-    'helipad_pose/core/detection/lines.py': {'fit_concurrent_lines'},
-}
+SIZE_EXCEPTIONS: dict[str, set[str]] = {}
 
 
 def _oversized(path: Path) -> tuple[int, dict[str, int]]:

@@ -10,6 +10,7 @@ from helipad_pose.core.frames import exp_so3, log_so3
 from helipad_pose.core.marker import HALF_TURN
 from helipad_pose.core.photometric import (PhotometricConfig, PhotometricError,
                                            PhotometricRefiner, start)
+from helipad_pose.core.pose.uncertainty import PoseGate
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 import pytest
@@ -131,7 +132,8 @@ def test_anisotropic_blur_follows_the_motion(cam, refiner):
     (HARD, {25: (1e-2, 6.0), 60: (2e-3, 0.8), 150: (6e-4, 0.25), 300: (4e-4, 0.15)}),
 ], ids=['blur0.8-noise3', 'blur1.5-noise6-jpeg85'])
 def test_accuracy_from_the_line_based_pose(cam, refiner, imaging, limits):
-    est = Estimator(cam)
+    # The line-based pose alone, whatever its uncertainty: the start the refinement improves.
+    est = Estimator(cam, photometric='off', gate=PoseGate(1e9, 90.0, 1.0, 1e-9))
     for height, (pos_max, rot_max) in limits.items():
         pos, rot, line_pos = [], [], []
         for k, (tilt, az) in enumerate(((10.0, 30.0), (30.0, -70.0), (42.0, 150.0))):

@@ -50,27 +50,22 @@ def test_real_printed_pads():
             found += 1
             rms.append(inside[0].reprojection_rms)
             assert inside[0].polarity == 'dark'
-    # Measured: 36 of 42 frames (86 %; 34 before the blur was measured beyond the strokes).
-    # The two motion-blurred frames whose dark strokes measured thin (cross ratio 0.020-0.027
-    # against 0.042: 125935_00000050, _00000061) pass now that the allowance follows the blur
-    # measured in full, per line set. The issue's target, 95 %, is not met; the six misses:
+    # Measured: 25 of 42 frames (36 before the poses were gated: the issue's target, 95 %, is
+    # not met). The misses:
+    # - 11 whose orientation is a toss-up (125848_00000015, _60; 125935_00000010, _15, _35;
+    #   130046_00000004, _08, _28, _40, _44, _52): the photometric fit finds the planar pose's
+    #   mirror explaining the pixels as well (twin Δχ² under 16) and outside the covariance.
+    #   The camera is a guess (55° field of view, no distortion), which leaves the perspective
+    #   that would tell the two apart less trustworthy still. Refusing them is the honest
+    #   answer for a single frame; in a stream the track (a prior) resolves the ambiguity.
     # - 125848_00000065, 125935_00000000, _00000005: H's of 12-17 px seen very obliquely, legs
-    #   about 1 px thick (below the issue's 20 px floor). In the first two the 41 px local-mean
-    #   window takes in the dark ground beyond the sheet: the paper stands 6-45 grey levels
-    #   above that mean, the smoothed legs (20-40 under the paper) hardly under it, and only the
-    #   cross arm's junction is traced. The third is traced, but the edge profiles meet both
-    #   edges of its 1 px cross arm: one of its lines keeps no edge point.
+    #   about 1 px thick: a line keeps no edge point.
     # - 130046_00000016, _00000048: motion blur washes the strokes out, edge steps of 3-17 grey
     #   levels on most sides (under min_contrast, 12; 47-132 on a sharp frame of the same pad).
-    #   No 12-corner outline fits within 2 px (2.6-3.8 px). With a looser outline the edges
-    #   keep under the 3 points a line needs on a cross-arm line; _48 retraced at a lower cut
-    #   (fit 1.94 px) measures strokes 50 % too thick (cross ratio 0.120 against 0.042).
-    # - 130046_00000036: lines fit at 0.04-0.12 px but the cross arm is under-resolved: it dips
-    #   44 grey levels under the paper where the legs dip 133, so its halfway crossings are the
-    #   blur's width (3.2 px) rather than the stroke's (1.3 px from the dip's area). The B cross
-    #   ratio is 0.488 against 0.645 (0.61-0.73 in every frame found) and the grid reprojects
-    #   at 1.74 px against 1.61: no rigid H fits it, and its pose would be biased.
+    # - 130046_00000036: the cross arm is under-resolved: it dips 44 grey levels under the
+    #   paper where the legs dip 133, so its halfway crossings are the blur's width (3.2 px)
+    #   rather than the stroke's (1.3 px from the dip's area); the two sets' growths disagree.
     # The floor is one frame under the measured count.
-    assert found >= 35, f'{found}/{len(frames)}'
+    assert found >= 24, f'{found}/{len(frames)}'
     assert outside == 0
     assert np.median(rms) < 1.0

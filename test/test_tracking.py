@@ -7,8 +7,8 @@ fallback to a full search, re-verification at a bounded interval, and the refusa
 associations.
 """
 
-import cv2
 from helipad_pose import Camera, Estimator, HMarker
+from helipad_pose.core.detection import DetectorConfig
 from helipad_pose.core.frames import rot_z, rotation_angle
 from helipad_pose.core.lines import fit_labelled_lines
 from helipad_pose.core.marker import HALF_TURN
@@ -178,10 +178,10 @@ WRONG_PRIORS = {
 
 @pytest.mark.parametrize('height, offset_x', [(1.0, 0.0), (1.5, 0.5), (2.0, 0.0)])
 def test_wrong_prior_never_gives_a_pose(height, offset_x):
-    """Refuse every deliberately wrong prior: no pose from the tracker or its fallback.
+    """Refuse every deliberately wrong prior: no pose from it, nor a wrong one from the fallback.
 
-    A wrong association must fail the checks; the fallback's full search cannot see a partial
-    H, so nothing at all is reported.
+    A wrong association must fail the checks. The fallback's full search may find the H on its
+    own (its edge hypotheses see an H partly out of view): then its pose is the true one.
     """
     R, t = _overhead(height, offset_x)
     est = Estimator(CAM)
@@ -193,7 +193,11 @@ def test_wrong_prior_never_gives_a_pose(height, offset_x):
         tracker = Tracker()
         tracker.start(Rw, tw, 0.0)
         out = tracker.process(est, gray, 1 / 15)
-        assert out.detection is None and out.rejection, name
+        if out.detection is None:
+            assert out.rejection, name
+        else:
+            assert not out.detection.tracked, name
+            assert max(_errors(out.detection, R, t)) < 0.5, name
     # The right prior, and the same one turned by 180° (the H's symmetry), do give the pose.
     for Rp in (R, R @ HALF_TURN):
         det = track_frame(est, gray, Rp, t, 'light', TrackingConfig())
@@ -241,20 +245,6 @@ def test_lost_prior_falls_back_to_a_full_search():
     assert tracker.predict(4 / 15) is None
 
 
-def _occluded(R, t, seed):
-    """Render the H with a dark bar across its lower left leg.
-
-    The tracker still sees most of every side; the full search no longer sees an H (the leg is
-    cut short).
-    """
-    r = _frame(R, t, seed=seed)
-    img = r.image.copy()
-    bar = np.array([[-1.2, -1.1, 0], [-0.2, -1.1, 0], [-0.2, -0.75, 0], [-1.2, -0.75, 0]])
-    px = CAM.project(bar @ R.T + t)
-    cv2.fillPoly(img, [np.round(px).astype(np.int32)], 60)
-    return img
-
-
 def test_reverification_drops_an_unconfirmed_lock():
     """Drop a lock that the full search does not confirm, within the re-verification interval.
 
@@ -267,11 +257,14 @@ def test_reverification_drops_an_unconfirmed_lock():
     R, t = _overhead(5.0)
     first = tracker.process(est, est.prepare(_frame(R, t).image), 0.0)
     assert first.detection is not None and first.mode == 'full search'
-    assert Estimator(CAM).process(_occluded(R, t, 1)) is None      # the full search: no H
+    # From here on the full search no longer sees the H (told to ignore H's under 1000 px),
+    # while the tracker, which has the prior, still could.
+    blind = Estimator(CAM, config=DetectorConfig(min_size_px=1000.0))
+    assert blind.process(_frame(R, t, seed=1).image) is None
     results, modes, reasons = [], [], []
     for k in range(1, 12):
         stamp = k / 15
-        out = tracker.process(est, est.prepare(_occluded(R, t, k)), stamp)
+        out = tracker.process(blind, blind.prepare(_frame(R, t, seed=k).image), stamp)
         results.append((stamp, out.detection))
         modes.append(out.mode)
         reasons.append(out.rejection)

@@ -22,8 +22,11 @@ from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
 from .marker import grid_to_corners, HMarker
+from .photometric import PhotometricError, PhotometricPose, PhotometricRefiner
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
+from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, photometric_verdict,
+                               PoseGate, PoseUncertainty)
 
 
 @dataclass
@@ -73,6 +76,18 @@ class Detection:
     #: which lines (A1..A4, B1..B4) were measured.
     tracked: bool = False
     partial: bool = False
+    #: The photometric refinement the pose comes from (:class:`~helipad_pose.core.
+    #: photometric.PhotometricPose`: blur, gain, residuals), or None for a line-based pose.
+    photometric: PhotometricPose | None = field(repr=False, default=None)
+    #: The measured lines' χ² against the pose and its degrees of freedom
+    #: (:func:`~helipad_pose.core.pose.uncertainty.assess_pose`); NaN and 0 when not assessed.
+    chi2: float = float('nan')
+    dof: int = 0
+    #: The edges' 10-90 % width (blur), pixels, and how far the H's edges lay out of its
+    #: paint on its A and B lines (growth, corrected for), ideal pixels: what the tracker
+    #: measures the next frames with.
+    edge_width_px: float = 0.0
+    growth_px: tuple[float, float] = (0.0, 0.0)
     visible_lines: tuple[str, ...] = ('A1', 'A2', 'A3', 'A4', 'B1', 'B2', 'B3', 'B4')
 
     @property
@@ -104,6 +119,10 @@ class SearchOutcome:
         return self.detections[0] if self.detections else None
 
 
+#: When the pose is refined photometrically (:meth:`Estimator.finalize`).
+PHOTOMETRIC_MODES = ('auto', 'always', 'off')
+
+
 class Estimator:
     """Finds H markings in images from one calibrated camera and estimates their poses.
 
@@ -116,11 +135,18 @@ class Estimator:
         max_reprojection_px: a candidate is accepted only if its 16 grid points reproject
             within this RMS (plus 0.5 % of its size, for large close-up markings), pixels.
         heading_hint: (3,) camera-frame direction the marker +y axis should prefer.
+        gate: when a pose may be published (its lines consistent with their noise, the pose
+            well determined); :class:`~helipad_pose.core.pose.uncertainty.PoseGate`.
+        photometric: when the pose is refined by fitting the H model to the pixels:
+            ``auto``, ``always`` or ``off`` (see :meth:`finalize`).
+        photometric_below_px: ``auto`` refines H's whose extent is under this, pixels.
     """
 
     def __init__(self, camera: Camera, marker: HMarker | None = None, method: str = 'robust',
                  config: DetectorConfig | None = None, max_reprojection_px: float = 1.5,
-                 heading_hint: tuple[float, float, float] = DEFAULT_HEADING_HINT) -> None:
+                 heading_hint: tuple[float, float, float] = DEFAULT_HEADING_HINT,
+                 gate: PoseGate | None = None, photometric: str = 'auto',
+                 photometric_below_px: float = 100.0) -> None:
         if method not in METHODS:
             raise ValueError(f'method must be one of {METHODS}, got {method!r}')
         if not (np.isfinite(max_reprojection_px) and max_reprojection_px > 0):
@@ -134,6 +160,15 @@ class Estimator:
         self.config = config or DetectorConfig()
         self.max_reprojection_px = float(max_reprojection_px)
         self.heading_hint = hint / np.linalg.norm(hint)
+        self.gate = gate or PoseGate()
+        if photometric not in PHOTOMETRIC_MODES:
+            raise ValueError(f'photometric must be one of {PHOTOMETRIC_MODES}, '
+                             f'got {photometric!r}')
+        if not (np.isfinite(photometric_below_px) and photometric_below_px >= 0):
+            raise ValueError('photometric_below_px must be finite and >= 0')
+        self.photometric = photometric
+        self.photometric_below_px = float(photometric_below_px)
+        self._photometric_refiner: PhotometricRefiner | None = None
 
     def process(self, image: np.ndarray, encoding: str | None = None,
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
@@ -189,7 +224,7 @@ class Estimator:
         rejections: list[Rejection] = []
         times = StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
-                                     lambda c: self.verify(c, reference_rotation),
+                                     lambda c: self.verify(c, reference_rotation, gray),
                                      times=times, exhaustive=exhaustive)
         detections.sort(key=lambda d: -d.score)
         if detections:
@@ -203,12 +238,15 @@ class Estimator:
         """Return the largest accepted RMS reprojection error for an H ``span_px`` wide, pixels."""
         return self.max_reprojection_px + 0.005 * span_px
 
-    def verify(self, cand: Candidate, reference: np.ndarray | None) -> Detection | Rejection:
+    def verify(self, cand: Candidate, reference: np.ndarray | None,
+               gray: np.ndarray | None = None) -> Detection | Rejection:
         """Return the detection a candidate gives, or why it is rejected.
 
         The robust fit is the consistency check for either output method: its 16 grid points
         must reproject within :meth:`reprojection_limit`; :meth:`reported_pose` then gives the
-        pose of the configured method. ``reference`` resolves the 180° symmetry.
+        pose of the configured method, and :meth:`finalize` its uncertainty (and, with
+        ``gray``, the image the candidate was found in, the photometric refinement where it
+        is wanted). ``reference`` resolves the 180° symmetry.
         """
         focal = (self.camera.fx, self.camera.fy)
         try:
@@ -225,7 +263,100 @@ class Estimator:
         est = self.reported_pose(check, cand)
         if isinstance(est, Rejection):
             return est
-        return self.make_detection(est, cand, grid_px, span, reference)
+        out = self.finalize(est, check, cand, gray, span)
+        if isinstance(out, Rejection):
+            return out
+        est, fit, photo = out
+        if photo is not None:
+            grid_px = self.camera.project(self.marker.grid_points @ est.rotation.T
+                                          + est.translation).reshape(4, 4, 2)
+        det = self.make_detection(est, cand, grid_px, span, reference)
+        det.photometric = photo
+        if fit is not None:
+            det.chi2, det.dof = fit.chi2, fit.dof
+        return det
+
+    def finalize(self, est: PoseEstimate, check: PoseEstimate, cand: Candidate,
+                 gray: np.ndarray | None, span_px: float, prior: np.ndarray | None = None,
+                 ) -> tuple[PoseEstimate, PoseUncertainty | None, PhotometricPose | None] \
+            | Rejection:
+        """Return the pose to publish with its uncertainty, or why there is none.
+
+        The line-based uncertainty (:meth:`assess`) first. The photometric refinement
+        (:mod:`~helipad_pose.core.photometric`) follows where ``photometric`` asks for it:
+        ``always``; ``auto`` (the default) for H's under ``photometric_below_px`` (where the
+        lines' halfway crossings measure the blur more than the strokes) and wherever the
+        lines alone are refused; never with the ``paper`` method (its published estimator
+        stays as it is). A refined pose is published only when the pixels agree with it
+        (:meth:`PhotometricPose.is_consistent`) and its covariance passes :attr:`gate`; where
+        the lines alone passed, a refinement the pixels refuse leaves the line-based pose.
+
+        ``prior``: a track's predicted rotation, which settles the planar ambiguity where the
+        pixels cannot.
+
+        Returns:
+            (the pose, the lines' uncertainty or None, the photometric fit or None).
+        """
+        fit = self.assess(est, check, cand) if cand.evidence is not None else None
+        wanted = gray is not None and self.method == 'robust' and (
+            self.photometric == 'always' or (self.photometric == 'auto' and (
+                span_px < self.photometric_below_px or isinstance(fit, Rejection))))
+        if not wanted:
+            if isinstance(fit, Rejection):
+                return fit
+            if fit is not None:
+                est.covariance = fit.covariance
+            return est, fit, None
+        try:
+            photo = self._refiner().refine(gray, est.rotation, est.translation,
+                                           blur_guess(cand.edge_width_px))
+            why = photometric_verdict(photo, self.gate, prior)
+        except PhotometricError as err:
+            why = str(err)
+        if why:
+            if isinstance(fit, Rejection) or fit is None:
+                return Rejection('verify', 'photometric', f'photometric: {why}')
+            # Refined only for its size, and the lines alone pass: the pixels' misfit (a
+            # shadow's edge, a ring, texture in the band) leaves the line-based pose as it is.
+            est.covariance = fit.covariance
+            return est, fit, None
+        refined = PoseEstimate(photo.rotation, photo.translation, photo.covariance,
+                               est.reprojection_rms, est.method, est.orthogonality_defect_deg,
+                               est.directions)
+        return refined, (None if isinstance(fit, Rejection) else fit), photo
+
+    def _refiner(self) -> PhotometricRefiner:
+        """Return this camera's photometric refiner (made on first use)."""
+        if self._photometric_refiner is None:
+            self._photometric_refiner = PhotometricRefiner(self.camera, self.marker)
+        return self._photometric_refiner
+
+    def assess(self, est: PoseEstimate, check: PoseEstimate,
+               cand: Candidate) -> PoseUncertainty | Rejection:
+        """Return the uncertainty of a candidate's pose ``est``, or why it may not be published.
+
+        The lines' χ² against ``est`` and its covariance (:func:`assess_pose`), judged by
+        :attr:`gate`, with the robust fit ``check``'s other minimum (the planar ambiguity, where
+        it found one) as the alternative the lines must tell apart.
+        """
+        K = self.camera.K
+        try:
+            fit = assess_pose(est.rotation, est.translation, K, self.marker, cand.evidence)
+            base = fit if est is check else assess_pose(check.rotation, check.translation, K,
+                                                        self.marker, cand.evidence)
+        except DegenerateGeometryError as err:
+            return Rejection('verify', 'uncertainty', f'uncertainty: {err}')
+        delta = None
+        if check.twin is not None:
+            try:
+                delta = lines_chi2(*check.twin, K, self.marker, cand.evidence) - base.chi2
+            except DegenerateGeometryError:
+                delta = None            # the other minimum does not even image the lines
+        # The lines' consistency is judged on the robust fit (what the data allow); the
+        # reported pose's own misfit (the paper's method) only inflates its covariance.
+        why = self.gate.judge(PoseUncertainty(fit.covariance, base.chi2, base.dof),
+                              est.translation, delta)
+        return Rejection('verify', 'uncertainty', why) if why else fit
 
     def reported_pose(self, check: PoseEstimate, cand: Candidate) -> PoseEstimate | Rejection:
         """Return the pose of the configured method for a candidate whose robust fit passed.
@@ -269,4 +400,5 @@ class Estimator:
             method=est.method, polarity=cand.polarity, cross_ratios=cand.cross_ratios,
             orthogonality_defect_deg=est.orthogonality_defect_deg, span_px=span,
             contrast=cand.contrast, score=score, lines_a=lines[0], lines_b=lines[1],
-            free_lines_a=lines[2], free_lines_b=lines[3])
+            free_lines_a=lines[2], free_lines_b=lines[3], edge_width_px=cand.edge_width_px,
+            growth_px=cand.growth_px)

@@ -82,6 +82,18 @@ def grouped_scatter(points: np.ndarray, labels: np.ndarray, n: int,
             np.bincount(labels, wdy * dy, n))
 
 
+def group_median(values: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    """Return the median of ``values`` per label 0..n-1 (labels with no values: NaN)."""
+    order = np.lexsort((values, labels))
+    count = np.bincount(labels, minlength=n)
+    start = np.cumsum(count) - count
+    v = values[order]
+    lo = np.clip(start + (count - 1) // 2, 0, max(len(v) - 1, 0))
+    hi = np.clip(start + count // 2, 0, max(len(v) - 1, 0))
+    out = 0.5 * (v[lo] + v[hi]) if len(v) else np.full(n, np.nan)
+    return np.where(count > 0, out, np.nan)
+
+
 def grid_from_lines(lines_a: np.ndarray, lines_b: np.ndarray) -> np.ndarray:
     """(4, 4, 2) intersections ``A_i ∩ B_j`` of the 8 lines (inhomogeneous).
 

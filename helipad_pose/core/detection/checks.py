@@ -16,9 +16,13 @@ import numpy as np
 
 from .config import DetectorConfig
 from .edges import median
+from .lines import SIDE_TO_LINE
 from .results import Candidate, MarkerLines, Rejection
 from ..camera import Camera
+from ..errors import DegenerateGeometryError
+from ..lines import grid_from_lines
 from ..marker import HMarker
+from ..pose.uncertainty import evidence_from_points, systematic_px
 
 
 #: How the four points along an A (resp. B) line move when every edge of the H moves outward by
@@ -27,17 +31,12 @@ from ..marker import HMarker
 _GROWTH = {'A': np.array([-1.0, 1.0, -1.0, 1.0]), 'B': np.array([-1.0, -1.0, 1.0, 1.0])}
 
 
-def log_cross_ratio_allowance(rows: np.ndarray | list[np.ndarray], noise_px: float,
-                              bias_px: float, line_set: str) -> float:
-    """Return how far the mean log cross ratio of point rows may stray from the truth.
+def cross_ratio_sensitivity(rows: np.ndarray, line_set: str) -> tuple[float, float]:
+    """Return how the mean log cross ratio of point rows responds to point noise and to growth.
 
-    Three standard deviations of random point noise, plus the effect of a systematic growth or
-    shrinkage of the H by ``bias_px`` (which changes the stroke widths, so it matters along A
-    lines and hardly along B lines).
-
-    Edge errors of one H are alike along all its parallel lines, so the rows are taken as fully
-    correlated: no averaging gain. ``rows``: (R, 4, 2) points, four along each line (all rows
-    at once).
+    (RMS gradient with respect to the four points' positions along their line, per pixel of
+    independent noise; derivative with respect to a growth of the H by one pixel), averaged
+    over the rows. ``rows``: (R, 4, 2) points, four along each line.
     """
     p = np.asarray(rows, dtype=float)
     rel = p - p[:, :1]
@@ -45,9 +44,8 @@ def log_cross_ratio_allowance(rows: np.ndarray | list[np.ndarray], noise_px: flo
     a, b, c, e = d.T
     grad = np.stack([-1 / (b - a) + 1 / (c - a), 1 / (b - a) + 1 / (e - b),
                      -1 / (e - c) - 1 / (c - a), 1 / (e - c) - 1 / (e - b)], axis=1)
-    out = (3.0 * noise_px * np.sqrt(np.einsum('rk,rk->r', grad, grad))
-           + bias_px * np.abs(grad @ _GROWTH[line_set]))
-    return float(out.mean())
+    return (float(np.sqrt(np.einsum('rk,rk->r', grad, grad)).mean()),
+            float((grad @ _GROWTH[line_set]).mean()))
 
 
 def _cross_ratios(rows: np.ndarray) -> np.ndarray:
@@ -61,9 +59,10 @@ def _cross_ratios(rows: np.ndarray) -> np.ndarray:
 _CR_FROM, _CR_TO = np.array([0, 2, 0, 1]), np.array([1, 3, 2, 3])
 
 
-def edge_bias_px(width_px: float, cfg: DetectorConfig) -> float:
+def edge_bias_px(width_px: float, cfg: DetectorConfig, clipped: bool = False) -> float:
     """Return the systematic edge displacement the cross-ratio test allows for, pixels."""
-    return max(cfg.edge_bias_px, cfg.edge_bias_per_width * width_px)
+    per_width = cfg.clipped_bias_per_width if clipped else cfg.edge_bias_per_width
+    return max(cfg.edge_bias_px, per_width * width_px)
 
 
 def grid_cross_ratios(grid: np.ndarray, rms_a: np.ndarray, rms_b: np.ndarray,
@@ -105,9 +104,125 @@ def grid_weights(rms_a: np.ndarray, rms_b: np.ndarray, measured_a: np.ndarray | 
     return weights / (used.sum() / used.size)          # their mean (np.mean's own sum)
 
 
+#: Which side of each marker line (A1-A4, B1-B4) the paint lies on, seen from the H's centre:
+#: +1 toward it, -1 away from it (B2 and B3, the legs' inner edges, face the bays).
+_PAINT_TOWARD_CENTRE = np.array([1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
+def shrink_lines(lines: np.ndarray, K: np.ndarray, centre: np.ndarray,
+                 growth_a: float, growth_b: float) -> np.ndarray:
+    """Return the 8 marker lines moved toward the paint by the H's growth, normalized coords.
+
+    Blur through a camera's tone curve, clipping and bloom, ink spread or a threshold move every
+    edge of the H the same way: a bright H looks wider by ``growth`` ideal pixels on each side,
+    a dark one narrower (negative growth). ``growth_a`` applies to the A lines (leg ends and
+    cross-arm sides), ``growth_b`` to the B lines (leg sides): motion blur widens only the edges
+    across it.
+
+    Args:
+        lines: (8, 3) A1-A4, B1-B4, normalized coordinates.
+        K: the camera matrix (ideal pixels = K · normalized).
+        centre: (2,) a point inside the H (its centre), normalized coordinates.
+        growth_a: the A lines' growth, ideal pixels.
+        growth_b: the B lines' growth, ideal pixels.
+    """
+    ideal = lines @ np.linalg.inv(K)          # l_ideal = K^-T l (rows)
+    ideal = ideal / np.sqrt(np.einsum('ij,ij->i', ideal[:, :2], ideal[:, :2]))[:, None]
+    c = K @ np.array([centre[0], centre[1], 1.0])
+    toward = np.sign(ideal @ c) * _PAINT_TOWARD_CENTRE     # sign of the paint's side
+    shift = np.concatenate([np.full(4, growth_a), np.full(4, growth_b)])
+    ideal = ideal.copy()
+    ideal[:, 2] -= toward * shift
+    out = ideal @ K
+    return out / np.sqrt(np.einsum('ij,ij->i', out[:, :2], out[:, :2]))[:, None]
+
+
+def estimate_growth(cr: tuple[float, float], grid_px: np.ndarray, noise_px: float,
+                    marker: HMarker) -> tuple[tuple[float, float], np.ndarray]:
+    """Return the H's growth on its A and B lines and its noise, from the cross ratios.
+
+    Ideal pixels. The cross ratio along the A lines (of their crossings with the B lines)
+    depends on the B lines alone, and the other way round: each set's growth is the shift of
+    its lines that brings the measured cross ratio to the marker's, to first order (the log
+    cross ratios are close to linear in a growth of a few pixels; a line's shift moves its
+    crossings along the other set's lines by about as much). Its noise is what the grid
+    points' (``noise_px``) gives it.
+
+    Args:
+        cr: the measured (A, B) cross ratios.
+        grid_px: (4, 4, 2) the grid, ideal pixels.
+        noise_px: the grid points' noise, ideal pixels.
+        marker: the configured marking.
+
+    Returns:
+        ((A lines, B lines) growth, (2,) their sigmas).
+    """
+    n_a, gain_a = cross_ratio_sensitivity(grid_px, 'A')
+    n_b, gain_b = cross_ratio_sensitivity(grid_px.transpose(1, 0, 2), 'B')
+    gain_a = gain_a if abs(gain_a) > 1e-12 else 1e-12
+    gain_b = gain_b if abs(gain_b) > 1e-12 else 1e-12
+    # Along A the B lines' growth shows, along B the A lines'.
+    g_b = math.log(max(cr[0], 1e-12) / marker.cross_ratio_a) / gain_a
+    g_a = math.log(max(cr[1], 1e-12) / marker.cross_ratio_b) / gain_b
+    sigma = np.array([noise_px * n_b / abs(gain_b), noise_px * n_a / abs(gain_a)])
+    return (g_a, g_b), sigma
+
+
+#: How far the two sets' growths may differ beside their noise and widths, ideal pixels.
+_ALIKE_PX = 0.15
+
+
+def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[float, float],
+                 cfg: DetectorConfig, clipped: bool) -> tuple[tuple[float, float], str]:
+    """Judge the H's growth on its A and B lines; return (the growth to correct for, '' or why).
+
+    The cross ratios are the marker's only when the lines are moved back by a growth that the
+    edges' blur explains (a fraction of each set's edge width, more where the paint or the pad
+    is clipped) and three sigmas of noise; and both sets must have grown alike unless their
+    edge widths differ (motion blur widens only one set). An H whose strokes are not the
+    configured ones (a helideck H taken for an ICAO one) needs a growth that its blur does not
+    explain, or one set grown three times the other.
+    A growth not clear of its noise is shrunk toward zero (g² / (g² + (2σ)²)) before it is
+    corrected for, so that correcting it does not add more error than it removes.
+
+    Args:
+        growth: (A lines, B lines) from :func:`estimate_growth`, ideal pixels.
+        sigma: their noise (both from :func:`estimate_growth`).
+        widths: the sets' edge widths (10-90 %), pixels.
+        cfg: the detector's settings (the allowances per width).
+        clipped: whether the paint or the pad is clipped (a larger allowance).
+    """
+    g = np.array(growth, dtype=float)
+    w = np.asarray(widths, dtype=float)
+    bias = np.array([edge_bias_px(x, cfg, clipped) for x in w])
+    slack = 3.0 * sigma
+    for k, name in enumerate(('A', 'B')):
+        if abs(g[k]) > bias[k] + slack[k]:
+            return (0.0, 0.0), (f'growth of the {name} lines {g[k]:+.2f} px beyond '
+                                f'{bias[k] + slack[k]:.2f} px')
+    per_width = cfg.clipped_bias_per_width if clipped else cfg.edge_bias_per_width
+    alike = per_width * abs(w[0] - w[1]) + _ALIKE_PX + math.sqrt(float(slack @ slack))
+    if abs(g[0] - g[1]) > alike:
+        return (0.0, 0.0), (f'the A and B lines grew unalike ({g[0]:+.2f} and {g[1]:+.2f} px, '
+                            f'at most {alike:.2f} px apart)')
+    var = sigma ** 2
+    if abs(g[0] - g[1]) <= 3.0 * math.sqrt(var.sum()):
+        inv = 1.0 / var
+        g[:] = float(g @ inv / inv.sum())
+        var[:] = 1.0 / inv.sum()
+    g *= g * g / (g * g + 4.0 * var)
+    return (float(g[0]), float(g[1])), ''
+
+
 def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: DetectorConfig,
-                    outline_px: np.ndarray) -> Candidate | Rejection:
-    """Return the candidate a line fit gives, or why it is not the configured marker."""
+                    outline_px: np.ndarray, clipped: bool = False) -> Candidate | Rejection:
+    """Return the candidate a line fit gives, or why it is not the configured marker.
+
+    ``clipped``: the H's paint is clipped at the sensor's white (or black) level, which moves
+    its edges further than blur alone (see :attr:`DetectorConfig.clipped_bias_per_width`).
+    The candidate's lines and grid are corrected for the H's growth measured by its cross
+    ratios (:func:`estimate_growth`); its free lines are left as fitted.
+    """
     edges = fit.edges
     polarity = 'light' if edges.sign > 0 else 'dark'
     if cfg.polarity != 'auto' and polarity != cfg.polarity:
@@ -125,19 +240,29 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
     # A grid point is the crossing of two lines fitted to many edge points: its noise is well
     # below the edge points' scatter about the line.
     noise = max(0.1, 0.5 * median(np.concatenate([ra, rb])))
-    # The points along an A line are its crossings with the B lines: their bias follows the
-    # blur of the B lines' edges, and the other way round.
+    K = camera.K
     width_a, width_b = edges.width_px
-    allow_a = log_cross_ratio_allowance(grid_px, noise, edge_bias_px(width_b, cfg), 'A')
-    allow_b = log_cross_ratio_allowance(grid_px.transpose(1, 0, 2), noise,
-                                        edge_bias_px(width_a, cfg), 'B')
-    lim = math.log1p(cfg.cross_ratio_tolerance)
-    expected_a, expected_b = marker.cross_ratio_a, marker.cross_ratio_b
-    if (abs(math.log(max(cr_a, 1e-12) / expected_a)) > max(lim, allow_a)
-            or abs(math.log(max(cr_b, 1e-12) / expected_b)) > max(lim, allow_b)):
+    raw, sigma = estimate_growth((cr_a, cr_b), grid_px, noise, marker)
+    growth, why = check_growth(raw, sigma, (width_a, width_b), cfg, clipped)
+    if why:
         return Rejection('checks', 'cross_ratio',
-                         f'cross ratios ({cr_a:.3f}, {cr_b:.3f}) do not match the marker '
-                         f'({expected_a:.3f}, {expected_b:.3f})')
-    return Candidate(fit.lines_a, fit.lines_b, grid, grid_weights(ra, rb), polarity, contrast,
-                     edges.support,
-                     (cr_a, cr_b), outline_px, fit.free_a, fit.free_b, max(edges.width_px))
+                         f"cross ratios ({cr_a:.3f}, {cr_b:.3f}) are not the marker's "
+                         f'({marker.cross_ratio_a:.3f}, {marker.cross_ratio_b:.3f}): {why}')
+    lines = shrink_lines(np.concatenate([fit.lines_a, fit.lines_b]), K,
+                         grid.reshape(16, 2).mean(axis=0), *growth)
+    try:
+        grid = grid_from_lines(lines[:4], lines[4:])
+    except DegenerateGeometryError:
+        return Rejection('checks', 'growth', 'lines corrected for growth do not intersect')
+    ideal = lines @ np.linalg.inv(K)
+    # The strokes across the A lines (the cross arm) and across the B lines (the legs).
+    strokes = (float(np.linalg.norm(grid_px[1, 1:3].mean(axis=0) - grid_px[2, 1:3].mean(axis=0))),
+               float(np.linalg.norm(grid_px[1:3, 0].mean(axis=0) - grid_px[1:3, 1].mean(axis=0))))
+    evidence = evidence_from_points(ideal, edges.points, SIDE_TO_LINE[edges.side],
+                                    max(edges.width_px),
+                                    systematic_px(growth, tuple(sigma), edges.width_px, strokes,
+                                                  float(np.ptp(grid_px.reshape(16, 2),
+                                                               axis=0).max())))
+    return Candidate(lines[:4], lines[4:], grid, grid_weights(ra, rb), polarity, contrast,
+                     edges.support, (cr_a, cr_b), outline_px, fit.free_a, fit.free_b,
+                     max(edges.width_px), growth, evidence)

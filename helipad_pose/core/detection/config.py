@@ -56,6 +56,15 @@ class DetectorConfig:
             outline's extent, whichever is larger) between a traced 12-gon and the marker
             outline mapped onto it by one homography.
 
+    Hypotheses from edge segments (for H's no threshold leaves as one region):
+        stroke_parallel_deg: largest angle between the two sides of a stroke (leg, cross arm).
+        arm_perpendicular_deg: least angle between a leg's and the cross arm's axes.
+        min_stroke_px: narrowest stroke considered, ideal pixels.
+        min_stroke_side_px: shortest segment taken as a side of a stroke, ideal pixels.
+        min_outline_coverage: least fraction of the outline's length its segments must cover.
+        max_seeds: seeds refitted at most (best first, by a first look at their coverage).
+        outline_fit_passes: assignments and refits of the outline to the segments.
+
     Edges and lines (stage 3):
         min_edge_support: fraction of edge samples per candidate that must find a clean edge.
         refine_iterations: re-sampling passes around the fitted corners (at most; they stop
@@ -64,8 +73,6 @@ class DetectorConfig:
             p95 3.9 -> 4.0 deg, mean 1.07 -> 1.21 deg beyond 25 m); four give 3.3 and 0.92.
 
     Checks (stage 4):
-        cross_ratio_tolerance: allowed relative deviation of the measured cross ratios (widened
-            for small markers by the measurement's own uncertainty).
         edge_bias_px: least systematic edge displacement (ink spread, threshold) the
             cross-ratio test allows for, pixels.
         edge_bias_per_width: the allowed edge displacement grows with the measured edge width
@@ -78,6 +85,9 @@ class DetectorConfig:
             rejected with a fixed allowance. 0.15 passes 9 px motion blur through gamma 2.2,
             real motion-blurred frames of a printed H need 0.16-0.18; 0.22 lets the helideck H
             pass for an ICAO H once in the bundled 'harder' bag.
+        clipped_bias_per_width: the same where the H's paint is clipped at the sensor's
+            white level (overexposure): the halfway crossing of a clipped, blurred edge lies
+            further out, by about 0.45 of the edge width for paint 4x over the white level.
         max_candidates: stop after this many shape candidates per image (bounds the time).
     """
 
@@ -97,11 +107,18 @@ class DetectorConfig:
     max_solidity: float = 0.85
     outline_fit_px: float = 2.0
     outline_fit_fraction: float = 0.04
+    stroke_parallel_deg: float = 20.0
+    arm_perpendicular_deg: float = 35.0
+    min_stroke_px: float = 1.5
+    min_stroke_side_px: float = 6.0
+    min_outline_coverage: float = 0.55
+    max_seeds: int = 24
+    outline_fit_passes: int = 5
     min_edge_support: float = 0.5
     refine_iterations: int = 4
-    cross_ratio_tolerance: float = 0.15
     edge_bias_px: float = 0.5
     edge_bias_per_width: float = 0.2
+    clipped_bias_per_width: float = 0.6
     max_candidates: int = 40
 
     def __post_init__(self) -> None:

@@ -55,23 +55,13 @@ def profile_reach(outline: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, 
     return (np.clip(reach_in, MIN_REACH_PX, 10.0), np.clip(reach_out, MIN_REACH_PX, 10.0))
 
 
-def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
-                spacing_px: float = 1.5) -> EdgeSamples | None:
-    """Sub-pixel edge points (ideal pixels) along each of the 12 sides of ``outline``.
+def _profile_layout(outline: np.ndarray, spacing_px: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return the profiles across the 12 sides of an outline (ideal pixels, OUTLINE order).
 
-    All profiles of the candidate are built, read (one remap) and analysed as one array.
-
-    Args:
-        gray: (H, W) float32, the full raw image.
-        camera: its calibration (profiles are read at their distorted positions).
-        outline: (12, 2) ideal pixels, OUTLINE order.
-        spacing_px: distance between neighbouring profiles along a side (at least 3, at most
-            60 per side).
-
-    Returns:
-        The edge samples, or None when the profiles show no consistent polarity.
+    (side of each profile, its base point on the side, its direction (out of the H), its
+    sample offsets along that direction, its inward and outward reach).
     """
-    n_prof = N_PROFILE
     seg = outline[_NEXT12] - outline
     length = np.sqrt(np.einsum('ij,ij->i', seg, seg))
     reach_in, reach_out = profile_reach(outline, length)
@@ -96,8 +86,27 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     # Offsets along each profile: the inner half scaled by its side's inward reach, the outer
     # half by the outward one (one product; one of the two terms is always zero).
     reach = np.stack([reach_in[side], reach_out[side]], axis=1)
-    offs = reach @ _UNIT_SPLIT
-    nrm = normals[side]
+    return side, base, normals[side], reach @ _UNIT_SPLIT, reach
+
+
+def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
+                spacing_px: float = 1.5) -> EdgeSamples | None:
+    """Sub-pixel edge points (ideal pixels) along each of the 12 sides of ``outline``.
+
+    All profiles of the candidate are built, read (one remap) and analysed as one array.
+
+    Args:
+        gray: (H, W) float32, the full raw image.
+        camera: its calibration (profiles are read at their distorted positions).
+        outline: (12, 2) ideal pixels, OUTLINE order.
+        spacing_px: distance between neighbouring profiles along a side (at least 3, at most
+            60 per side).
+
+    Returns:
+        The edge samples, or None when the profiles show no consistent polarity.
+    """
+    n_prof = N_PROFILE
+    side, base, nrm, offs, reach = _profile_layout(outline, spacing_px)
     map_x = base[:, :1] + offs * nrm[:, :1]
     map_y = base[:, 1:] + offs * nrm[:, 1:]
     if camera.has_distortion:

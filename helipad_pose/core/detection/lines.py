@@ -16,25 +16,13 @@ import numpy as np
 
 from .results import EdgeSamples, MarkerLines, Rejection
 from ..camera import Camera
-from ..lines import grid_from_lines, grouped_scatter
+from ..lines import grid_from_lines, group_median, grouped_scatter
 from ..marker import OUTLINE_SIDE_LINE
 from ..small_solvers import svd
 
 
 #: Marker line (0-3: A1-A4, 4-7: B1-B4) of each outline side.
 SIDE_TO_LINE = np.array([(0 if s == 'A' else 4) + i for s, i in OUTLINE_SIDE_LINE])
-
-
-def _group_median(values: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
-    """Median of ``values`` per label 0..n-1 (labels with no values: NaN)."""
-    order = np.lexsort((values, labels))
-    count = np.bincount(labels, minlength=n)
-    start = np.cumsum(count) - count
-    v = values[order]
-    lo = np.clip(start + (count - 1) // 2, 0, max(len(v) - 1, 0))
-    hi = np.clip(start + count // 2, 0, max(len(v) - 1, 0))
-    out = 0.5 * (v[lo] + v[hi]) if len(v) else np.full(n, np.nan)
-    return np.where(count > 0, out, np.nan)
 
 
 def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
@@ -61,7 +49,7 @@ def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
         theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
         nx, ny = -np.sin(theta), np.cos(theta)
         d = dx * nx[lab] + dy * ny[lab]
-        mad = _group_median(np.abs(d), lab, n) * 1.4826 + 0.05
+        mad = group_median(np.abs(d), lab, n) * 1.4826 + 0.05
         inlier = np.abs(d) <= 3.0 * mad[lab]
         n_in = np.bincount(lab, inlier, n)
         # A line stops pruning when all its points agree or too few would be left.
@@ -81,6 +69,34 @@ def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
         if not active.any():
             break
     return lines, rms, keep
+
+
+def _set_normalisation(points: np.ndarray, pset: np.ndarray, free: np.ndarray, n_sets: int,
+                       line_set: np.ndarray,
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Hartley-normalise each set's points and its free lines (well-conditioned eigenproblems).
+
+    Returns (normalised points, (sets,) scales, (sets, 3, 3) normalisations T, the free lines
+    in the normalised frames with unit normals).
+    """
+    n_pts = np.bincount(pset, minlength=n_sets).astype(float)
+    c = np.stack([np.bincount(pset, points[:, 0], n_sets),
+                  np.bincount(pset, points[:, 1], n_sets)], axis=1) / n_pts[:, None]
+    rel = points - c[pset]
+    r2 = np.bincount(pset, np.einsum('ij,ij->i', rel, rel), n_sets) / n_pts
+    scale = math.sqrt(2.0) / np.maximum(np.sqrt(r2), 1e-9)                 # (sets,)
+    pn = rel * scale[pset, None]
+    T = np.zeros((n_sets, 3, 3))
+    T[:, 0, 0] = T[:, 1, 1] = scale
+    T[:, :2, 2] = -scale[:, None] * c
+    T[:, 2, 2] = 1.0
+    T_inv = np.zeros((n_sets, 3, 3))
+    T_inv[:, 0, 0] = T_inv[:, 1, 1] = 1.0 / scale
+    T_inv[:, :2, 2] = c
+    T_inv[:, 2, 2] = 1.0
+    L = np.einsum('ki,kij->kj', free, T_inv[line_set])    # l' = T^-T l, as rows
+    L /= _normal_norms(L)
+    return pn, scale, T, L
 
 
 def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
@@ -107,24 +123,7 @@ def fit_concurrent_lines(points: np.ndarray, labels: np.ndarray,
     n_sets = n_lines // 4
     line_set = np.arange(n_lines) // 4
     pset = labels // 4
-    # Hartley normalisation per set keeps the small eigenproblems well conditioned.
-    n_pts = np.bincount(pset, minlength=n_sets).astype(float)
-    c = np.stack([np.bincount(pset, points[:, 0], n_sets),
-                  np.bincount(pset, points[:, 1], n_sets)], axis=1) / n_pts[:, None]
-    rel = points - c[pset]
-    r2 = np.bincount(pset, np.einsum('ij,ij->i', rel, rel), n_sets) / n_pts
-    scale = math.sqrt(2.0) / np.maximum(np.sqrt(r2), 1e-9)                 # (sets,)
-    pn = rel * scale[pset, None]
-    T = np.zeros((n_sets, 3, 3))
-    T[:, 0, 0] = T[:, 1, 1] = scale
-    T[:, :2, 2] = -scale[:, None] * c
-    T[:, 2, 2] = 1.0
-    T_inv = np.zeros((n_sets, 3, 3))
-    T_inv[:, 0, 0] = T_inv[:, 1, 1] = 1.0 / scale
-    T_inv[:, :2, 2] = c
-    T_inv[:, 2, 2] = 1.0
-    L = np.einsum('ki,kij->kj', free, T_inv[line_set])    # l' = T^-T l, as rows
-    L /= _normal_norms(L)
+    pn, scale, T, L = _set_normalisation(points, pset, free, n_sets, line_set)
     cnt = np.bincount(labels, minlength=n_lines).astype(float)
     cent = np.stack([np.bincount(labels, pn[:, 0], n_lines),
                      np.bincount(labels, pn[:, 1], n_lines)], axis=1) / cnt[:, None]

@@ -192,6 +192,30 @@ def find_regions(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
     return out
 
 
+def marking_masks(gray: np.ndarray, cfg: DetectorConfig, roi: Roi | None = None,
+                  max_trace_px: int | None = None,
+                  ) -> tuple[SearchImage | None, list[tuple[int, np.ndarray]]]:
+    """Return the searched window and its masks of bright and of dark marking (new arrays).
+
+    The same threshold as :func:`find_regions` with its default (wide) window: for the edge
+    segments of regions that are not one clean silhouette. Masks of the traced image, one per
+    polarity the configuration allows: (sign, uint8 mask). ``max_trace_px`` as for
+    :func:`prepare_search`.
+    """
+    search = prepare_search(gray, cfg, roi, max_trace_px)
+    if search is None:
+        return None, []
+    smooth = search.smooth
+    sh, sw = smooth.shape
+    k = max(int(cfg.window_fraction * min(sh, sw)) | 1, 15)
+    diff = cv2.subtract(smooth, local_mean(smooth, k))
+    masks = []
+    for sign, cmp in ((1, cv2.CMP_GT), (-1, cv2.CMP_LT)):
+        if cfg.polarity != ('dark' if sign > 0 else 'light'):
+            masks.append((sign, cv2.compare(diff, sign * search.offset, cmp)))
+    return search, masks
+
+
 class _Workspace:
     """Image-sized scratch arrays of one thread, kept from frame to frame.
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 import time
-from typing import Iterator
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -85,6 +85,23 @@ class MarkerLines:
 
 
 @dataclass(frozen=True)
+class Hypothesis:
+    """An H outline fitted to edge segments.
+
+    Attributes:
+        outline: (12, 2) projected marker corners, ideal pixels, OUTLINE order.
+        homography: (3, 3) marker plane (metres) -> ideal pixels.
+        coverage: fraction of the outline's length (image) along which segments were found.
+        sign: +1 light marking, -1 dark.
+    """
+
+    outline: np.ndarray
+    homography: np.ndarray
+    coverage: float
+    sign: int
+
+
+@dataclass(frozen=True)
 class Rejection:
     """Why a candidate was dropped.
 
@@ -127,9 +144,16 @@ class Candidate:
     free_lines_b: np.ndarray | None = None
     #: Median 10-90 % edge rise distance (blur) of the more blurred line set, pixels.
     edge_width_px: float = 0.0
+    #: How far every edge of the H was found moved out of its paint (A lines, B lines), ideal
+    #: pixels (blur through a tone curve, clipping, ink spread); ``lines_*`` and ``grid`` are
+    #: corrected for it.
+    growth_px: tuple[float, float] = (0.0, 0.0)
+    #: What each of the 8 lines rests on (:class:`~helipad_pose.core.pose.uncertainty.
+    #: LineEvidence`): the pose's χ² and covariance come from it.
+    evidence: Any = None
 
 
-STAGES = ('regions', 'shape', 'edges', 'lines', 'checks', 'verify')
+STAGES = ('regions', 'shape', 'hypotheses', 'edges', 'lines', 'checks', 'verify')
 
 
 @dataclass

@@ -31,7 +31,11 @@ _PREV12, _NEXT12 = (_IDX12 - 1) % 12, (_IDX12 + 1) % 12
 RETRACE_CUTS = (0.35, 0.25, 0.5)
 
 
-def _signed_area(p: np.ndarray) -> float:
+def signed_area(p: np.ndarray) -> float:
+    """Return the shoelace area of a closed polygon (N, 2).
+
+    Positive when it runs counter-clockwise in x, y (clockwise on a screen, y down).
+    """
     x, y = p[:, 0], p[:, 1]
     return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
@@ -336,7 +340,7 @@ def label_outline(poly: np.ndarray) -> np.ndarray | None:
     """Return a 12-gon in OUTLINE order if its convex/re-entrant pattern is an H's, else None."""
     # A front-facing H, in OUTLINE order, runs counter-clockwise on screen (negative signed
     # area with y down); a loop traced the other way round is reversed.
-    if _signed_area(poly) > 0:
+    if signed_area(poly) > 0:
         poly = poly[::-1]
     prev, nxt = poly[_PREV12], poly[_NEXT12]
     cross = ((poly[:, 0] - prev[:, 0]) * (nxt[:, 1] - poly[:, 1])

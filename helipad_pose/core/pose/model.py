@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..errors import DegenerateGeometryError
-from ..marker import HALF_TURN
+from ..marker import HALF_TURN, HMarker
 from ..small_solvers import inv, lstsq
 
 
@@ -52,6 +52,9 @@ class PoseEstimate:
     directions: np.ndarray
     residuals: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     iterations: int = 0
+    #: The planar pose ambiguity's other minimum (rotation, translation), where the fit found
+    #: it in front of the camera and distinct from this one; None otherwise.
+    twin: tuple[np.ndarray, np.ndarray] | None = field(repr=False, default=None)
 
 
 def check_grid(grid: np.ndarray) -> np.ndarray:
@@ -134,6 +137,34 @@ def covariance(J: np.ndarray, residuals: np.ndarray, weights: np.ndarray,
     if JtJ_inv is None:
         raise DegenerateGeometryError('pose is not determined by the points (singular)')
     return sigma2 * JtJ_inv
+
+
+def marker_lines(marker: HMarker, rotation: np.ndarray, translation: np.ndarray,
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the 8 marker lines imaged by a pose, normalized coordinates (4, 3) each.
+
+    Sets A and B, in the marker's order, a² + b² = 1. The image of the marker line through
+    point P with direction d is the normal of the plane through the camera centre and the
+    line: (R P + t) × (R d).
+    """
+    ex, ey = rotation[:, 0], rotation[:, 1]
+    la = _cross_rows(marker.line_y[:, None] * ey + translation, ex)
+    lb = _cross_rows(marker.line_x[:, None] * ex + translation, ey)
+    la /= np.sqrt(la[:, 0] ** 2 + la[:, 1] ** 2)[:, None]
+    lb /= np.sqrt(lb[:, 0] ** 2 + lb[:, 1] ** 2)[:, None]
+    return la, lb
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the cross products of the rows of (N, 3) ``a`` with the 3-vector ``b``.
+
+    Written out: np.cross's axis handling costs more than the products on 4 rows.
+    """
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[2] - a[:, 2] * b[1]
+    out[:, 1] = a[:, 2] * b[0] - a[:, 0] * b[2]
+    out[:, 2] = a[:, 0] * b[1] - a[:, 1] * b[0]
+    return out
 
 
 def translation_lsq(R: np.ndarray, X: np.ndarray, m: np.ndarray) -> np.ndarray:

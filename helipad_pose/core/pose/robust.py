@@ -18,7 +18,7 @@ from .model import (check_grid, covariance, cross3, jacobian_from_camera_points,
                     orthogonality_defect_deg, PoseEstimate, residuals_from_camera_points,
                     translation_lsq)
 from ..errors import DegenerateGeometryError
-from ..frames import exp_so3
+from ..frames import exp_so3, rotation_angle
 from ..lines import lines_from_grid, vanishing_point_lsq
 from ..marker import HMarker
 from ..small_solvers import solve, svd
@@ -214,12 +214,15 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
     alt_R = _reflect_normal_about_sight(R, t)
     if alt_R is not None:
         starts.append(alt_R)
-    best = None
+    best = other = None
     for R0 in starts:
         give_up = np.inf if best is None else _ABANDON_RATIO * best[5] + _ABANDON_FLOOR
         cand = _refine(R0, t, X, m, fvec, w_prior, huber_px, max_iterations, give_up)
-        if cand[0][:, 2] @ cand[1] < 0 and cand[1][2] > 0 and (best is None or cand[5] < best[5]):
-            best = cand
+        if cand[0][:, 2] @ cand[1] < 0 and cand[1][2] > 0 and np.isfinite(cand[5]):
+            if best is None or cand[5] < best[5]:
+                best, other = cand, best
+            else:
+                other = cand
     if best is None:
         raise DegenerateGeometryError('the marker is seen from behind (mirrored labelling)')
     R, t, res, w, it, _ = best
@@ -227,7 +230,15 @@ def robust_pose(grid: np.ndarray, marker: HMarker, lines_a: np.ndarray | None = 
     J = jacobian_px(R, t, X, fvec)
     cov = covariance(J, res, w, sigma_floor_px)
     rms = float(np.sqrt(np.mean(res.reshape(-1, 2) ** 2) * 2))
-    return PoseEstimate(R, t, cov, rms, 'robust', defect, directions, res, it)
+    # The other minimum, where it is a distinct pose: what tells how sure the choice is.
+    twin = None
+    if other is not None and rotation_angle(other[0].T @ R) > _TWIN_MIN_RAD:
+        twin = (_orthonormal(other[0]), other[1])
+    return PoseEstimate(R, t, cov, rms, 'robust', defect, directions, res, it, twin)
+
+
+#: The planar ambiguity's second minimum counts as a distinct pose beyond this angle, radians.
+_TWIN_MIN_RAD = math.radians(0.5)
 
 
 def refine_pose(grid: np.ndarray, marker: HMarker, rotation: np.ndarray,

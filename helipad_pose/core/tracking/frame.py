@@ -17,7 +17,7 @@ from .config import LINE_NAMES, TrackingConfig
 from .sides import measure_sides
 from ..camera import Camera
 from ..detection import Candidate, Rejection
-from ..detection.checks import grid_cross_ratios, grid_weights
+from ..detection.checks import grid_cross_ratios, grid_weights, shrink_lines
 from ..detection.edges import median
 from ..detection.lines import ideal_lines_to_normalized, SIDE_TO_LINE
 from ..errors import DegenerateGeometryError
@@ -26,7 +26,12 @@ from ..lines import (fit_labelled_lines, fit_through_vanishing_point, grid_from_
                      grouped_scatter, normalise_lines, vanishing_point_lsq)
 from ..marker import grid_to_corners, HALF_TURN, HMarker
 from ..pose import refine_pose
-from ..pose.model import orthogonality_defect_deg
+from ..pose.model import marker_lines, orthogonality_defect_deg
+from ..pose.uncertainty import evidence_from_points, systematic_px
+
+
+#: The edges' blur width assumed when no full detection has measured it, pixels.
+DEFAULT_EDGE_WIDTH_PX = 2.5
 
 
 @dataclass
@@ -52,26 +57,37 @@ class TrackedCandidate:
     grid_px: np.ndarray
 
 
-def _predicted_lines(marker: HMarker, rotation: np.ndarray, translation: np.ndarray,
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Return the 8 marker lines imaged by a pose, normalized coordinates (4, 3) each.
+def _through_vanishing_points(pts: np.ndarray, lab: np.ndarray, fitted: np.ndarray,
+                              rms: np.ndarray, count: np.ndarray, extent: np.ndarray,
+                              measured: np.ndarray, K: np.ndarray,
+                              scatter: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Refit each whole set of measured lines through its vanishing point (ideal pixels).
 
-    The image of the marker line through point P with direction d is the normal of the plane
-    through the camera centre and the line: (R P + t) × (R d).
+    Both sets at once when all 8 lines are measured; a set alone when only its four are.
     """
-    ex, ey = rotation[:, 0], rotation[:, 1]
-    la = np.cross(marker.line_y[:, None] * ey + translation, ex)
-    lb = np.cross(marker.line_x[:, None] * ex + translation, ey)
-    la /= np.linalg.norm(la[:, :2], axis=1, keepdims=True)
-    lb /= np.linalg.norm(lb[:, :2], axis=1, keepdims=True)
-    return la, lb
+    fitted, rms = fitted.copy(), rms.copy()
+    if measured.all():
+        return fit_through_vanishing_point(pts, lab, fitted, count, extent, K, scatter)
+    for k0 in (0, 4):
+        if measured[k0:k0 + 4].all():
+            in_set = (lab >= k0) & (lab < k0 + 4)
+            fitted[k0:k0 + 4], rms[k0:k0 + 4] = fit_through_vanishing_point(
+                pts[in_set], lab[in_set] - k0, fitted[k0:k0 + 4], count[k0:k0 + 4],
+                extent[k0:k0 + 4], K, tuple(x[k0:k0 + 4] for x in scatter))
+    return fitted, rms
 
 
 def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
                           rotation: np.ndarray, translation: np.ndarray, polarity: str,
-                          min_contrast: float, cfg: TrackingConfig,
+                          min_contrast: float, cfg: TrackingConfig, edge_width_px: float = 0.0,
+                          growth_px: tuple[float, float] = (0.0, 0.0),
                           ) -> TrackedCandidate | str:
-    """Measure the H's lines around a predicted pose; the candidate, or why it failed."""
+    """Measure the H's lines around a predicted pose; the candidate, or why it failed.
+
+    ``edge_width_px`` and ``growth_px``: the last full detection's edge width and growth
+    (:class:`~helipad_pose.core.estimator.Detection`): the lines are corrected for that growth,
+    and their evidence (:attr:`Candidate.evidence`) allows for both.
+    """
     edges = measure_sides(gray, camera, marker, rotation, translation, polarity, min_contrast,
                           cfg.capture_px)
     visible = edges.in_view >= cfg.min_profiles_in_view
@@ -106,21 +122,16 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     # Lines not measured (partial view) stay as predicted and carry no weight.
     lines = np.empty((8, 3))
     if partial:
-        lines[:4], lines[4:] = _predicted_lines(marker, rotation, translation)
-    if all_measured:
-        # Both sets in view: each set's lines through its vanishing point.
-        fitted, rms = fit_through_vanishing_point(pts, lab, fitted, count, extent, K, scatter)
-    for k0 in (0, 4) if not all_measured else ():
-        if measured[k0:k0 + 4].all():
-            # A whole set in view: its lines through one vanishing point.
-            in_set = (lab >= k0) & (lab < k0 + 4)
-            fitted[k0:k0 + 4], rms[k0:k0 + 4] = fit_through_vanishing_point(
-                pts[in_set], lab[in_set] - k0, fitted[k0:k0 + 4], count[k0:k0 + 4],
-                extent[k0:k0 + 4], K, tuple(x[k0:k0 + 4] for x in scatter))
+        lines[:4], lines[4:] = marker_lines(marker, rotation, translation)
+    fitted, rms = _through_vanishing_points(pts, lab, fitted, rms, count, extent, measured, K,
+                                            scatter)
     if all_measured:
         lines = ideal_lines_to_normalized(fitted, K)
     else:
         lines[measured] = ideal_lines_to_normalized(fitted[measured], K)
+    if growth_px != (0.0, 0.0):
+        centre = (marker.grid_points @ rotation.T + translation).mean(axis=0)
+        lines[measured] = shrink_lines(lines, K, centre[:2] / centre[2], *growth_px)[measured]
     lines_a, lines_b = lines[:4], lines[4:]
     try:
         grid = grid_from_lines(lines_a, lines_b)
@@ -133,14 +144,23 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
     cr = grid_cross_ratios(grid, rms[:4], rms[4:]) if not partial else (np.nan, np.nan)
     # The grid in raw pixels once (the outline corners are 12 of its points).
     grid_px = camera.normalized_to_pixels(grid.reshape(16, 2))
+    g = grid_px.reshape(4, 4, 2)
+    strokes = (float(np.linalg.norm(g[1, 1:3].mean(axis=0) - g[2, 1:3].mean(axis=0))),
+               float(np.linalg.norm(g[1:3, 0].mean(axis=0) - g[1:3, 1].mean(axis=0))))
+    width = edge_width_px or DEFAULT_EDGE_WIDTH_PX
+    evidence = evidence_from_points(lines @ np.linalg.inv(K), pts, lab, width,
+                                    systematic_px(growth_px, (0.0, 0.0), (width, width),
+                                                  strokes, span), measured)
     cand = Candidate(lines_a, lines_b, grid, weights, polarity, contrast,
                      float(edges.found[visible].sum() / edges.in_view[visible].sum()), cr,
-                     grid_to_corners(grid_px), lines_a, lines_b)
+                     grid_to_corners(grid_px), lines_a, lines_b, width, growth_px, evidence)
     return TrackedCandidate(cand, measured, partial, span, grid_px)
 
 
 def track_frame(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
-                translation: np.ndarray, polarity: str, cfg: TrackingConfig) -> Detection | str:
+                translation: np.ndarray, polarity: str, cfg: TrackingConfig,
+                edge_width_px: float = 0.0, growth_px: tuple[float, float] = (0.0, 0.0),
+                ) -> Detection | str:
     """Detect the H around a predicted pose; the detection, or why there is none (a string).
 
     The pose is refined from the prediction to the measured lines' intersections (the grid
@@ -151,12 +171,13 @@ def track_frame(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
     on the candidate's lines (see :class:`TrackedCandidate`) gives the reported pose; a partial
     view always uses the robust fit (the paper's needs all 8 lines).
     """
-    out = _track_once(estimator, gray, rotation, translation, polarity, cfg)
+    look = (edge_width_px, growth_px)
+    out = _track_once(estimator, gray, rotation, translation, polarity, cfg, look)
     if isinstance(out, str):
         return out
     det, moved = out
     if moved > 0.5 * cfg.capture_px:
-        again = _track_once(estimator, gray, det.rotation, det.position, polarity, cfg)
+        again = _track_once(estimator, gray, det.rotation, det.position, polarity, cfg, look)
         if not isinstance(again, str):
             det = again[0]
     return det
@@ -164,11 +185,12 @@ def track_frame(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
 
 def _track_once(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
                 translation: np.ndarray, polarity: str, cfg: TrackingConfig,
+                look: tuple[float, tuple[float, float]],
                 ) -> tuple[Detection, float] | str:
     """Run one pass of :func:`track_frame`: (detection, image motion px) or a reason."""
     cam, marker = estimator.camera, estimator.marker
     tc = lines_from_prediction(gray, cam, marker, rotation, translation, polarity,
-                               estimator.config.min_contrast, cfg)
+                               estimator.config.min_contrast, cfg, *look)
     if isinstance(tc, str):
         return tc
     cand = tc.candidate
@@ -191,13 +213,24 @@ def _track_once(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
         grid_px = cam.project(Xc).reshape(4, 4, 2)
     else:
         grid_px = tc.grid_px.reshape(4, 4, 2)
+    check = est
     if not tc.partial:
         # The refined fit passed the estimator's check; the configured method gives the pose
         # (``paper``: its estimator on the candidate's lines, see TrackedCandidate).
         est = estimator.reported_pose(est, cand)
         if isinstance(est, Rejection):
             return f'tracking: {est}'
+    out = estimator.finalize(est, check, cand, gray, tc.span_px, rotation)
+    if isinstance(out, Rejection):
+        return f'tracking: {out}'
+    est, fit, photo = out
+    if photo is not None:
+        grid_px = cam.project(marker.grid_points @ est.rotation.T
+                              + est.translation).reshape(4, 4, 2)
     det = estimator.make_detection(est, cand, grid_px, tc.span_px, rotation)
+    det.photometric = photo
+    if fit is not None:
+        det.chi2, det.dof = fit.chi2, fit.dof
     # The answer must be the predicted H, moved by no more than the profiles could see.
     moved = _image_motion(cam, marker, rotation, translation, det.rotation, det.position,
                           gray.shape)

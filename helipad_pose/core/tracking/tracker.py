@@ -45,6 +45,9 @@ class Tracker:
     _history: list[TrackState] = field(default_factory=list, init=False, repr=False)
     _verified_stamp: float = field(default=-np.inf, init=False, repr=False)
     _polarity: str = field(default='light', init=False, repr=False)
+    #: The last detection's edge width and growth (see Detection), for the tracked frames.
+    _look: tuple[float, tuple[float, float]] = field(default=(0.0, (0.0, 0.0)), init=False,
+                                                     repr=False)
 
     def reset(self) -> None:
         """Forget the track (the next frame is searched in full)."""
@@ -76,6 +79,7 @@ class Tracker:
     def _accept(self, det: Detection, stamp: float, mode: str, verified: bool) -> TrackOutcome:
         self._history = (self._history + [TrackState(stamp, det.rotation, det.position)])[-2:]
         self._polarity = det.polarity
+        self._look = (det.edge_width_px, det.growth_px)
         if verified:
             self._verified_stamp = stamp
         return TrackOutcome(det, '', mode)
@@ -120,12 +124,12 @@ class Tracker:
             # The H is larger than the frame: the full search cannot confirm it. Try again
             # after another interval; until then the per-frame checks decide.
             self._verified_stamp = stamp
-        det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg)
+        det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg, *self._look)
         if isinstance(det, str) and not whole:
             # Part of the H: no full search can take over, so look once more with twice the
             # capture range (a jolt between frames), the same checks.
             det = track_frame(estimator, gray, R_p, t_p, self._polarity,
-                              replace(cfg, capture_px=2 * cfg.capture_px))
+                              replace(cfg, capture_px=2 * cfg.capture_px), *self._look)
         if not isinstance(det, str):
             return self._accept(det, stamp, 'tracked (partial)' if det.partial else 'tracked',
                                 verified=False)
