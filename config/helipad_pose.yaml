@@ -30,6 +30,10 @@
     camera.pan_tilt_swing: [0.0, 1.5707963267948966, 0.0]
     min_marker_px: 16.0        # smallest H considered, pixels
     max_reprojection_px: 1.5   # acceptance limit, pixels RMS
+    photometric: auto          # refine from the pixels: auto (small H, refused lines), always, off
+    photometric_below_px: 100.0
+    max_orientation_sigma_deg: 1.6666666666666667   # publish only with 3 sigma within 5 deg
+    max_position_sigma_pct: 1.6666666666666667      # ... and within 5 % of the range
     heading_hint: [0.0, -1.0, 0.0]   # marker +y toward the image top unless a recent estimate
     reference_timeout_s: 1.0
     no_detection_warn_s: 2.0

@@ -25,8 +25,8 @@ from .marker import grid_to_corners, HMarker
 from .photometric import PhotometricError, PhotometricPose, PhotometricRefiner
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
-from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, photometric_verdict,
-                               PoseGate, PoseUncertainty)
+from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, PHOTOMETRIC_MODES,
+                               photometric_verdict, PoseGate, PoseUncertainty)
 
 
 @dataclass
@@ -117,10 +117,6 @@ class SearchOutcome:
     def best(self) -> Detection | None:
         """Return the best detection, or None."""
         return self.detections[0] if self.detections else None
-
-
-#: When the pose is refined photometrically (:meth:`Estimator.finalize`).
-PHOTOMETRIC_MODES = ('auto', 'always', 'off')
 
 
 class Estimator:

@@ -20,6 +20,7 @@ from typing import Any, Iterable, Mapping
 from .autopilot import PROFILES
 from .marker import HMarker, POLARITIES
 from .pose import DEFAULT_HEADING_HINT, METHODS
+from .pose.uncertainty import PHOTOMETRIC_MODES
 
 
 ROTATION_FORMATS = ('rpy', 'quaternion', 'pan_tilt_swing')
@@ -123,6 +124,15 @@ NODE_PARAMS = MARKER_PARAMS | _table(
           (8.0, 10000.0)),
     Param('max_reprojection_px', 1.5, 'largest RMS reprojection error of an accepted H, pixels',
           (0.05, 50.0)),
+    Param('photometric', PHOTOMETRIC_MODES[0], 'refine the pose by fitting the H model to the '
+          'pixels: auto (H smaller than photometric_below_px, and wherever the lines alone are '
+          'refused), always or off', choices=PHOTOMETRIC_MODES),
+    Param('photometric_below_px', 100.0, 'auto refines H whose image extent is under this, '
+          'pixels', (0.0, 100000.0)),
+    Param('max_orientation_sigma_deg', 5.0 / 3.0, 'publish a pose only when its 1-sigma '
+          'orientation uncertainty is under this, degrees (3 sigma: 5 degrees)', (0.01, 180.0)),
+    Param('max_position_sigma_pct', 5.0 / 3.0, 'publish a pose only when its 1-sigma position '
+          'uncertainty is under this, percent of the range (3 sigma: 5 %)', (0.01, 100.0)),
     Param('heading_hint', list(DEFAULT_HEADING_HINT),
           'camera-frame direction the marker +y axis should take (resolves the H 180 degree '
           'symmetry when there is no recent estimate)', length=3),

@@ -26,6 +26,7 @@ from .estimator import Detection, Estimator
 from .frames import Extrinsics
 from .marker import HMarker
 from .params import checked_values, marker_from_values, NODE_PARAMS
+from .pose.uncertainty import PoseGate
 from .tracking import Tracker, TrackingConfig
 
 
@@ -40,6 +41,9 @@ class PipelineConfig:
     extrinsics: Extrinsics
     min_marker_px: float
     max_reprojection_px: float
+    photometric: str
+    photometric_below_px: float
+    gate: PoseGate
     heading_hint: tuple[float, float, float]
     reference_timeout_s: float
     no_detection_warn_s: float
@@ -81,7 +85,12 @@ class PipelineConfig:
         return cls(marker=marker, method=v['method'], polarity=v['polarity'],
                    vehicle_frame=str(v['vehicle_frame']), extrinsics=ext,
                    min_marker_px=float(v['min_marker_px']),
-                   max_reprojection_px=float(v['max_reprojection_px']), heading_hint=hint,
+                   max_reprojection_px=float(v['max_reprojection_px']),
+                   photometric=v['photometric'],
+                   photometric_below_px=float(v['photometric_below_px']),
+                   gate=PoseGate(max_orientation_sigma_deg=float(v['max_orientation_sigma_deg']),
+                                 max_position_sigma=float(v['max_position_sigma_pct']) / 100.0),
+                   heading_hint=hint,
                    reference_timeout_s=float(v['reference_timeout_s']),
                    no_detection_warn_s=float(v['no_detection_warn_s']),
                    rectified=bool(v['rectified']),
@@ -167,7 +176,9 @@ class Pipeline:
                             config=DetectorConfig(polarity=cfg.polarity,
                                                   min_size_px=cfg.min_marker_px),
                             max_reprojection_px=cfg.max_reprojection_px,
-                            heading_hint=cfg.heading_hint)
+                            heading_hint=cfg.heading_hint, gate=cfg.gate,
+                            photometric=cfg.photometric,
+                            photometric_below_px=cfg.photometric_below_px)
             self._estimators[key] = est
         return est
 

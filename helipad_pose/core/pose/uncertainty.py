@@ -75,6 +75,11 @@ class PoseUncertainty:
         return self.chi2 / self.dof if self.dof > 0 else 1.0
 
 
+#: When the pose is refined photometrically (:meth:`~helipad_pose.core.estimator.Estimator.
+#: finalize`): ``auto`` (small H's, and wherever the lines alone are refused), ``always``, ``off``.
+PHOTOMETRIC_MODES = ('auto', 'always', 'off')
+
+
 @dataclass(frozen=True)
 class PoseGate:
     """When a pose may be published: consistent with its noise and well determined.
