@@ -25,8 +25,8 @@ from .marker import grid_to_corners, HMarker
 from .photometric import PhotometricError, PhotometricPose, PhotometricRefiner
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
-from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, PHOTOMETRIC_MODES,
-                               photometric_verdict, PoseGate, PoseUncertainty)
+from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, photometric_covariance,
+                               PHOTOMETRIC_MODES, photometric_verdict, PoseGate, PoseUncertainty)
 
 
 @dataclass
@@ -316,7 +316,7 @@ class Estimator:
             # shadow's edge, a ring, texture in the band) leaves the line-based pose as it is.
             est.covariance = fit.covariance
             return est, fit, None
-        refined = PoseEstimate(photo.rotation, photo.translation, photo.covariance,
+        refined = PoseEstimate(photo.rotation, photo.translation, photometric_covariance(photo),
                                est.reprojection_rms, est.method, est.orthogonality_defect_deg,
                                est.directions)
         return refined, (None if isinstance(fit, Rejection) else fit), photo

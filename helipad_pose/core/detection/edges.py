@@ -130,6 +130,7 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     # Work on profiles that rise from inside to outside: flip the bright-H case.
     v = (vals - level[:, None]) * (-sign)
     ok = finite & (step * sign < 0)
+    ok &= ~_locally_clipped(inside, outside, ok)
     # The first crossing of zero from the inside (v < 0 -> v >= 0).
     neg = v < 0
     cross_idx = np.argmax(~neg, axis=1)
@@ -159,6 +160,25 @@ def edge_points(gray: np.ndarray, camera: Camera, outline: np.ndarray,
     edge = base + off[:, None] * nrm
     support = float(ok.mean()) if len(ok) else 0.0
     return EdgeSamples(edge[ok], side[ok], step[ok], support, sign, width_px)
+
+
+#: Grey levels at or beyond which a plateau counts as clipped: the sensor's white, its black.
+_WHITE, _BLACK = 250.0, 5.0
+#: Profiles with a clipped plateau are left out where fewer than this share of them are.
+_LOCAL_CLIP_SHARE = 0.6
+
+
+def _locally_clipped(inside: np.ndarray, outside: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Tell which profiles have a clipped plateau where most do not (a glint on part of the H).
+
+    A clipped edge's halfway crossing lies further out than its blur explains, by how much
+    depends on how far over the sensor's range the light was: where only part of the H is
+    clipped, those edges would bend its lines. Where most of it is (overexposure), they are
+    all there is, and the checks allow for the clipping instead.
+    """
+    clipped = (np.maximum(inside, outside) >= _WHITE) | (np.minimum(inside, outside) <= _BLACK)
+    share = np.count_nonzero(clipped & ok) / max(np.count_nonzero(ok), 1)
+    return clipped if share < _LOCAL_CLIP_SHARE else np.zeros_like(clipped)
 
 
 def median(values: np.ndarray) -> float:

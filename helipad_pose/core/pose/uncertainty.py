@@ -341,13 +341,24 @@ def photometric_verdict(photo, gate: PoseGate, prior_rotation: np.ndarray | None
         problems.append("orientation ambiguous (the planar pose's mirror fits as well)")
     if problems:
         return 'pixels disagree: ' + ', '.join(problems)
-    rot, pos = uncertainty_deg_and_fraction(photo.covariance, photo.translation)
+    rot, pos = uncertainty_deg_and_fraction(photometric_covariance(photo), photo.translation)
     if rot > gate.max_orientation_sigma_deg:
         return f'orientation uncertain: sigma {rot:.2f} deg > {gate.max_orientation_sigma_deg:.2f}'
     if pos > gate.max_position_sigma:
         return (f'position uncertain: sigma {100 * pos:.2f} % of range > '
                 f'{100 * gate.max_position_sigma:.2f} %')
     return ''
+
+
+def photometric_covariance(photo) -> np.ndarray:
+    """Return the photometric fit's covariance, scaled where the pixels fit worse than noise.
+
+    A residual variance χ²/dof times the noise's means the model leaves something out (a
+    shadow's edge across the H, bloom, a real pad's texture): the covariance is scaled by that
+    factor, as a least-squares fit's is by its reduced χ² when the noise level is in doubt.
+    (Scaling the standard deviations by it instead refused 7 of the 25 real photographs found.)
+    """
+    return photo.covariance * max(1.0, float(photo.chi2_per_dof))
 
 
 #: The photometric fit's inliers (non-zero Tukey weight) must be at least this share of the
