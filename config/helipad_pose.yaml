@@ -28,6 +28,8 @@
     camera.rpy: [0.0, 1.5707963267948966, 0.0]         # looking straight down
     camera.quaternion: [0.0, 0.0, 0.0, 1.0]
     camera.pan_tilt_swing: [0.0, 1.5707963267948966, 0.0]
+    camera.gimbal: false       # read-only; true: orientation per image from camera_orientation
+    camera.gimbal_max_offset_s: 0.05   # nearest camera_orientation report to an image, seconds
     min_marker_px: 16.0        # smallest H considered, pixels
     max_reprojection_px: 1.5   # acceptance limit, pixels RMS
     photometric: auto          # refine from the pixels: auto (small H, refused lines), always, off
@@ -41,6 +43,8 @@
     expected_rate_hz: 0.0      # camera rate to count lost frames; 0 = from the stamps; read-only
     tracking: true             # refine each frame from the previous pose (false: search each)
     reverify_interval_s: 0.5   # full-frame search at least this often while tracking
+    twist.window_s: 0.4        # landing_pad/twist: poses fitted over this much image time
+    twist.order: 2             # 2: quadratic (no lag at constant acceleration), 1: straight line
     qos_depth: 5               # read-only; frames queued before the callback
     subscribe_compressed: false  # read-only
     publish_markers: true      # landing_pad/markers for RViz, while subscribed

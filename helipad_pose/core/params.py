@@ -120,6 +120,12 @@ NODE_PARAMS = MARKER_PARAMS | _table(
     Param('camera.pan_tilt_swing', [0.0, math.pi / 2, 0.0],
           'paper form: pan (right +), tilt (down +), swing about the optical axis, radians',
           length=3),
+    Param('camera.gimbal', False, "a gimballed camera: each image's orientation comes from "
+          'camera_orientation (geometry_msgs/QuaternionStamped: the optical frame in the '
+          'vehicle frame at its stamp) instead of camera.rpy/quaternion/pan_tilt_swing',
+          read_only=True),
+    Param('camera.gimbal_max_offset_s', 0.05, 'an image without a camera_orientation report '
+          'this near its stamp (or two around it) gets no pose, seconds', (0.0, 1.0)),
     Param('min_marker_px', 16.0, 'smallest H outline extent considered, pixels',
           (8.0, 10000.0)),
     Param('max_reprojection_px', 1.5, 'largest RMS reprojection error of an accepted H, pixels',
@@ -149,6 +155,12 @@ NODE_PARAMS = MARKER_PARAMS | _table(
           'previous pose predicts; keeps estimating when the H is larger than the frame)'),
     Param('reverify_interval_s', 0.5, 'while tracking, search the whole frame at least this '
           'often (image time), so that a wrong lock cannot persist, seconds', (0.0, 10.0)),
+    Param('twist.window_s', 0.4, 'landing_pad/twist: the poses of this much image time fit '
+          "the pad's velocity relative to the vehicle (a straight line lags by about half "
+          'of it while the velocity changes), seconds', (0.05, 5.0)),
+    Param('twist.order', 2, 'landing_pad/twist: degree of the fit in time, 2 (no lag at '
+          'constant acceleration) or 1 (a straight line: less noise, lags while the velocity '
+          'changes)', (1, 2)),
     Param('qos_depth', 5, 'image and camera_info subscription depth (sensor-data QoS); a '
           'few frames, so one late take does not lose a frame (the worker still processes '
           'only the newest)', (1, 100), read_only=True),

@@ -183,7 +183,8 @@ class Pipeline:
         return est
 
     def process(self, image: np.ndarray, camera: Camera, stamp: float,
-                encoding: str | None = None) -> FrameOutcome:
+                encoding: str | None = None,
+                extrinsics: Extrinsics | None = None) -> FrameOutcome:
         """Process one frame.
 
         Args:
@@ -192,6 +193,8 @@ class Pipeline:
             stamp: its acquisition time, seconds (orders the frames of a track and ages the
                 previous estimate).
             encoding: the ROS encoding, if not inferable from the array.
+            extrinsics: this frame's camera mounting (a gimbal's attitude at its stamp);
+                the configured one when None.
 
         Returns:
             The landing site or why there is none, and how the frame was processed.
@@ -220,7 +223,7 @@ class Pipeline:
         if det is not None:
             rejection = ''
             self._last_rotation, self._last_stamp = det.rotation, stamp
-            ext = self.config.extrinsics
+            ext = extrinsics if extrinsics is not None else self.config.extrinsics
             R_v, t_v = ext.pose_to_vehicle(det.rotation, det.position)
             result = Result(det, R_v, t_v, ext.covariance_to_vehicle(det.covariance))
         return FrameOutcome(result, rejection, mode, elapsed_ms, self._tracker.locks_dropped)

@@ -17,7 +17,7 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, QuaternionStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -32,10 +32,13 @@ from .markers import landing_markers
 from .raw_image import read_image
 from .stamps import stamp_to_ns
 from .stats import NodeStats
+from .twist_publisher import TwistPublisher
 from ..core.annotate import draw_detection
 from ..core.camera_info import CameraInfoStore
+from ..core.camera_orientation import OrientationHistory
 from ..core.errors import HelipadError, ImageFormatError
 from ..core.image import message_to_array, to_gray
+from ..core.pad_twist import TwistConfig
 from ..core.params import NODE_PARAMS
 from ..core.pipeline import Pipeline, PipelineConfig, Result
 
@@ -59,6 +62,7 @@ class HelipadPoseNode(Node):
         values = declare_parameters(self, NODE_PARAMS)
         try:
             config = PipelineConfig.from_values(values)
+            twist_config = TwistConfig.from_values(values)
         except ValueError as err:
             raise HelipadError(f'invalid parameters: {err}') from err
         self._lock = threading.Lock()
@@ -92,6 +96,13 @@ class HelipadPoseNode(Node):
                                                   'landing_pad/pose_with_covariance', 10)
         self.camera_pose_pub = self.create_publisher(PoseStamped, 'landing_pad/camera_pose', 10)
         self.markers_pub = self.create_publisher(MarkerArray, 'landing_pad/markers', 10)
+        self.twist = TwistPublisher(self, twist_config)
+        # A gimbal's attitude per image (camera.gimbal): the reports, looked up by image stamp.
+        self._orientations: OrientationHistory | None = None
+        if values['camera.gimbal']:
+            self._orientations = OrientationHistory(float(values['camera.gimbal_max_offset_s']))
+            self.create_subscription(QuaternionStamped, 'camera_orientation',
+                                     self._on_orientation, 50)
         self.debug_pub = self.create_publisher(Image, '~/debug_image', sensor_qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -112,12 +123,17 @@ class HelipadPoseNode(Node):
             return SetParametersResult(successful=True)   # e.g. use_sim_time: not ours
         try:
             config = PipelineConfig.from_values(values)
+            twist_config = TwistConfig.from_values(values)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         with self._lock:
             self._pipeline = Pipeline(config)
             self._publish_markers = bool(values['publish_markers'])
+        # New extrinsics or a new frame make the window's poses another frame's.
+        self.twist.configure(twist_config)
         self._infos.set_rectified(config.rectified)
+        if self._orientations is not None:
+            self._orientations.max_offset_s = float(values['camera.gimbal_max_offset_s'])
         return SetParametersResult(successful=True)
 
     @property
@@ -132,6 +148,13 @@ class HelipadPoseNode(Node):
         calibration, new = self._infos.add(msg, stamp_to_ns(msg.header.stamp))
         if new and calibration.problem:
             self._reject(calibration.problem, 'calibration')
+
+    def _on_orientation(self, msg: QuaternionStamped) -> None:
+        q = msg.quaternion
+        try:
+            self._orientations.add(stamp_to_ns(msg.header.stamp), (q.x, q.y, q.z, q.w))
+        except HelipadError as err:
+            self._reject(f'camera_orientation: {err}', 'calibration')
 
     def _on_serialized(self, compressed: bool, raw: bytes) -> None:
         try:
@@ -191,10 +214,19 @@ class HelipadPoseNode(Node):
             return
         with self._lock:
             pipeline = self._pipeline
-        outcome = pipeline.process(image, camera, stamp_ns * 1e-9, encoding)
+        extrinsics = None
+        if self._orientations is not None:
+            try:
+                extrinsics = self._orientations.extrinsics(
+                    stamp_ns, pipeline.config.extrinsics.translation)
+            except HelipadError as err:
+                self._reject(str(err), 'calibration')
+                return
+        outcome = pipeline.process(image, camera, stamp_ns * 1e-9, encoding, extrinsics)
         result = outcome.result
         if result is not None:
             self._publish(msg.header, result, pipeline.config)
+            self.twist.add(msg.header, result, pipeline.config.vehicle_frame)
         self.stats.add_result(result is not None, (time.monotonic() - frame.received) * 1e3,
                               outcome.rejection, outcome.status())
         if result is not None and self.debug_pub.get_subscription_count() > 0:
