@@ -136,21 +136,33 @@ def test_the_tap_relays_both_ways_and_times_each_landing_target():
 
 
 def _descent(pad_north=6.1, pad_east=2.9, seconds=30.0):
-    """Return a straight descent from (0, 0, 20 m) to rest at 0.09 m on the given point."""
+    """Return a straight descent from (0, 0, 20 m) onto the given point, at rest from 25 s.
+
+    20 m at 0.8 m/s reaches the resting height (0.09 m) at 24.9 s; the vehicle moves toward the
+    point until its gear touches down and then stays there.
+    """
     t = np.linspace(0.0, seconds, 61)
-    return [TrackPoint(float(ti), pad_north * ti / seconds, pad_east * ti / seconds,
-                       max(20.0 - 0.8 * ti, 0.09)) for ti in t]
+    down = 24.8875
+    return [TrackPoint(float(ti), pad_north * min(ti / down, 1.0),
+                       pad_east * min(ti / down, 1.0), max(20.0 - 0.8 * ti, 0.09)) for ti in t]
 
 
 def test_touchdown_error_and_time_to_land_from_the_track():
     r = FlightResult(options={})
     add_touchdown(r, _descent(), World(Pad(6.0, 3.0, 0.0, math.radians(30.0))), land_t0=0.0)
-    assert r.touchdown['error_north_m'] == pytest.approx(0.1, abs=1e-9)
-    assert r.touchdown['error_east_m'] == pytest.approx(-0.1, abs=1e-9)
-    assert r.touchdown['error_m'] == pytest.approx(0.141, abs=1e-3)
+    assert r.touchdown['error_north_m'] == pytest.approx(0.1, abs=2e-3)
+    assert r.touchdown['error_east_m'] == pytest.approx(-0.1, abs=2e-3)
+    assert r.touchdown['error_m'] == pytest.approx(0.141, abs=2e-3)
+    assert r.touchdown['resting_error_m'] == pytest.approx(0.141, abs=1e-3)
+    # In the pad's frame: its legs (y) 30 deg east of north, its cross arm (x) to their right.
+    yaw = math.radians(30.0)
+    x, y = r.touchdown['pad_frame_xy_m']
+    assert y == pytest.approx(0.1 * math.cos(yaw) - 0.1 * math.sin(yaw), abs=3e-3)
+    assert x == pytest.approx(-0.1 * math.sin(yaw) - 0.1 * math.cos(yaw), abs=3e-3)
     assert r.touchdown['resting_height_m'] == pytest.approx(0.09)
     # 20 m at 0.8 m/s reaches the ground at 25 s: the first sample within 5 cm of rest.
     assert r.time_to_land_s == pytest.approx(25.0)
+    assert r.touchdown['time_s'] == pytest.approx(25.0)
     assert r.pad['yaw_deg'] == pytest.approx(30.0) and len(r.pad['outline_ne']) == 13
     assert r.track[0] == [0.0, 0.0, 0.0, 20.0]
 
@@ -165,12 +177,15 @@ class _Drifting:
 def test_a_moving_pad_is_scored_where_it_is_at_touchdown():
     world = World(_Drifting(), epoch_s=10.0)
     r = FlightResult(options={})
-    track = [TrackPoint(p.time_s + 10.0, p.north, p.east, p.height) for p in _descent(6.0, 0.0)]
+    # The vehicle follows the pad down and stops on the ground at touchdown (25 s after the
+    # epoch, 35 s on the clock); the pad drives on for 5 s more.
+    track = [TrackPoint(p.time_s + 10.0, 0.2 * min(p.time_s, 25.0), p.east, p.height)
+             for p in _descent(6.0, 0.0)]
     add_touchdown(r, track, world, land_t0=10.0)
-    # At touchdown (40 s on the clock, 30 s after the epoch) the pad is 6 m north.
-    assert r.pad['north'] == pytest.approx(6.0)
+    assert r.pad['north'] == pytest.approx(5.0)
     assert r.touchdown['error_m'] == pytest.approx(0.0, abs=1e-9)
-    np.testing.assert_allclose(np.array(r.pad['outline_ne'])[:, 0].mean(), 6.0, atol=0.5)
+    assert r.touchdown['resting_error_m'] == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_allclose(np.array(r.pad['outline_ne'])[:, 0].mean(), 5.0, atol=0.5)
 
 
 def _pose(t, height):

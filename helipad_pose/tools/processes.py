@@ -159,7 +159,8 @@ def bridge_command(connection: str, profile: str, extra: Mapping[str, Any] | Non
 
 
 def node_command(extrinsics: Any, image_topic: str, info_topic: str, marker: Any = None,
-                 use_sim_time: bool = False) -> list[str]:
+                 use_sim_time: bool = False,
+                 orientation_topic: str | None = None) -> list[str]:
     """Return ``helipad_pose_node`` (the installed executable) as ``ros2 run`` starts it.
 
     Args:
@@ -169,6 +170,8 @@ def node_command(extrinsics: Any, image_topic: str, info_topic: str, marker: Any
         info_topic: where the camera publishes CameraInfo.
         marker: the H's dimensions (``core.marker.HMarker``, m); None keeps the node's default.
         use_sim_time: follow ``/clock`` (a simulator's time) rather than the wall clock.
+        orientation_topic: a gimballed camera's attitude (``camera.gimbal``); the mounting's
+            rotation is then only the node's default until the first report.
     """
     from ..core.frames import quaternion_from_matrix
     q = quaternion_from_matrix(extrinsics.rotation)
@@ -180,5 +183,8 @@ def node_command(extrinsics: Any, image_topic: str, info_topic: str, marker: Any
     if marker is not None:
         params.update({'marker.height': marker.height, 'marker.width': marker.width,
                        'marker.stroke': marker.stroke, 'marker.crossbar': marker.crossbar})
-    return [executable('helipad_pose_node'),
-            *_ros_args(params, {'image': image_topic, 'camera_info': info_topic})]
+    remaps = {'image': image_topic, 'camera_info': info_topic}
+    if orientation_topic is not None:
+        params['camera.gimbal'] = 'true'
+        remaps['camera_orientation'] = orientation_topic
+    return [executable('helipad_pose_node'), *_ros_args(params, remaps)]

@@ -32,6 +32,7 @@ import numpy as np
 
 from .ardupilot_link import GroundStation
 from .autopilot import Autopilot, Check, SimError, wait_until
+from .deck import pad_velocity
 from .relay import LandingTargetTap
 from .report import FlightResult, TrackPoint
 from .world import VehiclePose, World
@@ -42,6 +43,8 @@ from ..processes import port_free
 MODE_GUIDED, MODE_LAND = 4, 9
 HOME = (-35.363261, 149.165230, 584.0)   # lat, lon (deg), ground altitude (m AMSL)
 ARDUPILOT_PROFILES = ('ardupilot_body_frd', 'ardupilot_angles')
+#: Simulated seconds at rest on the ground that end a flight ArduCopter did not disarm.
+REST_S = 5.0
 
 
 def find_sitl(explicit: str | os.PathLike | None = None) -> Path:
@@ -129,6 +132,7 @@ class ArduCopter(Autopilot):
         self.camera: Any = None
         self.speedups: list[float] = []
         self._next_adapt = 0.0
+        self._rested = False
 
     # Start and links ------------------------------------------------------------------------
 
@@ -207,6 +211,39 @@ class ArduCopter(Autopilot):
             self.progress(f'render {camera.stats.render_ms():.0f} ms/frame (median): speed-up '
                           f'{gcs.speedup:.2f}')
 
+    def follow(self, world: World, seconds: float, check: Check) -> None:
+        """Fly along with the pad for ``seconds`` (simulated), keeping the offset to it.
+
+        GUIDED position and velocity set-points at 10 Hz of simulated time: where the pad is
+        now, less the offset at the start, and the pad's velocity; the height and the heading
+        held. The pad's motion must have started (``world.epoch_s`` set).
+        """
+        gcs, mav = self.gcs, self.gcs.mavutil.mavlink
+        start = gcs.latest()
+        offset = world.pad_at(start.time_s).position_ned[:2] - start.position_ned[:2]
+        mask = (mav.POSITION_TARGET_TYPEMASK_AX_IGNORE | mav.POSITION_TARGET_TYPEMASK_AY_IGNORE
+                | mav.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                | mav.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+        yaw = math.radians(self.heading_deg)
+        state = {'sent': -math.inf}
+
+        def send() -> None:
+            now = gcs.sim_time_s
+            if now - state['sent'] < 0.1:
+                return
+            state['sent'] = now
+            north, east = world.pad_at(now).position_ned[:2] - offset
+            vn, ve, _ = pad_velocity(world, now)
+            gcs.conn.mav.set_position_target_local_ned_send(
+                int(now * 1e3), 1, 1, mav.MAV_FRAME_LOCAL_NED, mask, north, east,
+                start.position_ned[2], vn, ve, 0.0, 0.0, 0.0, 0.0, yaw, 0.0)
+            self.while_descending(self.camera)
+
+        t0 = start.time_s
+        wait_until(lambda: gcs.sim_time_s - t0 >= seconds, f'{seconds:g} s along with the pad',
+                   60.0 + 20.0 * seconds / max(gcs.speedup, 0.05), check, every=send,
+                   every_s=0.0)
+
     def land(self, check: Check) -> None:
         gcs = self.gcs
         gcs.set_mode(MODE_LAND)
@@ -214,8 +251,24 @@ class ArduCopter(Autopilot):
                    every=lambda: gcs.set_mode(MODE_LAND))
 
     def landed(self) -> bool:
-        """Disarmed (ArduCopter disarms once it has been on the ground for a while)."""
-        return not self.gcs.armed
+        """Disarmed, or at rest on the ground for :data:`REST_S` without disarming.
+
+        ArduCopter disarms once its land detector has held for a second; after touching
+        down on a pad that drove on, it was seen to stay armed on the ground for minutes (its
+        throttle mix not at its minimum). The touchdown is then over all the same.
+        """
+        if not self.gcs.armed:
+            return True
+        with self.gcs.lock:
+            end = self.gcs.track[-1].time_s if self.gcs.track else -math.inf
+            rest = [s for s in self.gcs.track if s.time_s >= end - REST_S]
+        if not rest or rest[-1].time_s - rest[0].time_s < 0.95 * REST_S:
+            return False
+        heights = [s.height for s in rest]
+        spread = max(math.hypot(s.north - rest[-1].north, s.east - rest[-1].east) for s in rest)
+        self._rested = (max(heights) < 0.5 and max(heights) - min(heights) < 0.02
+                        and spread < 0.02)
+        return self._rested
 
     def while_descending(self, camera: Any | None) -> None:
         """Follow the machine's load with the automatic speed-up, every 2 s of wall time."""
@@ -268,12 +321,15 @@ class ArduCopter(Autopilot):
         log_file, precland = read_dataflash(self.scratch, land_t0)
         lost = [h for _, h, s in result.statustexts if 'Target Lost' in s]
         result.extras = {'precland': precland, 'log_file': log_file,
-                         'target_lost_height': round(lost[-1], 2) if lost else None}
+                         'target_lost_height': round(lost[-1], 2) if lost else None,
+                         'disarmed': not self._rested}
         result.notes = [f'"Target Lost" at {result.extras["target_lost_height"]} m; PL log '
                         f'messages: {precland.get("messages", 0)} '
                         f'({precland.get("acquired_messages", 0)} with the target acquired)']
         result.notes += [f'  {t:7.2f} s  {h:6.2f} m  {s}' for t, h, s in result.statustexts
                          if 'PrecLand' in s or 'Land' in s or 'Disarm' in s]
+        if self._rested:
+            result.notes.append(f'not disarmed: at rest on the ground for {REST_S:g} s')
 
     def disconnect(self) -> None:
         if self.gcs is not None:

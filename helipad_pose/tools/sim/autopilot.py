@@ -99,6 +99,14 @@ class Autopilot(ABC):
     def prepare_descent(self, camera: Any | None, check: Check) -> None:
         """Get ready for the descent with the camera running (None: the baseline)."""
 
+    def follow(self, world: World, seconds: float, check: Check) -> None:
+        """Fly along with the moving pad for ``seconds`` of the flight clock before LAND.
+
+        Raises:
+            SimError: this autopilot's driver cannot.
+        """
+        raise SimError(f'{self.name}: following the pad before the descent is not supported')
+
     @abstractmethod
     def land(self, check: Check) -> None:
         """Switch to the precision-landing mode (the flight's LAND event follows)."""

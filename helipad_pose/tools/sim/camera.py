@@ -24,15 +24,16 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from .world import camera_view, pad_in_body_frd, VehiclePose, World
+from .world import camera_view, gimbal_extrinsics, pad_in_body_frd, VehiclePose, World
 from ..render import Imaging, render
 from ...core.camera import Camera
-from ...core.frames import Extrinsics, FLU_TO_FRD
+from ...core.frames import Extrinsics, FLU_TO_FRD, quaternion_from_matrix
 from ...ros.stamps import ns_to_stamp, stamp_to_ns
 
 
 IMAGE_TOPIC = '/camera/image_raw'
 INFO_TOPIC = '/camera/camera_info'
+ORIENTATION_TOPIC = '/camera/orientation'
 OPTICAL_FRAME = 'camera_optical_frame'
 
 
@@ -60,12 +61,15 @@ class Frame:
         hidden: the H was left out of the picture (an occlusion).
         in_view: every corner of the H lies inside the picture, in front of the camera.
         span_px: the H's size in the picture (NaN when not in view), pixels.
+        orientation: a gimballed camera's ``vehicle_R_optical`` for this picture (published
+            on :data:`ORIENTATION_TOPIC` with its stamp), None for a body-fixed one.
     """
 
     image: np.ndarray
     hidden: bool
     in_view: bool
     span_px: float
+    orientation: np.ndarray | None = None
 
 
 class FrameSource(Protocol):
@@ -89,27 +93,35 @@ class RenderedView:
         hidden: ``hidden(pose) -> bool``: poses whose picture leaves the H out (an occlusion).
         seed: the renderer's seed: the ground texture, the same in every frame (it is the
             world; only the view moves).
+        gimbal: the camera hangs in a gimbal that holds it level, looking straight down
+            (:func:`~.world.gimbal_extrinsics`; ``extrinsics`` gives only its centre), and each
+            frame carries its orientation.
     """
 
     def __init__(self, world: World, camera: Camera | None = None,
                  extrinsics: Extrinsics | None = None, imaging: Imaging = Imaging(),
-                 hidden: Callable[[VehiclePose], bool] | None = None, seed: int = 0) -> None:
+                 hidden: Callable[[VehiclePose], bool] | None = None, seed: int = 0,
+                 gimbal: bool = False) -> None:
         self.world = world
         self.camera = camera or wide_camera()
         self.extrinsics = extrinsics or down_extrinsics()
         self.imaging = imaging
         self.hidden = hidden or (lambda pose: False)
         self.seed = seed
+        self.gimbal = gimbal
         self._hidden_scene = replace(world.scene, show_h=False)
 
     def __call__(self, pose: VehiclePose) -> Frame:
         hidden = bool(self.hidden(pose))
-        R, t = camera_view(pose, self.world.pad_at(pose.time_s), self.extrinsics)
+        mounting = gimbal_extrinsics(pose, self.extrinsics.translation) if self.gimbal \
+            else self.extrinsics
+        R, t = camera_view(pose, self.world.pad_at(pose.time_s), mounting)
         rendered = render(self.camera, R, t, self._hidden_scene if hidden else self.world.scene,
                           self.imaging, seed=self.seed)
         in_view = bool(rendered.visible and t[2] > 0)
         return Frame(np.ascontiguousarray(rendered.image), hidden, in_view,
-                     rendered.span_px if in_view else float('nan'))
+                     rendered.span_px if in_view else float('nan'),
+                     mounting.rotation if self.gimbal else None)
 
 
 @dataclass
@@ -181,6 +193,18 @@ def image_message(image: np.ndarray, frame_id: str, stamp_ns: int) -> Any:
     return msg
 
 
+def orientation_message(vehicle_R_optical: np.ndarray, stamp_ns: int,
+                        frame_id: str = 'base_link') -> Any:
+    """``geometry_msgs/QuaternionStamped``: a gimballed camera's attitude in the body frame."""
+    from geometry_msgs.msg import QuaternionStamped
+
+    msg = QuaternionStamped()
+    _stamp(msg.header, stamp_ns, frame_id)
+    q = msg.quaternion
+    q.x, q.y, q.z, q.w = quaternion_from_matrix(vehicle_R_optical)
+    return msg
+
+
 def _stamp(header: Any, stamp_ns: int, frame_id: str) -> None:
     header.stamp.sec, header.stamp.nanosec = ns_to_stamp(stamp_ns)
     header.frame_id = frame_id
@@ -201,7 +225,7 @@ class SimCamera:
                  image_topic: str = IMAGE_TOPIC, info_topic: str = INFO_TOPIC,
                  frame_id: str = OPTICAL_FRAME,
                  pose_topic: str | None = 'landing_pad/pose') -> None:
-        from geometry_msgs.msg import PoseStamped
+        from geometry_msgs.msg import PoseStamped, QuaternionStamped
         from rclpy.qos import qos_profile_sensor_data
         from sensor_msgs.msg import CameraInfo, Image
 
@@ -218,6 +242,7 @@ class SimCamera:
         self._thread: threading.Thread | None = None
         self.image_pub = node.create_publisher(Image, image_topic, qos_profile_sensor_data)
         self.info_pub = node.create_publisher(CameraInfo, info_topic, qos_profile_sensor_data)
+        self.orientation_pub = node.create_publisher(QuaternionStamped, ORIENTATION_TOPIC, 50)
         if pose_topic:
             node.create_subscription(PoseStamped, pose_topic, self._on_pose, 50)
 
@@ -248,7 +273,9 @@ class SimCamera:
         self._next_due += self.period_s
         t0 = time.perf_counter()
         frame = self.source(pose)
-        # CameraInfo first: the node pairs an image with the calibration of its size.
+        # CameraInfo (and a gimbal's attitude) first: the node pairs an image with both.
+        if frame.orientation is not None:
+            self.orientation_pub.publish(orientation_message(frame.orientation, pose.stamp_ns))
         self.info_pub.publish(camera_info_message(self.camera, self.frame_id, pose.stamp_ns))
         self.image_pub.publish(image_message(frame.image, self.frame_id, pose.stamp_ns))
         record = FrameRecord(pose, frame.hidden, frame.in_view, frame.span_px,

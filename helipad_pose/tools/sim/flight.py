@@ -25,7 +25,8 @@ import time
 from typing import Callable
 
 from .autopilot import Autopilot, SimError, wait_until
-from .camera import FrameSource, IMAGE_TOPIC, INFO_TOPIC, RenderedView, SimCamera
+from .camera import (FrameSource, IMAGE_TOPIC, INFO_TOPIC, ORIENTATION_TOPIC, RenderedView,
+                     SimCamera)
 from .events import FlightHooks, Occlusion
 from .relay import LandingTargetTap
 from .report import (add_camera, add_touchdown, FlightResult, format_result, land_start,
@@ -54,6 +55,10 @@ class FlightPlan:
         hooks: actions at the flight's events and at heights on the descent.
         frame_source: wraps the rendered view into what the camera publishes.
         timeout_s: the whole flight, wall seconds.
+        follow_s: fly along with a moving pad this long (flight clock) before LAND, the pad
+            driving off at its start; 0: the pad drives off at the LAND switch.
+        gimbal: the camera hangs in a gimbal that holds it level, looking down; the node is
+            given its attitude per frame (``camera.gimbal``).
     """
 
     world: World
@@ -67,6 +72,8 @@ class FlightPlan:
     hooks: FlightHooks = field(default_factory=FlightHooks)
     frame_source: Callable[[RenderedView], FrameSource] = lambda view: view
     timeout_s: float = 600.0
+    follow_s: float = 0.0
+    gimbal: bool = False
 
 
 @dataclass
@@ -123,11 +130,16 @@ def fly(driver: Autopilot, plan: FlightPlan, out: Path, options: dict,
             flight.relay.clock = driver.now_ns
         driver.take_off(plan.altitude, check)
         airborne = driver.truth()
-        plan.world.epoch_s = airborne.time_s
+        plan.world.epoch_s = None      # a moving pad rests at its start until LAND
         plan.hooks.fire('airborne', flight, airborne)
         if plan.profile is not None:
             flight.camera = _start_camera(flight)
         driver.prepare_descent(flight.camera, check)
+        if plan.follow_s > 0:
+            # The pad drives off now and the vehicle flies along with it; LAND comes after.
+            plan.world.epoch_s = driver.truth().time_s
+            progress(f'along with the pad for {plan.follow_s:g} s')
+            driver.follow(plan.world, plan.follow_s, check)
         land_t0 = descend(flight, result, check, deadline - time.monotonic(), progress)
     finally:
         _stop(flight)
@@ -162,7 +174,9 @@ def _start_companions(flight: Flight) -> None:
     plan, sim_time = flight.plan, flight.driver.sim_time
     env = dict(os.environ, PYTHONUNBUFFERED='1')
     flight.procs.start('node', node_command(plan.extrinsics, IMAGE_TOPIC, INFO_TOPIC,
-                                            plan.world.scene.marker, use_sim_time=sim_time),
+                                            plan.world.scene.marker, use_sim_time=sim_time,
+                                            orientation_topic=ORIENTATION_TOPIC
+                                            if plan.gimbal else None),
                        flight.out / 'node.log', env=env)
     flight.procs.start('bridge', bridge_command(flight.relay.bridge_connection, plan.profile,
                                                 plan.bridge_params, use_sim_time=sim_time),
@@ -172,7 +186,8 @@ def _start_companions(flight: Flight) -> None:
 
 def _start_camera(flight: Flight) -> SimCamera:
     plan = flight.plan
-    view = RenderedView(plan.world, plan.camera, plan.extrinsics, hidden=plan.occlusion)
+    view = RenderedView(plan.world, plan.camera, plan.extrinsics, hidden=plan.occlusion,
+                        gimbal=plan.gimbal)
     camera = SimCamera(flight.ros.node, plan.frame_source(view), plan.rate_hz)
     camera.start(flight.driver.truth)
     return camera
@@ -189,8 +204,10 @@ def descend(flight: Flight, result: FlightResult, check: Callable[[], None] = la
     driver, plan = flight.driver, flight.plan
     deadline = time.monotonic() + timeout_s
     start = driver.truth()
-    result.land_start = land_start(start, plan.world)
     land_t0 = start.time_s
+    if plan.world.epoch_s is None:
+        plan.world.epoch_s = land_t0  # a moving pad starts moving at the LAND switch
+    result.land_start = land_start(start, plan.world)
     n_messages = len(driver.messages())
     wall0 = time.monotonic()
     driver.land(check)
@@ -203,14 +220,17 @@ def descend(flight: Flight, result: FlightResult, check: Callable[[], None] = la
     def descending() -> None:
         driver.while_descending(flight.camera)
         plan.hooks.poll(flight, driver.truth())
-    wait_until(driver.landed, 'touchdown', max(60.0, deadline - time.monotonic()), check,
-               every=descending, every_s=0.0, poll_s=driver.poll_s)
+
+    def over() -> str:
+        return 'landed' if driver.landed() else stalled(driver.track(), land_t0)
+    ended = wait_until(over, 'touchdown', max(60.0, deadline - time.monotonic()), check,
+                       every=descending, every_s=0.0, poll_s=driver.poll_s)
     wall1 = time.monotonic()
     end = driver.truth()
-    progress('landed')
+    progress(ended)
     plan.hooks.fire('touchdown', flight, end)
     result.speedup_measured = (end.time_s - land_t0) / max(wall1 - wall0, 1e-9)
-    add_touchdown(result, driver.track(), plan.world, land_t0)
+    add_touchdown(result, driver.track(), plan.world, land_t0, landed=ended == 'landed')
     result.statustexts = [[round(t - land_t0, 3), round(h, 3), s]
                           for t, h, s in driver.messages()[n_messages:]]
     if flight.camera is not None:
@@ -222,6 +242,26 @@ def descend(flight: Flight, result: FlightResult, check: Callable[[], None] = la
     if flight.ros is not None:
         result.bridge = flight.ros.bridge_status()
     return land_t0
+
+
+#: A descent that has not come this much lower (m) in this long (s, flight clock) has stalled.
+STALL_M, STALL_S = 0.5, 60.0
+
+
+def stalled(track: list, land_t0: float) -> str:
+    """Say why the descent is over without a touchdown ('' while it goes on).
+
+    ArduCopter pauses its descent while the target it follows is more than
+    ``PLND_XY_DIST_MAX`` away (a moving pad it cannot keep up with): it then hovers, chasing.
+    Only the descent counts: the samples from ``land_t0`` (flight clock) on.
+    """
+    if not track or track[-1].time_s - land_t0 < STALL_S:
+        return ''
+    now = track[-1]
+    before = [p for p in track if p.time_s >= now.time_s - STALL_S]
+    if max(p.height for p in before) - now.height >= STALL_M or now.height < 1.0:
+        return ''
+    return f'stalled: no lower than {now.height:.1f} m for {STALL_S:g} s'
 
 
 def _stop(flight: Flight) -> None:

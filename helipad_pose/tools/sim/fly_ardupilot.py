@@ -20,11 +20,22 @@ from typing import Callable
 from .ardupilot import ArduCopter, ARDUPILOT_PROFILES, find_sitl
 from .autopilot import SimError
 from .camera import wide_camera
+from .deck import moves, pad_motion
 from .events import Occlusion
 from .flight import FlightPlan, fly, run_command
 from .report import FlightResult
-from .world import Pad, World
+from .world import Pad, PadMotion, World
 from ...core.frames import Extrinsics
+
+
+#: What ArduPilot needs for a pad that moves (applied when it does; ``--param`` overrides):
+#: ``PLND_OPTIONS`` bit 0, the moving landing target (the Kalman filter's relative velocity
+#: fed forward to the position controller; without it the target's velocity is taken as 0),
+#: and bit 2, the final descent at ``LAND_SPEED``: the precision landing otherwise slows to
+#: 0.1-0.25 m/s from 2 m down, and the last ~0.5 m, where the H no longer shows, then take
+#: long enough for a pad on a curve to drift away from the filter's prediction (30 m circle
+#: at 2 m/s: 0.56 m with bit 0 alone, 0.20 m with both).
+MOVING_TARGET_PARAMS = {'PLND_OPTIONS': 5}
 
 
 @dataclass
@@ -52,6 +63,15 @@ class SimOptions:
     plnd_lag: float = 0.1                          # PLND_LAG, seconds
     hide_at: float | None = None                   # hide the H when descending through this
     hide_for: float = 3.0                          # ... for this long (simulated seconds)
+    pad_velocity: tuple[float, float] | None = None   # the pad drives (north, east) m/s ...
+    pad_circle: tuple[float, float] | None = None     # ... or on a circle (radius m, m/s)
+    pad_course_deg: float = 0.0                    # the circle's course at the start
+    deck_heave: tuple[float, float] | None = None  # (amplitude m, period s)
+    deck_roll: tuple[float, float] | None = None   # (amplitude deg, period s)
+    deck_pitch: tuple[float, float] | None = None  # (amplitude deg, period s)
+    follow_s: float = 0.0                          # fly along with the pad before LAND
+    gimbal: bool = False                           # the camera held level, looking down
+    hfov_deg: float = 100.0                        # the camera's horizontal field of view
     timeout_s: float = 600.0                       # whole flight, wall seconds
     instance: int | None = None                    # SITL -I (None: the first free from 3)
     extra_params: dict[str, float] = field(default_factory=dict)
@@ -70,8 +90,16 @@ class SimOptions:
             raise SimError('speed-ups must be within 0.05..20')
         if self.wind_speed < 0 or self.wind_turbulence < 0:
             raise SimError('wind speed and turbulence must be >= 0')
+        if not 30.0 <= self.hfov_deg <= 150.0:
+            raise SimError('the horizontal field of view must be within 30..150 deg')
+        if not 0.0 <= self.follow_s <= 120.0:
+            raise SimError('follow must be within 0..120 s')
         if not 0.0 <= self.plnd_lag <= 0.25:
             raise SimError("PLND_LAG must be within 0..0.25 s (ArduPilot's range)")
+        try:
+            self.pad_motion
+        except ValueError as err:
+            raise SimError(f'pad motion: {err}') from None
 
     @property
     def extrinsics(self) -> Extrinsics:
@@ -80,14 +108,29 @@ class SimOptions:
 
     @property
     def pad(self) -> Pad:
+        """Return the pad where it rests until LAND."""
         return Pad(self.pad_offset[0], self.pad_offset[1], 0.0, math.radians(self.pad_yaw_deg))
+
+    @property
+    def pad_motion(self) -> PadMotion:
+        """Return the pad over time: at rest, or driving (and rolling) from the LAND switch."""
+        return pad_motion(self.pad, self.pad_velocity, self.pad_circle, self.pad_course_deg,
+                          self.deck_heave, self.deck_roll, self.deck_pitch)
+
+    @property
+    def autopilot_params(self) -> dict[str, float]:
+        """Return ArduPilot's parameters beyond the driver's: a moving pad's, then ``--param``."""
+        moving = MOVING_TARGET_PARAMS if moves(self.pad_motion) else {}
+        return {**moving, **self.extra_params}
 
     def plan(self) -> FlightPlan:
         """Return the common flight these options describe."""
         occlusion = Occlusion(self.hide_at, self.hide_for) if self.hide_at is not None else None
-        return FlightPlan(World(self.pad), wide_camera(), self.extrinsics, self.rate_hz,
-                          self.altitude, self.profile, occlusion=occlusion,
-                          timeout_s=self.timeout_s)
+        return FlightPlan(World(self.pad_motion), wide_camera(hfov_deg=self.hfov_deg),
+                          self.extrinsics, self.rate_hz, self.altitude, self.profile,
+                          occlusion=occlusion,
+                          timeout_s=self.timeout_s, follow_s=self.follow_s,
+                          gimbal=self.gimbal)
 
 
 def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = None,
@@ -101,7 +144,7 @@ def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = 
     options.check()
     driver = ArduCopter(find_sitl(sitl), options.heading_deg,
                         (options.wind_speed, options.wind_dir_deg, options.wind_turbulence),
-                        options.plnd_lag, options.extra_params, options.speedup,
+                        options.plnd_lag, options.autopilot_params, options.speedup,
                         options.max_speedup, options.boot_speedup, options.instance, progress)
     return fly(driver, options.plan(), out, asdict(options), progress)
 
@@ -145,6 +188,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='hide the H when descending through HEIGHT m ...')
     p.add_argument('--hide-for', type=float, default=d.hide_for, metavar='S',
                    help='... for S simulated seconds')
+    p.add_argument('--pad-velocity', type=float, nargs=2, metavar=('VN', 'VE'),
+                   help='the pad drives at this velocity (m/s north, east) from the LAND '
+                        'switch')
+    p.add_argument('--pad-path', nargs=3, metavar=('circle', 'RADIUS', 'SPEED'),
+                   help='the pad drives on a circle (RADIUS m, > 0 turning right; SPEED m/s) '
+                        'from the LAND switch, starting on --pad-course')
+    p.add_argument('--pad-course', type=float, default=d.pad_course_deg, metavar='DEG',
+                   help="the circle's direction of travel at the start, degrees from north")
+    p.add_argument('--follow', type=float, default=d.follow_s, metavar='S',
+                   help='the pad drives off S simulated seconds before LAND and the vehicle '
+                        'flies along with it (GUIDED), keeping its offset; 0 (default): the '
+                        'pad drives off at the LAND switch, under a hovering vehicle')
+    p.add_argument('--gimbal', action='store_true',
+                   help='the camera hangs in a gimbal that holds it level, looking straight '
+                        'down (--camera-* give its centre); the node gets its attitude per '
+                        'frame')
+    p.add_argument('--hfov', type=float, default=d.hfov_deg, metavar='DEG',
+                   help="the camera's horizontal field of view (640x480), degrees")
+    p.add_argument('--deck-heave', type=float, nargs=2, metavar=('M', 'PERIOD'),
+                   help='deck heave amplitude (m) and period (s), e.g. 0.5 8')
+    p.add_argument('--deck-roll', type=float, nargs=2, metavar=('DEG', 'PERIOD'),
+                   help='deck roll amplitude (deg) and period (s), e.g. 5 10')
+    p.add_argument('--deck-pitch', type=float, nargs=2, metavar=('DEG', 'PERIOD'),
+                   help='deck pitch amplitude (deg) and period (s), e.g. 3 7')
     p.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                    help='more ArduPilot parameters in effect at boot (repeatable)')
     p.add_argument('--instance', type=int, help='SITL instance -I (default: first free from 3)')
@@ -166,6 +233,7 @@ def options_from_args(args: argparse.Namespace) -> SimOptions:
         speedup = None if args.speedup == 'auto' else float(args.speedup)
     except ValueError:
         raise SimError(f'--speedup wants a number or auto, got {args.speedup!r}') from None
+    circle = _circle(args.pad_path) if args.pad_path else None
     return SimOptions(
         profile=None if args.profile == 'baseline' else args.profile,
         pad_offset=tuple(args.pad_offset), pad_yaw_deg=args.pad_yaw, altitude=args.altitude,
@@ -175,7 +243,27 @@ def options_from_args(args: argparse.Namespace) -> SimOptions:
         rate_hz=args.rate, speedup=speedup, max_speedup=args.max_speedup,
         boot_speedup=args.boot_speedup,
         plnd_lag=args.plnd_lag, hide_at=args.hide_at, hide_for=args.hide_for,
-        timeout_s=args.timeout, instance=args.instance, extra_params=extra)
+        timeout_s=args.timeout, instance=args.instance, extra_params=extra,
+        pad_velocity=_pair(args.pad_velocity), pad_circle=circle,
+        pad_course_deg=args.pad_course, deck_heave=_pair(args.deck_heave),
+        deck_roll=_pair(args.deck_roll), deck_pitch=_pair(args.deck_pitch),
+        follow_s=args.follow, gimbal=args.gimbal, hfov_deg=args.hfov)
+
+
+def _pair(values: list[float] | None) -> tuple[float, float] | None:
+    return None if values is None else (float(values[0]), float(values[1]))
+
+
+def _circle(words: list[str]) -> tuple[float, float]:
+    """``circle RADIUS SPEED`` -> (radius, speed)."""
+    kind, *numbers = words
+    if kind != 'circle':
+        raise SimError(f'--pad-path knows circle RADIUS SPEED, got {" ".join(words)!r}')
+    try:
+        return float(numbers[0]), float(numbers[1])
+    except ValueError:
+        raise SimError(f'--pad-path circle wants two numbers, got {" ".join(numbers)!r}') \
+            from None
 
 
 def cmd_sim(args: argparse.Namespace) -> int:

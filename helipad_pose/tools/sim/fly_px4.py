@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Callable
 
 from .camera import down_extrinsics, wide_camera
+from .deck import pad_motion
 from .flight import FlightPlan, fly, run_command
 from .px4 import Px4, PX4_PROFILES
 from .px4_sitl import find_px4, flight_params, missing_reason, Px4Error
@@ -45,19 +46,25 @@ class FlightOptions:
     instance: int | None = None
     px4_params: dict = field(default_factory=dict)  # more PX4 parameters, name -> value
     timeout_s: float = 600.0          # whole flight, wall seconds
+    pad_velocity: tuple[float, float] | None = None  # the pad drives (N, E) m/s from precland
 
     def plan(self) -> FlightPlan:
         """Return the common flight these options describe."""
-        pad = Pad(self.pad_north, self.pad_east, 0.0, math.radians(self.pad_yaw_deg))
+        pad = pad_motion(Pad(self.pad_north, self.pad_east, 0.0, math.radians(self.pad_yaw_deg)),
+                         self.pad_velocity)
         return FlightPlan(World(pad, Scene(texture=self.texture)),
                           wide_camera(self.width, self.height, self.hfov_deg), down_extrinsics(),
                           self.rate_hz, self.altitude, self.profile,
                           {'max_age_s': self.max_age_s}, timeout_s=self.timeout_s)
 
     def px4(self) -> dict:
-        """Return the PX4 parameters of the flight, name -> value."""
+        """Return the PX4 parameters of the flight, name -> value.
+
+        A moving pad through the landing target estimator: ``LTEST_MODE`` 0 (moving target).
+        """
+        moving = {'LTEST_MODE': 0} if self.pad_velocity and self.profile == 'px4_angles' else {}
         return {**flight_params(self.altitude), 'PLD_FAPPR_ALT': self.final_approach_alt,
-                **self.px4_params}
+                **moving, **self.px4_params}
 
 
 def fly_px4(options: FlightOptions, out: Path, px4: str | os.PathLike | None = None,
@@ -101,6 +108,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='PLD_FAPPR_ALT, m: about where the H stops fitting the frame')
     p.add_argument('--instance', type=int, help='PX4 instance (ports shift by it); default: '
                                                 'the lowest with free ports')
+    p.add_argument('--pad-velocity', type=float, nargs=2, metavar=('VN', 'VE'),
+                   help='the pad drives at this velocity (m/s north, east) from the switch to '
+                        'precision landing (px4_angles: LTEST_MODE 0)')
     p.add_argument('--param', action='append', default=[], type=_px4_param,
                    metavar='NAME=VALUE', help='a PX4 parameter for the flight (repeatable)')
 
@@ -111,7 +121,8 @@ def options_from_args(args: argparse.Namespace) -> FlightOptions:
                          pad_yaw_deg=args.pad_yaw, altitude=args.altitude,
                          profile=args.profile, rate_hz=args.rate,
                          final_approach_alt=args.final_approach_alt, instance=args.instance,
-                         px4_params=dict(args.param))
+                         px4_params=dict(args.param),
+                         pad_velocity=tuple(args.pad_velocity) if args.pad_velocity else None)
 
 
 def cmd_sim_px4(args: argparse.Namespace) -> int:

@@ -56,7 +56,8 @@ class Px4(Autopilot):
                            f'({" or ".join(PX4_PROFILES)})')
         self.px4_dir = px4_dir
         self.angles = profile == 'px4_angles'
-        self.params = {**(params or {}), **(LTEST_PARAMS if self.angles else {})}
+        # The estimator's defaults first: a flight's own (LTEST_MODE 0 for a moving pad) win.
+        self.params = {**(LTEST_PARAMS if self.angles else {}), **(params or {})}
         self.instance = free_instance() if instance is None else instance
         self.acquire_timeout = acquire_timeout
         self.progress = progress

@@ -18,7 +18,8 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from .camera import detection_errors, FrameRecord
-from .world import NED_R_MARKER_NORTH, pad_in_body_frd, VehiclePose, World
+from .deck import describe
+from .world import NED_R_MARKER_NORTH, on_pad, pad_in_body_frd, VehiclePose, World
 
 
 class TrackPoint(NamedTuple):
@@ -63,6 +64,7 @@ class FlightResult:
     extras: dict = field(default_factory=dict)       # the autopilot's own figures
     notes: list = field(default_factory=list)        # ... and their summary lines
     track: list = field(default_factory=list)        # [t, north, east, height]
+    track_on_pad: list = field(default_factory=list)  # a moving pad's: [t, x, y, height]
     phases: list = field(default_factory=list)       # [t, height, detected, hidden]
 
     def to_dict(self) -> dict:
@@ -81,35 +83,60 @@ def land_start(pose: VehiclePose, world: World) -> dict:
 
 
 def add_touchdown(result: FlightResult, track: Sequence[TrackPoint], world: World,
-                  land_t0: float) -> None:
+                  land_t0: float, landed: bool = True) -> None:
     """Add the touchdown, the pad there and then, and the track since 2 s before LAND.
 
-    Touchdown is the last sample (the vehicle at rest); the time to land runs to the first
-    sample within 5 cm of the resting height (the body origin sits a few centimetres above the
-    ground on the landing gear).
+    The touchdown instant is the first sample within 5 cm of the resting height (the body
+    origin sits a few centimetres above the ground on the landing gear); the touchdown point
+    is the vehicle there and then in the pad's frame at that instant (``pad_frame_xy_m``: along
+    the marker's x and y axes, levelled), so a pad that drives on after the contact (SITL's
+    ground does not move with it) is scored where the gear met the deck. ``resting_error_m``
+    is the vehicle at rest against the pad then (the same point, less the slide after the
+    contact, for a pad that does not move). A descent that stalled (``landed`` False) is
+    scored at its last sample, ``touchdown['landed']`` False.
     """
     descent = [s for s in track if s.time_s >= land_t0]
     if not descent:
         raise ValueError('no true position during the descent')
     ground = min(s.height for s in descent)
-    first = next(s for s in descent if s.height <= ground + 0.05)
+    first = next(s for s in descent if s.height <= ground + 0.05) if landed else descent[-1]
     last = descent[-1]
-    pad = world.pad_at(last.time_s)
-    err_n, err_e = last.north - pad.position_ned[0], last.east - pad.position_ned[1]
-    result.touchdown = {'north': round(last.north, 3), 'east': round(last.east, 3),
+    pad = world.pad_at(first.time_s)
+    x, y = on_pad(pad, np.array([first.north, first.east, -first.height]))
+    err_n, err_e = first.north - pad.position_ned[0], first.east - pad.position_ned[1]
+    rest = world.pad_at(last.time_s).position_ned
+    result.touchdown = {'north': round(first.north, 3), 'east': round(first.east, 3),
+                        'time_s': round(first.time_s - land_t0, 3),
                         'error_north_m': round(float(err_n), 3),
                         'error_east_m': round(float(err_e), 3),
-                        'error_m': round(float(math.hypot(err_n, err_e)), 3),
-                        'resting_height_m': round(ground, 3)}
+                        'pad_frame_xy_m': [round(float(x), 3), round(float(y), 3)],
+                        'error_m': round(float(math.hypot(x, y)), 3),
+                        'resting_error_m': round(float(math.hypot(last.north - rest[0],
+                                                                  last.east - rest[1])), 3),
+                        'resting_height_m': round(ground, 3), 'landed': landed,
+                        'height_m': round(first.height, 3)}
     result.time_to_land_s = round(first.time_s - land_t0, 2)
     heading = pad.rotation_ned_marker @ NED_R_MARKER_NORTH.T    # the pad's turn about down
     yaw = math.atan2(heading[1, 0], heading[0, 0])
     result.pad = {'north': round(float(pad.position_ned[0]), 3),
                   'east': round(float(pad.position_ned[1]), 3),
                   'yaw_deg': round(math.degrees(yaw), 2),
-                  'outline_ne': world.outline_ned(last.time_s)[:, :2].round(3).tolist()}
+                  'motion': describe(world.pad),
+                  'moving_since_s': None if world.epoch_s is None
+                  else round(world.epoch_s - land_t0, 3),
+                  'outline_ne': world.outline_ned(first.time_s)[:, :2].round(3).tolist()}
     result.track = [[round(s.time_s - land_t0, 3), round(s.north, 3), round(s.east, 3),
                      round(s.height, 3)] for s in track if s.time_s >= land_t0 - 2]
+    if world.epoch_s is not None and describe(world.pad):
+        # A moving pad: the descent seen from the deck, until the touchdown.
+        outline = world.scene.marker.polygon()
+        result.pad['outline_xy'] = np.vstack([outline, outline[:1]]).round(3).tolist()
+        result.track_on_pad = [
+            [round(s.time_s - land_t0, 3),
+             *(round(v, 3) for v in on_pad(world.pad_at(s.time_s),
+                                           np.array([s.north, s.east, -s.height]))),
+             round(s.height, 3)]
+            for s in track if land_t0 - 2 <= s.time_s <= first.time_s]
 
 
 def add_camera(result: FlightResult, frames: list[FrameRecord], detections: dict[int, Any],
@@ -186,17 +213,29 @@ def _frames_by_usec(frames: list[FrameRecord]) -> dict[int, FrameRecord]:
     return {f.stamp_ns // 1000: f for f in frames}
 
 
+def _since(offset_s: float | None) -> str:
+    """When the pad started moving, from the LAND switch (flight clock seconds)."""
+    return 'from LAND' if not offset_s else f'since {-offset_s:g} s before LAND'
+
+
 def format_result(r: FlightResult) -> str:
     """Summarise a flight in a few human-readable lines."""
     pad = r.pad or {}
+    xy = r.touchdown.get('pad_frame_xy_m', (math.nan, math.nan))
     lines = [f'{r.autopilot or "autopilot"}, profile: '
              f'{r.profile or "baseline (no camera, no bridge)"}; pad at '
              f'({pad.get("north", math.nan):g}, {pad.get("east", math.nan):g}) m N/E, yaw '
-             f'{pad.get("yaw_deg", math.nan):g} deg' + (f'; {r.setup}' if r.setup else ''),
+             f'{pad.get("yaw_deg", math.nan):g} deg at touchdown'
+             + (f', {pad["motion"]} {_since(pad.get("moving_since_s"))}'
+                if pad.get('motion') else '')
+             + (f'; {r.setup}' if r.setup else ''),
              f'LAND from {r.land_start.get("height", math.nan):.1f} m, pad '
              f'{r.land_start.get("horizontal_offset_m", math.nan):.2f} m off the vertical',
-             f'touchdown error {r.touchdown.get("error_m", math.nan):.3f} m '
-             f'(N {r.touchdown.get("error_north_m", math.nan):+.3f}, '
+             ('' if r.touchdown.get('landed', True) else
+              f'NOT LANDED (the descent stalled at {r.touchdown.get("height_m")} m): ')
+             + f'touchdown error {r.touchdown.get("error_m", math.nan):.3f} m in the '
+             f"pad's frame (x {xy[0]:+.3f}, y {xy[1]:+.3f}; "
+             f'N {r.touchdown.get("error_north_m", math.nan):+.3f}, '
              f'E {r.touchdown.get("error_east_m", math.nan):+.3f}); time to land '
              f'{r.time_to_land_s:.1f} s; flight clock / wall {r.speedup_measured:.2f}'
              + (f' (automatic speed-up: {len(r.speedups)} changes within {min(r.speedups):g}..'
@@ -222,11 +261,16 @@ def format_result(r: FlightResult) -> str:
 
 
 def write_report(r: FlightResult, out: Path) -> None:
-    """``report.json``, ``summary.txt``, ``track.png`` and ``altitude.png`` in ``out``."""
-    from .figures import plot_altitude, plot_track
+    """``report.json``, ``summary.txt``, ``track.png``, ``altitude.png`` in ``out``.
+
+    And ``pad_frame.png`` for a pad that moves.
+    """
+    from .figures import plot_altitude, plot_on_pad, plot_track
 
     (out / 'report.json').write_text(json.dumps(r.to_dict(), indent=1, default=float))
     (out / 'summary.txt').write_text(format_result(r))
     if r.track:
         plot_track(r, out / 'track.png')
         plot_altitude(r, out / 'altitude.png')
+    if r.track_on_pad:
+        plot_on_pad(r, out / 'pad_frame.png')

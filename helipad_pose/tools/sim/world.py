@@ -10,14 +10,15 @@ as the node is configured.
 Time: every pose is taken at one instant of the *flight clock*, the clock the autopilot driver
 stamps its true states with (ArduCopter SITL: simulator seconds since boot; PX4 SIH: the wall
 clock). A pad answers where it is at such an instant (:meth:`PadMotion.at`), so a pad that
-moves (a velocity, a path, a deck's heave, roll and pitch) is another :class:`PadMotion`; the
-camera, the flight script and the report already ask for the pad at each frame's and each
-sample's own time.
+moves (a velocity, a path, a deck's heave, roll and pitch: :mod:`.deck`) is another
+:class:`PadMotion`; the camera, the flight script and the report ask for the pad at each
+frame's and each sample's own time.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import Protocol
 
 import numpy as np
@@ -101,16 +102,18 @@ class World:
     """What the camera can see: the pad's motion and the scene drawn around the H.
 
     ``epoch_s`` is the flight-clock instant a moving pad's motion starts from (the flight
-    script sets it at take-off); ``pad_at`` hands the pad the time since then.
+    script sets it at the LAND switch); ``pad_at`` hands the pad the time since then, and
+    time 0 (its start pose) while ``epoch_s`` is None.
     """
 
     pad: PadMotion = field(default_factory=Pad)
     scene: Scene = field(default_factory=Scene)
-    epoch_s: float = 0.0
+    epoch_s: float | None = 0.0
 
     def pad_at(self, time_s: float) -> PadPose:
         """Return the pad's pose at an instant of the flight clock."""
-        return self.pad.at(time_s - self.epoch_s)
+        epoch = self.epoch_s
+        return self.pad.at(0.0 if epoch is None else time_s - epoch)
 
     def outline_ned(self, time_s: float) -> np.ndarray:
         """Return the H's closed outline in world NED at ``time_s``, (13, 3) metres."""
@@ -130,6 +133,38 @@ def camera_view(vehicle: VehiclePose, pad: PadPose | Pad,
     pad_body = body_R_ned @ (pad.position_ned - vehicle.position_ned)
     t = optical_R_body @ (pad_body - extrinsics.translation)
     return R, t
+
+
+#: A level camera looking straight down in world NED, image top to the north: optical x (right)
+#: east, optical y (down the image) south, optical z (forward) down.
+NED_R_OPTICAL_DOWN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+NED_R_OPTICAL_DOWN.setflags(write=False)
+
+
+def gimbal_extrinsics(vehicle: VehiclePose, translation: np.ndarray) -> Extrinsics:
+    """Return a gimbal's mounting at ``vehicle``: the camera level, looking straight down.
+
+    The gimbal cancels the vehicle's roll and pitch and follows its heading (image top toward
+    the nose's direction over the ground); ``translation`` is its centre in body FLU, m.
+    """
+    frd_x = vehicle.rotation_ned_frd[:, 0]
+    heading = math.atan2(frd_x[1], frd_x[0])
+    ned_R_optical = rot_z(heading) @ NED_R_OPTICAL_DOWN
+    body_R_ned = FLU_TO_FRD @ vehicle.rotation_ned_frd.T
+    return Extrinsics(body_R_ned @ ned_R_optical, translation)
+
+
+def on_pad(pad: PadPose | Pad, position_ned: np.ndarray) -> tuple[float, float]:
+    """Return a point's horizontal offset from the pad centre along the pad's own axes, metres.
+
+    ``(x, y)`` along the marker's x and y axes levelled (y: the pad's heading, x: to its right),
+    so the deck's roll and pitch and the height above it do not enter.
+    """
+    legs = pad.rotation_ned_marker[:, 1]
+    heading = math.atan2(legs[1], legs[0])
+    d = np.asarray(position_ned, float)[:2] - pad.position_ned[:2]
+    return (float(-d[0] * math.sin(heading) + d[1] * math.cos(heading)),
+            float(d[0] * math.cos(heading) + d[1] * math.sin(heading)))
 
 
 def pad_in_body_frd(vehicle: VehiclePose, pad: PadPose | Pad) -> np.ndarray:
