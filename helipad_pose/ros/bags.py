@@ -195,3 +195,25 @@ def pose_with_covariance_stamped(hdr: Any, fields: PoseFields,
     return T['geometry_msgs/msg/PoseWithCovarianceStamped'](
         header=hdr, pose=T['geometry_msgs/msg/PoseWithCovariance'](
             pose=pose(fields), covariance=np.asarray(covariance, np.float64).ravel()))
+
+
+def _twist(linear: np.ndarray, angular: np.ndarray) -> Any:
+    T = _types()
+    v = [T['geometry_msgs/msg/Vector3'](x=float(a), y=float(b), z=float(c))
+         for a, b, c in (linear, angular)]
+    return T['geometry_msgs/msg/Twist'](linear=v[0], angular=v[1])
+
+
+def twist_stamped(hdr: Any, linear: np.ndarray, angular: np.ndarray) -> Any:
+    """geometry_msgs/TwistStamped from (3,) linear (m/s) and angular (rad/s) velocities."""
+    return _types()['geometry_msgs/msg/TwistStamped'](header=hdr, twist=_twist(linear, angular))
+
+
+def twist_with_covariance_stamped(hdr: Any, linear: np.ndarray, angular: np.ndarray,
+                                  covariance: np.ndarray) -> Any:
+    """geometry_msgs/TwistWithCovarianceStamped; ``covariance`` (6, 6), [vx vy vz wx wy wz]."""
+    T = _types()
+    return T['geometry_msgs/msg/TwistWithCovarianceStamped'](
+        header=hdr, twist=T['geometry_msgs/msg/TwistWithCovariance'](
+            twist=_twist(linear, angular),
+            covariance=np.asarray(covariance, np.float64).ravel()))

@@ -18,6 +18,7 @@ from typing import Iterator
 
 import numpy as np
 
+from .deck_recording import deck_imaging, deck_twist, deck_view, DURATION_S as DECK_DURATION_S
 from .render import Imaging, look_at_pose, render, Scene
 from ..core.camera import Camera
 from ..core.frames import PoseFields
@@ -28,6 +29,7 @@ from ..ros import bags
 IMAGE_TOPIC = '/camera/image_raw'
 INFO_TOPIC = '/camera/camera_info'
 TRUTH_TOPIC = '/ground_truth/landing_pad'
+TRUTH_TWIST_TOPIC = '/ground_truth/landing_pad_twist'
 OPTICAL_FRAME = 'camera_optical_frame'
 T0_NS = 1_700_000_000 * 1_000_000_000
 
@@ -59,6 +61,8 @@ class Recording:
             roll = 6.0 * math.sin(5 * s)
             off = (0.04 * math.sin(7 * s) * (1 - s), 0.05 * math.cos(5 * s) * (1 - s))
             return look_at_pose(dist, tilt, az, roll, off)
+        if self.name == 'deck':
+            return deck_view(s * DECK_DURATION_S)
         if self.name == 'final':
             # The final metres straight down: 6 m to 1 m above the H, which stops fitting the
             # frame below about 2.5 m; a slow drift and turn, a small attitude wobble.
@@ -82,7 +86,15 @@ class Recording:
         Rp = _rot_y(pan)
         return Rp @ R, Rp @ t
 
+    def twist(self, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Return the true twist of frame ``k`` (camera optical frame: m/s, rad/s), or None."""
+        if self.name != 'deck':
+            return None
+        return deck_twist(k / max(self.frames - 1, 1) * DECK_DURATION_S)
+
     def _imaging(self, k: int, s: float, rng) -> Imaging:
+        if self.name == 'deck':
+            return deck_imaging(k)
         if self.name in ('descent', 'final'):
             return Imaging(blur_sigma=0.7, noise_sigma=0.8, gain=1.0 + 0.05 * math.sin(3 * s))
         motion = 6.0 if k % 17 in (5, 6) else 0.0        # a few motion-blurred frames
@@ -101,12 +113,15 @@ def recordings() -> list[Recording]:
     final_cam = Camera.from_intrinsics(400.0, 400.0, 319.5, 239.5, 640, 480)
     harder_cam = Camera.from_intrinsics(470.0, 468.0, 242.0, 178.0, 480, 360,
                                         D=[-0.24, 0.07, 0.0006, -0.0004, 0.0])
+    deck_cam = Camera.from_intrinsics(320.0, 320.0, 239.5, 179.5, 480, 360)
     return [
         Recording('descent', descent_cam, Scene(texture='smooth'), 15.0, 160, 11),
         Recording('harder', harder_cam,
                   Scene(marker=HMarker.helideck(), texture='grass', letters=True), 20.0, 100,
                   12),
         Recording('final', final_cam, Scene(texture='smooth'), 15.0, 90, 13),
+        Recording('deck', deck_cam, Scene(marker=HMarker.helideck(), texture='smooth'), 10.0,
+                  161, 14),
     ]
 
 
@@ -131,6 +146,9 @@ def _messages(rec: Recording) -> Iterator[tuple[str, int, object]]:
         yield INFO_TOPIC, stamp_ns, info
         yield IMAGE_TOPIC, stamp_ns, img
         yield TRUTH_TOPIC, stamp_ns, bags.pose_stamped(header, PoseFields.from_matrix(R, t))
+        twist = rec.twist(k)
+        if twist is not None:
+            yield TRUTH_TWIST_TOPIC, stamp_ns, bags.twist_stamped(header, *twist)
 
 
 def write_bag(rec: Recording, path: Path, storage: str = 'mcap', version: int = 9) -> Path:
@@ -140,6 +158,8 @@ def write_bag(rec: Recording, path: Path, storage: str = 'mcap', version: int = 
     """
     types = {IMAGE_TOPIC: 'sensor_msgs/msg/Image', INFO_TOPIC: 'sensor_msgs/msg/CameraInfo',
              TRUTH_TOPIC: 'geometry_msgs/msg/PoseStamped'}
+    if rec.twist(0) is not None:
+        types[TRUTH_TWIST_TOPIC] = 'geometry_msgs/msg/TwistStamped'
     with bags.BagWriter(path, storage, version, compress=True) as writer:
         conns = {topic: writer.add(topic, msgtype) for topic, msgtype in types.items()}
         for topic, stamp, msg in _messages(rec):

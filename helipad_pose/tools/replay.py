@@ -27,6 +27,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from .decoding import decode_checked
+from .replay_motion import write_motion_report
 from .replay_outputs import OUTPUT_TOPICS, OutputBag, write_csv, write_report
 from .replay_results import Estimate, FrameResult, Rejection, ReplayResult, Truth
 from ..core.camera import Camera
@@ -34,6 +35,7 @@ from ..core.camera_info import CameraInfoStore
 from ..core.errors import HelipadError, ImageFormatError
 from ..core.frames import matrix_from_quaternion
 from ..core.image import message_to_array
+from ..core.pad_twist import PadTwistEstimator, TwistConfig
 from ..core.params import NODE_PARAMS, unknown_names
 from ..core.pipeline import Pipeline, PipelineConfig
 from ..core.yamlfile import load_yaml_file, YamlFileError
@@ -45,6 +47,7 @@ COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
 IMAGE_TYPES = ('sensor_msgs/msg/Image', COMPRESSED_TYPE)
 INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 TRUTH_TYPE = 'geometry_msgs/msg/PoseStamped'
+TWIST_TYPE = 'geometry_msgs/msg/TwistStamped'
 
 
 class ReplayError(HelipadError):
@@ -111,6 +114,7 @@ class _Topics:
     image: str
     info: str | None
     truth: str | None
+    twist: str | None = None      # the true twist (TwistStamped), where a bag has one
 
 
 def replay_offline(bag: str | Path, out_dir: str | Path, params: dict | None = None,
@@ -126,6 +130,7 @@ def replay_offline(bag: str | Path, out_dir: str | Path, params: dict | None = N
     bag = Path(bag)
     try:
         config = PipelineConfig.from_values(params or {})
+        twist = PadTwistEstimator(TwistConfig.from_values(params or {}))
     except ValueError as err:
         raise ReplayError(f'invalid parameters: {err}') from None
     fallback = Camera.from_yaml(camera_info) if camera_info else None
@@ -133,11 +138,14 @@ def replay_offline(bag: str | Path, out_dir: str | Path, params: dict | None = N
     with bags.open_reader(bag) as reader:
         topics = _pick_topics(reader, bag, image_topic, truth_topic, fallback is not None)
         with _output_bag(out_dir / 'replay_bag', reader, write_bag) as writer:
-            result = _replay(reader, topics, Pipeline(config), fallback, writer, progress)
+            result = _replay(reader, topics, Pipeline(config), twist, fallback, writer,
+                             progress)
     result.out_dir = out_dir
     write_csv(result, out_dir / 'frames.csv')
     if topics.truth is not None:
         write_report(result, out_dir)
+        if topics.twist is not None:
+            write_motion_report(result, config.extrinsics, out_dir)
     return result
 
 
@@ -174,7 +182,8 @@ def _pick_topics(reader: Any, bag: Path, image_topic: str | None, truth_topic: s
     if info is None and not have_fallback:
         raise ReplayError(f'{bag} has no camera_info topic; pass --camera-info CAMERA.yaml')
     # An earlier replay's output is not ground truth (pick() skips OUTPUT_TOPICS).
-    return _Topics(image, info, pick(truth_topic, (TRUTH_TYPE,), 'truth'))
+    return _Topics(image, info, pick(truth_topic, (TRUTH_TYPE,), 'truth'),
+                   pick(None, (TWIST_TYPE,), 'truth twist'))
 
 
 @contextlib.contextmanager
@@ -191,11 +200,16 @@ def _output_bag(path: Path, reader: Any, enabled: bool) -> Iterator['OutputBag |
         out.close()
 
 
-def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, fallback: Camera | None,
-            writer: 'OutputBag | None', progress: bool) -> ReplayResult:
-    """Return every message in time order: copied, and images processed as they come."""
+def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, twist: PadTwistEstimator,
+            fallback: Camera | None, writer: 'OutputBag | None',
+            progress: bool) -> ReplayResult:
+    """Return every message in time order: copied, and images processed as they come.
+
+    Each pose also goes to ``twist``, as the node's go to its ``landing_pad/twist``.
+    """
     result = ReplayResult(image_topic=topics.image, truth_topic=topics.truth)
     truths: dict[int, Truth | Rejection] = {}
+    true_twists: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     # The node's pairing: the camera_info of the image's stamp, else the latest of its size
     # (roi, binning and the rectified switch honoured alike).
     cameras = CameraInfoStore(rectified=pipeline.config.rectified)
@@ -206,13 +220,19 @@ def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, fallback: Camera |
             writer.copy(conn, timestamp, raw)
         if conn.topic == topics.truth:
             _read_truth(reader, conn, raw, truths, result.skipped)
+        elif conn.topic == topics.twist:
+            _read_truth_twist(reader, conn, raw, true_twists, result.skipped)
         elif conn.topic == topics.info:
             _read_camera_info(reader, conn, raw, cameras, result.skipped)
         elif conn.topic == topics.image:
             frame, msg = _process_image(reader, conn, timestamp, raw, pipeline, cameras,
                                         fallback)
-            if frame.estimate is not None and writer is not None:
-                writer.poses(timestamp, msg.header, frame.estimate, pipeline.config)
+            if frame.estimate is not None:
+                e = frame.estimate
+                frame.twist = twist.add(frame.stamp_ns * 1e-9, e.vehicle_position,
+                                        e.vehicle_rotation, e.vehicle_covariance)
+                if writer is not None:
+                    writer.poses(timestamp, msg.header, e, pipeline.config, frame.twist)
             result.frames.append(frame)
             if progress:
                 _progress(len(result.frames), n_images, t_start)
@@ -222,6 +242,7 @@ def _replay(reader: Any, topics: _Topics, pipeline: Pipeline, fallback: Camera |
             frame.truth = truth
         elif truth is not None:
             frame.truth_rejection = truth
+        frame.truth_twist = true_twists.get(frame.stamp_ns)
     return result
 
 
@@ -252,6 +273,20 @@ def _read_truth(reader: Any, conn: Any, raw: bytes, truths: dict, skipped: list)
         truths[stamp] = Truth(position, matrix_from_quaternion([o.x, o.y, o.z, o.w]))
     except HelipadError as err:
         truths[stamp] = Rejection('truth', f'{conn.topic} at {stamp} ns: {err}')
+
+
+def _read_truth_twist(reader: Any, conn: Any, raw: bytes, twists: dict, skipped: list) -> None:
+    try:
+        m = _deserialize(reader, conn, raw)
+    except _Undecodable as err:
+        skipped.append(Rejection('truth', str(err)))
+        return
+    v, w = m.twist.linear, m.twist.angular
+    values = np.array([v.x, v.y, v.z, w.x, w.y, w.z], float)
+    if np.all(np.isfinite(values)):
+        twists[stamp_to_ns(m.header.stamp)] = (values[:3], values[3:])
+    else:
+        skipped.append(Rejection('truth', f'{conn.topic}: a twist that is not finite'))
 
 
 def _read_camera_info(reader: Any, conn: Any, raw: bytes, cameras: CameraInfoStore,

@@ -20,6 +20,7 @@ import numpy as np
 from .replay_results import Estimate, ReplayResult
 from ..core.evaluation import view_tilt_deg
 from ..core.frames import PoseFields, quaternion_from_matrix
+from ..core.pad_twist import PadTwist
 from ..core.pipeline import PipelineConfig
 from ..ros import bags
 from ..ros.stamps import stamp_to_ns
@@ -29,7 +30,9 @@ from ..ros.stamps import stamp_to_ns
 POSE_TOPIC = '/landing_pad/pose'
 POSE_COV_TOPIC = '/landing_pad/pose_with_covariance'
 CAMERA_POSE_TOPIC = '/landing_pad/camera_pose'
-OUTPUT_TOPICS = (POSE_TOPIC, POSE_COV_TOPIC, CAMERA_POSE_TOPIC)
+TWIST_TOPIC = '/landing_pad/twist'
+TWIST_COV_TOPIC = '/landing_pad/twist_with_covariance'
+OUTPUT_TOPICS = (POSE_TOPIC, POSE_COV_TOPIC, CAMERA_POSE_TOPIC, TWIST_TOPIC, TWIST_COV_TOPIC)
 
 
 class OutputBag:
@@ -46,6 +49,8 @@ class OutputBag:
             self.pose = self.bag.add(POSE_TOPIC, T + 'PoseStamped')
             self.cov = self.bag.add(POSE_COV_TOPIC, T + 'PoseWithCovarianceStamped')
             self.cam = self.bag.add(CAMERA_POSE_TOPIC, T + 'PoseStamped')
+            self.twist = self.bag.add(TWIST_TOPIC, T + 'TwistStamped')
+            self.twist_cov = self.bag.add(TWIST_COV_TOPIC, T + 'TwistWithCovarianceStamped')
         except Exception:
             self.bag.close()
             raise
@@ -55,8 +60,9 @@ class OutputBag:
         if out is not None:
             self.bag.write_raw(out, timestamp, raw)
 
-    def poses(self, timestamp: int, header: Any, est: Estimate, config: PipelineConfig) -> None:
-        """Write the node's three pose messages for one frame, stamped like its image."""
+    def poses(self, timestamp: int, header: Any, est: Estimate, config: PipelineConfig,
+              twist: PadTwist | None = None) -> None:
+        """Write the node's pose messages (and twist) for one frame, stamped like its image."""
         stamp = stamp_to_ns(header.stamp)
         vehicle = bags.header(stamp, config.vehicle_frame)
         fields = PoseFields.from_matrix(est.vehicle_rotation, est.vehicle_position)
@@ -66,6 +72,11 @@ class OutputBag:
         self.bag.write(self.cam, timestamp, bags.pose_stamped(
             bags.header(stamp, header.frame_id),
             PoseFields.from_matrix(est.camera_rotation, est.camera_position)))
+        if twist is not None:
+            self.bag.write(self.twist, timestamp,
+                           bags.twist_stamped(vehicle, twist.linear, twist.angular))
+            self.bag.write(self.twist_cov, timestamp, bags.twist_with_covariance_stamped(
+                vehicle, twist.linear, twist.angular, twist.covariance))
 
     def close(self) -> None:
         self.bag.close()

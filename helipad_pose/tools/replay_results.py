@@ -12,6 +12,7 @@ import numpy as np
 
 from ..core.evaluation import (orientation_error_deg, percentile, position_error,
                                relative_position_error)
+from ..core.pad_twist import PadTwist
 from ..core.pipeline import Result
 
 
@@ -67,6 +68,10 @@ class FrameResult:
     rejection: Rejection | None = None
     truth: Truth | None = None
     truth_rejection: Rejection | None = None
+    #: The node's twist from this frame's pose (and those before it), or None.
+    twist: PadTwist | None = None
+    #: The recorded true twist (camera optical frame: m/s, rad/s), where the bag has one.
+    truth_twist: tuple[np.ndarray, np.ndarray] | None = None
     # The errors of (estimate, truth), computed once: the summary, the CSV and the plots all
     # read them (four times each), and a frame's truth is attached after its estimate.
     _errors: tuple = field(default=(None, None, ()), init=False, repr=False, compare=False)
