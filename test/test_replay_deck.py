@@ -71,6 +71,27 @@ def test_pad_twist_on_the_deck_bag(deck):
     assert counts[TWIST_TOPIC] == counts[TWIST_COV_TOPIC] == s['twist_frames']
 
 
+@pytest.mark.slow
+def test_the_deck_bag_accuracy_report(deck):
+    """The replay's report of the deck bag, the figures bags/README.md quotes."""
+    _, out = deck
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['detections'] == s['frames'] == 161
+    assert s['position_error_pct_median'] <= 0.1          # measured 0.040 % of the range
+    assert s['position_error_pct_p95'] <= 0.3             # measured 0.124 %
+    assert abs(s['attitude_error_deg_median_at_lag'] - s['orientation_error_deg_median']) \
+        <= 0.01                                           # no lag: the same error there
+    text = (out / 'summary.txt').read_text()
+    for row in ('position error, median / p95', 'orientation error, median / p95',
+                'twist error, median / p95', 'twist lag', 'attitude lag'):
+        assert row in text, row
+    rows = (out / 'frames.csv').read_text().splitlines()
+    assert len(rows) == 1 + 161
+    for name in ('position_error_vs_range.png', 'orientation_error_vs_tilt.png',
+                 'trajectory.png'):
+        assert (out / name).stat().st_size > 1000, name
+
+
 def _frame(t, R, twist, truth_twist):
     est = Estimate(np.zeros(3), R, np.zeros(3), np.eye(3), np.eye(6), 0.1)
     f = FrameResult(int(round(t * 1e9)), estimate=est, truth=Truth(np.zeros(3), R))
