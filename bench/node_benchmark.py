@@ -57,30 +57,38 @@ SETUPS = {
 RECOMMENDED = 'profile, depth 5'
 
 
-def frame(size: tuple[int, int], encoding: str = 'bgr8'):
-    """Render a view with the H about 200 px tall; return (image message, camera_info)."""
+def frame(size: tuple[int, int], encoding: str = 'bgr8', variants: int = 12):
+    """Render a view with the H about 200 px tall; return (image messages, camera_info).
+
+    ``variants`` messages of the view, each with its own pixel noise: the node refuses a
+    picture it saw among the last 8 frames (a frozen driver's repeat), so a benchmark that
+    sent one picture over and over would measure the refusals.
+    """
     cam = Camera.from_fov(size[0], size[1], 60.0)
     R, t = look_at_pose(3.0 * cam.fx / 200, 25.0, 15.0)
-    img = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3, colour=True),
-                 seed=1).image
     info = CameraInfo()
     info.width, info.height = cam.width, cam.height
     info.k = [float(v) for v in cam.K.ravel()]
     info.distortion_model = 'plumb_bob'
     info.d = [0.0] * 5
-    if encoding == 'jpeg':
-        msg = CompressedImage(format='jpeg')
-        msg.data = cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()
-    else:
-        if encoding == 'mono8':
-            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        msg = Image()
-        msg.height, msg.width = img.shape[:2]
-        msg.encoding = encoding
-        msg.step = img.shape[1] * (1 if img.ndim == 2 else img.shape[2])
-        msg.data = img.tobytes()
-    msg.header.frame_id = 'camera_optical'
-    return msg, info
+    msgs = []
+    for k in range(variants):
+        img = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=3, colour=True),
+                     seed=1 + k).image
+        if encoding == 'jpeg':
+            msg = CompressedImage(format='jpeg')
+            msg.data = cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()
+        else:
+            if encoding == 'mono8':
+                img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+            msg = Image()
+            msg.height, msg.width = img.shape[:2]
+            msg.encoding = encoding
+            msg.step = img.shape[1] * (1 if img.ndim == 2 else img.shape[2])
+            msg.data = img.tobytes()
+        msg.header.frame_id = 'camera_optical'
+        msgs.append(msg)
+    return msgs, info
 
 
 def spin_in_background(ctx, node):
@@ -123,7 +131,7 @@ class _NodeCounter:
 
 def measure(ctx, size, rate_hz: float | None, seconds: float, encoding: str = 'bgr8') -> dict:
     """Publish from a peer node in ``ctx``; the node under test must be on the same graph."""
-    img, info = frame(size, encoding)
+    imgs, info = frame(size, encoding)
     peer = rclpy.create_node('bench_peer', context=ctx)
     if encoding == 'jpeg':
         topic, kind = 'image/compressed', CompressedImage
@@ -138,8 +146,11 @@ def measure(ctx, size, rate_hz: float | None, seconds: float, encoding: str = 'b
     ex, stop, th = spin_in_background(ctx, peer)
     try:
         end = time.monotonic() + 20
+        warm = 0
         while not lat and time.monotonic() < end:          # warm up: discovery, first frame
             info_pub.publish(info)
+            img = imgs[warm % len(imgs)]
+            warm += 1
             _stamp(img)
             img_pub.publish(img)
             time.sleep(0.1)
@@ -151,6 +162,7 @@ def measure(ctx, size, rate_hz: float | None, seconds: float, encoding: str = 'b
         while time.monotonic() - t0 < seconds:
             if sent % 15 == 0:
                 info_pub.publish(info)
+            img = imgs[sent % len(imgs)]
             _stamp(img)
             img_pub.publish(img)
             sent += 1

@@ -45,6 +45,10 @@
     reverify_interval_s: 0.5   # full-frame search at least this often while tracking
     twist.window_s: 0.4        # landing_pad/twist: poses fitted over this much image time
     twist.order: 2             # 2: quadratic (no lag at constant acceleration), 1: straight line
+    stamp_offset_s: 0.0        # added to image stamps (a camera on a clock of its own)
+    max_stamp_lag_s: 0.15      # diagnostics ERROR when images arrive later than this
+    reject_repeated_frames: true  # a re-sent picture (frozen driver) is no measurement
+    pad_lock_timeout_s: 10.0   # keep the locked pad this long out of sight (two H in view)
     qos_depth: 5               # read-only; frames queued before the callback
     subscribe_compressed: false  # read-only
     publish_markers: true      # landing_pad/markers for RViz, while subscribed

@@ -58,6 +58,10 @@ def image_msg(array, encoding, stamp=(100, 250_000_000), pad=0, big_endian=False
     step = rows.shape[1] + pad
     buf = np.zeros((m.height, step), np.uint8)
     buf[:, :rows.shape[1]] = rows
+    # A real sensor's pictures differ (noise); the node refuses a picture it has already seen
+    # as a frozen driver's repeat. The stamp in the corner makes each message a new picture.
+    buf[0, :8] = np.frombuffer((stamp[0] * 1_000_000_000 + stamp[1]).to_bytes(8, 'little'),
+                               np.uint8)
     m.step = step
     m.is_bigendian = int(big_endian)
     m.data = buf.tobytes()
@@ -558,6 +562,8 @@ def test_camera_info_cache_is_bounded_and_messages_short(harness):
     assert max(len(v) for v in values.values()) < 160
 
 
+# Stamps in the past (their own 30 Hz clock), allowed by max_stamp_lag_s: the loss is judged.
+@pytest.mark.parametrize('harness', [[Parameter('max_stamp_lag_s', value=60.0)]], indirect=True)
 def test_frames_lost_before_the_node_are_counted(harness):
     """Count frames lost before the node (issue 10 case 12).
 
@@ -567,9 +573,10 @@ def test_frames_lost_before_the_node_are_counted(harness):
     h = harness
     h.send_info(info_msg())
     sent = [i for i in range(44) if i % 3 != 2]          # every third frame lost upstream
+    start = time.time_ns() - 30 * 10**9                  # 30 s ago, on the node's clock
     for i in sent:
         before = h.node.stats.received
-        stamp = divmod(300 * 10**9 + round(i * 1e9 / 30), 10**9)
+        stamp = divmod(start + round(i * 1e9 / 30), 10**9)
         for _ in range(20):                              # best effort: until it arrives
             h.img_pub.publish(image_msg(FRAME.image, 'bgr8', stamp=stamp))
             if h.spin_until(lambda: h.node.stats.received > before, 0.25):
@@ -618,7 +625,7 @@ def test_camera_info_inserts_race_with_the_worker(harness):
         deadline = time.monotonic() + 3.0
         while time.monotonic() < deadline and not errors:
             try:
-                h.node._process(node_module._Frame(odd, time.monotonic()))
+                h.node._process(node_module._Frame(odd, time.monotonic(), 0))
             except HelipadError:
                 pass
             except Exception as err:  # noqa: BLE001 - what the test looks for

@@ -118,10 +118,14 @@ def test_ros2_run_resolution_starts_a_working_node(workspace, monkeypatch):
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         deadline = time.monotonic() + 60
+        sent = 0
         while not poses and time.monotonic() < deadline:
             assert proc.poll() is None, 'node exited:\n' + log()
             info_pub.publish(info_msg(SMALL_CAMERA))
-            img_pub.publish(image_msg(SMALL_FRAME.image, 'mono8'))
+            # A new stamp each time, hence a new picture (image_msg writes it into a corner):
+            # the node measures no picture twice.
+            sent += 1
+            img_pub.publish(image_msg(SMALL_FRAME.image, 'mono8', stamp=(100 + sent, 0)))
             for _ in range(10):
                 ex.spin_once(timeout_sec=0.05)
         assert poses, 'no pose from the node process in 60 s; its log:\n' + log()

@@ -161,6 +161,19 @@ NODE_PARAMS = MARKER_PARAMS | _table(
     Param('twist.order', 2, 'landing_pad/twist: degree of the fit in time, 2 (no lag at '
           'constant acceleration) or 1 (a straight line: less noise, lags while the velocity '
           'changes)', (1, 2)),
+    Param('stamp_offset_s', 0.0, 'added to every image stamp before it is used, seconds: a '
+          'camera that stamps with a clock of its own (the stamp lag diagnostics measure '
+          'it); the poses carry the corrected stamp', (-60.0, 60.0)),
+    Param('max_stamp_lag_s', 0.15, 'diagnostics ERROR when even the least lag of recent '
+          'images (receipt on the node clock minus the corrected stamp) exceeds this, '
+          'seconds (a camera clock offset, or a late transport)', (0.01, 60.0)),
+    Param('reject_repeated_frames', True, 'a frame with the very pixels of one of the last '
+          '8 (a frozen driver re-sending its last picture under new stamps) is no new '
+          'measurement: it is not processed and no pose is published for it'),
+    Param('pad_lock_timeout_s', 10.0, 'with two or more H in view the node keeps the one it '
+          'locked onto (at acquisition the one nearest the vertical below the camera) and '
+          'ignores the others; it forgets the lock after this long without seeing its pad '
+          '(image time), seconds', (0.0, 3600.0)),
     Param('qos_depth', 5, 'image and camera_info subscription depth (sensor-data QoS); a '
           'few frames, so one late take does not lose a frame (the worker still processes '
           'only the newest)', (1, 100), read_only=True),

@@ -6,6 +6,10 @@ A thin rclpy layer over :class:`helipad_pose.pipeline.Pipeline`. Topic names are
 they remap. Frames arrive in a one-slot mailbox and a worker thread processes the newest one:
 when images come faster than they can be processed, older ones are dropped (and counted)
 rather than queued, so latency never builds up.
+
+Before a frame enters the mailbox, its stamp is corrected by ``stamp_offset_s`` (a camera on a
+clock of its own) and its lag behind the node's clock recorded, and a frame that repeats a
+recent picture (a frozen driver) is refused: it is no new measurement.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from visualization_msgs.msg import MarkerArray
 from .common import declare_parameters, pose_msg, spin_node, updated_values
 from .markers import landing_markers
 from .raw_image import read_image
-from .stamps import stamp_to_ns
+from .stamps import ns_to_stamp, stamp_to_ns
 from .stats import NodeStats
 from .twist_publisher import TwistPublisher
 from ..core.annotate import draw_detection
@@ -41,6 +45,7 @@ from ..core.image import message_to_array, to_gray
 from ..core.pad_twist import TwistConfig
 from ..core.params import NODE_PARAMS
 from ..core.pipeline import Pipeline, PipelineConfig, Result
+from ..core.repeats import RepeatedFrames
 
 
 #: Diagnostics warn when more than this share of the frames expected from the stamps is lost
@@ -48,10 +53,20 @@ from ..core.pipeline import Pipeline, PipelineConfig, Result
 LOSS_WARN_RATIO = 0.2
 
 
+#: A frame stamped this far after its receipt (the node's clock) means the camera's clock is
+#: ahead: the bridge refuses poses stamped so far in the future.
+STAMP_AHEAD_S = 0.05
+#: The stamp lag is judged once this many frames arrived within the diagnostics window.
+MIN_LAG_FRAMES = 5
+#: Node parameters that act on a frame before the pipeline (not part of PipelineConfig).
+INPUT_PARAMS = ('stamp_offset_s', 'max_stamp_lag_s', 'reject_repeated_frames')
+
+
 @dataclass
 class _Frame:
     msg: Any
     received: float   # monotonic time of receipt
+    stamp_ns: int     # the image's stamp, corrected by stamp_offset_s
 
 
 class HelipadPoseNode(Node):
@@ -68,6 +83,8 @@ class HelipadPoseNode(Node):
         self._lock = threading.Lock()
         self._pipeline = Pipeline(config)
         self._publish_markers = bool(values['publish_markers'])
+        self._input = {k: values[k] for k in INPUT_PARAMS}   # replaced whole on a change
+        self._repeats = RepeatedFrames()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         depth = int(values['qos_depth'])
@@ -131,6 +148,7 @@ class HelipadPoseNode(Node):
             self._publish_markers = bool(values['publish_markers'])
         # New extrinsics or a new frame make the window's poses another frame's.
         self.twist.configure(twist_config)
+        self._input = {k: values[k] for k in INPUT_PARAMS}
         self._infos.set_rectified(config.rectified)
         if self._orientations is not None:
             self._orientations.max_offset_s = float(values['camera.gimbal_max_offset_s'])
@@ -167,10 +185,24 @@ class HelipadPoseNode(Node):
         self._on_image(msg)
 
     def _on_image(self, msg: Any) -> None:
-        self.stats.add_input(stamp_to_ns(msg.header.stamp))
+        settings = self._input
+        raw_ns = stamp_to_ns(msg.header.stamp)
+        stamp_ns = raw_ns + int(round(settings['stamp_offset_s'] * 1e9))
+        now_ns = self.get_clock().now().nanoseconds
+        self.stats.add_input(raw_ns, (now_ns - stamp_ns) * 1e-9 if now_ns > 0 else None)
+        if settings['reject_repeated_frames']:
+            shape = (getattr(msg, 'width', 0), getattr(msg, 'height', 0),
+                     getattr(msg, 'encoding', getattr(msg, 'format', '')))
+            first = self._repeats.check(msg.data, raw_ns, shape)
+            if first is not None:
+                self.stats.add_repeat(raw_ns, first)
+                self._reject(f'repeated image: the pixels of the frame stamped '
+                             f'{first * 1e-9:.3f} s again (a frozen camera driver?); not a '
+                             'new measurement')
+                return
         with self._cv:
             dropped = self._mailbox is not None
-            self._mailbox = _Frame(msg, time.monotonic())
+            self._mailbox = _Frame(msg, time.monotonic(), stamp_ns)
             self._cv.notify()
         # Counted outside the mailbox lock, under the stats lock like every other counter
         # (the diagnostics timer reads them all in one snapshot under that lock).
@@ -205,10 +237,11 @@ class HelipadPoseNode(Node):
 
     def _process(self, frame: _Frame) -> None:
         msg = frame.msg
-        stamp_ns = stamp_to_ns(msg.header.stamp)
         image, encoding = message_to_array(msg)
         try:
-            camera = self._infos.lookup(stamp_ns, int(image.shape[1]), int(image.shape[0]))
+            # The driver stamps its camera_info with its own clock, as the image.
+            camera = self._infos.lookup(stamp_to_ns(msg.header.stamp), int(image.shape[1]),
+                                        int(image.shape[0]))
         except ImageFormatError as err:
             self._reject(str(err), 'calibration')
             return
@@ -218,19 +251,21 @@ class HelipadPoseNode(Node):
         if self._orientations is not None:
             try:
                 extrinsics = self._orientations.extrinsics(
-                    stamp_ns, pipeline.config.extrinsics.translation)
+                    frame.stamp_ns, pipeline.config.extrinsics.translation)
             except HelipadError as err:
                 self._reject(str(err), 'calibration')
                 return
-        outcome = pipeline.process(image, camera, stamp_ns * 1e-9, encoding, extrinsics)
+        outcome = pipeline.process(image, camera, frame.stamp_ns * 1e-9, encoding, extrinsics)
         result = outcome.result
         if result is not None:
-            self._publish(msg.header, result, pipeline.config)
-            self.twist.add(msg.header, result, pipeline.config.vehicle_frame)
+            header = type(msg.header)(frame_id=msg.header.frame_id)
+            header.stamp.sec, header.stamp.nanosec = ns_to_stamp(frame.stamp_ns)
+            self._publish(header, result, pipeline.config)
+            self.twist.add(header, result, pipeline.config.vehicle_frame)
         self.stats.add_result(result is not None, (time.monotonic() - frame.received) * 1e3,
                               outcome.rejection, outcome.status())
         if result is not None and self.debug_pub.get_subscription_count() > 0:
-            self._publish_debug(msg.header, image, encoding, result, camera, pipeline.config)
+            self._publish_debug(header, image, encoding, result, camera, pipeline.config)
 
     def _publish(self, header: Any, result: Result, config: PipelineConfig) -> None:
         det = result.detection
@@ -273,34 +308,70 @@ class HelipadPoseNode(Node):
 
     # Diagnostics ----------------------------------------------------------------------------
 
+    def _level(self, s: dict, config: PipelineConfig) -> tuple[bytes, str]:
+        """Return the diagnostics level and message: the first problem, most serious first."""
+        n_sizes, any_valid = self._infos.status()
+        if s['input_hz'] == 0:
+            return DiagnosticStatus.WARN, 'no images received'
+        if not n_sizes:
+            return DiagnosticStatus.ERROR, 'no camera_info received'
+        if not any_valid:
+            return DiagnosticStatus.ERROR, 'camera_info invalid'
+        if s['last_rejection_kind'] == 'calibration' and s['processed_hz'] == 0:
+            return DiagnosticStatus.ERROR, s['last_rejection']
+        stream = self._stream_fault(s)
+        if stream is not None:
+            return stream
+        if s['since_detection_s'] > config.no_detection_warn_s:
+            return DiagnosticStatus.WARN, (f'no detection for {s["since_detection_s"]:.1f} s'
+                                           if np.isfinite(s['since_detection_s'])
+                                           else 'no detection yet')
+        expected, received = s['expected_window'], s['received_window']
+        if expected >= 10 and expected - received > LOSS_WARN_RATIO * expected:
+            return DiagnosticStatus.WARN, (
+                f'{received} of {expected} frames received: {expected - received} lost '
+                'before the node (see the README: transport)')
+        return DiagnosticStatus.OK, 'detecting'
+
+    def _stream_fault(self, s: dict) -> tuple[bytes, str] | None:
+        """Return what is wrong with the stamps or the pictures of the stream, if anything.
+
+        The least lag of the window is the camera's clock offset plus the fastest delivery,
+        so a lag above ``max_stamp_lag_s`` even then is a clock offset (or a transport that
+        is always late); a frame stamped after its receipt says the camera's clock is ahead.
+        """
+        offset = self._input['stamp_offset_s']
+        if s['lag_count'] >= MIN_LAG_FRAMES:
+            least, median = s['lag_min_s'], s['lag_median_s']
+            if least > self._input['max_stamp_lag_s']:
+                return DiagnosticStatus.ERROR, (
+                    f'image stamps {least:.3f} s behind the clock (the least lag of '
+                    f'{s["lag_count"]} frames, median {median:.3f} s; stamp_offset_s '
+                    f'{offset:g}): a camera clock offset? set stamp_offset_s to correct it; '
+                    'the bridge refuses poses older than its max_age_s')
+            if least < -STAMP_AHEAD_S:
+                return DiagnosticStatus.ERROR, (
+                    f'image stamps at least {-least:.3f} s ahead of the clock (frames arrived '
+                    f'before their stamp; median lag {median:.3f} s, stamp_offset_s '
+                    f'{offset:g}): a camera clock offset? set stamp_offset_s to correct it')
+        repeats = s['repeated_window']
+        if repeats:
+            # Most of the frames repeated: the camera is frozen, not hiccuping.
+            level = DiagnosticStatus.ERROR if 2 * repeats >= s['received_window'] \
+                else DiagnosticStatus.WARN
+            return level, (f'{repeats} repeated frames in the last {self.stats.window:g} s: the '
+                           'same picture under new stamps (a frozen camera driver?), not '
+                           'measured')
+        return None
+
     def _publish_diagnostics(self) -> None:
         s = self.stats.snapshot()
         config = self.config
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: landing pad detector'
         status.hardware_id = 'camera'
-        level, message = DiagnosticStatus.OK, 'detecting'
-        n_sizes, any_valid = self._infos.status()
+        status.level, status.message = self._level(s, config)
         expected, received = s['expected_window'], s['received_window']
-        if s['input_hz'] == 0:
-            level, message = DiagnosticStatus.WARN, 'no images received'
-        elif not n_sizes:
-            level, message = DiagnosticStatus.ERROR, 'no camera_info received'
-        elif not any_valid:
-            level, message = DiagnosticStatus.ERROR, 'camera_info invalid'
-        elif s['last_rejection_kind'] == 'calibration' and s['processed_hz'] == 0:
-            level, message = DiagnosticStatus.ERROR, s['last_rejection']
-        elif s['since_detection_s'] > config.no_detection_warn_s:
-            level = DiagnosticStatus.WARN
-            message = (f'no detection for {s["since_detection_s"]:.1f} s'
-                       if np.isfinite(s['since_detection_s']) else 'no detection yet')
-        if level == DiagnosticStatus.OK and expected >= 10 \
-                and expected - received > LOSS_WARN_RATIO * expected:
-            level = DiagnosticStatus.WARN
-            message = (f'{received} of {expected} frames received: '
-                       f'{expected - received} lost before the node (see the README: transport)')
-        status.level = level
-        status.message = message
         status.values = [KeyValue(key=k, value=v) for k, v in (
             ('input rate (Hz)', f'{s["input_hz"]:.2f}'),
             ('processed rate (Hz)', f'{s["processed_hz"]:.2f}'),
@@ -312,6 +383,11 @@ class HelipadPoseNode(Node):
             ('frames lost in the middleware (message_lost)', str(s['lost_in_dds'])),
             ('frames received', str(s['received'])),
             ('frame period from stamps (ms)', f'{s["frame_period_ms"]:.2f}'),
+            ('image stamp lag, least (s)', f'{s["lag_min_s"]:.3f}'),
+            ('image stamp lag, median (s)', f'{s["lag_median_s"]:.3f}'),
+            ('stamp offset applied (s)', f'{self._input["stamp_offset_s"]:g}'),
+            ('repeated frames', str(s['repeated'])),
+            ('last repeated frame', s['last_repeat']),
             ('dropped frames', str(s['dropped'])),
             ('rejected frames', str(s['rejected'])),
             ('last rejection', s['last_rejection']),

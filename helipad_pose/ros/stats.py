@@ -7,6 +7,11 @@ node, so they are inferred from the image stream itself: a camera stamps its fra
 steady rate, so a gap of n frame periods between two consecutive stamps means n - 1 frames
 are missing. The period is ``expected_rate_hz`` when given, else estimated from the stamps.
 
+Two more things the stream itself tells: how late its frames arrive (the *stamp lag*: the
+node's clock at receipt minus the image's stamp, whose least value over the window is the
+camera's clock offset plus the fastest transport), and which frames repeat an earlier picture
+(a frozen driver; :mod:`helipad_pose.core.repeats`).
+
 Threads: the executor thread adds inputs and drops, the worker adds results and rejections,
 the diagnostics timer reads snapshots: every field is read and written under ``self.lock``.
 """
@@ -90,6 +95,10 @@ class NodeStats:
         self.inputs: deque[float] = deque()
         self.processed: deque[tuple[float, bool, float]] = deque()  # (t, detected, latency ms)
         self.gaps: deque[tuple[float, int]] = deque()                # (t, stamp gap ns)
+        self.lags: deque[tuple[float, float]] = deque()              # (t, stamp lag s)
+        self.repeats: deque[float] = deque()                         # t of each repeat
+        self.repeated = 0            # frames that repeated an earlier picture
+        self.last_repeat = ''
         self.stamps = StampGaps(int(1e9 / expected_rate_hz) if expected_rate_hz > 0 else None)
         self.received = 0
         self.lost_settled = 0        # frames missing in gaps that have left the window
@@ -111,9 +120,17 @@ class NodeStats:
             self.processed.popleft()
         while self.gaps and now - self.gaps[0][0] > self.window:
             self.lost_settled += self.stamps.missing(self.gaps.popleft()[1])
+        while self.lags and now - self.lags[0][0] > self.window:
+            self.lags.popleft()
+        while self.repeats and now - self.repeats[0] > self.window:
+            self.repeats.popleft()
 
-    def add_input(self, stamp_ns: int) -> None:
-        """Record one image received, with its header stamp (integer nanoseconds)."""
+    def add_input(self, stamp_ns: int, lag_s: float | None = None) -> None:
+        """Record one image received, with its header stamp (integer nanoseconds).
+
+        ``lag_s``: the node's clock at receipt minus the (corrected) stamp, seconds; None
+        when the clock has not started (``use_sim_time`` before the first ``/clock``).
+        """
         with self.lock:
             now = time.monotonic()
             self.inputs.append(now)
@@ -121,7 +138,17 @@ class NodeStats:
             gap = self.stamps.add(stamp_ns)
             if gap is not None:
                 self.gaps.append((now, gap))
+            if lag_s is not None:
+                self.lags.append((now, float(lag_s)))
             self._trim(now)
+
+    def add_repeat(self, stamp_ns: int, first_ns: int) -> None:
+        """Count one frame whose picture is that of the earlier frame stamped ``first_ns``."""
+        with self.lock:
+            self.repeated += 1
+            self.repeats.append(time.monotonic())
+            self.last_repeat = (f'stamp {stamp_ns * 1e-9:.3f} s repeats the picture of '
+                                f'{first_ns * 1e-9:.3f} s ({(stamp_ns - first_ns) * 1e-9:+.3f} s)')
 
     def add_drop(self) -> None:
         """Count one frame replaced in the mailbox before the worker took it."""
@@ -170,7 +197,13 @@ class NodeStats:
             det = [p[1] for p in self.processed]
             lost_window = sum(self.stamps.missing(g) for _, g in self.gaps)
             period = self.stamps.period_ns()
+            lags = [lag for _, lag in self.lags]
             return {
+                'lag_count': len(lags),
+                'lag_min_s': min(lags) if lags else float('nan'),
+                'lag_median_s': float(np.median(lags)) if lags else float('nan'),
+                'repeated': self.repeated, 'repeated_window': len(self.repeats),
+                'last_repeat': self.last_repeat,
                 'input_hz': len(self.inputs) / span,
                 'processed_hz': len(self.processed) / span,
                 'detection_ratio': (sum(det) / len(det)) if det else 0.0,
