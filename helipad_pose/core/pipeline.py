@@ -50,6 +50,7 @@ class PipelineConfig:
     rectified: bool
     tracking: bool
     reverify_interval_s: float
+    pad_lock_timeout_s: float
 
     @classmethod
     def default(cls) -> 'PipelineConfig':
@@ -95,7 +96,8 @@ class PipelineConfig:
                    no_detection_warn_s=float(v['no_detection_warn_s']),
                    rectified=bool(v['rectified']),
                    tracking=bool(v['tracking']),
-                   reverify_interval_s=float(v['reverify_interval_s']))
+                   reverify_interval_s=float(v['reverify_interval_s']),
+                   pad_lock_timeout_s=float(v['pad_lock_timeout_s']))
 
 
 @dataclass
@@ -124,6 +126,8 @@ class FrameOutcome:
             'window search', ...
         elapsed_ms: processing time of the frame, milliseconds.
         locks_dropped: tracks dropped by re-verification so far (a running count).
+        pads_ignored: detections of other pads than the one locked onto, so far (a running
+            count; two H in view, see :mod:`helipad_pose.core.tracking.lock`).
     """
 
     result: Result | None
@@ -131,6 +135,7 @@ class FrameOutcome:
     mode: str
     elapsed_ms: float
     locks_dropped: int = 0
+    pads_ignored: int = 0
 
     @property
     def partial(self) -> bool:
@@ -143,7 +148,8 @@ class FrameOutcome:
         return {'tracking': self.mode or 'idle',
                 'partial view': ('yes' if det.partial else 'no') if det is not None else '',
                 'lines in view': ' '.join(det.visible_lines) if det is not None else '',
-                'locks dropped': str(self.locks_dropped)}
+                'locks dropped': str(self.locks_dropped),
+                'other pads ignored': str(self.pads_ignored)}
 
 
 class Pipeline:
@@ -161,7 +167,8 @@ class Pipeline:
         self._estimators: dict[tuple, Estimator] = {}
         self._last_rotation: np.ndarray | None = None
         self._last_stamp: float | None = None
-        self._tracker = Tracker(TrackingConfig(reverify_interval_s=config.reverify_interval_s))
+        self._tracker = Tracker(TrackingConfig(reverify_interval_s=config.reverify_interval_s,
+                                               lock_timeout_s=config.pad_lock_timeout_s))
         self._tracked_estimator: Estimator | None = None
 
     def _estimator(self, camera: Camera) -> Estimator:
@@ -217,7 +224,13 @@ class Pipeline:
             det, rejection, mode = tracked.detection, tracked.rejection, tracked.mode
         else:
             found = est.search(image, encoding, ref, exhaustive=False)
-            det, rejection, mode = found.best, found.rejection, 'full search'
+            lock = self._tracker.lock      # several H in view: the same pad as with tracking
+            det = lock.choose(found.detections, stamp)
+            if det is not None:
+                lock.seen(det, stamp)
+            rejection, mode = found.rejection, 'full search'
+            if det is None and found.detections:
+                rejection = 'no H in view is the pad locked onto: ignored'
         elapsed_ms = (time.perf_counter() - t0) * 1e3
         result = None
         if det is not None:
@@ -226,4 +239,5 @@ class Pipeline:
             ext = extrinsics if extrinsics is not None else self.config.extrinsics
             R_v, t_v = ext.pose_to_vehicle(det.rotation, det.position)
             result = Result(det, R_v, t_v, ext.covariance_to_vehicle(det.covariance))
-        return FrameOutcome(result, rejection, mode, elapsed_ms, self._tracker.locks_dropped)
+        return FrameOutcome(result, rejection, mode, elapsed_ms, self._tracker.locks_dropped,
+                            self._tracker.lock.ignored)

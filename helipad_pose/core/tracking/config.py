@@ -28,6 +28,8 @@ class TrackingConfig:
         min_profiles_in_view: a side with fewer profiles inside the image is not in view.
         min_line_extent_px: a line counts as measured when its edge points span this, pixels.
         window_margin: the window searched around the predicted H, as a fraction of its size.
+        lock_timeout_s: with several H in view, the pad locked onto is kept until it has not
+            been seen for this long (image time), seconds (:mod:`.lock`).
     """
 
     reverify_interval_s: float = 0.5
@@ -37,10 +39,11 @@ class TrackingConfig:
     min_profiles_in_view: int = 4
     min_line_extent_px: float = 10.0
     window_margin: float = 0.3
+    lock_timeout_s: float = 10.0
 
     def __post_init__(self) -> None:
         for name in ('reverify_interval_s', 'max_prior_age_s', 'capture_px',
-                     'min_line_extent_px', 'window_margin'):
+                     'min_line_extent_px', 'window_margin', 'lock_timeout_s'):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f'{name} must be finite and >= 0, got {v}')

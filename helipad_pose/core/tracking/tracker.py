@@ -1,6 +1,11 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""The tracker: per stream, which frames are tracked, searched or re-verified, and its state."""
+"""The tracker: per stream, which frames are tracked, searched or re-verified, and its state.
+
+With several H in view, every full search (acquisition, re-verification, recovery) keeps to
+the pad locked onto (:class:`~.lock.PadLock`); frames tracked from the prediction follow
+that pad by construction.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ import numpy as np
 
 from .config import TrackingConfig
 from .frame import track_frame
+from .lock import PadLock
 from .prediction import fits_frame, predict_pose, same_pose, TrackState
 from .window import window_search
 from ..estimator import Detection, Estimator
@@ -48,9 +54,14 @@ class Tracker:
     #: The last detection's edge width and growth (see Detection), for the tracked frames.
     _look: tuple[float, tuple[float, float]] = field(default=(0.0, (0.0, 0.0)), init=False,
                                                      repr=False)
+    #: The pad followed among several in view; it outlives the track (see :mod:`.lock`).
+    lock: PadLock = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.lock = PadLock(self.config.lock_timeout_s)
 
     def reset(self) -> None:
-        """Forget the track (the next frame is searched in full)."""
+        """Forget the track (the next frame is searched in full); the pad lock stays."""
         self._history.clear()
         self._verified_stamp = -np.inf
 
@@ -80,6 +91,7 @@ class Tracker:
         self._history = (self._history + [TrackState(stamp, det.rotation, det.position)])[-2:]
         self._polarity = det.polarity
         self._look = (det.edge_width_px, det.growth_px)
+        self.lock.seen(det, stamp)
         if verified:
             self._verified_stamp = stamp
         return TrackOutcome(det, '', mode)
@@ -151,6 +163,10 @@ class Tracker:
         # narrow-window regions) only when the coarse pass found no H. Searching every
         # retrace of every region as well cost the re-verified frames of a replay 3-5x more.
         found = estimator.search_gray(gray, reference, exhaustive=False)
-        if found.best is None:
+        det = self.lock.choose(found.detections, stamp)
+        if det is None:
+            if found.detections:
+                return TrackOutcome(None, f'{len(found.detections)} H in view, none of them '
+                                    'the pad locked onto: ignored', mode)
             return TrackOutcome(None, found.rejection, mode)
-        return self._accept(found.best, stamp, mode, verified=True)
+        return self._accept(det, stamp, mode, verified=True)

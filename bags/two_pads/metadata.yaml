@@ -1,0 +1,54 @@
+rosbag2_bagfile_information:
+  compression_format: zstd
+  compression_mode: message
+  custom_data: null
+  duration:
+    nanoseconds: 5933333333
+  files:
+  - duration:
+      nanoseconds: 5933333333
+    message_count: 360
+    path: two_pads.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1700000000000000000
+  message_count: 360
+  relative_file_paths:
+  - two_pads.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 1700000000000000000
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 90
+    topic_metadata:
+      name: /camera/image_raw
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/Image
+      type_description_hash: 
+        RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
+  - message_count: 90
+    topic_metadata:
+      name: /camera/camera_info
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/CameraInfo
+      type_description_hash: 
+        RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
+  - message_count: 90
+    topic_metadata:
+      name: /ground_truth/landing_pad
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/PoseStamped
+      type_description_hash: 
+        RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
+  - message_count: 90
+    topic_metadata:
+      name: /ground_truth/second_pad
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/PoseStamped
+      type_description_hash: 
+        RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
+  version: 9

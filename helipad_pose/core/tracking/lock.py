@@ -1,0 +1,132 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Which H to follow when several are in view: the pad lock.
+
+A hospital roof with two pads, a training field: a search of the whole frame finds every H,
+best first, and following the best one would switch pads whenever the other looks better
+(the autopilot would then steer between them mid-descent). The lock keeps one.
+
+Pads are compared by where the camera is in each one's own frame, ``-Rᵀt`` (metres): the
+vehicle's rotation does not change it, its motion changes it slowly, and two pads differ in it
+by their separation.
+
+- **Acquisition**: with no lock, the H nearest the vertical below the camera, i.e. the one
+  whose centre lies closest, horizontally, to the camera's plumb line (x and y of ``-Rᵀt``;
+  pads lie level, so this needs neither the vehicle's attitude nor the extrinsics). The
+  other H's in that frame are remembered as other pads.
+- **While locked**: of the H's in a frame, the one nearest where the locked pad was last
+  seen is that pad, unless it lies nearer an other pad's last place: then no H in the frame is
+  the locked pad. The rest are remembered (or refreshed) as other pads and counted as ignored.
+  A lone H is therefore the locked pad unless another pad was seen: one pad in the world is
+  never refused, whatever its estimate did meanwhile.
+- **Expiry**: the lock, and each other pad, is forgotten after ``timeout_s`` of image time
+  unseen (the next H found is acquired as above), and at once when the stream goes back in
+  time (a bag restarted).
+
+Known limit: once the locked pad has been out of sight, the vehicle must not have moved more
+than half the pads' separation (6 m for two pads 12 m apart) before it is seen again.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..estimator import Detection
+
+
+#: Other pads remembered at most (the oldest are forgotten by their timeout first).
+MAX_OTHERS = 8
+
+
+def camera_in_marker(det: Detection) -> np.ndarray:
+    """Return the camera's position in the detection's marker frame, metres (3,)."""
+    return -det.rotation.T @ det.position
+
+
+def _distance(det: Detection, where: np.ndarray) -> float:
+    """How far a detection's camera position is from ``where``, horizontally, either way round."""
+    c = camera_in_marker(det)[:2]
+    w = where[:2]
+    return float(min(np.linalg.norm(c - w), np.linalg.norm(c + w)))   # the H's half turn
+
+
+class PadLock:
+    """The pad a stream follows among the H's in view (see the module docstring).
+
+    Args:
+        timeout_s: the lock (and an other pad) is forgotten after this long unseen, image s.
+    """
+
+    def __init__(self, timeout_s: float = 10.0) -> None:
+        if not timeout_s >= 0:
+            raise ValueError('timeout_s must be >= 0')
+        self.timeout_s = float(timeout_s)
+        self.ignored = 0                        # detections of other pads left out, running
+        self._where: np.ndarray | None = None   # camera in the locked pad's frame, metres
+        self._stamp = -np.inf
+        self._others: list[tuple[np.ndarray, float]] = []   # (where, last seen) of the others
+
+    @property
+    def locked(self) -> bool:
+        return self._where is not None
+
+    @property
+    def others(self) -> int:
+        """Return how many other pads are remembered."""
+        return len(self._others)
+
+    def forget(self) -> None:
+        """Drop the lock and the other pads: the next H found is acquired afresh."""
+        self._where, self._stamp, self._others = None, -np.inf, []
+
+    def _expire(self, stamp: float) -> None:
+        fresh = lambda seen: 0.0 <= stamp - seen <= self.timeout_s   # noqa: E731
+        if self._where is not None and not fresh(self._stamp):
+            self.forget()
+        self._others = [(w, t) for w, t in self._others if fresh(t)]
+
+    def distance(self, det: Detection) -> float:
+        """Return how far (m, horizontally) a detection is from the locked pad (inf if none)."""
+        return float('inf') if self._where is None else _distance(det, self._where)
+
+    def choose(self, detections: Sequence[Detection], stamp: float) -> Detection | None:
+        """Return the detection of the locked pad (or the one to lock onto), or None.
+
+        The other detections are remembered as other pads and counted in :attr:`ignored`.
+        """
+        self._expire(stamp)
+        if not detections:
+            return None
+        if self._where is None:
+            chosen = min(detections, key=lambda d: float(np.hypot(*camera_in_marker(d)[:2])))
+        else:
+            chosen = min(detections, key=self.distance)
+            if any(_distance(chosen, w) < self.distance(chosen) for w, _ in self._others):
+                chosen = None       # nearer another pad's place: the locked one is not in view
+        refreshed: set[int] = set()
+        for det in detections:
+            if det is not chosen:
+                self._remember_other(det, stamp, refreshed)
+        self.ignored += len(detections) - (chosen is not None)
+        return chosen
+
+    def _remember_other(self, det: Detection, stamp: float, refreshed: set[int]) -> None:
+        """Refresh the nearest other pad's place with ``det`` (once a frame), or add one."""
+        where = camera_in_marker(det)
+        free = [k for k in range(len(self._others)) if k not in refreshed]
+        if free:
+            k = min(free, key=lambda i: _distance(det, self._others[i][0]))
+            if _distance(det, self._others[k][0]) < self.distance(det):
+                self._others[k] = (where, float(stamp))
+                refreshed.add(k)
+                return
+        if len(self._others) < MAX_OTHERS:
+            refreshed.add(len(self._others))
+            self._others.append((where, float(stamp)))
+
+    def seen(self, det: Detection, stamp: float) -> None:
+        """Record that the locked pad (or the one acquired) was seen in the frame at ``stamp``."""
+        self._expire(stamp)
+        self._where, self._stamp = camera_in_marker(det), float(stamp)

@@ -1,0 +1,122 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""Two H's in view: the pad lock keeps to one, in the tracker and over a whole bag."""
+
+from pathlib import Path
+
+from helipad_pose.core.estimator import Estimator
+from helipad_pose.core.frames import rot_z
+from helipad_pose.core.tracking import Tracker
+from helipad_pose.core.tracking.lock import camera_in_marker, PadLock
+from helipad_pose.tools.recordings import recordings
+from helipad_pose.tools.render import Imaging, render, Scene
+from helipad_pose.tools.replay import replay_offline
+from helipad_pose.tools.second_pad import with_second_pad
+import numpy as np
+
+
+BAGS = Path(__file__).resolve().parents[1] / 'bags'
+
+
+class _Seen:
+    """A stand-in detection of a pad seen from a camera at ``where`` in its marker frame."""
+
+    def __init__(self, where, yaw=0.0):
+        self.rotation = rot_z(yaw)
+        self.position = -self.rotation @ np.asarray(where, float)
+
+
+def test_the_camera_position_in_the_marker_frame():
+    det = _Seen([1.0, -2.0, 15.0], yaw=0.7)
+    np.testing.assert_allclose(camera_in_marker(det), [1.0, -2.0, 15.0], atol=1e-12)
+
+
+def test_acquisition_takes_the_pad_nearest_the_vertical_and_keeps_it():
+    lock = PadLock(timeout_s=5.0)
+    a, b = _Seen([2.0, 1.0, 20.0]), _Seen([-9.0, 4.0, 20.0])    # A 2.2 m, B 9.8 m off
+    assert lock.choose([b, a], 0.0) is a and lock.others == 1
+    lock.seen(a, 0.0)
+    # The vehicle drifts 5 m toward B: B is now nearer the vertical, A is kept.
+    a2, b2 = _Seen([-3.0, 1.0, 15.0]), _Seen([-4.0, 4.0, 15.0])
+    assert lock.choose([b2, a2], 1.0) is a2
+    lock.seen(a2, 1.0)
+    # A out of view: B alone is not taken for it (it is nearer where B was).
+    assert lock.choose([_Seen([-4.5, 4.0, 14.0])], 2.0) is None
+    assert lock.ignored == 3
+    # Either way round (the H's half turn) is the same place.
+    assert lock.choose([_Seen([3.0, -1.0, 14.0])], 3.0) is not None
+    # After the timeout unseen, the lock is gone and the next H is acquired afresh.
+    assert lock.choose([b2], 9.0) is b2
+    lock.seen(b2, 9.0)
+    assert lock.distance(b2) == 0.0
+
+
+def test_one_pad_is_never_refused_whatever_its_estimate_did():
+    lock = PadLock()
+    lock.seen(_Seen([0.0, 0.0, 30.0]), 0.0)
+    far = _Seen([25.0, -10.0, 30.0])       # a wrong first estimate, or a jump: the only H
+    assert lock.choose([far], 0.1) is far and lock.ignored == 0
+
+
+def test_a_stream_that_goes_back_in_time_forgets_the_lock():
+    lock = PadLock()
+    a, b = _Seen([1.0, 0.0, 10.0]), _Seen([12.0, 0.0, 10.0])
+    lock.choose([a, b], 5.0)
+    lock.seen(a, 5.0)
+    assert lock.choose([b], 1.0) is b and not lock.others   # acquired afresh
+
+
+def test_the_tracker_keeps_the_pad_it_locked_onto():
+    """Keep to the first of two H's 12 m apart, whichever ranks first in a search.
+
+    Frames and re-verifications stay on the pad nearest the vertical when acquired.
+    """
+    rec = next(r for r in recordings() if r.name == 'two_pads')
+    cam, est, tracker = rec.camera, Estimator(rec.camera), Tracker()
+    best_other, chosen = 0, []
+    for k, R, t, imaging in rec.poses():
+        if k % 3 or k > 57:        # every third frame while both are in view (0.2 s apart)
+            continue
+        img = render(cam, R, t, rec.scene, imaging, seed=k).image
+        R2, t2 = rec.second(R, t)
+        img = with_second_pad(img, cam, R2, t2, rec.scene, imaging, seed=k + 500)
+        found = est.search(img)
+        best_other += len(found.detections) == 2 and \
+            np.linalg.norm(found.best.position - t2) < np.linalg.norm(found.best.position - t)
+        out = tracker.process(est, est.prepare(img), k / 15)
+        assert out.detection is not None, out.rejection
+        chosen.append(np.linalg.norm(out.detection.position - t) / np.linalg.norm(t))
+    assert best_other >= 5                 # ranked first, the other pad would have been taken
+    assert max(chosen) < 0.01
+    assert tracker.lock.ignored >= 5        # re-verified with both in view
+
+
+def test_two_pads_bag_the_track_never_jumps(tmp_path):
+    """Replay bags/two_pads: every pose is the first pad's (the truth), never the second's.
+
+    (Taking the best-ranked H, the track started on the second pad and switched 3 times.)
+    """
+    rec = next(r for r in recordings() if r.name == 'two_pads')
+    result = replay_offline(BAGS / 'two_pads', tmp_path, progress=False, write_bag=False)
+    assert len(result.frames) == rec.frames == 90
+    detected = [r for r in result.frames if r.detected]
+    assert len(detected) >= 0.95 * rec.frames
+    # The second pad is 12 m from the first: a jump would be an error of metres.
+    assert max(r.relative_position_error for r in detected) < 0.02
+    assert result.summary()['position_error_pct_median'] < 0.3
+
+
+def test_a_second_pad_is_painted_where_it_lies():
+    rec = next(r for r in recordings() if r.name == 'two_pads')
+    _, R, t, imaging = next(iter(rec.poses()))
+    one = render(rec.camera, R, t, rec.scene, Imaging(), seed=1).image
+    R2, t2 = rec.second(R, t)
+    two = with_second_pad(one, rec.camera, R2, t2, rec.scene, Imaging(), seed=1)
+    found = Estimator(rec.camera).search(two)
+    assert len(found.detections) == 2
+    errors = sorted(min(np.linalg.norm(d.position - t), np.linalg.norm(d.position - t2))
+                    for d in found.detections)
+    assert errors[-1] < 0.01 * np.linalg.norm(t2)
+    # A pad behind the camera or out of the picture changes nothing.
+    assert with_second_pad(one, rec.camera, R2, -t2, rec.scene) is one
+    assert with_second_pad(one, rec.camera, R2, t2 + [500.0, 0.0, 0.0], Scene()) is one
