@@ -25,6 +25,7 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -191,6 +192,19 @@ def _stamp(msg) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
 
 
+def _defaults_profile() -> Path:
+    """Return a Fast DDS profile file that changes nothing (Jazzy's defaults).
+
+    (One participant profile that is not the default: an empty file is an error.)
+    """
+    path = Path(tempfile.gettempdir()) / 'helipad_pose_fastdds_defaults.xml'
+    if not path.exists():
+        path.write_text('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.'
+                        'eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles><participant '
+                        'profile_name="jazzy_defaults"/></profiles></dds>\n')
+    return path
+
+
 def _domain() -> int:
     return int(os.environ.get('ROS_DOMAIN_ID', '0'))
 
@@ -218,8 +232,10 @@ def cross_process(size, rate, seconds, setup: str, encoding='bgr8') -> dict:
     profile, depth = SETUPS[setup]
     env = {k: v for k, v in os.environ.items() if k not in PROFILE_VARS}
     env.update(PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(_domain()))
-    if profile is not None:
-        env.update({k: str(profile) for k in PROFILE_VARS})
+    # Without a profile of its own the node loads the shipped one: Jazzy's defaults are a
+    # profile that sets nothing.
+    env.update({k: str(profile if profile is not None else _defaults_profile())
+                for k in PROFILE_VARS})
     node = subprocess.Popen(
         [sys.executable, '-m', 'helipad_pose.ros.node', '--ros-args', '-p',
          f'qos_depth:={depth}', '-p', f'subscribe_compressed:={str(encoding == "jpeg").lower()}'],

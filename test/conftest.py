@@ -9,6 +9,13 @@ import os
 # the bridge sets it too, before its own import).
 os.environ.setdefault('MAVLINK20', '1')
 
+from helipad_pose.ros.common import use_shipped_dds_profile  # noqa: E402, I100
+
+# The executables load the shipped Fast DDS profile unless one is set; the tests' own
+# participants (the peers, the flights' simulated camera) too, before any is made (Fast DDS
+# reads the variable once a process).
+use_shipped_dds_profile()
+
 from helipad_pose import Camera, HMarker  # noqa: E402, I100
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene  # noqa: E402
 import numpy as np  # noqa: E402

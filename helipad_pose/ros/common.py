@@ -2,12 +2,16 @@
 # SPDX-License-Identifier: Apache-2.0
 """Helpers shared by the rclpy layers.
 
-Parameters from the table, the Jazzy main, time stamps, pose messages.
+Parameters from the table, the Jazzy main (with the shipped Fast DDS profile unless another is
+set), time stamps, pose messages.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+import os
+from pathlib import Path
+import sys
+from typing import Any, Callable, Mapping, MutableMapping
 
 from geometry_msgs.msg import Pose
 import numpy as np
@@ -81,14 +85,56 @@ def updated_values(table: Mapping[str, Param], current: Mapping[str, Any],
     return values
 
 
+#: Where Fast DDS (2.x, 3) looks for a profile file; either set means the user chose one.
+PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+#: The shipped profile: a 64 MB shared-memory segment, announcements every 100 ms (its comment
+#: says why: frames lost after a restart, a restarted node heard seconds late).
+PROFILE_NAME = 'fastdds_large_images.xml'
+
+
+def shipped_dds_profile() -> Path | None:
+    """Return the package's Fast DDS profile file (installed share, or the source tree)."""
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory('helipad_pose')) / 'config')
+    except Exception:  # noqa: BLE001 - not in an ament index (a pip install): look further
+        pass
+    candidates += [Path(sys.prefix) / 'share' / 'helipad_pose' / 'config',
+                   Path(__file__).resolve().parents[2] / 'config']
+    return next((c / PROFILE_NAME for c in candidates if (c / PROFILE_NAME).is_file()), None)
+
+
+def use_shipped_dds_profile(env: MutableMapping[str, str] = os.environ) -> str | None:
+    """Point Fast DDS at the shipped profile unless a profile or another RMW is chosen.
+
+    A profile variable present in the environment is the user's choice, whatever its value.
+    Must run before the process's first participant (Fast DDS reads the variable once).
+    Returns the file set, or None when nothing was changed.
+    """
+    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    if any(v in env for v in PROFILE_VARIABLES):
+        return None
+    path = shipped_dds_profile()
+    if path is None:
+        return None
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+    return str(path)
+
+
 def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
     """Create a node and spin it until shutdown (the Jazzy ``main`` pattern).
+
+    With Fast DDS and no profile of the user's, the shipped one is loaded first
+    (:func:`use_shipped_dds_profile`).
 
     A node that refuses its parameters while it is built is one FATAL log line and exit
     status 2, never a traceback: the package's own refusals (``HelipadError``, ``ValueError``)
     and rclpy's (``ParameterException``: a value outside its descriptor's range, or of the
     wrong type, e.g. ``-p baud:=fast``).
     """
+    profile = use_shipped_dds_profile()
     rclpy.init(args=args)
     node = None
     try:
@@ -97,6 +143,9 @@ def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = N
         except (HelipadError, ValueError, ParameterException) as err:
             rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
             raise SystemExit(2) from err
+        if profile is not None:
+            node.get_logger().info(f'Fast DDS profile {profile} (the shipped one; set '
+                                   'FASTRTPS_DEFAULT_PROFILES_FILE to use another)')
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

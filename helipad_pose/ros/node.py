@@ -328,9 +328,14 @@ class HelipadPoseNode(Node):
                                            else 'no detection yet')
         expected, received = s['expected_window'], s['received_window']
         if expected >= 10 and expected - received > LOSS_WARN_RATIO * expected:
+            # Samples the middleware saw go missing (sequence gaps) are the transport's: with
+            # Fast DDS most often the camera driver's shared-memory segment (README: transport).
+            where = (f'; {s["lost_in_dds"]} reported lost by the middleware: the camera '
+                     "driver's transport (with Fast DDS: run it with the shipped profile)"
+                     if s['lost_in_dds'] else '')
             return DiagnosticStatus.WARN, (
                 f'{received} of {expected} frames received: {expected - received} lost '
-                'before the node (see the README: transport)')
+                f'before the node{where} (see the README: transport)')
         return DiagnosticStatus.OK, 'detecting'
 
     def _stream_fault(self, s: dict) -> tuple[bytes, str] | None:
