@@ -27,6 +27,20 @@ SMALL_H = HMarker(height=0.04877, width=0.6 * 0.04877, stroke=0.04877 * 0.4 / 3,
                   crossbar=0.04877 * 0.4 / 3)
 
 
+@pytest.fixture(scope='module')
+def private_ros_domain():
+    """Run the module's ROS graph on a domain of its own; return the domain.
+
+    Flights publish /clock and absolute topics: another flight or test on the machine's domain
+    would answer for them. A ROS_DOMAIN_ID set by the caller is kept (it is theirs); without
+    one, 1-101 from the process id (the DDS ports stay below Linux's ephemeral range).
+    """
+    domain = int(os.environ.get('ROS_DOMAIN_ID') or 1 + os.getpid() % 101)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv('ROS_DOMAIN_ID', str(domain))
+        yield domain
+
+
 @pytest.fixture
 def camera():
     """Return a 640×480 pinhole camera, 60° horizontal field of view."""

@@ -53,7 +53,7 @@ _FLIGHTS = {
 
 
 @pytest.fixture(scope='module')
-def flights(sitl, executables, tmp_path_factory):
+def flights(sitl, executables, tmp_path_factory, private_ros_domain):
     """Each flight flown once, on first use, and shared by the tests that read it."""
     done = {}
 

@@ -103,17 +103,57 @@ def stop_process(proc: subprocess.Popen | None, first: int = signal.SIGINT,
 
 
 class Processes:
-    """Named companion processes of one flight, stopped in reverse order of start."""
+    """Named companion processes of one flight, stopped in reverse order of start.
+
+    A process can be killed on purpose (:meth:`kill`, a fault) and started again the same way
+    (:meth:`restart`, its output into a new log beside the first).
+    """
 
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
+        self._launch: dict[str, tuple[list[str], Path, Path | None, dict | None]] = {}
+        self._starts: dict[str, int] = {}
 
     def start(self, name: str, argv: Sequence[str], log_path: Path, cwd: Path | None = None,
               env: Mapping[str, str] | None = None) -> subprocess.Popen:
         """Start ``argv`` as ``name`` (:func:`start_process`); the process."""
         proc = start_process(argv, log_path, cwd=cwd, env=env)
         self.procs.append((name, proc))
+        self._launch.setdefault(name, (list(argv), Path(log_path), cwd,
+                                       None if env is None else dict(env)))
+        self._starts[name] = self._starts.get(name, 0) + 1
         return proc
+
+    def get(self, name: str) -> subprocess.Popen | None:
+        """Return the running process ``name`` (None when there is none)."""
+        return next((proc for n, proc in self.procs if n == name), None)
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        """Kill ``name`` with ``sig`` (SIGKILL: no clean-up, as a crash) and wait for its exit.
+
+        Raises:
+            ProcessError: there is no such process, or it did not exit within 5 s.
+        """
+        proc = self.get(name)
+        if proc is None:
+            raise ProcessError(f'no process {name} to kill')
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            raise ProcessError(f'{name} did not exit on signal {sig}') from None
+        self.procs = [(n, p) for n, p in self.procs if p is not proc]
+
+    def restart(self, name: str) -> subprocess.Popen:
+        """Start ``name`` again as it was first started; its output into ``NAME.K.log``."""
+        if self.get(name) is not None:
+            raise ProcessError(f'{name} is still running')
+        argv, log, cwd, env = self._launch[name]
+        k = self._starts[name] + 1
+        return self.start(name, argv, log.with_name(f'{log.stem}.{k}{log.suffix}'), cwd, env)
 
     def check(self) -> None:
         """Raise ProcessError when one of them has exited (a flight needs them all)."""
@@ -159,8 +199,8 @@ def bridge_command(connection: str, profile: str, extra: Mapping[str, Any] | Non
 
 
 def node_command(extrinsics: Any, image_topic: str, info_topic: str, marker: Any = None,
-                 use_sim_time: bool = False,
-                 orientation_topic: str | None = None) -> list[str]:
+                 use_sim_time: bool = False, orientation_topic: str | None = None,
+                 extra: Mapping[str, Any] | None = None) -> list[str]:
     """Return ``helipad_pose_node`` (the installed executable) as ``ros2 run`` starts it.
 
     Args:
@@ -172,6 +212,7 @@ def node_command(extrinsics: Any, image_topic: str, info_topic: str, marker: Any
         use_sim_time: follow ``/clock`` (a simulator's time) rather than the wall clock.
         orientation_topic: a gimballed camera's attitude (``camera.gimbal``); the mounting's
             rotation is then only the node's default until the first report.
+        extra: more parameters, name -> value.
     """
     from ..core.frames import quaternion_from_matrix
     q = quaternion_from_matrix(extrinsics.rotation)
@@ -187,4 +228,5 @@ def node_command(extrinsics: Any, image_topic: str, info_topic: str, marker: Any
     if orientation_topic is not None:
         params['camera.gimbal'] = 'true'
         remaps['camera_orientation'] = orientation_topic
+    params.update(extra or {})
     return [executable('helipad_pose_node'), *_ros_args(params, remaps)]

@@ -133,6 +133,9 @@ class ArduCopter(Autopilot):
         self.speedups: list[float] = []
         self._next_adapt = 0.0
         self._rested = False
+        self._held = False       # the automatic speed-up no longer follows the load
+        self._on_clock: Callable[[int], None] | None = None
+        self.reboots: list[tuple[float, float]] = []   # (killed, EKF again), flight clock
 
     # Start and links ------------------------------------------------------------------------
 
@@ -163,8 +166,14 @@ class ArduCopter(Autopilot):
 
     def connect(self, on_clock: Callable[[int], None] | None, check: Check) -> None:
         """Connect the ground station on SERIAL0 (SITL waits for it); wait for the EKF's GPS."""
-        gcs = self.gcs = GroundStation(5760 + 10 * self.instance, HOME,
-                                       time.monotonic() + 120.0, on_clock=on_clock)
+        self._on_clock = on_clock
+        self._connect(check)
+
+    def _connect(self, check: Check, before: GroundStation | None = None) -> None:
+        """Open the ground station (continuing the flight clock of ``before``); the EKF."""
+        gcs = self.gcs = GroundStation(
+            5760 + 10 * self.instance, HOME, time.monotonic() + 120.0, on_clock=self._on_clock,
+            epoch_ns=before.sim_time_ns if before is not None else 0, history=before)
         gcs.speedup = self.boot_speedup
         wait_until(gcs.heartbeat.is_set, 'the autopilot heartbeat', 60, check)
         mav = gcs.mavutil.mavlink
@@ -173,9 +182,32 @@ class ArduCopter(Autopilot):
         gcs.message_interval(mav.MAVLINK_MSG_ID_GPS_RAW_INT, 2)
         wait_until(lambda: gcs.latest() is not None, 'SIM_STATE', 30, check,
                    every=lambda: gcs.message_interval(mav.MAVLINK_MSG_ID_SIM_STATE, 50))
-        wait_until(lambda: any('using GPS' in t for t in gcs.texts_since(0))
+        texts = len(gcs.texts)
+        wait_until(lambda: any('using GPS' in t for t in gcs.texts_since(texts))
                    and gcs.gps_fix >= 3, 'the EKF to use GPS', 180, check)
         self.progress('EKF using GPS; arming')
+
+    def reboot(self, procs: Any, check: Check) -> float:
+        """Reboot the autopilot in flight, as a watchdog reset or a brown-out does.
+
+        SITL is killed (SIGKILL) and started again from its scratch folder (its eeprom: the
+        same parameters); the simulated vehicle starts again on the ground at home, with a new
+        boot clock. The ground station reconnects and waits for the EKF; the flight clock
+        continues from the moment of the kill. Returns that moment (flight clock, s).
+        """
+        before = self.gcs
+        killed = before.sim_time_s
+        before.close()          # first: its reader would report the closed socket over and over
+        procs.kill('sitl')
+        procs.restart('sitl')
+        self.progress(f'SITL killed at {killed:.1f} s and started again')
+        self._connect(check, before)
+        self.reboots.append((killed, self.gcs.sim_time_s))
+        return killed
+
+    def hold_speedup(self) -> None:
+        """Keep the speed-up in force from now on, whatever the load does (a starved CPU)."""
+        self._held = True
 
     def truth(self) -> VehiclePose | None:
         return self.gcs.latest() if self.gcs is not None else None
@@ -272,7 +304,7 @@ class ArduCopter(Autopilot):
 
     def while_descending(self, camera: Any | None) -> None:
         """Follow the machine's load with the automatic speed-up, every 2 s of wall time."""
-        if self.camera is None or time.monotonic() < self._next_adapt:
+        if self.camera is None or self._held or time.monotonic() < self._next_adapt:
             return
         self._next_adapt = time.monotonic() + 2.0
         gcs, value = self.gcs, self._auto_speedup()

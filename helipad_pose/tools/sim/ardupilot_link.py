@@ -27,10 +27,15 @@ class GroundStation:
     A reader thread keeps the newest SIM_STATE (as a :class:`VehiclePose` in the take-off NED
     frame, stamped with simulator time), the simulator clock (``time_boot_ms`` of SYSTEM_TIME,
     handed to ``on_clock`` in nanoseconds), heartbeats and STATUSTEXT.
+
+    After an autopilot reboot, a new link continues the flight clock: ``epoch_ns`` is added to
+    the new boot's ``time_boot_ms``, and ``history`` (the link before) hands over its track
+    and texts.
     """
 
     def __init__(self, port: int, home: tuple[float, float, float], deadline: float,
-                 on_clock: Callable[[int], None] | None = None):
+                 on_clock: Callable[[int], None] | None = None, epoch_ns: int = 0,
+                 history: 'GroundStation | None' = None):
         from pymavlink import mavutil
 
         self.mavutil = mavutil
@@ -48,13 +53,15 @@ class GroundStation:
                 time.sleep(0.2)
         self.lock = threading.Lock()
         self.on_clock = on_clock
-        self.sim_time_s = 0.0
-        self.sim_time_ns = 0
+        self.epoch_ns = int(epoch_ns)
+        self.sim_time_s = self.epoch_ns * 1e-9
+        self.sim_time_ns = self.epoch_ns
         self._clock_wall = time.monotonic()
         self.speedup = 1.0      # the speed-up in force, to interpolate the clock
         self.pose: VehiclePose | None = None
-        self.track: list[TrackPoint] = []
-        self.texts: list[tuple[float, float, str]] = []   # (sim time, height, text)
+        self.track: list[TrackPoint] = list(history.track) if history is not None else []
+        # (sim time, height, text)
+        self.texts: list[tuple[float, float, str]] = list(history.texts) if history else []
         self.armed = False
         self.mode = -1
         self.heartbeat = threading.Event()
@@ -82,14 +89,15 @@ class GroundStation:
             if kind == 'SIM_STATE':
                 self._on_sim_state(msg)
             elif kind == 'SYSTEM_TIME':
+                now_ns = self.epoch_ns + msg.time_boot_ms * 1_000_000
                 with self.lock:
-                    if msg.time_boot_ms / 1000.0 <= self.sim_time_s:
+                    if now_ns <= self.sim_time_ns:
                         continue
-                    self.sim_time_s = msg.time_boot_ms / 1000.0
-                    self.sim_time_ns = msg.time_boot_ms * 1_000_000
+                    self.sim_time_s = now_ns * 1e-9
+                    self.sim_time_ns = now_ns
                     self._clock_wall = time.monotonic()
                 if self.on_clock is not None:
-                    self.on_clock(msg.time_boot_ms * 1_000_000)
+                    self.on_clock(now_ns)
             elif kind == 'HEARTBEAT' and msg.get_srcComponent() == 1:
                 with self.lock:
                     self.armed = bool(msg.base_mode

@@ -133,6 +133,17 @@ class Autopilot(ABC):
     def finish(self, result: FlightResult, world: World, land_t0: float) -> None:
         """Add the autopilot's own figures (``extras``, ``notes``) once everything stopped."""
 
+    def hold_speedup(self) -> None:
+        """Keep the simulator's speed from now on (a driver that follows the load stops)."""
+
+    def reboot(self, procs: Any, check: Check) -> float:
+        """Reboot the autopilot in flight; the moment it went down (flight clock, s).
+
+        Raises:
+            SimError: this autopilot's driver cannot.
+        """
+        raise SimError(f'{self.name}: rebooting the autopilot in flight is not supported')
+
     def disconnect(self) -> None:
         """Close the links (also after a failure), before the flight's ROS side closes."""
 

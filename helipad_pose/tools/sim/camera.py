@@ -12,7 +12,9 @@ What a frame shows comes from its **frame source**, a callable ``source(pose) ->
 the source's ``camera`` (intrinsics and size, for CameraInfo). :class:`RenderedView` renders the
 world with the project's renderer; a source that wraps it can change what the node is given
 (repeat the last frame, draw a second pad, blank the picture) without touching the pacing,
-stamping, publishing and bookkeeping here.
+stamping, publishing and bookkeeping here. A source may also drop a frame (return None: the
+driver lost it, nothing is published), stamp it with a clock of its own (``stamp_offset_ns``)
+or change the calibration (``Frame.camera``, published with it).
 """
 
 from __future__ import annotations
@@ -63,6 +65,11 @@ class Frame:
         span_px: the H's size in the picture (NaN when not in view), pixels.
         orientation: a gimballed camera's ``vehicle_R_optical`` for this picture (published
             on :data:`ORIENTATION_TOPIC` with its stamp), None for a body-fixed one.
+        taken_ns: the stamp of the instant the picture was taken, when it is an earlier
+            frame's sent again (a frozen driver); None for a new picture.
+        stamp_offset_ns: added to the true instant in the image's stamp (a driver stamping
+            with a clock of its own; negative: behind), nanoseconds.
+        camera: the calibration the picture was taken with (None: the source's ``camera``).
     """
 
     image: np.ndarray
@@ -70,6 +77,9 @@ class Frame:
     in_view: bool
     span_px: float
     orientation: np.ndarray | None = None
+    taken_ns: int | None = None
+    stamp_offset_ns: int = 0
+    camera: Camera | None = None
 
 
 class FrameSource(Protocol):
@@ -77,8 +87,8 @@ class FrameSource(Protocol):
 
     camera: Camera
 
-    def __call__(self, pose: VehiclePose) -> Frame:
-        """Return the picture taken from ``pose``."""
+    def __call__(self, pose: VehiclePose) -> Frame | None:
+        """Return the picture taken from ``pose`` (None: the frame is lost, none is sent)."""
 
 
 class RenderedView:
@@ -126,13 +136,20 @@ class RenderedView:
 
 @dataclass
 class FrameRecord:
-    """One published frame: the true pose it shows and what it showed."""
+    """One published frame: the true pose at the instant it claims, and what it showed.
+
+    ``output_stamp_ns`` is the stamp the node's pose of this frame carries: the published
+    stamp (the true instant plus the driver's offset) plus the node's own correction.
+    """
 
     pose: VehiclePose
     hidden: bool            # the H was not drawn
     in_view: bool           # every corner of the H inside the image
     span_px: float
     render_ms: float        # wall time to make and publish the frame
+    taken_stamp_ns: int | None = None    # an earlier frame's picture sent again: its instant
+    output_stamp_ns: int | None = None   # None: the true instant's stamp
+    size: tuple[int, int] | None = None  # (width, height) of the picture
 
     @property
     def time_s(self) -> float:
@@ -141,6 +158,21 @@ class FrameRecord:
     @property
     def stamp_ns(self) -> int:
         return self.pose.stamp_ns
+
+    @property
+    def repeated(self) -> bool:
+        """Tell whether the picture is an earlier frame's, sent again."""
+        return self.taken_stamp_ns is not None
+
+    @property
+    def taken_ns(self) -> int:
+        """Return the stamp of the instant the picture was taken, nanoseconds."""
+        return self.pose.stamp_ns if self.taken_stamp_ns is None else self.taken_stamp_ns
+
+    @property
+    def output_ns(self) -> int:
+        """Return the stamp the node's pose of this frame carries, nanoseconds."""
+        return self.pose.stamp_ns if self.output_stamp_ns is None else self.output_stamp_ns
 
     @property
     def height(self) -> float:
@@ -153,7 +185,8 @@ class CameraStats:
 
     frames: list[FrameRecord] = field(default_factory=list)
     skipped: int = 0        # frames that were due but could not be rendered in time
-    detections: dict[int, Any] = field(default_factory=dict)   # image stamp -> PoseStamped
+    lost: int = 0           # frames the source dropped (a driver losing frames)
+    detections: dict[int, Any] = field(default_factory=dict)   # true stamp -> PoseStamped
 
     def render_ms(self, last: int = 10, percentile: float = 50.0) -> float:
         """Return the wall time to make and publish the last frames, ms (100 before any).
@@ -219,6 +252,10 @@ class SimCamera:
         source: what the frames show (a :class:`RenderedView`, or a source wrapping one).
         rate_hz: frames per second of the flight clock.
         pose_topic: the node's output, for counting detections (None: do not count).
+
+    Attributes:
+        node_correction_ns: what the node adds to an image's stamp (its ``stamp_offset_s``),
+            nanoseconds: its poses are matched to frames by the stamp they then carry.
     """
 
     def __init__(self, node: Any, source: FrameSource, rate_hz: float = 15.0,
@@ -236,6 +273,8 @@ class SimCamera:
         self.period_s = 1.0 / rate_hz
         self.frame_id = frame_id
         self.stats = CameraStats()
+        self.node_correction_ns = 0
+        self._by_output: dict[int, int] = {}   # the node's pose stamp -> the true stamp
         self._lock = threading.Lock()
         self._next_due: float | None = None
         self._stop = threading.Event()
@@ -253,7 +292,7 @@ class SimCamera:
     def _on_pose(self, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         with self._lock:
-            self.stats.detections[stamp] = msg
+            self.stats.detections[self._by_output.get(stamp, stamp)] = msg
 
     def due(self, pose: VehiclePose) -> bool:
         """Tell whether a frame is due at the pose's time."""
@@ -273,13 +312,25 @@ class SimCamera:
         self._next_due += self.period_s
         t0 = time.perf_counter()
         frame = self.source(pose)
-        # CameraInfo (and a gimbal's attitude) first: the node pairs an image with both.
+        if frame is None:
+            with self._lock:
+                self.stats.lost += 1
+            return None
+        camera = frame.camera or self.camera
+        stamp = pose.stamp_ns + frame.stamp_offset_ns
+        output = stamp + self.node_correction_ns
+        with self._lock:   # before publishing: the node's answer may come back at once
+            self._by_output[output] = pose.stamp_ns
+        # CameraInfo (and a gimbal's attitude, on the true clock) first: the node pairs an
+        # image with both.
         if frame.orientation is not None:
             self.orientation_pub.publish(orientation_message(frame.orientation, pose.stamp_ns))
-        self.info_pub.publish(camera_info_message(self.camera, self.frame_id, pose.stamp_ns))
-        self.image_pub.publish(image_message(frame.image, self.frame_id, pose.stamp_ns))
+        self.info_pub.publish(camera_info_message(camera, self.frame_id, stamp))
+        self.image_pub.publish(image_message(frame.image, self.frame_id, stamp))
         record = FrameRecord(pose, frame.hidden, frame.in_view, frame.span_px,
-                             (time.perf_counter() - t0) * 1e3)
+                             (time.perf_counter() - t0) * 1e3, frame.taken_ns,
+                             None if output == pose.stamp_ns else output,
+                             (camera.width, camera.height))
         with self._lock:
             self.stats.frames.append(record)
         return record

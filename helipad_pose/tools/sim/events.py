@@ -6,7 +6,8 @@ A :class:`HeightTrigger` fires once, on the first true pose at or below its heig
 descent started (the flight script arms it at the LAND switch). :class:`Occlusion` (the
 ``--hide-at`` option) uses one per camera frame to hide the H for a while; :class:`FlightHooks`
 runs actions on the flight's own loop, with the running flight in hand (its processes, its
-relay, its camera), at a height or at a named event (:data:`EVENTS`).
+relay, its camera), at a height, at a named event (:data:`EVENTS`) or at an instant of the
+flight clock during the descent (an action's follow-up, e.g. a restart a second after a kill).
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ from typing import Any, Callable
 from .world import VehiclePose
 
 
-#: The events of every flight, in order: take-off height reached, the LAND switch, touchdown.
-EVENTS = ('airborne', 'land', 'touchdown')
+#: The events of every flight, in order: take-off height reached, the hover before the
+#: descent (the camera running), the LAND switch, touchdown.
+EVENTS = ('airborne', 'hover', 'land', 'touchdown')
 
 
 class HeightTrigger:
@@ -83,6 +85,7 @@ class FlightHooks:
 
     def __init__(self) -> None:
         self._at_height: list[tuple[HeightTrigger, Action]] = []
+        self._at_time: list[tuple[float, Action]] = []
         self._on: dict[str, list[Action]] = {e: [] for e in EVENTS}
 
     def at_height(self, height: float, action: Action) -> HeightTrigger:
@@ -90,6 +93,13 @@ class FlightHooks:
         trigger = HeightTrigger(height)
         self._at_height.append((trigger, action))
         return trigger
+
+    def at_time(self, time_s: float, action: Action) -> None:
+        """Run ``action`` once at the first pose of the descent at or after ``time_s``.
+
+        (The flight clock, seconds; an action may schedule its own follow-up.)
+        """
+        self._at_time.append((float(time_s), action))
 
     def on(self, event: str, action: Action) -> None:
         """Run ``action`` at ``event`` (one of :data:`EVENTS`)."""
@@ -106,9 +116,13 @@ class FlightHooks:
             action(flight, pose)
 
     def poll(self, flight: Any, pose: VehiclePose | None) -> None:
-        """Run the height actions this pose reaches (the flight loop calls it)."""
+        """Run the height and time actions this pose reaches (the flight loop calls it)."""
         if pose is None:
             return
         for trigger, action in self._at_height:
             if trigger.check(pose):
                 action(flight, pose)
+        due = [item for item in self._at_time if pose.time_s >= item[0]]
+        self._at_time = [item for item in self._at_time if pose.time_s < item[0]]
+        for _, action in due:
+            action(flight, pose)

@@ -12,7 +12,8 @@ camera, node, bridge or relay.
 
 Hooks (:class:`~.events.FlightHooks`) run at the flight's events and at heights on the descent
 with the running :class:`Flight` in hand; the plan's ``frame_source`` may wrap the rendered
-view the camera publishes.
+view the camera publishes; its ``records`` add to the record once the descent is over (what a
+fault did, :mod:`.faults`).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from ..processes import bridge_command, node_command, Processes
 from ...core.camera import Camera
 from ...core.errors import HelipadError
 from ...core.frames import Extrinsics
+from ...ros.common import use_shipped_dds_profile
 
 
 @dataclass
@@ -51,9 +53,12 @@ class FlightPlan:
         altitude: take-off height above the take-off point.
         profile: the bridge's LANDING_TARGET form; None flies the baseline.
         bridge_params: more bridge parameters, name -> value.
+        node_params: more node parameters, name -> value.
         occlusion: the H hidden for a while from a height on the descent.
         hooks: actions at the flight's events and at heights on the descent.
         frame_source: wraps the rendered view into what the camera publishes.
+        records: ``record(flight, result, land_t0)`` each, once everything stopped (the
+            LAND switch at ``land_t0``, flight clock).
         timeout_s: the whole flight, wall seconds.
         follow_s: fly along with a moving pad this long (flight clock) before LAND, the pad
             driving off at its start; 0: the pad drives off at the LAND switch.
@@ -68,9 +73,11 @@ class FlightPlan:
     altitude: float = 20.0
     profile: str | None = None
     bridge_params: dict = field(default_factory=dict)
+    node_params: dict = field(default_factory=dict)
     occlusion: Occlusion | None = None
     hooks: FlightHooks = field(default_factory=FlightHooks)
     frame_source: Callable[[RenderedView], FrameSource] = lambda view: view
+    records: list = field(default_factory=list)
     timeout_s: float = 600.0
     follow_s: float = 0.0
     gimbal: bool = False
@@ -135,6 +142,7 @@ def fly(driver: Autopilot, plan: FlightPlan, out: Path, options: dict,
         if plan.profile is not None:
             flight.camera = _start_camera(flight)
         driver.prepare_descent(flight.camera, check)
+        plan.hooks.fire('hover', flight, driver.truth())
         if plan.follow_s > 0:
             # The pad drives off now and the vehicle flies along with it; LAND comes after.
             plan.world.epoch_s = driver.truth().time_s
@@ -144,6 +152,8 @@ def fly(driver: Autopilot, plan: FlightPlan, out: Path, options: dict,
     finally:
         _stop(flight)
     driver.finish(result, plan.world, land_t0)
+    for record in plan.records:
+        record(flight, result, land_t0)
     write_report(result, out)
     return result
 
@@ -176,11 +186,15 @@ def _start_companions(flight: Flight) -> None:
     flight.procs.start('node', node_command(plan.extrinsics, IMAGE_TOPIC, INFO_TOPIC,
                                             plan.world.scene.marker, use_sim_time=sim_time,
                                             orientation_topic=ORIENTATION_TOPIC
-                                            if plan.gimbal else None),
+                                            if plan.gimbal else None,
+                                            extra=plan.node_params),
                        flight.out / 'node.log', env=env)
     flight.procs.start('bridge', bridge_command(flight.relay.bridge_connection, plan.profile,
                                                 plan.bridge_params, use_sim_time=sim_time),
                        flight.out / 'bridge.log', env=env)
+    # The camera is a publisher of large images: the shipped profile, as the node's (unless
+    # one is set; in a process whose first participant is not this one, it is too late).
+    use_shipped_dds_profile()
     flight.ros = RosSide('helipad_pose_sim_camera', clock=sim_time)
 
 
@@ -189,6 +203,8 @@ def _start_camera(flight: Flight) -> SimCamera:
     view = RenderedView(plan.world, plan.camera, plan.extrinsics, hidden=plan.occlusion,
                         gimbal=plan.gimbal)
     camera = SimCamera(flight.ros.node, plan.frame_source(view), plan.rate_hz)
+    camera.node_correction_ns = int(round(float(plan.node_params.get('stamp_offset_s', 0.0))
+                                          * 1e9))
     camera.start(flight.driver.truth)
     return camera
 

@@ -15,13 +15,14 @@ import math
 import os
 from pathlib import Path
 import sys
-from typing import Callable
+from typing import Any, Callable
 
 from .ardupilot import ArduCopter, ARDUPILOT_PROFILES, find_sitl
 from .autopilot import SimError
 from .camera import wide_camera
 from .deck import moves, pad_motion
 from .events import Occlusion
+from .faults import FaultOptions, FAULTS
 from .flight import FlightPlan, fly, run_command
 from .report import FlightResult
 from .world import Pad, PadMotion, World
@@ -75,6 +76,7 @@ class SimOptions:
     timeout_s: float = 600.0                       # whole flight, wall seconds
     instance: int | None = None                    # SITL -I (None: the first free from 3)
     extra_params: dict[str, float] = field(default_factory=dict)
+    fault: FaultOptions | None = None              # a fault injected in flight (.faults)
 
     def check(self) -> None:
         """Raise SimError for options that cannot make a flight."""
@@ -100,6 +102,13 @@ class SimOptions:
             self.pad_motion
         except ValueError as err:
             raise SimError(f'pad motion: {err}') from None
+        if self.fault is not None:
+            if self.profile is None:
+                raise SimError('a fault needs the camera, node and bridge: not the baseline')
+            try:
+                self.fault.check()
+            except ValueError as err:
+                raise SimError(str(err)) from None
 
     @property
     def extrinsics(self) -> Extrinsics:
@@ -123,14 +132,22 @@ class SimOptions:
         moving = MOVING_TARGET_PARAMS if moves(self.pad_motion) else {}
         return {**moving, **self.extra_params}
 
-    def plan(self) -> FlightPlan:
-        """Return the common flight these options describe."""
+    def plan(self, fault: Any = None) -> FlightPlan:
+        """Return the common flight these options describe (with ``fault`` installed).
+
+        ``fault``: a :class:`~.faults.Fault`, by default the one ``fault`` options describe.
+        """
         occlusion = Occlusion(self.hide_at, self.hide_for) if self.hide_at is not None else None
-        return FlightPlan(World(self.pad_motion), wide_camera(hfov_deg=self.hfov_deg),
+        plan = FlightPlan(World(self.pad_motion), wide_camera(hfov_deg=self.hfov_deg),
                           self.extrinsics, self.rate_hz, self.altitude, self.profile,
                           occlusion=occlusion,
                           timeout_s=self.timeout_s, follow_s=self.follow_s,
                           gimbal=self.gimbal)
+        if fault is None and self.fault is not None:
+            fault = self.fault.make()
+        if fault is not None:
+            fault.install(plan)
+        return plan
 
 
 def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = None,
@@ -142,11 +159,15 @@ def run_flight(options: SimOptions, out: Path, sitl: str | os.PathLike | None = 
         ProcessError: when a process is missing, dies, or does not stop.
     """
     options.check()
+    fault = options.fault.make() if options.fault is not None else None
+    max_speedup = options.max_speedup
+    if fault is not None and fault.max_speedup is not None:
+        max_speedup = min(max_speedup, fault.max_speedup)
     driver = ArduCopter(find_sitl(sitl), options.heading_deg,
                         (options.wind_speed, options.wind_dir_deg, options.wind_turbulence),
                         options.plnd_lag, options.autopilot_params, options.speedup,
-                        options.max_speedup, options.boot_speedup, options.instance, progress)
-    return fly(driver, options.plan(), out, asdict(options), progress)
+                        max_speedup, options.boot_speedup, options.instance, progress)
+    return fly(driver, options.plan(fault), out, asdict(options), progress)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -216,6 +237,54 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='more ArduPilot parameters in effect at boot (repeatable)')
     p.add_argument('--instance', type=int, help='SITL instance -I (default: first free from 3)')
     p.add_argument('--timeout', type=float, default=d.timeout_s, help='wall seconds')
+    add_fault_arguments(p)
+
+
+def add_fault_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the fault options (:mod:`.faults`) of ``helipad-pose sim``."""
+    d = FaultOptions(FAULTS[0])
+    g = p.add_argument_group('faults', 'one fault injected in flight; its record in the report')
+    g.add_argument('--fault', choices=FAULTS, help='the fault (see the README, "Faults")')
+    g.add_argument('--fault-at', type=float, default=d.at, metavar='HEIGHT',
+                   help='height on the descent of kill-*, calibration-switch (m)')
+    g.add_argument('--restart-after', type=float, default=d.restart_after_s, metavar='S',
+                   help='kill-*: start the process again S simulated seconds later')
+    g.add_argument('--loss', type=float, default=d.loss, help='lossy-link: share lost')
+    g.add_argument('--link-delay', type=float, nargs=2, default=d.delay_s,
+                   metavar=('LOW', 'HIGH'), help='lossy-link: each datagram held LOW-HIGH s')
+    g.add_argument('--drop-ratio', type=float, default=d.drop_ratio,
+                   help='camera-freeze: share of the frames the driver loses')
+    g.add_argument('--freeze-at', nargs='+', default=list(d.freeze_at), metavar='HEIGHT',
+                   help="camera-freeze: heights (m, or 'land') where the camera freezes")
+    g.add_argument('--freeze-for', type=float, default=d.freeze_for_s, metavar='S',
+                   help='camera-freeze: each freeze lasts S simulated seconds')
+    g.add_argument('--clock-offset', type=float, default=d.clock_offset_s, metavar='S',
+                   help='clock-offset: camera stamps S off the true instant (< 0: behind)')
+    g.add_argument('--stamp-offset', type=float, default=d.stamp_offset_s, metavar='S',
+                   help="clock-offset: the node's stamp_offset_s correction")
+    g.add_argument('--second-pad', type=float, nargs=3, default=d.second_pad,
+                   metavar=('NORTH', 'EAST', 'YAW'), help='second-pad: where, m and degrees')
+    g.add_argument('--busy-loops', type=int, default=d.busy_loops,
+                   help='starved-cpu: busy processes beside node and bridge')
+    g.add_argument('--fault-seed', type=int, default=d.seed, help='of the random faults')
+
+
+def fault_from_args(args: argparse.Namespace) -> FaultOptions | None:
+    """Build the fault's options from parsed arguments (None without ``--fault``)."""
+    if args.fault is None:
+        return None
+    freeze = []
+    for h in args.freeze_at:
+        try:
+            freeze.append(h if h == 'land' else float(h))
+        except ValueError:
+            raise SimError(f"--freeze-at wants heights or 'land', got {h!r}") from None
+    return FaultOptions(args.fault, at=args.fault_at, restart_after_s=args.restart_after,
+                        loss=args.loss, delay_s=tuple(args.link_delay),
+                        drop_ratio=args.drop_ratio, freeze_at=tuple(freeze),
+                        freeze_for_s=args.freeze_for, clock_offset_s=args.clock_offset,
+                        stamp_offset_s=args.stamp_offset, second_pad=tuple(args.second_pad),
+                        busy_loops=args.busy_loops, seed=args.fault_seed)
 
 
 def options_from_args(args: argparse.Namespace) -> SimOptions:
@@ -247,7 +316,8 @@ def options_from_args(args: argparse.Namespace) -> SimOptions:
         pad_velocity=_pair(args.pad_velocity), pad_circle=circle,
         pad_course_deg=args.pad_course, deck_heave=_pair(args.deck_heave),
         deck_roll=_pair(args.deck_roll), deck_pitch=_pair(args.deck_pitch),
-        follow_s=args.follow, gimbal=args.gimbal, hfov_deg=args.hfov)
+        follow_s=args.follow, gimbal=args.gimbal, hfov_deg=args.hfov,
+        fault=fault_from_args(args))
 
 
 def _pair(values: list[float] | None) -> tuple[float, float] | None:

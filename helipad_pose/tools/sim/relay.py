@@ -4,12 +4,15 @@
 
 The autopilot's companion port and the bridge never talk directly: every datagram passes
 :class:`LandingTargetTap`, which records each LANDING_TARGET with its arrival time on the flight
-clock (the whole camera-to-autopilot delay is measured there) and asks :attr:`passes` whether
-to forward it (everything, by default; a lossy or stalled link is a ``passes`` of its own).
+clock (the whole camera-to-autopilot delay is measured there), asks :attr:`passes` whether to
+forward it and :attr:`delay` how late (everything at once, by default; a lossy, late or
+stalled link is a ``passes`` and a ``delay`` of its own).
 """
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import select
 import socket
 import threading
@@ -37,6 +40,10 @@ class LandingTargetTap:
     Attributes:
         passes: ``passes(direction, datagram) -> bool`` (:data:`TO_BRIDGE` or
             :data:`TO_AUTOPILOT`): False drops the datagram. Called on the relay's thread.
+        delay: ``delay(direction, datagram) -> seconds`` of the flight clock a passed datagram
+            is held before it is forwarded (datagrams held for different times overtake each
+            other, as on a real link). A LANDING_TARGET is timed when it is forwarded.
+        dropped_targets: the LANDING_TARGETs ``passes`` dropped, (time ns, message).
     """
 
     def __init__(self, autopilot_port: int = 0) -> None:
@@ -53,8 +60,12 @@ class LandingTargetTap:
         self._parser = mavlink2.MAVLink(None)
         self._parser.robust_parsing = True
         self.targets: list[tuple[int, Any]] = []   # (arrival ns on clock, LANDING_TARGET)
+        self.dropped_targets: list[tuple[int, Any]] = []
         self.clock: Callable[[], int] = time.time_ns
         self.passes: Callable[[str, bytes], bool] = lambda direction, data: True
+        self.delay: Callable[[str, bytes], float] = lambda direction, data: 0.0
+        self._held: list[tuple[int, int, str, bytes]] = []   # (due ns, order, direction, data)
+        self._order = itertools.count()
         self._sitl_addr = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='landing_target_tap', daemon=True)
@@ -67,7 +78,9 @@ class LandingTargetTap:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            ready, _, _ = select.select([self.sitl_sock, self.bridge_sock], [], [], 0.1)
+            # Held datagrams are due on the flight clock: poll often while any are held.
+            wait = 0.001 if self._held else 0.1
+            ready, _, _ = select.select([self.sitl_sock, self.bridge_sock], [], [], wait)
             for sock in ready:
                 try:
                     data, addr = sock.recvfrom(65535)
@@ -75,31 +88,47 @@ class LandingTargetTap:
                     continue
                 if sock is self.sitl_sock:
                     self._sitl_addr = addr
-                    self._from_autopilot(data)
+                    self._receive(TO_BRIDGE, data)
                 else:
-                    self._from_bridge(data)
+                    self._receive(TO_AUTOPILOT, data)
+            now = self.clock()
+            while self._held and self._held[0][0] <= now:
+                _, _, direction, data = heapq.heappop(self._held)
+                self._forward(direction, data, now)
 
-    def _from_autopilot(self, data: bytes) -> None:
-        if not self.passes(TO_BRIDGE, data):
-            return
-        try:
-            self.bridge_sock.sendto(data, ('127.0.0.1', self.bridge_port))
-        except OSError:
-            pass  # the bridge is not listening yet
-
-    def _from_bridge(self, data: bytes) -> None:
+    def _receive(self, direction: str, data: bytes) -> None:
         now = self.clock()
-        if not self.passes(TO_AUTOPILOT, data):
-            return   # dropped: it never reaches the autopilot, so it is not timed either
+        if not self.passes(direction, data):
+            if direction == TO_AUTOPILOT:   # never reaches the autopilot: not timed either
+                self.dropped_targets += [(now, m) for m in self._targets_in(data)]
+            return
+        delay_s = float(self.delay(direction, data))
+        if delay_s > 0:
+            heapq.heappush(self._held, (now + int(delay_s * 1e9), next(self._order),
+                                        direction, data))
+        else:
+            self._forward(direction, data, now)
+
+    def _targets_in(self, data: bytes) -> list[Any]:
         try:
             msgs = self._parser.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - a bad datagram is passed on unparsed
             msgs = []
-        for m in msgs:
-            if m.get_type() == 'LANDING_TARGET':
-                self.targets.append((now, m))
+        return [m for m in msgs if m.get_type() == 'LANDING_TARGET']
+
+    def _forward(self, direction: str, data: bytes, now: int) -> None:
+        if direction == TO_BRIDGE:
+            try:
+                self.bridge_sock.sendto(data, ('127.0.0.1', self.bridge_port))
+            except OSError:
+                pass  # the bridge is not listening yet
+            return
+        self.targets += [(now, m) for m in self._targets_in(data)]
         if self._sitl_addr is not None:
-            self.sitl_sock.sendto(data, self._sitl_addr)
+            try:
+                self.sitl_sock.sendto(data, self._sitl_addr)
+            except OSError:
+                pass  # the autopilot restarted: its next datagram gives its new address
 
     def close(self) -> None:
         self._stop.set()

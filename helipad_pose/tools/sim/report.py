@@ -54,6 +54,7 @@ class FlightResult:
     node_error_m: dict = field(default_factory=dict)  # median |node pose - truth| per band
     targets_sent: int = 0
     latency_ms: dict = field(default_factory=dict)   # camera (true pose) -> autopilot socket
+    fault: dict = field(default_factory=dict)        # the injected fault and what it did
     speedup_measured: float = math.nan               # flight clock / wall time during LAND
     speedups: list = field(default_factory=list)     # automatic changes during LAND
     statustexts: list = field(default_factory=list)  # [time since LAND, height, text]
@@ -176,19 +177,24 @@ def add_camera(result: FlightResult, frames: list[FrameRecord], detections: dict
 
 def _add_targets(result: FlightResult, frames: list[FrameRecord],
                  targets: list[tuple[int, Any]]) -> None:
-    # Camera-to-autopilot delay: from the instant the rendered pose was true (the image stamp)
-    # to the LANDING_TARGET's arrival at the autopilot's socket, on the flight clock.
+    # Camera-to-autopilot delay: from the instant the image's stamp claims to the
+    # LANDING_TARGET's arrival at the autopilot's socket, on the flight clock; and the true
+    # age, from the instant the picture was taken (they differ when the camera's clock is off
+    # or the picture is a repeat).
     result.targets_sent = len(targets)
     by_usec = _frames_by_usec(frames)
     sent = [by_usec[m.time_usec] for _, m in targets if m.time_usec in by_usec]
     if sent:
         result.last_target_height = round(sent[-1].height, 2)
     delays = np.array([(arrival - m.time_usec * 1000) / 1e6 for arrival, m in targets])
+    true_ages = np.array([(arrival - by_usec[m.time_usec].taken_ns) / 1e6
+                          for arrival, m in targets if m.time_usec in by_usec])
     if delays.size:
         result.latency_ms = {
             'median': round(float(np.median(delays)), 1),
             'p90': round(float(np.percentile(delays, 90)), 1),
             'max': round(float(delays.max()), 1),
+            'true_age_max': round(float(true_ages.max()), 1) if true_ages.size else None,
             'render_wall_median': round(float(np.median([f.render_ms for f in frames])), 1)}
 
 
@@ -209,8 +215,11 @@ def _add_hidden(result: FlightResult, frames: list[FrameRecord], detected: set[i
 
 
 def _frames_by_usec(frames: list[FrameRecord]) -> dict[int, FrameRecord]:
-    """Index frames by their stamp in whole microseconds, as LANDING_TARGET's time_usec."""
-    return {f.stamp_ns // 1000: f for f in frames}
+    """Index frames by their pose's stamp in whole microseconds, as LANDING_TARGET's time_usec.
+
+    (The stamp the node's pose carries: the true instant unless the camera's clock is off.)
+    """
+    return {f.output_ns // 1000: f for f in frames}
 
 
 def _since(offset_s: float | None) -> str:
