@@ -69,3 +69,4 @@
     signing.link_id: 0
     timesync: true
     request_vehicle_state_hz: 50.0   # px4_local_ned only
+    request_link_stream_hz: 5.0      # SYSTEM_TIME: a restarted bridge finds the autopilot fast

@@ -244,13 +244,14 @@ def test_px4_local_ned_composes_the_vehicle_state(clock_rate):
     try:
         rig.linked(state=STATE)
 
-        # The bridge asked for the two streams it needs (on hearing the autopilot: the
-        # requests may still be on their way when the link is up).
+        # The bridge asked for the two streams it needs, and SYSTEM_TIME for the link's health
+        # (on hearing the autopilot: the requests may still be on their way when the link is
+        # up).
         def requests():
             return sorted(int(c.param1) for c in rig.ap.of_type('COMMAND_LONG')
                           if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL)
-        assert rig.spin(10.0, until=lambda: len(requests()) >= 2, state=STATE)
-        assert requests() == [31, 32]
+        assert rig.spin(10.0, until=lambda: len(requests()) >= 3, state=STATE)
+        assert requests() == [2, 31, 32]
 
         # Enough history for the rate to be fitted: a condition, bounded (a loaded machine
         # delays samples, and the fit needs a few least-delayed ones).
@@ -712,7 +713,8 @@ def test_sending_but_no_heartbeat_is_an_error():
             return any(d.status[0].level == DiagnosticStatus.ERROR for d in diags)
         assert rig.spin(8.0, until=error_seen)
         st = next(d.status[0] for d in diags if d.status[0].level == DiagnosticStatus.ERROR)
-        assert st.message.startswith('sending but no heartbeat'), st.message
+        assert st.message.startswith('sending but nothing heard from the autopilot'), \
+            st.message
         assert 'udpin:' in st.message
         assert rig.bridge.link.conn is not None     # the link is open: it is sending
     finally:
@@ -725,7 +727,7 @@ def test_sending_but_no_heartbeat_is_an_error():
         assert rig.spin(8.0, until=lambda: any(
             d.status[0].level == DiagnosticStatus.ERROR for d in diags))
         st = next(d.status[0] for d in diags if d.status[0].level == DiagnosticStatus.ERROR)
-        assert st.message.startswith('listening, no autopilot heartbeat'), st.message
+        assert st.message.startswith('listening, nothing heard from an autopilot'), st.message
     finally:
         rig.close()
 

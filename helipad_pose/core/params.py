@@ -210,6 +210,10 @@ BRIDGE_PARAMS = MARKER_PARAMS | _table(
           'the one time_usec is on (/clock under use_sim_time); PX4 maps time_usec with them'),
     Param('request_vehicle_state_hz', 50.0, 'px4_local_ned: request LOCAL_POSITION_NED and '
           'ATTITUDE_QUATERNION at this rate', (1.0, 200.0)),
+    Param('request_link_stream_hz', 5.0, 'request SYSTEM_TIME from the autopilot at this '
+          'rate (0: none): a restarted bridge then finds it within 1/rate instead of its next '
+          'heartbeat, and its sequence numbers and boot time show loss and reboots',
+          (0.0, 50.0)),
 )
 
 

@@ -39,6 +39,7 @@ from rclpy.node import Node  # noqa: E402
 
 from .bridge_link import BridgeLink, Link, load_signing_key  # noqa: E402
 from .common import declare_parameters, spin_node, updated_values  # noqa: E402
+from .link_health import LinkHealth  # noqa: E402
 from .mavlink_link import PeerUdpServer  # noqa: E402
 from .stamps import stamp_to_ns  # noqa: E402
 from ..core.autopilot import landing_target_fields, VehicleState  # noqa: E402
@@ -48,6 +49,9 @@ from ..core.params import BRIDGE_PARAMS, checked_values, marker_from_values  # n
 #: A pose stamped further than this in the future (image stamp minus our clock, seconds) is
 #: refused: it is a clock fault, and sending it would make every fresh pose after it look old.
 FUTURE_TOLERANCE_S = 0.05
+#: Diagnostics call the link lossy when it lost more than this share of the autopilot's
+#: messages over the last 10 s.
+LOSSY_RATIO = 0.05
 COUNTS = ('sent', 'stale', 'future', 'rate_limited', 'no_vehicle_state', 'rejected',
           'bad_inbound', 'bad_vehicle_state', 'other_autopilots', 'link_errors')
 
@@ -68,7 +72,11 @@ class MavlinkBridge(BridgeLink, Node):
         # reads whole references, each once per use.
         self.autopilot: tuple[int, int] | None = None   # (system, component) locked onto
         self.last_heartbeat: float | None = None        # monotonic, of the locked autopilot
-        self._requested_streams = False   # the autopilot was asked for the vehicle state
+        self._requested_streams = False   # the autopilot was asked for its streams
+        self._streams_at = 0.0            # ... then (monotonic), and SYSTEM_TIME last heard
+        self._stream_heard = 0.0
+        # Written by the link thread (records); the executor reads counters and the loss.
+        self.health = LinkHealth()
         # The executor never writes the link thread's state: the parameter callback posts a
         # request here (under the lock) and the link thread applies it before it opens the
         # link or handles the next message (_apply_requests), so no half-done reset can be
@@ -87,6 +95,7 @@ class MavlinkBridge(BridgeLink, Node):
         self._last_sent_ns: int | None = None
         self._latencies: deque[float] = deque(maxlen=200)
         self._sent_times: deque[float] = deque(maxlen=400)
+        self._stale_ages: deque[tuple[float, float]] = deque(maxlen=400)   # (wall, age s)
 
         self.create_subscription(PoseStamped, 'landing_pad/pose', self._on_pose, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -131,7 +140,8 @@ class MavlinkBridge(BridgeLink, Node):
         relink = any(values[k] != old[k] for k in (
             'connection', 'baud', 'source_system', 'source_component', 'signing.key',
             'signing.key_file', 'signing.link_id', 'target_system'))
-        if any(values[k] != old[k] for k in ('profile', 'request_vehicle_state_hz')):
+        streams = ('profile', 'request_vehicle_state_hz', 'request_link_stream_hz')
+        if any(values[k] != old[k] for k in streams):
             self._post('streams')
         if values['target_system'] != old['target_system']:
             self._post('relock')
@@ -159,6 +169,7 @@ class MavlinkBridge(BridgeLink, Node):
         age_s = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
         if age_s > v['max_age_s']:
             self._drop('stale', f'pose {age_s * 1e3:.0f} ms old (max_age_s {v["max_age_s"]})')
+            self._stale_ages.append((time.monotonic(), age_s))
             return
         if age_s < -FUTURE_TOLERANCE_S:
             # Refused, and not remembered: one bad stamp must not block the fresh poses.
@@ -211,23 +222,51 @@ class MavlinkBridge(BridgeLink, Node):
 
     def _link_status(self, now: float, autopilot: tuple[int, int] | None,
                      last_heartbeat: float | None) -> tuple[bytes, str]:
-        """Return the link's level and message, from down to healthy."""
+        """Return the link's level and message, from down to healthy.
+
+        A heartbeat that does not come while the autopilot's other messages do is a lossy
+        link, not a silent one; silence after loss is named as such, and only a link that
+        lost nothing and went silent on udpout: hints at PX4's lock onto one address.
+        """
         conn = self.link.conn
         if conn is None:
             return DiagnosticStatus.ERROR, f'link down: {self.link.last_error}'
+        loss = self.health.loss_ratio(now)
+        lossy = f'{loss:.0%} of its messages lost on the link (last 10 s)'
+        timeout = self._values['heartbeat_timeout_s']
         if self.link_up() and autopilot is not None:
+            if loss > LOSSY_RATIO:
+                return DiagnosticStatus.WARN, f'linked to system {autopilot[0]}; {lossy}'
             return DiagnosticStatus.OK, f'linked to system {autopilot[0]}'
-        silent = now - max(self.link.opened_at, last_heartbeat or 0.0)
-        if silent < self._values['heartbeat_timeout_s']:
+        heard = self.health.last_heard
+        if autopilot is not None and heard is not None and now - heard < timeout and \
+                heard >= self.link.opened_at:
+            age = now - (last_heartbeat or self.link.opened_at)
+            return DiagnosticStatus.WARN, (f'no autopilot heartbeat for {age:.1f} s but its '
+                                           f'other messages arrive: {lossy}')
+        silent = now - max(self.link.opened_at, heard or 0.0, last_heartbeat or 0.0)
+        if silent < timeout:
             return DiagnosticStatus.WARN, 'link open, waiting for the autopilot heartbeat'
         if isinstance(conn, PeerUdpServer) and conn.peer is None:
-            return DiagnosticStatus.ERROR, (f'listening, no autopilot heartbeat for '
+            return DiagnosticStatus.ERROR, (f'listening, nothing heard from an autopilot for '
                                             f'{silent:.0f} s')
+        if loss > LOSSY_RATIO:
+            return DiagnosticStatus.ERROR, (f'nothing heard from the autopilot for '
+                                            f'{silent:.0f} s, after {lossy}')
         hint = (' (PX4 answers only the first address it heard on a UDP link: a restarted '
                 'bridge on udpout: has a new port; use udpin:)'
                 if str(self._values['connection']).startswith('udpout:') else '')
-        return DiagnosticStatus.ERROR, (f'sending but no heartbeat from the autopilot for '
+        return DiagnosticStatus.ERROR, (f'sending but nothing heard from the autopilot for '
                                         f'{silent:.0f} s{hint}')
+
+    def _pose_status(self, now: float) -> str | None:
+        """Say so when every pose of the last 5 s was refused as too old (none sent)."""
+        ages = [a for t, a in self._stale_ages if now - t < 5.0]
+        if len(ages) < 5 or any(now - t < 5.0 for t in self._sent_times):
+            return None
+        return (f'every pose of the last 5 s refused as too old: {min(ages):.2f}-'
+                f'{max(ages):.2f} s (max_age_s {self._values["max_age_s"]}): a camera clock '
+                "offset or a late pipeline? (the node's image stamp lag tells)")
 
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
@@ -237,6 +276,9 @@ class MavlinkBridge(BridgeLink, Node):
         # The link thread may relock meanwhile: one read of each of its references.
         autopilot, last_heartbeat = self.autopilot, self.last_heartbeat
         st.level, st.message = self._link_status(now, autopilot, last_heartbeat)
+        poses = self._pose_status(now)
+        if poses is not None and st.level == DiagnosticStatus.OK:
+            st.level, st.message = DiagnosticStatus.WARN, poses
         hb_age = (now - last_heartbeat) if last_heartbeat else float('inf')
         rate = sum(1 for t in self._sent_times if now - t < 5.0) / 5.0
         lat = sorted(self._latencies)
@@ -252,6 +294,9 @@ class MavlinkBridge(BridgeLink, Node):
              f'system {autopilot[0]} component {autopilot[1]}'
              + (f' at {peer[0]}:{peer[1]}' if peer else '')),
             ('autopilot heartbeat age (s)', f'{hb_age:.2f}'),
+            ('autopilot messages lost (last 10 s)', self._loss_text(now)),
+            ('autopilot messages out of order', self.health.reordered),
+            ('autopilot reboots', self.health.reboots),
             ('sent', counts['sent']), ('send rate (Hz)', f'{rate:.2f}'),
             ('dropped stale', counts['stale']),
             ('dropped future stamp', counts['future']),
@@ -271,6 +316,10 @@ class MavlinkBridge(BridgeLink, Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
         self.diag_pub.publish(arr)
+
+    def _loss_text(self, now: float) -> str:
+        got, lost = self.health.loss(now)
+        return f'{lost} of {got + lost} ({lost / (got + lost):.0%})' if got + lost else '-'
 
     def destroy_node(self) -> None:
         self._running = False

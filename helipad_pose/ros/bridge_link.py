@@ -4,10 +4,12 @@
 
 Opens the link and reopens it with backoff, sends the 1 Hz HEARTBEAT of an onboard controller,
 locks onto one autopilot, feeds its LOCAL_POSITION_NED and attitude into the vehicle state,
-asks for them (``px4_local_ned``) and answers TIMESYNC. :class:`BridgeLink` is the half of
-:class:`~helipad_pose.ros.bridge.MavlinkBridge` that runs on that thread; the node's half (poses,
-parameters, diagnostics) runs on the executor. What both touch is listed where the node
-defines it, with how it is kept safe.
+asks for them (``px4_local_ned``) and for SYSTEM_TIME (``request_link_stream_hz``), answers
+TIMESYNC, and follows the link's health (:mod:`.link_health`): messages lost on the way, and
+an autopilot that rebooted (its vehicle state then starts again). :class:`BridgeLink` is the
+half of :class:`~helipad_pose.ros.bridge.MavlinkBridge` that runs on that thread; the node's
+half (poses, parameters, diagnostics) runs on the executor. What both touch is listed where
+the node defines it, with how it is kept safe.
 """
 
 from __future__ import annotations
@@ -28,8 +30,14 @@ from .mavlink_link import open_connection, PeerUdpServer, verify_signature_first
 from ..core.autopilot import VehicleState  # noqa: E402
 
 
+MSG_ID_SYSTEM_TIME = 2
 MSG_ID_ATTITUDE_QUATERNION = 31
 MSG_ID_LOCAL_POSITION_NED = 32
+#: MAVLink's component id of an autopilot (MAV_COMP_ID_AUTOPILOT1).
+AUTOPILOT_COMPONENT = 1
+#: The streams are asked for again at most this often (s): an autopilot that ignores the
+#: request is not flooded with it.
+STREAM_RETRY_S = 5.0
 
 
 def load_signing_key(key: str, key_file: str) -> bytes | None:
@@ -96,6 +104,7 @@ class BridgeLink:
             with self.link.lock:
                 self.autopilot = self.last_heartbeat = None
                 self.vehicle = VehicleState()
+            self.health.reset()
         if requests:
             self._requested_streams = False
 
@@ -208,11 +217,17 @@ class BridgeLink:
                     msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID:
                 return  # not an autopilot
             if self._accept_autopilot(src, conn, source):
-                self.last_heartbeat = time.monotonic()
-                self._request_streams()
+                self._heartbeat()       # first: after a silence it resynchronises the sequence
+                self._heard(msg)
             return
+        if self.autopilot is None and src[1] == AUTOPILOT_COMPONENT:
+            # The stream asked for goes on after the bridge restarts: an autopilot's message
+            # locks (and on udpin gives its address) without waiting for its next heartbeat.
+            if self._accept_autopilot(src, conn, source):
+                self._request_streams()
         if src != self.autopilot or (source is not None and source != conn.peer):
             return      # not from the autopilot we listen to
+        self._heard(msg)
         receipt_ns = self.get_clock().now().nanoseconds   # the clock of the image stamps
         if receipt_ns <= 0:
             return      # use_sim_time before the first /clock: no time to align anything to
@@ -271,20 +286,76 @@ class BridgeLink:
             self.get_logger().info(f'answering the autopilot at {source[0]}:{source[1]}')
         return True
 
+    def _heard(self, msg: Any) -> None:
+        """Record a message of the autopilot locked onto (its sequence number, boot time)."""
+        now = time.monotonic()
+        if msg.get_type() == 'SYSTEM_TIME':
+            self._stream_heard = now
+        if self.health.heard(msg.get_seq(), getattr(msg, 'time_boot_ms', None), now):
+            self._rebooted()
+
+    def _heartbeat(self) -> None:
+        """Take a heartbeat of the autopilot locked onto; ask again for streams that are gone.
+
+        After a silence, or when the SYSTEM_TIME asked for stopped coming while heartbeats
+        come: an autopilot that rebooted (quicker than the heartbeat timeout, too) has
+        forgotten the streams, and the new ones' boot time then tells the reboot.
+        """
+        now = time.monotonic()
+        if self.last_heartbeat is not None and \
+                now - self.last_heartbeat > self._values['heartbeat_timeout_s']:
+            self.get_logger().info(f'autopilot heard again after {now - self.last_heartbeat:.1f}'
+                                   ' s of silence; its streams are asked for again')
+            self._requested_streams = False
+            self.health.resync()
+        elif self._requested_streams and self._stream_stopped(now):
+            self.get_logger().info('the SYSTEM_TIME asked for no longer comes (the autopilot '
+                                   'rebooted?); its streams are asked for again')
+            self._requested_streams = False
+            self.health.resync()
+        self.last_heartbeat = now
+        self._request_streams()
+
+    def _stream_stopped(self, now: float) -> bool:
+        """Tell whether SYSTEM_TIME, asked for, has not come for several of its periods."""
+        hz = self._values['request_link_stream_hz']
+        if hz <= 0 or now - self._streams_at < STREAM_RETRY_S:
+            return False
+        return now - max(self._stream_heard, self._streams_at) > max(1.5, 5.0 / hz)
+
+    def _rebooted(self) -> None:
+        """Start the vehicle state again and ask for the streams: the boot clock went back."""
+        with self.link.lock:     # a pose composed with the old state is not sent (_on_pose)
+            self.vehicle = VehicleState()
+        self._requested_streams = False
+        self.get_logger().warning(
+            f'autopilot system {self.autopilot[0]} rebooted (its boot clock went back): the '
+            'vehicle state starts again, nothing is composed with the old clock')
+        self._request_streams()
+
     def _request_streams(self) -> None:
-        if self._requested_streams or self._values['profile'] != 'px4_local_ned':
+        """Ask the autopilot for SYSTEM_TIME (and, px4_local_ned, the vehicle state), once."""
+        v = self._values
+        if self._requested_streams:
             return
-        interval_us = 1e6 / self._values['request_vehicle_state_hz']
+        streams = []
+        if v['request_link_stream_hz'] > 0:
+            streams.append((MSG_ID_SYSTEM_TIME, 1e6 / v['request_link_stream_hz']))
+        if v['profile'] == 'px4_local_ned':
+            interval_us = 1e6 / v['request_vehicle_state_hz']
+            streams += [(MSG_ID_LOCAL_POSITION_NED, interval_us),
+                        (MSG_ID_ATTITUDE_QUATERNION, interval_us)]
         with self.link.lock:
             conn = self.link.conn
             if conn is None:
                 return
-            for msg_id in (MSG_ID_LOCAL_POSITION_NED, MSG_ID_ATTITUDE_QUATERNION):
+            for msg_id, interval_us in streams:
                 conn.mav.command_long_send(
                     self.autopilot[0], self.autopilot[1],
                     mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval_us,
                     0, 0, 0, 0, 0)
         self._requested_streams = True
+        self._streams_at = time.monotonic()
 
     def link_up(self) -> bool:
         """Tell whether the link is open and the autopilot's heartbeat on it is fresh.

@@ -1,0 +1,89 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""What the autopilot's own messages tell about the link: loss, silence, reboots.
+
+No rclpy here. Every MAVLink message carries its sender's sequence number (one byte, one step
+per message it sends on that link), so a gap between two consecutive numbers counts messages
+the link lost on the way; a number behind the last one is a late (reordered) or repeated
+datagram. A message's ``time_boot_ms`` that goes back by more than a second is an autopilot
+that rebooted (a late datagram is late by less). The bridge's diagnostics use these to name the
+real cause of a silent link: datagrams lost on the way, or nothing coming at all.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+
+#: A boot time this far (ms) behind the newest one heard means the autopilot rebooted.
+REBOOT_STEP_MS = 1000
+
+
+class LinkHealth:
+    """Loss, last message and reboots of one autopilot, from its messages' sequence numbers.
+
+    Args:
+        window_s: the loss is counted over the messages of the last ``window_s`` (monotonic
+            seconds).
+
+    Not thread-safe: the link thread records, and the executor reads the counters (single
+    int and float reads) and :meth:`loss` (it copies the window first).
+    """
+
+    def __init__(self, window_s: float = 10.0) -> None:
+        self.window_s = window_s
+        self.last_heard: float | None = None    # monotonic, any message of the autopilot
+        self.reboots = 0
+        self.reordered = 0
+        self._seq: int | None = None
+        self._boot_ms: int | None = None
+        self._events: deque[tuple[float, int]] = deque()   # (t, messages lost before it)
+
+    def reset(self) -> None:
+        """Forget the sequence and the boot clock (another autopilot, a reopened link)."""
+        self._seq = self._boot_ms = None
+        self._events.clear()
+        self.last_heard = None
+
+    def resync(self) -> None:
+        """Forget the sequence only (after a silence: a rebooted sender numbers afresh)."""
+        self._seq = None
+
+    def heard(self, seq: int, time_boot_ms: int | None, now: float) -> bool:
+        """Record one message of the autopilot; True when it shows the autopilot rebooted."""
+        self.last_heard = now
+        rebooted = False
+        if time_boot_ms is not None:
+            if self._boot_ms is not None and time_boot_ms < self._boot_ms - REBOOT_STEP_MS:
+                rebooted = True
+                self.reboots += 1
+                self._seq = None               # its sequence starts again too
+            if self._boot_ms is None or rebooted or time_boot_ms > self._boot_ms:
+                self._boot_ms = time_boot_ms
+        lost = 0
+        if self._seq is not None:
+            gap = (seq - self._seq - 1) % 256
+            if gap >= 128:                    # behind the last one: late or repeated
+                self.reordered += 1
+                self._events.append((now, 0))
+                self._trim(now)
+                return rebooted
+            lost = gap
+        self._seq = seq
+        self._events.append((now, lost))
+        self._trim(now)
+        return rebooted
+
+    def _trim(self, now: float) -> None:
+        while self._events and now - self._events[0][0] > self.window_s:
+            self._events.popleft()
+
+    def loss(self, now: float) -> tuple[int, int]:
+        """Return (messages received, messages lost) over the window before ``now``."""
+        events = [e for e in list(self._events) if now - e[0] <= self.window_s]
+        return len(events), sum(lost for _, lost in events)
+
+    def loss_ratio(self, now: float) -> float:
+        """Return the share of the autopilot's messages the link lost over the window (0-1)."""
+        got, lost = self.loss(now)
+        return lost / (got + lost) if got + lost else 0.0
