@@ -157,9 +157,16 @@ def test_stamp_offset_corrects_a_camera_clock(harness):
     assert {stamp_to_ns(p.header.stamp) for p in h.poses} <= corrected
 
 
-def test_stamps_ahead_of_the_clock_are_reported(harness):
+def test_stamps_ahead_of_the_clock_are_reported_and_not_measured(harness):
+    """Measure no frame stamped after it arrived: its age is unknown.
+
+    (The bridge would take its pose for that much younger than it is.)
+    """
     h = harness
     _stream(h, +0.3)
     st, values = _status(h, lambda st, v: 'ahead of the clock' in st.message)
     assert st.level == DiagnosticStatus.ERROR
     assert float(values['image stamp lag, least (s)']) == pytest.approx(-0.3, abs=0.05)
+    assert 'after it arrived' in values['last rejection']
+    h.spin_until(lambda: h.poses, 0.5)
+    assert not h.poses

@@ -54,7 +54,8 @@ LOSS_WARN_RATIO = 0.2
 
 
 #: A frame stamped this far after its receipt (the node's clock) means the camera's clock is
-#: ahead: the bridge refuses poses stamped so far in the future.
+#: ahead: its age cannot be known (the bridge would take it for that much younger), so it is
+#: not measured. The bridge refuses poses stamped so far in the future, too.
 STAMP_AHEAD_S = 0.05
 #: The stamp lag is judged once this many frames arrived within the diagnostics window.
 MIN_LAG_FRAMES = 5
@@ -190,6 +191,10 @@ class HelipadPoseNode(Node):
         stamp_ns = raw_ns + int(round(settings['stamp_offset_s'] * 1e9))
         now_ns = self.get_clock().now().nanoseconds
         self.stats.add_input(raw_ns, (now_ns - stamp_ns) * 1e-9 if now_ns > 0 else None)
+        if now_ns > 0 and stamp_ns - now_ns > STAMP_AHEAD_S * 1e9:
+            self._reject(f'stamped {(stamp_ns - now_ns) * 1e-9:.3f} s after it arrived (the '
+                         "camera's clock ahead of the node's?): its age is unknown; not measured")
+            return
         if settings['reject_repeated_frames']:
             shape = (getattr(msg, 'width', 0), getattr(msg, 'height', 0),
                      getattr(msg, 'encoding', getattr(msg, 'format', '')))
