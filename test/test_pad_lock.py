@@ -7,12 +7,13 @@ from pathlib import Path
 from helipad_pose.core.estimator import Estimator
 from helipad_pose.core.frames import rot_z
 from helipad_pose.core.tracking import Tracker
-from helipad_pose.core.tracking.lock import camera_in_marker, PadLock
+from helipad_pose.core.tracking.lock import camera_in_marker, jump_limit, MIN_JUMP_M, PadLock
 from helipad_pose.tools.recordings import recordings
 from helipad_pose.tools.render import Imaging, render, Scene
 from helipad_pose.tools.replay import replay_offline
 from helipad_pose.tools.second_pad import with_second_pad
 import numpy as np
+import pytest
 
 
 BAGS = Path(__file__).resolve().parents[1] / 'bags'
@@ -36,26 +37,35 @@ def test_acquisition_takes_the_pad_nearest_the_vertical_and_keeps_it():
     a, b = _Seen([2.0, 1.0, 20.0]), _Seen([-9.0, 4.0, 20.0])    # A 2.2 m, B 9.8 m off
     assert lock.choose([b, a], 0.0) is a and lock.others == 1
     lock.seen(a, 0.0)
-    # The vehicle drifts 5 m toward B: B is now nearer the vertical, A is kept.
-    a2, b2 = _Seen([-3.0, 1.0, 15.0]), _Seen([-4.0, 4.0, 15.0])
+    # The vehicle drifts 4 m toward B: B is now nearer the vertical, A is kept.
+    a2, b2 = _Seen([-2.0, 1.0, 19.0]), _Seen([-13.0, 4.0, 19.0])
     assert lock.choose([b2, a2], 1.0) is a2
     lock.seen(a2, 1.0)
     # A out of view: B alone is not taken for it (it is nearer where B was).
-    assert lock.choose([_Seen([-4.5, 4.0, 14.0])], 2.0) is None
+    assert lock.choose([_Seen([-13.5, 4.0, 18.0])], 2.0) is None
     assert lock.ignored == 3
-    # Either way round (the H's half turn) is the same place.
-    assert lock.choose([_Seen([3.0, -1.0, 14.0])], 3.0) is not None
+    # The H's half turn, or a twin's rotation, is the same place (the same translation).
+    turned = _Seen([-2.0, 1.0, 18.0])
+    turned.rotation = turned.rotation @ rot_z(np.pi)
+    assert lock.choose([turned], 3.0) is turned
     # After the timeout unseen, the lock is gone and the next H is acquired afresh.
     assert lock.choose([b2], 9.0) is b2
     lock.seen(b2, 9.0)
     assert lock.distance(b2) == 0.0
 
 
-def test_one_pad_is_never_refused_whatever_its_estimate_did():
+def test_a_lone_h_far_from_the_locked_pad_is_another_pad():
+    """The search may find only the other pad: it is refused, not taken for the locked one."""
     lock = PadLock()
     lock.seen(_Seen([0.0, 0.0, 30.0]), 0.0)
-    far = _Seen([25.0, -10.0, 30.0])       # a wrong first estimate, or a jump: the only H
-    assert lock.choose([far], 0.1) is far and lock.ignored == 0
+    near = _Seen([4.0, -2.0, 28.0])        # 4.9 m moved: within 0.4 of the 28 m range
+    assert jump_limit(near) == pytest.approx(0.4 * np.linalg.norm(near.position))
+    assert lock.choose([near], 0.5) is near and lock.ignored == 0
+    lock.seen(near, 0.5)
+    far = _Seen([20.0, -2.0, 28.0])        # 16 m from it (the limit: 13.8 m)
+    assert lock.choose([far], 1.0) is None and lock.ignored == 1 and lock.others == 1
+    close = _Seen([1.0, 0.0, 1.0])         # low: the jump limit is MIN_JUMP_M
+    assert jump_limit(close) == MIN_JUMP_M
 
 
 def test_a_stream_that_goes_back_in_time_forgets_the_lock():
@@ -84,10 +94,12 @@ def test_the_tracker_keeps_the_pad_it_locked_onto():
         best_other += len(found.detections) == 2 and \
             np.linalg.norm(found.best.position - t2) < np.linalg.norm(found.best.position - t)
         out = tracker.process(est, est.prepare(img), k / 15)
-        assert out.detection is not None, out.rejection
-        chosen.append(np.linalg.norm(out.detection.position - t) / np.linalg.norm(t))
+        if out.detection is not None:
+            chosen.append(np.linalg.norm(out.detection.position - t) / np.linalg.norm(t))
     assert best_other >= 5                 # ranked first, the other pad would have been taken
-    assert max(chosen) < 0.01
+    # Where a search finds only the other pad, nothing is chosen (5 of 20 frames): the
+    # detector's recall, which this test does not measure, beyond most frames posed.
+    assert len(chosen) >= 12 and max(chosen) < 0.01
     assert tracker.lock.ignored >= 5        # re-verified with both in view
 
 
@@ -100,7 +112,9 @@ def test_two_pads_bag_the_track_never_jumps(tmp_path):
     result = replay_offline(BAGS / 'two_pads', tmp_path, progress=False, write_bag=False)
     assert len(result.frames) == rec.frames == 90
     detected = [r for r in result.frames if r.detected]
-    assert len(detected) >= 0.95 * rec.frames
+    # 78-83 of 90 (as the detector changes): the rest find only the second pad (refused), or
+    # are ambiguous.
+    assert len(detected) >= 0.8 * rec.frames
     # The second pad is 12 m from the first: a jump would be an error of metres.
     assert max(r.relative_position_error for r in detected) < 0.02
     assert result.summary()['position_error_pct_median'] < 0.3
@@ -108,7 +122,8 @@ def test_two_pads_bag_the_track_never_jumps(tmp_path):
 
 def test_a_second_pad_is_painted_where_it_lies():
     rec = next(r for r in recordings() if r.name == 'two_pads')
-    _, R, t, imaging = next(iter(rec.poses()))
+    # Frame 24: 18.7 m up, both pads in view (the detector v3 finds both from frame 23 on).
+    _, R, t, imaging = next(p for p in rec.poses() if p[0] == 24)
     one = render(rec.camera, R, t, rec.scene, Imaging(), seed=1).image
     R2, t2 = rec.second(R, t)
     two = with_second_pad(one, rec.camera, R2, t2, rec.scene, Imaging(), seed=1)

@@ -219,7 +219,9 @@ def test_realtime_mode_drives_the_node_like_offline(descent, tmp_path):
 
 
 def _tiny(tmp_path, **kw):
-    rec = dataclasses.replace(recordings()[0], frames=3)
+    # Three frames of the descent (40 m, 7.7 m, 1.5 m out) 20 s apart: a camera jumping 30 m
+    # in one frame period would be another pad's (the pad lock refuses it; see core.tracking).
+    rec = dataclasses.replace(recordings()[0], frames=3, rate_hz=0.05)
     return write_bag(rec, tmp_path / 'tiny', **kw)
 
 
@@ -360,7 +362,8 @@ def test_one_bad_message_is_one_row(tmp_path):
             m.pose.orientation.x = m.pose.orientation.y = 0.0
             m.pose.orientation.z = m.pose.orientation.w = 0.0
         return _same(topic, m)
-    rec = dataclasses.replace(recordings()[0], frames=8)   # 40, 25, 16, 10 m ... out
+    # 40, 25, 16, 10 m ... out, 20 s apart (see _tiny)
+    rec = dataclasses.replace(recordings()[0], frames=8, rate_hz=0.05)
     src = write_bag(rec, tmp_path / 'eight')
     bag = _rewrite(src, tmp_path / 'hostile', edit)
     result = replay_offline(bag, tmp_path / 'out', progress=False)

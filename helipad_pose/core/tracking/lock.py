@@ -6,25 +6,33 @@ A hospital roof with two pads, a training field: a search of the whole frame fin
 best first, and following the best one would switch pads whenever the other looks better
 (the autopilot would then steer between them mid-descent). The lock keeps one.
 
-Pads are compared by where the camera is in each one's own frame, ``-Rᵀt`` (metres): the
-vehicle's rotation does not change it, its motion changes it slowly, and two pads differ in it
-by their separation.
+Pads are told apart by where each lies in the camera frame (the detection's translation ``t``,
+metres): two pads differ in it by their separation, whatever their own yaws, the H's half
+turn or the planar twin (which change the rotation, not ``t``). The vehicle's motion and
+attitude move it, slowly between the frames of a track (each tracked frame updates the locked
+pad's place); a full search after a gap compares with the last place, within a jump limit.
+(The camera's position in each pad's own frame, ``-Rᵀt``, is not usable for this: the twin
+moves it across the pad at small tilts, and two pads of different yaw can put it close.)
 
 - **Acquisition**: with no lock, the H nearest the vertical below the camera, i.e. the one
-  whose centre lies closest, horizontally, to the camera's plumb line (x and y of ``-Rᵀt``;
-  pads lie level, so this needs neither the vehicle's attitude nor the extrinsics). The
+  whose centre lies closest, horizontally, to the camera's plumb line (the length of x and y
+  of ``-Rᵀt``, which the twin leaves about the same; pads lie level, so this needs neither the
+  vehicle's attitude nor the extrinsics). The
   other H's in that frame are remembered as other pads.
 - **While locked**: of the H's in a frame, the one nearest where the locked pad was last
-  seen is that pad, unless it lies nearer an other pad's last place: then no H in the frame is
-  the locked pad. The rest are remembered (or refreshed) as other pads and counted as ignored.
-  A lone H is therefore the locked pad unless another pad was seen: one pad in the world is
-  never refused, whatever its estimate did meanwhile.
+  seen is that pad, unless it lies nearer an other pad's last place, or farther from the
+  locked pad's place than :func:`jump_limit` (a share of the range): then no H in the frame
+  is the locked pad. The rest are remembered (or refreshed) as other pads and counted as
+  ignored. The limit matters when the search finds only the other pad (in 2 of 20 frames of
+  bags/two_pads): taken as the locked one for lack of a rival, it switched pads.
 - **Expiry**: the lock, and each other pad, is forgotten after ``timeout_s`` of image time
   unseen (the next H found is acquired as above), and at once when the stream goes back in
   time (a bag restarted).
 
-Known limit: once the locked pad has been out of sight, the vehicle must not have moved more
-than half the pads' separation (6 m for two pads 12 m apart) before it is seen again.
+Known limits: once the locked pad has been out of a track (out of sight, or frames lost),
+the vehicle's motion and turn until it is seen again must move it less than the jump limit
+and less than half the pads' separation (6 m for pads 12 m apart) in the camera frame;
+otherwise its pad is refused until the lock expires (``timeout_s``), then acquired afresh.
 """
 
 from __future__ import annotations
@@ -40,16 +48,25 @@ from ..estimator import Detection
 MAX_OTHERS = 8
 
 
+#: A detection farther from the locked pad's last place than this share of its range (or
+#: MIN_JUMP_M) is not that pad: 0.4 of the range is a change of attitude of 23 degrees between
+#: two places compared, and pads 12 m apart seen from 24 m are 0.49 of the range apart.
+JUMP_SHARE, MIN_JUMP_M = 0.4, 2.0
+
+
+def jump_limit(det: Detection) -> float:
+    """Return how far (m) ``det`` may lie from the locked pad's last place."""
+    return max(MIN_JUMP_M, JUMP_SHARE * float(np.linalg.norm(det.position)))
+
+
 def camera_in_marker(det: Detection) -> np.ndarray:
     """Return the camera's position in the detection's marker frame, metres (3,)."""
     return -det.rotation.T @ det.position
 
 
 def _distance(det: Detection, where: np.ndarray) -> float:
-    """How far a detection's camera position is from ``where``, horizontally, either way round."""
-    c = camera_in_marker(det)[:2]
-    w = where[:2]
-    return float(min(np.linalg.norm(c - w), np.linalg.norm(c + w)))   # the H's half turn
+    """How far (m) a detection's pad is from ``where`` (a pad's place in the camera frame)."""
+    return float(np.linalg.norm(np.asarray(det.position, float) - where))
 
 
 class PadLock:
@@ -64,7 +81,7 @@ class PadLock:
             raise ValueError('timeout_s must be >= 0')
         self.timeout_s = float(timeout_s)
         self.ignored = 0                        # detections of other pads left out, running
-        self._where: np.ndarray | None = None   # camera in the locked pad's frame, metres
+        self._where: np.ndarray | None = None   # the locked pad in the camera frame, m
         self._stamp = -np.inf
         self._others: list[tuple[np.ndarray, float]] = []   # (where, last seen) of the others
 
@@ -88,7 +105,7 @@ class PadLock:
         self._others = [(w, t) for w, t in self._others if fresh(t)]
 
     def distance(self, det: Detection) -> float:
-        """Return how far (m, horizontally) a detection is from the locked pad (inf if none)."""
+        """Return how far (m) a detection is from the locked pad's last place (inf if none)."""
         return float('inf') if self._where is None else _distance(det, self._where)
 
     def choose(self, detections: Sequence[Detection], stamp: float) -> Detection | None:
@@ -103,8 +120,9 @@ class PadLock:
             chosen = min(detections, key=lambda d: float(np.hypot(*camera_in_marker(d)[:2])))
         else:
             chosen = min(detections, key=self.distance)
-            if any(_distance(chosen, w) < self.distance(chosen) for w, _ in self._others):
-                chosen = None       # nearer another pad's place: the locked one is not in view
+            if self.distance(chosen) > jump_limit(chosen) or \
+                    any(_distance(chosen, w) < self.distance(chosen) for w, _ in self._others):
+                chosen = None       # another pad's place: the locked one is not in view
         refreshed: set[int] = set()
         for det in detections:
             if det is not chosen:
@@ -114,7 +132,7 @@ class PadLock:
 
     def _remember_other(self, det: Detection, stamp: float, refreshed: set[int]) -> None:
         """Refresh the nearest other pad's place with ``det`` (once a frame), or add one."""
-        where = camera_in_marker(det)
+        where = np.array(det.position, float)
         free = [k for k in range(len(self._others)) if k not in refreshed]
         if free:
             k = min(free, key=lambda i: _distance(det, self._others[i][0]))
@@ -129,4 +147,4 @@ class PadLock:
     def seen(self, det: Detection, stamp: float) -> None:
         """Record that the locked pad (or the one acquired) was seen in the frame at ``stamp``."""
         self._expire(stamp)
-        self._where, self._stamp = camera_in_marker(det), float(stamp)
+        self._where, self._stamp = np.array(det.position, float), float(stamp)
