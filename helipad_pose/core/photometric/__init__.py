@@ -6,9 +6,10 @@ Small and blurred H's are measured by fitting the blurred H model to the pixels 
 from the line-based pose: :class:`PhotometricRefiner` (one per camera) and its result
 :class:`PhotometricPose`. :mod:`.model` holds the H's intensities and their derivatives
 (:mod:`.gauss` the normal distribution's functions, :mod:`.surround` a ring painted around
-the H), :mod:`.pixels` which pixels are read and the image's noise, :mod:`.fit` the fit,
-:mod:`.uncertainty` its residuals, loss and covariance, :mod:`.start` its inputs' checks,
-:mod:`.results` its settings, result and error.
+the H), :mod:`.pixels` which pixels are read and the image's noise, :mod:`.fit` the fit's
+course (:mod:`.solver` its parameters and Levenberg-Marquardt steps), :mod:`.uncertainty`
+its residuals, loss and covariance, :mod:`.start` its inputs' checks, :mod:`.results` its
+settings, result and error.
 """
 
 from .fit import PhotometricRefiner

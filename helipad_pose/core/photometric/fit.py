@@ -20,7 +20,6 @@ count one way only (:func:`.uncertainty.residuals`). The uncertainty: :mod:`.unc
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -28,29 +27,21 @@ import numpy as np
 from .model import Evaluation, HModel
 from .pixels import Band, select_band, Undistorter
 from .results import PhotometricConfig, PhotometricError, PhotometricPose
+from .solver import Solver, State
 from .start import check_image, check_start, grid_ideal, grid_jacobian, moved_px, twin
-from .surround import ring_profile
-from .uncertainty import (add_priors, band_noise, initial_photometry, loss_cost,
-                          loss_weights, pose_covariance, prior_cost, residuals, robust_scale)
+from .uncertainty import (band_noise, initial_photometry, loss_cost, loss_weights,
+                          pose_covariance, residuals, robust_scale)
 from ..camera import Camera
 from ..errors import DegenerateGeometryError
-from ..frames import exp_so3
 from ..marker import HMarker
-from ..small_solvers import solve
 
 
 #: The pixel's own area as a blur: a 1 px box has variance 1/12 px² per axis.
 PIXEL_VARIANCE = 1.0 / 12.0
 
-#: The smallest total blur σ the fit accepts (a sharp image still integrates over the pixel).
-_MIN_TOTAL_SIGMA = 0.2
-
 #: Every pixel is read within this many blur widths (plus half a pixel) of an edge: 97 % of
 #: a blurred edge's information about its position (∫ φ² over |z| < 1.5); beyond, a quarter.
 _CORE_SIGMAS = 1.5
-
-#: The ring gain's weak prior σ (grey levels): no pull where the band sees the ring.
-_RING_PRIOR = 1000.0
 
 #: The ambiguity's twin is tried when its grid lies within this of the start's (RMS px),
 #: first for _TWIN_STEPS steps.
@@ -70,21 +61,6 @@ _ALIGN_STEPS = 6
 _COARSE_PX = 0.05
 
 
-@dataclass
-class _State:
-    """What the fit varies.
-
-    The pose, the total blur covariance (px²), the dilation (px) and [gain, offset, ring
-    gain, lighting ramp], those configured.
-    """
-
-    R: np.ndarray
-    t: np.ndarray
-    blur: np.ndarray
-    dilation: float
-    photo: np.ndarray
-
-
 class PhotometricRefiner:
     """Fits the blurred H model to the pixels around a start pose, for one camera.
 
@@ -101,11 +77,8 @@ class PhotometricRefiner:
         self.config = config or PhotometricConfig()
         self.model = HModel(self.marker)
         self.undistorter = Undistorter(camera)
-        self._n_blur = 1 if self.config.blur == 'isotropic' else 3
-        self._n_dil = 1 if self.config.dilation else 0
-        self._n_ring = 0 if self.config.ring_m is None else 1
-        self._n_light = 2 if self.config.lighting == 'gradient' else 0
         self._focal = (camera.fx, camera.fy)
+        self.solver = Solver(self.model, self.marker, self.config, self._focal)
 
     def refine(self, image: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
                blur_sigma_px: float | None = None) -> PhotometricPose:
@@ -131,14 +104,14 @@ class PhotometricRefiner:
         s0 = math.sqrt(guess ** 2 + PIXEL_VARIANCE)
         start_grid = grid_ideal(self.marker, self.camera, R, t)
         extent, core = self._band_extent(s0)
-        first = self._start(R, t, s0)
+        first = self.solver.start(R, t, s0)
         band = self._band(img, first, extent + cfg.start_error_px, core + cfg.start_error_px,
                           extent, core)
         # Phase 1 (on about _PHASE1_PIXELS of the band's pixels) from the start and, when it
         # is as near, from its twin of the planar pose ambiguity.
         few = band.every(math.ceil(len(band.pixels) / _PHASE1_PIXELS))
         runs = [self._phase1(first, few)]
-        other = self._start(twin(R, t), t, s0)
+        other = self.solver.start(twin(R, t), t, s0)
         if self._moved(other, start_grid) <= _TWIN_NEAR_PX:
             runs += self._twin_run(other, few, runs[0])
         state, ev, it1, other = self._pick(runs, few)
@@ -148,26 +121,27 @@ class PhotometricRefiner:
         s_fit = math.sqrt(float(np.linalg.eigvalsh(state.blur)[-1]))
         extent, core = self._band_extent(s_fit)
         band = self._band(img, state, extent, core, extent, core)
-        ev = self._evaluate(state, band)
-        state, ev, it2, converged = self._solve(state, band, ev, 'tukey', cfg.converged_px)
+        ev = self.solver.evaluate(state, band)
+        state, ev, it2, converged = self.solver.solve(state, band, ev, 'tukey', cfg.converged_px)
         self._check_diverged(state, start_grid)
         return self._result(img, state, band, ev, it1 + it2, converged, start_grid, other)
 
-    def _phase1(self, st: _State, band: Band, max_iterations: int | None = None
-                ) -> tuple[_State, Evaluation, int, bool]:
+    def _phase1(self, st: State, band: Band, max_iterations: int | None = None
+                ) -> tuple[State, Evaluation, int, bool]:
         """Run phase 1 from ``st``, Huber-weighted.
 
         The pose alone first, under a blur of at least _ALIGN_SIGMA_PX (the wider edges reach
         a start a few pixels off), then everything.
         """
         if st.blur[0, 0] < _ALIGN_SIGMA_PX ** 2:
-            st = replace(st, blur=_ALIGN_SIGMA_PX ** 2 * np.eye(2))
-        st, ev, it0, _ = self._solve(st, band, self._photometry(st, band), 'huber', _ALIGN_PX,
-                                     _ALIGN_STEPS, pose_only=True)
-        st, ev, it, converged = self._solve(st, band, ev, 'huber', _COARSE_PX, max_iterations)
+            st = State(st.R, st.t, _ALIGN_SIGMA_PX ** 2 * np.eye(2), st.dilation, st.photo)
+        st, ev, it0, _ = self.solver.solve(st, band, self._photometry(st, band), 'huber',
+                                           _ALIGN_PX, _ALIGN_STEPS, pose_only=True)
+        st, ev, it, converged = self.solver.solve(st, band, ev, 'huber', _COARSE_PX,
+                                                  max_iterations)
         return st, ev, it0 + it, converged
 
-    def _twin_run(self, st: _State, band: Band, first: tuple) -> list[tuple]:
+    def _twin_run(self, st: State, band: Band, first: tuple) -> list[tuple]:
         """Return phase 1 from the twin ``st`` (none if it fails on the way).
 
         A few steps tell a twin that is plainly worse than the ``first`` run; one that is not
@@ -177,25 +151,21 @@ class PhotometricRefiner:
             run = self._phase1(st, band, _TWIN_STEPS)
             costs = self._costs([first, run], band)
             if not run[3] and costs[1] < costs[0]:
-                more = self._solve(run[0], band, run[1], 'huber', _COARSE_PX)
+                more = self.solver.solve(run[0], band, run[1], 'huber', _COARSE_PX)
                 run = (more[0], more[1], run[2] + more[2], more[3])
         except DegenerateGeometryError:           # PhotometricError too
             return []
         return [run]
 
-    def _start(self, R: np.ndarray, t: np.ndarray, sigma_px: float) -> _State:
-        return _State(R, t, sigma_px * sigma_px * np.eye(2), 0.0,
-                      np.zeros(2 + self._n_ring + self._n_light))
-
-    def _photometry(self, st: _State, band: Band) -> Evaluation:
+    def _photometry(self, st: State, band: Band) -> Evaluation:
         """Set the state's gain and offset (and ring gain) from the band; return its evaluation."""
-        ev = self._evaluate(st, band)
+        ev = self.solver.evaluate(st, band)
         sol = initial_photometry(ev, band)
         st.photo[:len(sol)] = sol
         return ev
 
     def _pick(self, runs: list, band: Band
-              ) -> tuple[_State, Evaluation, int, tuple[float, np.ndarray] | None]:
+              ) -> tuple[State, Evaluation, int, tuple[float, np.ndarray] | None]:
         """Return the phase-1 run with the lower cost (at a common residual scale).
 
         And for two runs the other's: twice its cost above the better (about its Δχ² in
@@ -212,14 +182,15 @@ class PhotometricRefiner:
 
     def _costs(self, runs: list, band: Band) -> list[float]:
         """Return the runs' robust costs (with the priors) at their common residual scale."""
-        res = [residuals(band, ev, self._model(st, band, ev)[0]) for st, ev, _, _ in runs]
+        res = [residuals(band, ev, self.solver.predict(st, band, ev)[0])
+               for st, ev, _, _ in runs]
         scale = max(robust_scale(r[plain]) for r, _, plain in res)
-        return [loss_cost(r / scale, 'huber', valid) + self._prior_cost(st)
+        return [loss_cost(r / scale, 'huber', valid) + self.solver.prior_cost(st)
                 for (r, valid, _), (st, _, _, _) in zip(res, runs)]
 
     # Checks ---------------------------------------------------------------------------------
 
-    def _check_diverged(self, st: _State, start_grid: np.ndarray) -> None:
+    def _check_diverged(self, st: State, start_grid: np.ndarray) -> None:
         """Raise PhotometricError when the fit left the start's neighbourhood or blurred out."""
         cfg = self.config
         moved = self._moved(st, start_grid)
@@ -246,7 +217,7 @@ class PhotometricRefiner:
             + cfg.band_margin_px
         return extent, min(_CORE_SIGMAS * sigma_px + 0.5, float(extent.min()))
 
-    def _band(self, img: np.ndarray, st: _State, extent_px: np.ndarray, core_px: float,
+    def _band(self, img: np.ndarray, st: State, extent_px: np.ndarray, core_px: float,
               final_extent_px: np.ndarray, final_core_px: float) -> Band:
         cfg = self.config
         return select_band(self.model, self.undistorter, img, st.R, st.t, extent_px,
@@ -254,138 +225,9 @@ class PhotometricRefiner:
                            (cfg.black_level, cfg.saturation), cfg.min_pixels,
                            cfg.censor_clipped)
 
-    # Model and solver -----------------------------------------------------------------------
-
-    def _evaluate(self, st: _State, band: Band) -> Evaluation:
-        """Evaluate the H model with its derivatives (and the ring) at the band's pixels."""
-        ev = self.model.evaluate(st.R, st.t, st.blur, band.pixels, True, st.dilation)
-        if self._n_ring:
-            ev = replace(ev, ring=ring_profile(st.R, st.t, st.blur, band.pixels,
-                                               self.config.ring_m))
-        return ev
-
-    def _model(self, st: _State, band: Band, ev: Evaluation
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """Return (predicted grey levels (N,), Jacobian (N, P)) from an evaluation at ``st``."""
-        px = band.pixels
-        gain, offset = st.photo[0], st.photo[1]
-        base = offset + gain * ev.h
-        if self._n_ring:
-            base = base + st.photo[2] * ev.ring
-        kl = 2 + self._n_ring                      # where the lighting ramp's parameters start
-        if self._n_light:
-            d = (px.uv - band.centre) / band.extent
-            light = 1.0 + d @ st.photo[kl:kl + 2]
-        else:
-            light = np.ones(len(px))
-        nb, k = self._n_blur, 6 + self._n_blur + self._n_dil
-        J = np.empty((len(px), k + kl + self._n_light))
-        gl = gain * light
-        J[:, :6] = ev.d_pose * gl[:, None]
-        if nb == 1:       # Σ = s² I: dΣ/ds = 2 s I
-            J[:, 6] = gl * (ev.d_blur[:, 0] + ev.d_blur[:, 2]) * (2.0 * math.sqrt(st.blur[0, 0]))
-        else:
-            J[:, 6:9] = ev.d_blur * gl[:, None]
-        if self._n_dil:
-            J[:, 6 + nb] = gl * ev.d_dilation
-        # The ring moves with the pose, but only its gain is fitted: its pixels explain the
-        # ring, the H's edges the pose.
-        J[:, k] = ev.h * light
-        J[:, k + 1] = light
-        if self._n_ring:
-            J[:, k + 2] = ev.ring * light
-        if self._n_light:
-            J[:, k + kl:] = base[:, None] * d
-        return base * light, J
-
-    def _step(self, st: _State, delta: np.ndarray) -> _State | None:
-        """Return the state moved by ``delta`` (None when the blur would leave its domain)."""
-        nb = self._n_blur
-        if nb == 1:
-            s = max(math.sqrt(st.blur[0, 0]) + float(delta[6]), _MIN_TOTAL_SIGMA)
-            blur = s * s * np.eye(2)
-        else:
-            blur = st.blur + np.array([[delta[6], delta[7]], [delta[7], delta[8]]])
-            if np.linalg.eigvalsh(blur)[0] < _MIN_TOTAL_SIGMA ** 2:
-                return None
-        dilation = st.dilation + (float(delta[6 + nb]) if self._n_dil else 0.0)
-        return _State(exp_so3(delta[3:6]) @ st.R, st.t + delta[:3], blur, dilation,
-                      st.photo + delta[6 + nb + self._n_dil:])
-
-    def _solve(self, st: _State, band: Band, ev: Evaluation, loss: str, tolerance_px: float,
-               max_iterations: int | None = None, pose_only: bool = False
-               ) -> tuple[_State, Evaluation, int, bool]:
-        """Levenberg-Marquardt with IRLS weights from state ``st`` (evaluated as ``ev``).
-
-        Returns (state, its evaluation, iterations, converged): converged once a step moves
-        the grid by less than ``tolerance_px``, or when no step lowers the cost, within
-        ``max_iterations`` (default the configuration's). ``pose_only``: the blur and the
-        dilation stay as they are.
-        """
-        held = np.arange(6, 6 + self._n_blur + self._n_dil) if pose_only else np.zeros(0, int)
-        f, J = self._model(st, band, ev)
-        r, valid, plain = residuals(band, ev, f)
-        lam = 1e-3
-        it = 0
-        for it in range(1, (max_iterations or self.config.max_iterations) + 1):
-            scale = robust_scale(r[plain])
-            w = loss_weights(r / scale, loss) * valid
-            cost = loss_cost(r / scale, loss, valid) + self._prior_cost(st)
-            JtW = J.T * w
-            A = JtW @ J
-            b = JtW @ r
-            self._add_prior(st, scale, A, b)
-            A[held, :] = 0.0
-            A[:, held] = 0.0
-            A[held, held] = 1.0
-            b[held] = 0.0
-            accepted = None
-            for _ in range(8):
-                delta = solve(A + lam * np.diag(np.diag(A)), b)
-                trial = None if delta is None else self._step(st, delta)
-                if trial is not None:
-                    try:
-                        ev2 = self._evaluate(trial, band)
-                    except DegenerateGeometryError:
-                        ev2 = None
-                    if ev2 is not None:
-                        f2, J2 = self._model(trial, band, ev2)
-                        r2, valid2, plain2 = residuals(band, ev2, f2)
-                        if loss_cost(r2 / scale, loss, valid2) \
-                                + self._prior_cost(trial) <= cost:
-                            accepted = (trial, ev2, J2, (r2, valid2, plain2), delta)
-                            break
-                lam *= 10.0
-            if accepted is None:
-                return st, ev, it, True         # no step lowers the cost: at the minimum
-            st, ev, J, (r, valid, plain), delta = accepted
-            lam = max(lam * 0.1, 1e-7)
-            if self._step_px(st, delta) < tolerance_px:
-                return st, ev, it, True
-        return st, ev, it, False
-
-    def _priors(self, st: _State) -> list[tuple[int, float, float]]:
-        """(parameter index, value, prior σ) of the parameters with a Gaussian prior at 0.
-
-        The dilation's (see ``dilation_prior_px``), and a weak one on the ring's gain, which
-        keeps the normal equations regular when no band pixel sees the ring (a large H).
-        """
-        out = []
-        if self._n_dil:
-            out.append((6 + self._n_blur, st.dilation, self.config.dilation_prior_px))
-        if self._n_ring:
-            out.append((6 + self._n_blur + self._n_dil + 2, float(st.photo[2]), _RING_PRIOR))
-        return out
-
-    def _prior_cost(self, st: _State) -> float:
-        return prior_cost(self._priors(st))
-
-    def _add_prior(self, st: _State, scale: float, A: np.ndarray, b: np.ndarray) -> None:
-        add_priors(self._priors(st), scale, A, b)
-
     # Result ---------------------------------------------------------------------------------
 
-    def _result(self, img: np.ndarray, st: _State, band: Band, ev: Evaluation,
+    def _result(self, img: np.ndarray, st: State, band: Band, ev: Evaluation,
                 iterations: int, converged: bool, start_grid: np.ndarray,
                 other: tuple[float, np.ndarray] | None) -> PhotometricPose:
         """Return the result of a fit that ended at ``st``, with its uncertainty.
@@ -393,7 +235,7 @@ class PhotometricRefiner:
         Raises:
             PhotometricError: no contrast, too few inliers, or a singular normal matrix.
         """
-        f, J = self._model(st, band, ev)
+        f, J = self.solver.predict(st, band, ev)
         r, valid, plain = residuals(band, ev, f)
         scale = robust_scale(r[plain])
         w = loss_weights(r / scale, 'tukey') * valid
@@ -409,7 +251,7 @@ class PhotometricRefiner:
             raise PhotometricError('too_few_pixels', f'{n_in} inlier pixels for {n_params} '
                                    'parameters')
         A = (J.T * w) @ J
-        self._add_prior(st, scale, A, np.zeros(n_params))
+        self.solver.add_prior(st, scale, A, np.zeros(n_params))
         Jg = grid_jacobian(self.marker, self._focal, st.R, st.t)
         found = pose_covariance(A, r, w, band, Jg)
         if found is None:
@@ -425,9 +267,9 @@ class PhotometricRefiner:
             blur_sigma_px=float(math.sqrt(math.sqrt(eig[0] * eig[1]))),
             blur_covariance_px=blur_opt, dilation_px=float(st.dilation),
             gain=float(st.photo[0]), offset=float(st.photo[1]),
-            ring_gain=float(st.photo[2]) if self._n_ring else math.nan,
-            lighting=np.array(st.photo[2 + self._n_ring:] if self._n_light else np.zeros(2),
-                              dtype=float),
+            ring_gain=float(st.photo[2]) if self.solver.n_ring else math.nan,
+            lighting=np.array(st.photo[2 + self.solver.n_ring:] if self.solver.n_light
+                              else np.zeros(2), dtype=float),
             noise_sigma=noise, residual_sigma=float(scale), chi2_per_dof=chi2,
             correlation_area=area, pixels=len(r), stride=band.stride,
             inlier_fraction=n_in / max(int(np.count_nonzero(plain)), 1),
@@ -439,11 +281,6 @@ class PhotometricRefiner:
 
     # Grid helpers ---------------------------------------------------------------------------
 
-    def _moved(self, st: _State, start_grid: np.ndarray) -> float:
+    def _moved(self, st: State, start_grid: np.ndarray) -> float:
         """RMS motion of the grid points from the start's, pixels."""
         return moved_px(grid_ideal(self.marker, self.camera, st.R, st.t), start_grid)
-
-    def _step_px(self, st: _State, delta: np.ndarray) -> float:
-        """RMS motion of the grid points a pose step made, pixels."""
-        Jg = grid_jacobian(self.marker, self._focal, st.R, st.t)
-        return math.inf if Jg is None else float(np.sqrt(2.0 * np.mean((Jg @ delta[:6]) ** 2)))

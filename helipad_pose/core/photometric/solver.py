@@ -1,0 +1,202 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The photometric fit's parameters, its model's prediction and Jacobian, and its solver.
+
+Parameters, in order: the pose step ``[δt, ω]`` (``t <- t + δt``, ``R <- exp(ω) R``), the
+blur (σ, or the covariance's three entries), the dilation, then [gain, offset, ring gain,
+lighting ramp], those configured. The solver is Levenberg-Marquardt with IRLS weights
+(:mod:`.uncertainty`'s losses) and Gaussian priors on the dilation and the ring's gain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+
+from .model import Evaluation, HModel
+from .pixels import Band
+from .results import PhotometricConfig
+from .start import grid_jacobian
+from .surround import ring_profile
+from .uncertainty import add_priors, loss_cost, loss_weights, prior_cost, residuals, \
+    robust_scale
+from ..errors import DegenerateGeometryError
+from ..frames import exp_so3
+from ..marker import HMarker
+from ..small_solvers import solve
+
+
+#: The smallest total blur σ the fit accepts (a sharp image still integrates over the pixel).
+MIN_TOTAL_SIGMA = 0.2
+
+#: The ring gain's weak prior σ (grey levels): no pull where the band sees the ring.
+_RING_PRIOR = 1000.0
+
+
+@dataclass
+class State:
+    """What the fit varies.
+
+    The pose, the total blur covariance (px²), the dilation (px) and [gain, offset, ring
+    gain, lighting ramp], those configured.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+    blur: np.ndarray
+    dilation: float
+    photo: np.ndarray
+
+
+class Solver:
+    """The fit's model and solver for one marker and configuration."""
+
+    def __init__(self, model: HModel, marker: HMarker, config: PhotometricConfig,
+                 focal: tuple[float, float]) -> None:
+        self.model, self.marker, self.config, self.focal = model, marker, config, focal
+        self.n_blur = 1 if config.blur == 'isotropic' else 3
+        self.n_dil = 1 if config.dilation else 0
+        self.n_ring = 0 if config.ring_m is None else 1
+        self.n_light = 2 if config.lighting == 'gradient' else 0
+
+    def start(self, R: np.ndarray, t: np.ndarray, sigma_px: float) -> State:
+        """Return a state at a pose with an isotropic blur σ (pixels), no photometry yet."""
+        return State(R, t, sigma_px * sigma_px * np.eye(2), 0.0,
+                     np.zeros(2 + self.n_ring + self.n_light))
+
+    def evaluate(self, st: State, band: Band) -> Evaluation:
+        """Evaluate the H model with its derivatives (and the ring) at the band's pixels."""
+        ev = self.model.evaluate(st.R, st.t, st.blur, band.pixels, True, st.dilation)
+        if self.n_ring:
+            ev = replace(ev, ring=ring_profile(st.R, st.t, st.blur, band.pixels,
+                                               self.config.ring_m))
+        return ev
+
+    def predict(self, st: State, band: Band, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+        """Return (predicted grey levels (N,), Jacobian (N, P)) from an evaluation at ``st``."""
+        px = band.pixels
+        gain, offset = st.photo[0], st.photo[1]
+        base = offset + gain * ev.h
+        if self.n_ring:
+            base = base + st.photo[2] * ev.ring
+        kl = 2 + self.n_ring                       # where the lighting ramp's parameters start
+        if self.n_light:
+            d = (px.uv - band.centre) / band.extent
+            light = 1.0 + d @ st.photo[kl:kl + 2]
+        else:
+            light = None
+        nb, k = self.n_blur, 6 + self.n_blur + self.n_dil
+        J = np.empty((len(px), k + kl + self.n_light))
+        gl = gain if light is None else gain * light
+        if light is None:
+            np.multiply(ev.d_pose, gain, out=J[:, :6])
+        else:
+            np.multiply(ev.d_pose, gl[:, None], out=J[:, :6])
+        if nb == 1:       # Σ = s² I: dΣ/ds = 2 s I
+            J[:, 6] = gl * (ev.d_blur[:, 0] + ev.d_blur[:, 2]) * (2.0 * math.sqrt(st.blur[0, 0]))
+        else:
+            np.multiply(ev.d_blur, gl if light is None else gl[:, None], out=J[:, 6:9])
+        if self.n_dil:
+            J[:, 6 + nb] = gl * ev.d_dilation
+        # The ring moves with the pose, but only its gain is fitted: its pixels explain the
+        # ring, the H's edges the pose.
+        J[:, k] = ev.h if light is None else ev.h * light
+        J[:, k + 1] = 1.0 if light is None else light
+        if self.n_ring:
+            J[:, k + 2] = ev.ring if light is None else ev.ring * light
+        if self.n_light:
+            J[:, k + kl:] = base[:, None] * d
+            return base * light, J
+        return base, J
+
+    def step(self, st: State, delta: np.ndarray) -> State | None:
+        """Return the state moved by ``delta`` (None when the blur would leave its domain)."""
+        nb = self.n_blur
+        if nb == 1:
+            s = max(math.sqrt(st.blur[0, 0]) + float(delta[6]), MIN_TOTAL_SIGMA)
+            blur = s * s * np.eye(2)
+        else:
+            blur = st.blur + np.array([[delta[6], delta[7]], [delta[7], delta[8]]])
+            if np.linalg.eigvalsh(blur)[0] < MIN_TOTAL_SIGMA ** 2:
+                return None
+        dilation = st.dilation + (float(delta[6 + nb]) if self.n_dil else 0.0)
+        return State(exp_so3(delta[3:6]) @ st.R, st.t + delta[:3], blur, dilation,
+                     st.photo + delta[6 + nb + self.n_dil:])
+
+    def solve(self, st: State, band: Band, ev: Evaluation, loss: str, tolerance_px: float,
+              max_iterations: int | None = None, pose_only: bool = False
+              ) -> tuple[State, Evaluation, int, bool]:
+        """Levenberg-Marquardt with IRLS weights from state ``st`` (evaluated as ``ev``).
+
+        Returns (state, its evaluation, iterations, converged): converged once a step moves
+        the grid by less than ``tolerance_px``, or when no step lowers the cost, within
+        ``max_iterations`` (default the configuration's). ``pose_only``: the blur and the
+        dilation stay as they are.
+        """
+        held = np.arange(6, 6 + self.n_blur + self.n_dil) if pose_only else np.zeros(0, int)
+        f, J = self.predict(st, band, ev)
+        r, valid, plain = residuals(band, ev, f)
+        lam = 1e-3
+        it = 0
+        for it in range(1, (max_iterations or self.config.max_iterations) + 1):
+            scale = robust_scale(r[plain])
+            w = loss_weights(r / scale, loss) * valid
+            cost = loss_cost(r / scale, loss, valid) + self.prior_cost(st)
+            JtW = J.T * w
+            A = JtW @ J
+            b = JtW @ r
+            self.add_prior(st, scale, A, b)
+            A[held, :] = 0.0
+            A[:, held] = 0.0
+            A[held, held] = 1.0
+            b[held] = 0.0
+            accepted = None
+            for _ in range(8):
+                delta = solve(A + lam * np.diag(np.diag(A)), b)
+                trial = None if delta is None else self.step(st, delta)
+                if trial is not None:
+                    try:
+                        ev2 = self.evaluate(trial, band)
+                    except DegenerateGeometryError:
+                        ev2 = None
+                    if ev2 is not None:
+                        f2, J2 = self.predict(trial, band, ev2)
+                        r2, valid2, plain2 = residuals(band, ev2, f2)
+                        if loss_cost(r2 / scale, loss, valid2) \
+                                + self.prior_cost(trial) <= cost:
+                            accepted = (trial, ev2, J2, (r2, valid2, plain2), delta)
+                            break
+                lam *= 10.0
+            if accepted is None:
+                return st, ev, it, True         # no step lowers the cost: at the minimum
+            st, ev, J, (r, valid, plain), delta = accepted
+            lam = max(lam * 0.1, 1e-7)
+            if self.step_px(st, delta) < tolerance_px:
+                return st, ev, it, True
+        return st, ev, it, False
+
+    def step_px(self, st: State, delta: np.ndarray) -> float:
+        """RMS motion of the grid points a pose step made, pixels."""
+        Jg = grid_jacobian(self.marker, self.focal, st.R, st.t)
+        return math.inf if Jg is None else float(np.sqrt(2.0 * np.mean((Jg @ delta[:6]) ** 2)))
+
+    def priors(self, st: State) -> list[tuple[int, float, float]]:
+        """(parameter index, value, prior σ) of the parameters with a Gaussian prior at 0.
+
+        The dilation's (see ``dilation_prior_px``), and a weak one on the ring's gain, which
+        keeps the normal equations regular when no band pixel sees the ring (a large H).
+        """
+        out = []
+        if self.n_dil:
+            out.append((6 + self.n_blur, st.dilation, self.config.dilation_prior_px))
+        if self.n_ring:
+            out.append((6 + self.n_blur + self.n_dil + 2, float(st.photo[2]), _RING_PRIOR))
+        return out
+
+    def prior_cost(self, st: State) -> float:
+        return prior_cost(self.priors(st))
+
+    def add_prior(self, st: State, scale: float, A: np.ndarray, b: np.ndarray) -> None:
+        add_priors(self.priors(st), scale, A, b)
