@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from .model import Evaluation, HModel
-from .pixels import Band, select_band, Undistorter
+from .pixels import Band, band_stride, narrow_band, select_band, Undistorter
 from .results import PhotometricConfig, PhotometricError, PhotometricPose
 from .solver import Solver, State
 from .start import check_image, check_start, grid_ideal, grid_jacobian, moved_px, twin
@@ -34,6 +34,7 @@ from .uncertainty import (band_noise, initial_photometry, loss_cost, loss_weight
 from ..camera import Camera
 from ..errors import DegenerateGeometryError
 from ..marker import HMarker
+from ..small_solvers import solve
 
 
 #: The pixel's own area as a blur: a 1 px box has variance 1/12 px² per axis.
@@ -44,18 +45,25 @@ PIXEL_VARIANCE = 1.0 / 12.0
 _CORE_SIGMAS = 1.5
 
 #: The ambiguity's twin is tried when its grid lies within this of the start's (RMS px),
-#: first for _TWIN_STEPS steps.
+#: unless one step from it predicts it _TWIN_HOPELESS worse (Δχ², the step's decrease taken
+#: _TWIN_REACH times), first for _TWIN_STEPS steps.
 _TWIN_NEAR_PX = 1.0
+_TWIN_HOPELESS = 100.0
+_TWIN_REACH = 3.0
 _TWIN_STEPS = 3
 
-#: Phase 1 reads every k-th of the band's pixels, about this many.
-_PHASE1_PIXELS = 1000
+#: Phase 1 reads its band on a lattice that keeps it near this many pixels.
+_PHASE1_PIXELS = 600
 
 #: Phase 1 first aligns the pose alone under a blur of at least this (pixels), to a quarter
 #: of a pixel or for at most _ALIGN_STEPS steps.
 _ALIGN_SIGMA_PX = 1.5
 _ALIGN_PX = 0.25
 _ALIGN_STEPS = 6
+
+#: Phase 2 takes its band from phase 1's when that reaches this much further than the
+#: edges moved (pixels): the corners' motion bounds the sides', within the lens's bending.
+_NARROW_MARGIN_PX = 0.25
 
 #: Phase 1 (Huber) stops once a step moves the grid by less than this, pixels.
 _COARSE_PX = 0.05
@@ -103,28 +111,35 @@ class PhotometricRefiner:
             raise ValueError(f'blur_sigma_px must be in [0, {cfg.max_blur_px}], got {guess}')
         s0 = math.sqrt(guess ** 2 + PIXEL_VARIANCE)
         start_grid = grid_ideal(self.marker, self.camera, R, t)
-        extent, core = self._band_extent(s0)
         first = self.solver.start(R, t, s0)
-        band = self._band(img, first, extent + cfg.start_error_px, core + cfg.start_error_px,
-                          extent, core)
-        # Phase 1 (on about _PHASE1_PIXELS of the band's pixels) from the start and, when it
-        # is as near, from its twin of the planar pose ambiguity.
-        few = band.every(math.ceil(len(band.pixels) / _PHASE1_PIXELS))
-        runs = [self._phase1(first, few)]
+        # Phase 1's band: widened by the start's possible error, for at least the blur it
+        # aligns under, on a lattice that keeps it near _PHASE1_PIXELS.
+        extent, core = self._band_extent(max(s0, _ALIGN_SIGMA_PX))
+        extent, core = extent + cfg.start_error_px, core + cfg.start_error_px
+        band = self._band(img, first, extent, core, extent, core, _PHASE1_PIXELS)
+        # Phase 1 from the start and, when it is as near, from its twin of the planar pose
+        # ambiguity, if that could explain the pixels as well.
+        runs = [self._phase1(first, band)]
         other = self.solver.start(twin(R, t), t, s0)
+        skipped = None
         if self._moved(other, start_grid) <= _TWIN_NEAR_PX:
-            runs += self._twin_run(other, few, runs[0])
-        state, ev, it1, other = self._pick(runs, few)
+            twin_runs, skipped = self._twin_run(runs[0], band)
+            runs += twin_runs
+        state, ev, it1, other = self._pick(runs, band)
+        other = other or skipped
         self._check_diverged(state, start_grid)
-        # Phase 2 reads the band around the fitted edges anew: its pixels, and so the result,
-        # do not depend on where the start was.
-        s_fit = math.sqrt(float(np.linalg.eigvalsh(state.blur)[-1]))
-        extent, core = self._band_extent(s_fit)
-        band = self._band(img, state, extent, core, extent, core)
+        # Phase 2 on the band around the fitted edges: its pixels, and so the result, do not
+        # depend on where the start was.
+        band = self.solver.with_ring(self._final_band(img, band, first, state), state)
         ev = self.solver.evaluate(state, band)
-        state, ev, it2, converged = self.solver.solve(state, band, ev, 'tukey', cfg.converged_px)
-        self._check_diverged(state, start_grid)
-        return self._result(img, state, band, ev, it1 + it2, converged, start_grid, other)
+        state, ev, it2, converged, last = self.solver.solve(state, band, ev, 'tukey',
+                                                            cfg.converged_px)
+        # The last step, under the tolerance, is taken without evaluating after it: the
+        # residuals and the covariance are those before it.
+        final = state if last is None else self.solver.step(state, last) or state
+        self._check_diverged(final, start_grid)
+        return self._result(img, state, final, band, ev, it1 + it2, converged, start_grid,
+                            other)
 
     def _phase1(self, st: State, band: Band, max_iterations: int | None = None
                 ) -> tuple[State, Evaluation, int, bool]:
@@ -133,29 +148,70 @@ class PhotometricRefiner:
         The pose alone first, under a blur of at least _ALIGN_SIGMA_PX (the wider edges reach
         a start a few pixels off), then everything.
         """
+        guess = st.blur
         if st.blur[0, 0] < _ALIGN_SIGMA_PX ** 2:
             st = State(st.R, st.t, _ALIGN_SIGMA_PX ** 2 * np.eye(2), st.dilation, st.photo)
-        st, ev, it0, _ = self.solver.solve(st, band, self._photometry(st, band), 'huber',
-                                           _ALIGN_PX, _ALIGN_STEPS, pose_only=True)
-        st, ev, it, converged = self.solver.solve(st, band, ev, 'huber', _COARSE_PX,
-                                                  max_iterations)
+        st, ev, it0, _, _ = self.solver.solve(st, band, self._photometry(st, band), 'huber',
+                                              _ALIGN_PX, _ALIGN_STEPS, pose_only=True)
+        if st.blur is not guess:
+            # Aligned under a wider blur: the rest starts from the guessed blur again where
+            # that explains the pixels better (a sharp image; far fewer steps to its blur).
+            at_guess = State(st.R, st.t, guess, st.dilation, st.photo.copy())
+            ev_guess = self._photometry(at_guess, band)
+            costs = self._costs([(st, ev, 0, True), (at_guess, ev_guess, 0, True)], band)
+            if costs[1] < costs[0]:
+                st, ev = at_guess, ev_guess
+        st, ev, it, converged, last = self.solver.solve(st, band, ev, 'huber', _COARSE_PX,
+                                                        max_iterations)
         return st, ev, it0 + it, converged
 
-    def _twin_run(self, st: State, band: Band, first: tuple) -> list[tuple]:
-        """Return phase 1 from the twin ``st`` (none if it fails on the way).
+    def _twin_run(self, first: tuple, band: Band) -> tuple[list[tuple], tuple | None]:
+        """Return phase 1 from the twin of the ``first`` run's pose, if it could do better.
 
-        A few steps tell a twin that is plainly worse than the ``first`` run; one that is not
-        gets the rest.
+        The twin of the fitted pose, with its blur and photometry, and the cost one
+        Gauss-Newton step from it predicts: a twin predicted more than _TWIN_HOPELESS (in
+        Δχ², a factor _TWIN_REACH on the predicted decrease) above the first run is not run,
+        and (that Δχ², its rotation) stand for it. Else a few steps tell a twin plainly worse;
+        one that is not gets the rest.
         """
+        st0 = first[0]
+        tw = State(twin(st0.R, st0.t), st0.t, st0.blur, st0.dilation, st0.photo.copy())
         try:
-            run = self._phase1(st, band, _TWIN_STEPS)
+            ev = self.solver.evaluate(tw, band)
+            predicted = self._twin_prediction(first, tw, ev, band)
+            if predicted > _TWIN_HOPELESS:
+                return [], (predicted, tw.R)
+            run = self.solver.solve(tw, band, ev, 'huber', _COARSE_PX, _TWIN_STEPS)[:4]
             costs = self._costs([first, run], band)
             if not run[3] and costs[1] < costs[0]:
                 more = self.solver.solve(run[0], band, run[1], 'huber', _COARSE_PX)
                 run = (more[0], more[1], run[2] + more[2], more[3])
         except DegenerateGeometryError:           # PhotometricError too
-            return []
-        return [run]
+            return [], None
+        return [run], None
+
+    def _twin_prediction(self, first: tuple, tw: State, ev: Evaluation, band: Band) -> float:
+        """Return the twin's Δχ² over the first run after one Gauss-Newton step (predicted).
+
+        The decrease the step predicts is taken _TWIN_REACH times: far from its minimum a
+        step predicts less than the cost falls.
+        """
+        f, J = self.solver.predict(tw, band, ev)
+        r, valid, plain = residuals(band, ev, f)
+        r1, valid1, plain1 = residuals(band, first[1],
+                                       self.solver.predict(first[0], band, first[1])[0])
+        scale = max(robust_scale(r[plain]), robust_scale(r1[plain1]))
+        w = loss_weights(r / scale, 'huber') * valid
+        A = (J.T * w) @ J
+        b = (J.T * w) @ r
+        self.solver.add_prior(tw, scale, A, b)
+        delta = solve(A, b)
+        if delta is None:
+            return -math.inf
+        fall = 0.5 * float(b @ delta) / scale ** 2
+        cost = loss_cost(r / scale, 'huber', valid) + self.solver.prior_cost(tw)
+        cost1 = loss_cost(r1 / scale, 'huber', valid1) + self.solver.prior_cost(first[0])
+        return 2.0 * (cost - _TWIN_REACH * fall - cost1)
 
     def _photometry(self, st: State, band: Band) -> Evaluation:
         """Set the state's gain and offset (and ring gain) from the band; return its evaluation."""
@@ -218,19 +274,43 @@ class PhotometricRefiner:
         return extent, min(_CORE_SIGMAS * sigma_px + 0.5, float(extent.min()))
 
     def _band(self, img: np.ndarray, st: State, extent_px: np.ndarray, core_px: float,
-              final_extent_px: np.ndarray, final_core_px: float) -> Band:
+              final_extent_px: np.ndarray, final_core_px: float,
+              max_pixels: int | None = None) -> Band:
         cfg = self.config
         return select_band(self.model, self.undistorter, img, st.R, st.t, extent_px,
-                           core_px, final_extent_px, final_core_px, cfg.max_pixels,
+                           core_px, final_extent_px, final_core_px,
+                           max_pixels or cfg.max_pixels,
                            (cfg.black_level, cfg.saturation), cfg.min_pixels,
                            cfg.censor_clipped)
 
+    def _final_band(self, img: np.ndarray, wide: Band, first: State, st: State) -> Band:
+        """Return the band around the edges of ``st`` for its blur.
+
+        Taken from the ``wide`` band read around ``first`` when it holds it (the edges moved
+        less than it reaches beyond, on the same lattice), read anew otherwise.
+        """
+        cfg = self.config
+        extent, core = self._band_extent(math.sqrt(float(np.linalg.eigvalsh(st.blur)[-1])))
+        corners = self.marker.corners
+        moved = self.camera.project(corners @ st.R.T + st.t) \
+            - self.camera.project(corners @ first.R.T + first.t)
+        reach = float(np.sqrt((moved ** 2).sum(axis=1)).max()) + _NARROW_MARGIN_PX
+        stride, _ = band_stride(wide.outline_px, extent, core, cfg.max_pixels)
+        if stride == wide.stride and np.all(extent + reach <= wide.reach_px) \
+                and core + reach <= wide.core_px:
+            return narrow_band(self.model, self.undistorter, wide, st.R, st.t, extent, core,
+                               cfg.min_pixels)
+        return self._band(img, st, extent, core, extent, core)
+
     # Result ---------------------------------------------------------------------------------
 
-    def _result(self, img: np.ndarray, st: State, band: Band, ev: Evaluation,
-                iterations: int, converged: bool, start_grid: np.ndarray,
+    def _result(self, img: np.ndarray, st: State, final: State, band: Band,
+                ev: Evaluation, iterations: int, converged: bool, start_grid: np.ndarray,
                 other: tuple[float, np.ndarray] | None) -> PhotometricPose:
-        """Return the result of a fit that ended at ``st``, with its uncertainty.
+        """Return the result of a fit that ended at ``final``, with its uncertainty.
+
+        ``st`` (evaluated as ``ev``) is where the residuals and the covariance are taken:
+        ``final`` or one small step before it.
 
         Raises:
             PhotometricError: no contrast, too few inliers, or a singular normal matrix.
@@ -259,23 +339,23 @@ class PhotometricRefiner:
         cov, area = found
         grid_sigma = (math.sqrt(max(float(np.max(np.einsum('ij,jk,ik->i', Jg, cov, Jg))), 0.0))
                       if Jg is not None else math.nan)
-        blur_opt = st.blur - PIXEL_VARIANCE * np.eye(2)
+        blur_opt = final.blur - PIXEL_VARIANCE * np.eye(2)
         eig = np.clip(np.linalg.eigvalsh(blur_opt), 0.0, None)
         chi2 = float((r[inliers] ** 2).sum()) / max(n_in - n_params, 1) / max(noise, 0.3) ** 2
         return PhotometricPose(
-            rotation=st.R, translation=st.t, covariance=cov,
+            rotation=final.R, translation=final.t, covariance=cov,
             blur_sigma_px=float(math.sqrt(math.sqrt(eig[0] * eig[1]))),
-            blur_covariance_px=blur_opt, dilation_px=float(st.dilation),
-            gain=float(st.photo[0]), offset=float(st.photo[1]),
-            ring_gain=float(st.photo[2]) if self.solver.n_ring else math.nan,
-            lighting=np.array(st.photo[2 + self.solver.n_ring:] if self.solver.n_light
+            blur_covariance_px=blur_opt, dilation_px=float(final.dilation),
+            gain=float(final.photo[0]), offset=float(final.photo[1]),
+            ring_gain=float(final.photo[2]) if self.solver.n_ring else math.nan,
+            lighting=np.array(final.photo[2 + self.solver.n_ring:] if self.solver.n_light
                               else np.zeros(2), dtype=float),
             noise_sigma=noise, residual_sigma=float(scale), chi2_per_dof=chi2,
             correlation_area=area, pixels=len(r), stride=band.stride,
             inlier_fraction=n_in / max(int(np.count_nonzero(plain)), 1),
             clipped_fraction=band.clipped_fraction,
             iterations=iterations, converged=converged,
-            moved_px=self._moved(st, start_grid), grid_sigma_px=grid_sigma,
+            moved_px=self._moved(final, start_grid), grid_sigma_px=grid_sigma,
             twin_delta_chi2=math.nan if other is None else other[0] / area,
             twin_rotation=None if other is None else other[1], residuals=r)
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gauss import corner_term, normal_cdf, normal_pdf
+from .gauss import corner_nodes, corner_term, normal_cdf_pdf
 from ..errors import DegenerateGeometryError
 from ..marker import HMarker
 from ..pose.model import cross3
@@ -54,11 +54,23 @@ _CORNERS = np.array([(1, 4, 1), (0, 4, -1), (1, 7, -1), (0, 7, 1),      # left l
                      (2, 5, 1), (1, 5, -1), (2, 6, -1), (1, 6, 1)])     # cross arm
 
 #: Beyond this many blur widths from a corner along either side, a corner's term is below
-#: 1e-5 of the contrast (it is largest where both distances are small).
-_CORNER_REACH = 4.5
+#: 6e-5 of the contrast (0.01 grey levels at a contrast of 150; it is largest where both
+#: distances are small).
+_CORNER_REACH = 3.5
 
 #: The corners' signs in the inclusion-exclusion.
 _CORNER_SIGN = _CORNERS[:, 2].astype(float)
+
+#: (8, 4) the strips from the lines' Φ: legs in y (A4 - A1), arm in y (A3 - A2), legs in
+#: x (B1 - B2 + B3 - B4), arm in x (B2 - B3).
+_STRIPS = np.array([[0, 0, 1, 0], [0, 0, -1, 1], [0, 0, 1, -1], [0, 0, -1, 0],
+                    [-1, 0, 0, 0], [0, -1, 0, 0], [0, 1, 0, 0], [1, 0, 0, 0]], dtype=float)
+
+#: (4, 8) for each line, the strip that multiplies its own (the H is legs_y legs_x +
+#: arm_y arm_x), signed + for a strip's low line and - for its high one; B2 and B3 bound
+#: both a leg and the arm.
+_OTHER_STRIP = np.array([[1, -1, 1, -1, 0, 0, 0, 0], [0, 1, -1, 0, 0, 0, 0, 0],
+                         [0, 0, 0, 0, -1, 0, 0, 1], [0, 0, 0, 0, 0, -1, 1, 0]], dtype=float)
 
 #: Pixels evaluated at once (see :meth:`HModel.evaluate`).
 _CHUNK = 1024
@@ -148,7 +160,9 @@ class HModel:
         self.coords = np.concatenate([marker.line_x, marker.line_y])
         # Which row of G x̃ each line's equation uses: X (row 0) for B, Y (row 1) for A.
         self.axis = np.array([0, 0, 0, 0, 1, 1, 1, 1])
-        self._is_b = (self.axis == 0).astype(float)
+        is_b = (self.axis == 0).astype(float)
+        # (8, 3): a weighted sum over the lines of (B lines, A lines, -coordinate).
+        self._sums = np.column_stack([is_b, 1.0 - is_b, -self.coords])
 
     def lines(self, G: np.ndarray) -> np.ndarray:
         """(8, 3) the lines' homogeneous coefficients in normalized coordinates (c = l·x̃)."""
@@ -187,42 +201,63 @@ class HModel:
                             for f in ('h', 'in_front', 'distance', 'd_pose', 'd_blur',
                                       'd_dilation')))
 
+    def near_edges(self, rotation: np.ndarray, translation: np.ndarray, xy: np.ndarray,
+                   jac: np.ndarray, width_px: float, dilation: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Tell which pixels lie within ``width_px`` of an edge of the H dilated by ``dilation``.
+
+        The H drawn with each edge a linear ramp ``width_px`` wide on both sides (the blurred
+        H's shape at a fraction of its cost): the pixels where it is neither 0 nor 1, which
+        the H's union of rectangles leaves at its true edges only. Returns (near, in front of
+        the camera, (N, 8) the signed distances to the dilated lines in pixels).
+
+        Args:
+            rotation: ``camera_R_marker``.
+            translation: ``camera_t_marker``, metres.
+            xy: (N, 2) the pixels' normalized coordinates.
+            jac: (1, 2, 2) d(x, y)/d(u, v), one for all (the geometry is approximate).
+            width_px: how far from an edge a pixel is near it.
+            dilation: every side of the H moved outward by this many pixels.
+        """
+        G = plane_inverse(rotation, translation)
+        L = self.lines(G)
+        g = np.sqrt((L[:, :2] @ jac[0]) ** 2 @ np.ones(2))        # |∇c| in pixels, per line
+        d = xy @ (L[:, :2].T / g) + (L[:, 2] / g + dilation * DILATION_SIGN)
+        ramp = np.clip(0.5 + d / (2.0 * width_px), 0.0, 1.0)
+        strips = ramp @ _STRIPS
+        h = strips[:, 0] * strips[:, 2] + strips[:, 1] * strips[:, 3]
+        in_front = xy @ G[2, :2] + G[2, 2] > 0
+        return in_front & (h > 0.0) & (h < 1.0), in_front, d
+
     def _evaluate(self, terms: '_PoseTerms', pixels: Pixels, derivatives: bool,
                   dilation: float, corners: bool) -> Evaluation:
         """:meth:`evaluate` on one block of pixels."""
-        G = terms.G
+        G, L = terms.G, terms.L
         q = pixels.xy @ G[:, :2].T + G[:, 2]           # (N, 3): (X, Y, 1) / depth
         in_front = q[:, 2] > 0
-        c = q[:, self.axis] - self.coords[None, :] * q[:, 2:3]      # (N, 8)
         M3, P3, n, g_norm, g = terms.per_pixel(pixels.jac)
         inv_sqrt_n = 1.0 / np.sqrt(n)
         shift = dilation * DILATION_SIGN
-        e = (c + shift * g_norm) * inv_sqrt_n
-        cdf = normal_cdf(e)
-        # Strips: legs in y (A4..A1), arm in y (A3..A2), left (B1..B2), arm (B2..B3) and
-        # right (B3..B4) in x.
-        legs_y = cdf[:, 7] - cdf[:, 4]
-        arm_y = cdf[:, 6] - cdf[:, 5]
-        left_x = cdf[:, 0] - cdf[:, 1]
-        arm_x = cdf[:, 1] - cdf[:, 2]
-        right_x = cdf[:, 2] - cdf[:, 3]
-        legs_x = left_x + right_x
-        h = legs_y * legs_x + arm_y * arm_x
+        if len(n) == 1:       # one J_n: e = (L x̃ + s δ |g|) / √n is linear in x̃
+            e = pixels.xy @ (L[:, :2].T * inv_sqrt_n) + (L[:, 2] + shift * g_norm[0]) \
+                * inv_sqrt_n[0]
+        else:
+            e = (pixels.xy @ L[:, :2].T + L[:, 2] + shift * g_norm) * inv_sqrt_n
+        cdf, pdf = normal_cdf_pdf(e)
+        # Strips (legs in y: A4..A1, arm in y: A3..A2, legs in x: B1..B2 + B3..B4, arm in x:
+        # B2..B3) and the H, their products.
+        strips = cdf @ _STRIPS
+        h = strips[:, 0] * strips[:, 2] + strips[:, 1] * strips[:, 3]
         if corners:
-            corner_terms = _CornerTerms(e, cdf, M3, n, terms)
+            corner_terms = _CornerTerms(e, cdf, pdf, M3, n, terms)
             h += corner_terms.value
         all_in_front = bool(in_front.all())
         if not all_in_front:
             h[~in_front] = 0.0
         if not derivatives:
             return Evaluation(h, in_front, e, None, None, None)
-        pdf = normal_pdf(e)
         # dh/de for each line: + pdf · (the other strip) for a strip's low line, - for its high.
-        other = np.empty_like(e)
-        other[:, 0], other[:, 1], other[:, 2] = legs_y, arm_y - legs_y, legs_y - arm_y
-        other[:, 3], other[:, 4], other[:, 5] = -legs_y, -legs_x, -arm_x
-        other[:, 6], other[:, 7] = arm_x, legs_x
-        dh_de = pdf * other
+        dh_de = pdf * (strips @ _OTHER_STRIP)
         if corners:
             dh_de += corner_terms.d_e
         if not all_in_front:
@@ -230,14 +265,23 @@ class HModel:
         # e = (c + s δ |g|) / √n: de = (dc + s δ d|g|) / √n - e dn / (2 n).
         w = dh_de * inv_sqrt_n
         d_pose = self._through_c(terms.R, G, q, w)
-        u = -0.5 * dh_de * e * inv_sqrt_n ** 2
-        d_pose += _contract(u, M3, terms.Qn)                         # Σ_k u_k dn_k
-        if dilation:
-            d_pose += _contract(w * shift / (2.0 * g_norm), P3, terms.Qn)   # ... d|g_k|
+        u = -0.5 * w * e * inv_sqrt_n
+        if len(n) == 1:
+            d_pose += u @ terms.dn_pose(M3)                         # Σ_k u_k dn_k
+            if dilation:
+                d_pose += w @ (terms.dn_pose(P3) * (shift / (2.0 * g_norm[0]))[:, None])
+        else:
+            d_pose += _contract(u, M3, terms.Qn)
+            if dilation:
+                d_pose += _contract(w * shift / (2.0 * g_norm), P3, terms.Qn)   # ... d|g_k|
         # dn/dΣ = (g_u², 2 g_u g_v, g_v²) with g = Jᵀ l.
         gg = np.stack([g[..., 0] ** 2, 2.0 * g[..., 0] * g[..., 1], g[..., 1] ** 2], axis=-1)
-        d_blur = u @ gg[0] if len(gg) == 1 else np.einsum('nk,nkb->nb', u, gg)
-        d_dilation = (w * DILATION_SIGN * g_norm).sum(axis=1)
+        if len(gg) == 1:
+            d_blur = u @ gg[0]
+            d_dilation = w @ (DILATION_SIGN * g_norm[0])
+        else:
+            d_blur = np.einsum('nk,nkb->nb', u, gg)
+            d_dilation = (w * DILATION_SIGN * g_norm).sum(axis=1)
         if corners:
             corner_terms.add_rho_derivatives(d_pose, d_blur)
         if not all_in_front:
@@ -251,11 +295,10 @@ class HModel:
         dq = -G (dHm q) with dHm = [ω × r1, ω × r2, δt]: dq/dδt = -q_3 G, dq/dω = G [m]×
         with m = r1 q_1 + r2 q_2. With v = W G, W = (Σ_B w, Σ_A w, -Σ w x): -q_3 v and v × m.
         """
-        W = np.column_stack([w @ self._is_b, w @ (1.0 - self._is_b), -(w @ self.coords)])
-        v = W @ G
+        v = (w @ self._sums) @ G
         m = q[:, :2] @ R[:, :2].T
         out = np.empty((len(q), 6))
-        out[:, :3] = -q[:, 2:3] * v
+        np.multiply(-q[:, 2:3], v, out=out[:, :3])
         out[:, 3] = v[:, 1] * m[:, 2] - v[:, 2] * m[:, 1]
         out[:, 4] = v[:, 2] * m[:, 0] - v[:, 0] * m[:, 2]
         out[:, 5] = v[:, 0] * m[:, 1] - v[:, 1] * m[:, 0]
@@ -283,6 +326,8 @@ class _PoseTerms:
         self.Lba = _outer3(L[b, :2], L[a, :2])                       # (3, 12)
         nb, na = m @ self.L3[:, b], m @ self.L3[:, a]
         self.rho_corner = (m @ self.Lba) / np.sqrt(nb * na)
+        self.rho_clipped = np.clip(self.rho_corner, -0.999, 0.999)
+        self.corner_nodes = corner_nodes(self.rho_clipped)
         if not derivatives:
             return
         dl = _line_derivatives(R, self.G, L)                         # (8, 2, 6)
@@ -297,6 +342,10 @@ class _PoseTerms:
         gb, ga = L[b, :2] @ jac_mean, L[a, :2] @ jac_mean
         self.drho_blur = _outer3(gb, ga).T / root[:, None] - 0.5 * rho[:, None] * (
             _outer3(gb, gb).T / nb[:, None] + _outer3(ga, ga).T / na[:, None])
+
+    def dn_pose(self, M3: np.ndarray) -> np.ndarray:
+        """(8, 6) d(lᵀ M l)/d[δt, ω] of every line for one shared M (``M3`` (1, 3))."""
+        return np.einsum('i,ikp->kp', M3[0], self.Qn)
 
     def per_pixel(self, jac: np.ndarray) -> tuple[np.ndarray, ...]:
         """(M3, P3, n, |g|, g) for a block's J_n: the shared ones when J_n is shared."""
@@ -319,8 +368,8 @@ class _CornerTerms:
     slowly across the image).
     """
 
-    def __init__(self, e: np.ndarray, cdf: np.ndarray, M3: np.ndarray, n: np.ndarray,
-                 terms: _PoseTerms) -> None:
+    def __init__(self, e: np.ndarray, cdf: np.ndarray, pdf: np.ndarray, M3: np.ndarray,
+                 n: np.ndarray, terms: _PoseTerms) -> None:
         N = len(e)
         self.value = 0.0
         self.d_e = 0.0
@@ -334,14 +383,16 @@ class _CornerTerms:
             return
         cb, ca = b[cols], a[cols]
         if len(M3) > 1:
-            rho = (np.einsum('ij,ji->i', M3[rows], terms.Lba[:, cols])
-                   / np.sqrt(n[rows, cb] * n[rows, ca]))
-        else:
-            rho = terms.rho_corner[cols]
-        rho = np.clip(rho, -0.999, 0.999)
+            rho = np.clip(np.einsum('ij,ji->i', M3[rows], terms.Lba[:, cols])
+                          / np.sqrt(n[rows, cb] * n[rows, ca]), -0.999, 0.999)
+            nodes = None
+        else:           # one ρ per corner: the quadrature's nodes are the corner's
+            rho = terms.rho_clipped[cols]
+            nodes = tuple(v[cols] for v in terms.corner_nodes)
         xs, ys = -e[rows, cb], -e[rows, ca]
         # Φ(x) = Φ(-e) = 1 - Φ(e).
-        T, dx, dy = corner_term(xs, ys, rho, 1.0 - cdf[rows, cb], 1.0 - cdf[rows, ca])
+        T, dx, dy = corner_term(xs, ys, rho, 1.0 - cdf[rows, cb], 1.0 - cdf[rows, ca],
+                                pdf[rows, cb], pdf[rows, ca], nodes)
         s = _CORNER_SIGN[cols]
         self.value = np.bincount(rows, s * T, N)
         self.d_e = (np.bincount(rows * 8 + cb, -s * dx, N * 8)

@@ -12,7 +12,7 @@ the pixel (the model's ``J_n``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import cv2
@@ -26,9 +26,6 @@ from ..marker import HMarker
 
 #: Spacing of the exactly undistorted lattice the per-pixel undistortion starts from, pixels.
 LATTICE_STEP_PX = 8
-
-#: The band keeps pixels whose band-blurred H lies within (ε, 1 - ε): within 3 band σ of an edge.
-_BAND_EPS = 0.00135
 
 #: The pixels in a ring this wide beyond the band are kept for the noise (at most
 #: _QUIET_MAX of them): the 5x5 boxes of :func:`noise_sigma` around them miss the band's
@@ -51,6 +48,8 @@ class Undistorter:
     def __init__(self, camera: Camera) -> None:
         self.camera = camera
         self._Kinv = np.linalg.inv(camera.K)
+        #: (1, 2, 2) d(x, y)/d(u, v) without the lens distortion.
+        self.linear_jacobian = self._Kinv[None, :2, :2].copy()
         self._lattice = None
         w, h = max(camera.width, 1), max(camera.height, 1)
         border = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1], [w / 2, 0],
@@ -135,6 +134,11 @@ class Band:
         centre, extent: their mean position and the diagonal of their bounding box, pixels.
         quiet_uv: (M, 2) lattice pixels beyond the band (the H's interior and a ring around
             it), for the noise.
+        reach_px, core_px: how far it reaches (inside, outside) from the edges it was read
+            around, and its densely read core's half width, pixels.
+        outline_px: the length of the H outline in view it was read around, pixels.
+        ring: (N,) the blurred ring around the H at its pixels, where the fit models one:
+            taken once per phase (the ring's gain is fitted, not its place).
     """
 
     pixels: Pixels
@@ -143,13 +147,16 @@ class Band:
     centre: np.ndarray
     extent: float
     quiet_uv: np.ndarray
+    reach_px: np.ndarray
+    core_px: float
+    outline_px: float
+    ring: np.ndarray | None = None
 
     def every(self, k: int) -> 'Band':
         """Return the band with every ``k``-th of its pixels (itself for k <= 1)."""
         if k <= 1:
             return self
-        return Band(self.pixels.subset(slice(0, None, k)), self.stride, self.clipped_fraction,
-                    self.centre, self.extent, self.quiet_uv)
+        return replace(self, pixels=self.pixels.subset(slice(0, None, k)))
 
 
 def select_band(model: HModel, undistorter: Undistorter, image: np.ndarray,
@@ -172,23 +179,16 @@ def select_band(model: HModel, undistorter: Undistorter, image: np.ndarray,
     """
     h, w = image.shape
     sides = outline_sides(model.marker, undistorter, rotation, translation)
-    inside = [(p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
-              for p in sides]
-    if not any(k.any() for k in inside):
+    in_view = _length_in_view(sides, w, h)
+    if not in_view > 0:
         raise PhotometricError('out_of_view', 'no part of the H outline is in the image')
-    in_view = sum(float(np.linalg.norm(np.diff(p[k], axis=0), axis=1).sum())
-                  for p, k in zip(sides, inside))
-    core = 2.0 * final_core_px
-    expected = in_view * (core + (final_extent_px.sum() - core) / 4.0)
-    stride = max(1, math.ceil(math.sqrt(expected / max_pixels)))
+    stride, expected = band_stride(in_view, final_extent_px, final_core_px, max_pixels)
     # A small H's band has too few flat pixels for the noise: read a ring beyond it too.
     reach = float(extent_px.max()) + 1.0 + (QUIET_RING_PX if expected < _QUIET_BELOW else 0.0)
     grid = _near_outline(sides, stride, reach, w, h)
     in_band, quiet, line_px = _classify(model, undistorter, rotation, translation, grid,
                                         extent_px)
-    in_core = line_px <= core_px
-    sparse = ((grid[:, 0] // stride) % 2 == 0) & ((grid[:, 1] // stride) % 2 == 0)
-    uv = grid[in_band & (in_core | sparse)]
+    uv = grid[in_band & ((line_px <= core_px) | _sparse(grid, stride))]
     if len(uv) == 0:
         raise PhotometricError('too_few_pixels', 'no pixel near the H edges (an H too small)')
     values = image[uv[:, 1].astype(int), uv[:, 0].astype(int)]
@@ -204,7 +204,72 @@ def select_band(model: HModel, undistorter: Undistorter, image: np.ndarray,
         quiet_uv = quiet_uv[np.linspace(0, len(quiet_uv) - 1, _QUIET_MAX).astype(int)]
     return Band(read_pixels(image, uv, undistorter, clip.astype(np.int8)), stride,
                 float(clipped.mean()), uv.mean(axis=0),
-                float(np.hypot(*np.ptp(uv, axis=0))) or 1.0, quiet_uv)
+                float(np.hypot(*np.ptp(uv, axis=0))) or 1.0, quiet_uv,
+                np.asarray(extent_px, dtype=float), float(core_px), in_view)
+
+
+def _length_in_view(sides: list[np.ndarray], width: int, height: int) -> float:
+    """Return the length of the polylines inside the image, pixels (to an eighth of a segment).
+
+    Each segment cut in eight; the pieces with both ends in the image count.
+    """
+    if not sides:
+        return 0.0
+    a = np.concatenate([p[:-1] for p in sides])
+    b = np.concatenate([p[1:] for p in sides])
+    f = np.linspace(0.0, 1.0, 9)[None, :, None]
+    pts = a[:, None, :] + f * (b - a)[:, None, :]                     # (S, 9, 2)
+    inside = (pts[..., 0] >= 0) & (pts[..., 0] <= width - 1) & (pts[..., 1] >= 0) \
+        & (pts[..., 1] <= height - 1)
+    piece = np.hypot(*(b - a).T) / 8.0
+    return float(((inside[:, 1:] & inside[:, :-1]).sum(axis=1) * piece).sum())
+
+
+def band_stride(outline_px: float, extent_px: np.ndarray, core_px: float, max_pixels: int
+                ) -> tuple[int, float]:
+    """Return the lattice stride that keeps a band under ``max_pixels``, and its pixels.
+
+    For an outline ``outline_px`` long, a band reaching ``extent_px`` (inside, outside) with a
+    core of ``core_px`` read densely and the rest on every other lattice point both ways.
+    """
+    core = 2.0 * core_px
+    expected = outline_px * (core + (float(np.sum(extent_px)) - core) / 4.0)
+    return max(1, math.ceil(math.sqrt(expected / max_pixels))), expected
+
+
+def _sparse(uv: np.ndarray, stride: int) -> np.ndarray:
+    """Tell the lattice points read beyond the core: every other one in both directions."""
+    return ((uv[:, 0] // stride) % 2 == 0) & ((uv[:, 1] // stride) % 2 == 0)
+
+
+def narrow_band(model: HModel, undistorter: Undistorter, band: Band, rotation: np.ndarray,
+                translation: np.ndarray, extent_px: np.ndarray, core_px: float,
+                min_pixels: int) -> Band:
+    """Return the pixels of ``band`` that :func:`select_band` would read around a new pose.
+
+    The same pixels as a fresh read when the new band lies inside ``band`` (the caller's
+    check: its edges moved less than ``band`` reaches beyond the new one) on the same
+    lattice; its ``quiet_uv`` stay ``band``'s (beyond the wider band).
+
+    Raises:
+        PhotometricError: fewer than ``min_pixels`` unclipped pixels.
+    """
+    px = band.pixels
+    in_band, _, line_px = _classify(model, undistorter, rotation, translation, px.uv,
+                                    extent_px, px.xy)
+    keep = np.flatnonzero(in_band & ((line_px <= core_px) | _sparse(px.uv, band.stride)))
+    sub = px.subset(keep)
+    clipped = np.zeros(len(keep), bool) if sub.clip is None else sub.clip != 0
+    if len(keep) == 0 or np.count_nonzero(~clipped) < min_pixels:
+        raise PhotometricError('too_few_pixels', f'{np.count_nonzero(~clipped)} unclipped '
+                               f'pixels near the H edges in view (need {min_pixels})')
+    uv = sub.uv
+    # Clipped pixels flagged: their share here; left out (not censored): the wider band's.
+    share = float(clipped.mean()) if clipped.any() else band.clipped_fraction * (
+        np.count_nonzero(px.clip) == 0 if px.clip is not None else 1.0)
+    return replace(band, pixels=sub, clipped_fraction=share, ring=None,
+                   centre=uv.mean(axis=0), extent=float(np.hypot(*np.ptp(uv, axis=0))) or 1.0,
+                   reach_px=np.asarray(extent_px, dtype=float), core_px=float(core_px))
 
 
 def outline_sides(marker: HMarker, undistorter: Undistorter, rotation: np.ndarray,
@@ -213,11 +278,17 @@ def outline_sides(marker: HMarker, undistorter: Undistorter, rotation: np.ndarra
 
     Each of the 12 sides sampled at ``samples`` points; a point behind the camera or beyond
     the lens model's domain (:attr:`Undistorter.domain`) ends a run (the final metres:
-    parts of the H behind the camera or far out of view).
+    parts of the H behind the camera or far out of view). Without lens distortion a side
+    whose ends both lie in the domain is straight: its two ends are the polyline.
     """
     c = marker.corners
+    if not undistorter.camera.has_distortion:
+        ends = _in_domain(c @ rotation.T + translation, undistorter)
+        if ends is not None:
+            return [undistorter.camera.normalized_to_pixels(ends[[k, (k + 1) % 12]])
+                    for k in range(12)]
     s = np.linspace(0.0, 1.0, samples)[:, None]
-    pts = np.concatenate([c[k] + s * (c[(k + 1) % 12] - c[k]) for k in range(12)])
+    pts = (c[:, None, :] + s[None] * (np.roll(c, -1, axis=0) - c)[:, None, :]).reshape(-1, 3)
     P = pts @ rotation.T + translation
     z = P[:, 2]
     ok = z > 1e-6
@@ -225,6 +296,8 @@ def outline_sides(marker: HMarker, undistorter: Undistorter, rotation: np.ndarra
     xy[ok] = P[ok, :2] / z[ok, None]
     lo, hi = undistorter.domain
     ok &= np.all((xy >= lo) & (xy <= hi), axis=1)
+    uv = np.full_like(xy, np.nan)
+    uv[ok] = undistorter.camera.normalized_to_pixels(xy[ok])
     runs = []
     for k in range(12):
         side = slice(k * samples, (k + 1) * samples)
@@ -234,8 +307,17 @@ def outline_sides(marker: HMarker, undistorter: Undistorter, rotation: np.ndarra
         # Consecutive samples form a run.
         for run in np.split(good, np.flatnonzero(np.diff(good) > 1) + 1):
             if len(run) >= 2:
-                runs.append(undistorter.camera.normalized_to_pixels(xy[side][run]))
+                runs.append(uv[side][run])
     return runs
+
+
+def _in_domain(P: np.ndarray, undistorter: Undistorter) -> np.ndarray | None:
+    """Return camera points' normalized coordinates if all are in front and in the domain."""
+    if not np.all(P[:, 2] > 1e-6):
+        return None
+    xy = P[:, :2] / P[:, 2:3]
+    lo, hi = undistorter.domain
+    return xy if np.all((xy >= lo) & (xy <= hi)) else None
 
 
 def _near_outline(sides: list[np.ndarray], stride: int, reach_px: float, width: int,
@@ -260,28 +342,27 @@ def _near_outline(sides: list[np.ndarray], stride: int, reach_px: float, width: 
 
 
 def _classify(model: HModel, undistorter: Undistorter, rotation: np.ndarray,
-              translation: np.ndarray, uv: np.ndarray, extent_px: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              translation: np.ndarray, uv: np.ndarray, extent_px: np.ndarray,
+              xy: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tell which pixels are near an H edge, which beyond, and how far from a line each is.
 
     Near: within ``extent_px`` (inside, outside) of an edge; beyond: on the marker plane in
     front of the camera but further; the distance to the nearest of the eight lines, pixels
-    (approximate geometry).
+    (approximate geometry). ``xy``: the pixels' normalized coordinates, when known.
 
-    The H model dilated by (outside - inside) / 2 and blurred by (inside + outside) / 6
-    lies strictly between ε and 1 - ε in the band.
+    The H dilated by (outside - inside) / 2, its edges ramps (inside + outside) / 2 wide on
+    each side (:meth:`HModel.near_edges`).
     """
     if len(uv) == 0:
         return np.zeros(0, bool), np.zeros(0, bool), np.zeros(0)
-    xy = undistorter.approximate(uv)
-    jac = np.linalg.inv(undistorter.camera.K)[None, :2, :2]
-    sigma = extent_px.sum() / 6.0
+    if xy is None:
+        xy = undistorter.approximate(uv)
     shift = 0.5 * (extent_px[1] - extent_px[0])
-    ev = model.evaluate(rotation, translation, sigma * sigma * np.eye(2),
-                        Pixels(uv, xy, jac, np.zeros(len(uv))), False, shift, corners=False)
-    edge = (ev.h > _BAND_EPS) & (ev.h < 1.0 - _BAND_EPS)
-    line_px = np.abs(ev.distance * sigma - shift * DILATION_SIGN).min(axis=1)
-    return ev.in_front & edge, ev.in_front & ~edge, line_px
+    near, in_front, d = model.near_edges(rotation, translation, xy,
+                                         undistorter.linear_jacobian,
+                                         0.5 * float(extent_px.sum()), shift)
+    line_px = np.abs(d - shift * DILATION_SIGN).min(axis=1)
+    return near, in_front & ~near, line_px
 
 
 def read_pixels(image: np.ndarray, uv: np.ndarray, undistorter: Undistorter,

@@ -31,6 +31,9 @@ from ..small_solvers import solve
 #: The smallest total blur σ the fit accepts (a sharp image still integrates over the pixel).
 MIN_TOTAL_SIGMA = 0.2
 
+#: A step with the damping at most this is nearly Gauss-Newton's: small, it is the last.
+_NEAR_GAUSS_NEWTON = 1e-2
+
 #: The ring gain's weak prior σ (grey levels): no pull where the band sees the ring.
 _RING_PRIOR = 1000.0
 
@@ -66,12 +69,25 @@ class Solver:
         return State(R, t, sigma_px * sigma_px * np.eye(2), 0.0,
                      np.zeros(2 + self.n_ring + self.n_light))
 
+    def with_ring(self, band: Band, st: State) -> Band:
+        """Return the band with the ring's profile for state ``st``, where a ring is modelled.
+
+        Phase 2 keeps it, the pose moving by a tenth of a pixel at most: the ring's edge
+        explains the pixels it reaches with a gain of its own, and that much on where it
+        lies changes nothing the pose notices. (Phase 1, whose pose moves pixels, leaves it
+        to :meth:`evaluate`.)
+        """
+        if not self.n_ring:
+            return band
+        return replace(band, ring=ring_profile(st.R, st.t, st.blur, band.pixels,
+                                               self.config.ring_m))
+
     def evaluate(self, st: State, band: Band) -> Evaluation:
-        """Evaluate the H model with its derivatives (and the ring) at the band's pixels."""
+        """Evaluate the H model with its derivatives (and the band's ring) at its pixels."""
         ev = self.model.evaluate(st.R, st.t, st.blur, band.pixels, True, st.dilation)
         if self.n_ring:
-            ev = replace(ev, ring=ring_profile(st.R, st.t, st.blur, band.pixels,
-                                               self.config.ring_m))
+            ring = band.ring if band.ring is not None else self.with_ring(band, st).ring
+            ev = replace(ev, ring=ring)
         return ev
 
     def predict(self, st: State, band: Band, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
@@ -127,15 +143,21 @@ class Solver:
 
     def solve(self, st: State, band: Band, ev: Evaluation, loss: str, tolerance_px: float,
               max_iterations: int | None = None, pose_only: bool = False
-              ) -> tuple[State, Evaluation, int, bool]:
+              ) -> tuple[State, Evaluation, int, bool, np.ndarray | None]:
         """Levenberg-Marquardt with IRLS weights from state ``st`` (evaluated as ``ev``).
 
-        Returns (state, its evaluation, iterations, converged): converged once a step moves
-        the grid by less than ``tolerance_px``, or when no step lowers the cost, within
-        ``max_iterations`` (default the configuration's). ``pose_only``: the blur and the
-        dilation stay as they are.
+        Returns (state, its evaluation, iterations, converged, the last step): converged once
+        the next (nearly Gauss-Newton) step would move the edges by less than
+        ``tolerance_px`` (:meth:`step_px`), or when no step lowers the cost, within
+        ``max_iterations`` (default the configuration's). That step is returned, not taken:
+        the model is not evaluated after it (the caller may take it, :meth:`step`: from a
+        point so near the minimum a Gauss-Newton step lands within a few thousandths of a
+        pixel of it, and the cost changes by far less than the noise). ``pose_only``: the
+        blur and the dilation stay as they are.
         """
         held = np.arange(6, 6 + self.n_blur + self.n_dil) if pose_only else np.zeros(0, int)
+        # The grid's Jacobian at the start serves every step's size: the pose moves little.
+        Jg = grid_jacobian(self.marker, self.focal, st.R, st.t)
         f, J = self.predict(st, band, ev)
         r, valid, plain = residuals(band, ev, f)
         lam = 1e-3
@@ -153,8 +175,11 @@ class Solver:
             A[held, held] = 1.0
             b[held] = 0.0
             accepted = None
-            for _ in range(8):
+            for attempt in range(8):
                 delta = solve(A + lam * np.diag(np.diag(A)), b)
+                if attempt == 0 and lam <= _NEAR_GAUSS_NEWTON and delta is not None \
+                        and self.step_px(st, delta, Jg) < tolerance_px:
+                    return st, ev, it - 1, True, delta
                 trial = None if delta is None else self.step(st, delta)
                 if trial is not None:
                     try:
@@ -170,17 +195,29 @@ class Solver:
                             break
                 lam *= 10.0
             if accepted is None:
-                return st, ev, it, True         # no step lowers the cost: at the minimum
+                return st, ev, it, True, None   # no step lowers the cost: at the minimum
             st, ev, J, (r, valid, plain), delta = accepted
             lam = max(lam * 0.1, 1e-7)
-            if self.step_px(st, delta) < tolerance_px:
-                return st, ev, it, True
-        return st, ev, it, False
+        return st, ev, it, False, None
 
-    def step_px(self, st: State, delta: np.ndarray) -> float:
-        """RMS motion of the grid points a pose step made, pixels."""
-        Jg = grid_jacobian(self.marker, self.focal, st.R, st.t)
-        return math.inf if Jg is None else float(np.sqrt(2.0 * np.mean((Jg @ delta[:6]) ** 2)))
+    def step_px(self, st: State, delta: np.ndarray, Jg: np.ndarray | None) -> float:
+        """How far a step moves the H's edges, pixels.
+
+        The largest of the grid points' RMS motion (``Jg``: their Jacobian, :func:`.start.
+        grid_jacobian`), the blur's change of width (σ) and the dilation's. (The photometry
+        is linear in the model: a Gauss-Newton step sets it whole.)
+        """
+        if Jg is None:
+            return math.inf
+        moved = float(np.sqrt(2.0 * np.mean((Jg @ delta[:6]) ** 2)))
+        nb = self.n_blur
+        if nb == 1:
+            widths = abs(float(delta[6]))
+        else:       # Σ's change over 2 σ: the width's change, along the narrower axis at most
+            widths = float(np.abs(delta[6:9]).max()) / (
+                2.0 * math.sqrt(max(float(np.linalg.eigvalsh(st.blur)[0]), MIN_TOTAL_SIGMA ** 2)))
+        dilation = abs(float(delta[6 + nb])) if self.n_dil else 0.0
+        return max(moved, widths, dilation)
 
     def priors(self, st: State) -> list[tuple[int, float, float]]:
         """(parameter index, value, prior σ) of the parameters with a Gaussian prior at 0.
