@@ -45,12 +45,11 @@ PIXEL_VARIANCE = 1.0 / 12.0
 _CORE_SIGMAS = 1.5
 
 #: The ambiguity's twin is tried when its grid lies within this of the start's (RMS px),
-#: unless one step from it predicts it _TWIN_HOPELESS worse (Δχ², the step's decrease taken
-#: _TWIN_REACH times), first for _TWIN_STEPS steps.
+#: until one step from it predicts it _TWIN_HOPELESS worse (Δχ², the step's decrease taken
+#: _TWIN_REACH times).
 _TWIN_NEAR_PX = 1.0
 _TWIN_HOPELESS = 100.0
 _TWIN_REACH = 3.0
-_TWIN_STEPS = 3
 
 #: Phase 1 reads its band on a lattice that keeps it near this many pixels.
 _PHASE1_PIXELS = 600
@@ -168,27 +167,28 @@ class PhotometricRefiner:
     def _twin_run(self, first: tuple, band: Band) -> tuple[list[tuple], tuple | None]:
         """Return phase 1 from the twin of the ``first`` run's pose, if it could do better.
 
-        The twin of the fitted pose, with its blur and photometry, and the cost one
-        Gauss-Newton step from it predicts: a twin predicted more than _TWIN_HOPELESS (in
-        Δχ², a factor _TWIN_REACH on the predicted decrease) above the first run is not run,
-        and (that Δχ², its rotation) stand for it. Else a few steps tell a twin plainly worse;
-        one that is not gets the rest.
+        From the twin of the fitted pose, with its blur and photometry, a step at a time:
+        before each, the cost one Gauss-Newton step predicts (:meth:`_twin_prediction`); a
+        twin predicted more than _TWIN_HOPELESS above the first run is given up, and (that
+        Δχ², its rotation) stand for it. One that converges is returned.
         """
         st0 = first[0]
         tw = State(twin(st0.R, st0.t), st0.t, st0.blur, st0.dilation, st0.photo.copy())
         try:
             ev = self.solver.evaluate(tw, band)
-            predicted = self._twin_prediction(first, tw, ev, band)
-            if predicted > _TWIN_HOPELESS:
-                return [], (predicted, tw.R)
-            run = self.solver.solve(tw, band, ev, 'huber', _COARSE_PX, _TWIN_STEPS)[:4]
-            costs = self._costs([first, run], band)
-            if not run[3] and costs[1] < costs[0]:
-                more = self.solver.solve(run[0], band, run[1], 'huber', _COARSE_PX)
-                run = (more[0], more[1], run[2] + more[2], more[3])
+            steps = 0
+            for _ in range(self.config.max_iterations):
+                predicted = self._twin_prediction(first, tw, ev, band)
+                if predicted > _TWIN_HOPELESS:
+                    return [], (predicted, tw.R)
+                tw, ev, it, converged, _ = self.solver.solve(tw, band, ev, 'huber',
+                                                             _COARSE_PX, 1)
+                steps += it
+                if converged:
+                    break
         except DegenerateGeometryError:           # PhotometricError too
             return [], None
-        return [run], None
+        return [(tw, ev, steps, converged)], None
 
     def _twin_prediction(self, first: tuple, tw: State, ev: Evaluation, band: Band) -> float:
         """Return the twin's Δχ² over the first run after one Gauss-Newton step (predicted).

@@ -72,10 +72,11 @@ class Solver:
     def with_ring(self, band: Band, st: State) -> Band:
         """Return the band with the ring's profile for state ``st``, where a ring is modelled.
 
-        Phase 2 keeps it, the pose moving by a tenth of a pixel at most: the ring's edge
-        explains the pixels it reaches with a gain of its own, and that much on where it
-        lies changes nothing the pose notices. (Phase 1, whose pose moves pixels, leaves it
-        to :meth:`evaluate`.)
+        Phase 2 keeps it where it starts, the pose and the blur moving by a fraction of a
+        pixel: the ring's edge explains the pixels it reaches with a gain of its own, and
+        that much on where it lies changes nothing the pose notices. (Phase 1, whose pose
+        and blur move pixels, leaves it to :meth:`evaluate`: a ring drawn at the start's
+        blur makes a small H grow again.)
         """
         if not self.n_ring:
             return band
@@ -148,7 +149,8 @@ class Solver:
 
         Returns (state, its evaluation, iterations, converged, the last step): converged once
         the next (nearly Gauss-Newton) step would move the edges by less than
-        ``tolerance_px`` (:meth:`step_px`), or when no step lowers the cost, within
+        ``tolerance_px`` (:meth:`step_px`), or when no step that moves them more lowers the
+        cost, within
         ``max_iterations`` (default the configuration's). That step is returned, not taken:
         the model is not evaluated after it (the caller may take it, :meth:`step`: from a
         point so near the minimum a Gauss-Newton step lands within a few thousandths of a
@@ -177,9 +179,11 @@ class Solver:
             accepted = None
             for attempt in range(8):
                 delta = solve(A + lam * np.diag(np.diag(A)), b)
-                if attempt == 0 and lam <= _NEAR_GAUSS_NEWTON and delta is not None \
-                        and self.step_px(st, delta, Jg) < tolerance_px:
-                    return st, ev, it - 1, True, delta
+                if delta is not None and self.step_px(st, delta, Jg) < tolerance_px:
+                    if attempt == 0 and lam <= _NEAR_GAUSS_NEWTON:
+                        return st, ev, it - 1, True, delta
+                    # Damped after a refused step, and still none that moves anything.
+                    return st, ev, it - 1, True, None
                 trial = None if delta is None else self.step(st, delta)
                 if trial is not None:
                     try:
