@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .model import Evaluation, HModel
+from .model import eigenvalues_2x2, Evaluation, HModel
 from .pixels import Band, band_stride, narrow_band, select_band, Undistorter
 from .results import PhotometricConfig, PhotometricError, PhotometricPose
 from .solver import Solver, State
@@ -256,7 +256,7 @@ class PhotometricRefiner:
         if not moved <= limit:
             raise PhotometricError('diverged', f'the fit moved the grid {moved:.1f} px from '
                                    f'the start (limit {limit:.1f} px)')
-        blur = math.sqrt(max(float(np.linalg.eigvalsh(st.blur)[-1]) - PIXEL_VARIANCE, 0.0))
+        blur = math.sqrt(max(eigenvalues_2x2(st.blur)[1] - PIXEL_VARIANCE, 0.0))
         if blur > cfg.max_blur_px:
             raise PhotometricError('diverged', f'fitted blur {blur:.1f} px > '
                                    f'{cfg.max_blur_px} px')
@@ -290,7 +290,7 @@ class PhotometricRefiner:
         less than it reaches beyond, on the same lattice), read anew otherwise.
         """
         cfg = self.config
-        extent, core = self._band_extent(math.sqrt(float(np.linalg.eigvalsh(st.blur)[-1])))
+        extent, core = self._band_extent(math.sqrt(eigenvalues_2x2(st.blur)[1]))
         corners = self.marker.corners
         moved = self.camera.project(corners @ st.R.T + st.t) \
             - self.camera.project(corners @ first.R.T + first.t)
@@ -340,7 +340,7 @@ class PhotometricRefiner:
         grid_sigma = (math.sqrt(max(float(np.max(np.einsum('ij,jk,ik->i', Jg, cov, Jg))), 0.0))
                       if Jg is not None else math.nan)
         blur_opt = final.blur - PIXEL_VARIANCE * np.eye(2)
-        eig = np.clip(np.linalg.eigvalsh(blur_opt), 0.0, None)
+        eig = np.clip(eigenvalues_2x2(blur_opt), 0.0, None)
         chi2 = float((r[inliers] ** 2).sum()) / max(n_in - n_params, 1) / max(noise, 0.3) ** 2
         return PhotometricPose(
             rotation=final.R, translation=final.t, covariance=cov,

@@ -28,6 +28,7 @@ Pose perturbations follow :mod:`helipad_pose.core.pose.model`: ``t <- t + δt``,
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -127,6 +128,13 @@ class Evaluation:
     d_blur: np.ndarray | None
     d_dilation: np.ndarray | None
     ring: np.ndarray | None = None
+
+
+def eigenvalues_2x2(m: np.ndarray) -> tuple[float, float]:
+    """Return the (smaller, larger) eigenvalue of a symmetric 2x2 matrix, in closed form."""
+    a, b, c = float(m[0, 0]), float(m[0, 1]), float(m[1, 1])
+    mid, half = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)
+    return mid - half, mid + half
 
 
 def plane_inverse(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -334,8 +342,8 @@ class _PoseTerms:
         self.Qn = _products(L[:, :2], dl, L[:, :2], dl)              # (3, 8, 6): dn = M3 Qn
         # dρ/d[δt, ω] of each corner: d(l_bᵀ M l_a) = dl_bᵀ M l_a + l_bᵀ M dl_a.
         rho, root = self.rho_corner, np.sqrt(nb * na)
-        d_num = np.einsum('i,ikp->kp', m, _products(L[b, :2], dl[b], L[a, :2], dl[a]))
-        dn = np.einsum('i,ikp->kp', m, self.Qn)
+        d_num = np.tensordot(m, _products(L[b, :2], dl[b], L[a, :2], dl[a]), 1)
+        dn = np.tensordot(m, self.Qn, 1)
         self.drho_pose = d_num / root[:, None] - 0.5 * rho[:, None] * (
             dn[b] / nb[:, None] + dn[a] / na[:, None])
         # ... and by (Σ_uu, Σ_uv, Σ_vv) through M = J Σ Jᵀ (g = Jᵀ l).
@@ -345,7 +353,7 @@ class _PoseTerms:
 
     def dn_pose(self, M3: np.ndarray) -> np.ndarray:
         """(8, 6) d(lᵀ M l)/d[δt, ω] of every line for one shared M (``M3`` (1, 3))."""
-        return np.einsum('i,ikp->kp', M3[0], self.Qn)
+        return np.tensordot(M3[0], self.Qn, 1)
 
     def per_pixel(self, jac: np.ndarray) -> tuple[np.ndarray, ...]:
         """(M3, P3, n, |g|, g) for a block's J_n: the shared ones when J_n is shared."""
@@ -459,5 +467,5 @@ def _products(p: np.ndarray, dp: np.ndarray, r: np.ndarray, dr: np.ndarray) -> n
 def _contract(u: np.ndarray, M3: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """(N, 6) Σ_k u_k Σ_i M3_i Q_ik for u (N, 8), per-pixel M3 (N|1, 3), per-line Q (3, 8, 6)."""
     if len(M3) == 1:
-        return u @ np.einsum('i,ikp->kp', M3[0], Q)
+        return u @ np.tensordot(M3[0], Q, 1)
     return sum(M3[:, i, None] * (u @ Q[i]) for i in range(3))

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from .model import Evaluation, HModel
+from .model import eigenvalues_2x2, Evaluation, HModel
 from .pixels import Band
 from .results import PhotometricConfig
 from .start import grid_jacobian
@@ -136,7 +136,7 @@ class Solver:
             blur = s * s * np.eye(2)
         else:
             blur = st.blur + np.array([[delta[6], delta[7]], [delta[7], delta[8]]])
-            if np.linalg.eigvalsh(blur)[0] < MIN_TOTAL_SIGMA ** 2:
+            if eigenvalues_2x2(blur)[0] < MIN_TOTAL_SIGMA ** 2:
                 return None
         dilation = st.dilation + (float(delta[6 + nb]) if self.n_dil else 0.0)
         return State(exp_so3(delta[3:6]) @ st.R, st.t + delta[:3], blur, dilation,
@@ -219,7 +219,7 @@ class Solver:
             widths = abs(float(delta[6]))
         else:       # Σ's change over 2 σ: the width's change, along the narrower axis at most
             widths = float(np.abs(delta[6:9]).max()) / (
-                2.0 * math.sqrt(max(float(np.linalg.eigvalsh(st.blur)[0]), MIN_TOTAL_SIGMA ** 2)))
+                2.0 * math.sqrt(max(eigenvalues_2x2(st.blur)[0], MIN_TOTAL_SIGMA ** 2)))
         dilation = abs(float(delta[6 + nb])) if self.n_dil else 0.0
         return max(moved, widths, dilation)
 

@@ -15,10 +15,12 @@ straight over a few blur widths).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .gauss import normal_cdf
-from .model import Pixels, plane_inverse
+from .model import eigenvalues_2x2, Pixels, plane_inverse
 
 
 #: The profile is computed within this many blur widths of the ring (beyond: under 1e-9).
@@ -49,7 +51,7 @@ def ring_profile(rotation: np.ndarray, translation: np.ndarray, blur: np.ndarray
     t = np.asarray(translation, dtype=float)
     cos = max(abs(float(rotation[:, 2] @ t)) / float(np.linalg.norm(t)), 0.05) / 2.0
     per_px = float(np.abs(pixels.jac).max()) * 2.0
-    sigma = float(np.sqrt(np.linalg.eigvalsh(blur)[-1]))
+    sigma = math.sqrt(max(eigenvalues_2x2(blur)[1], 0.0))
     reach = _REACH * sigma * per_px / (cos * float(w[front].min())) if front.any() else 0.0
     near = front & (np.abs(rho - 0.5 * (inner + outer)) < 0.5 * (outer - inner) + reach)
     value = np.zeros(len(q))
