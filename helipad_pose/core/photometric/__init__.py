@@ -5,7 +5,8 @@
 Small and blurred H's are measured by fitting the blurred H model to the pixels around it,
 from the line-based pose: :class:`PhotometricRefiner` (one per camera) and its result
 :class:`PhotometricPose`. :mod:`.model` holds the H's intensities and their derivatives
-(:mod:`.gauss` the normal distribution's functions, :mod:`.surround` a ring painted around
+(:mod:`.terms` what its pixels share and the corners, :mod:`.gauss` the normal
+distribution's functions, :mod:`.surround` a ring painted around
 the H), :mod:`.pixels` which pixels are read and the image's noise, :mod:`.fit` the fit's
 course (:mod:`.solver` its parameters and Levenberg-Marquardt steps), :mod:`.uncertainty`
 its residuals, loss and covariance, :mod:`.start` its inputs' checks, :mod:`.results` its

@@ -20,7 +20,8 @@ import math
 import numpy as np
 
 from .gauss import normal_cdf
-from .model import eigenvalues_2x2, Pixels, plane_inverse
+from .model import eigenvalues_2x2, Pixels
+from .terms import plane_inverse
 
 
 #: The profile is computed within this many blur widths of the ring (beyond: under 1e-9).
