@@ -333,3 +333,41 @@ def test_the_benchmark_runs_and_reports_numbers():
     assert len(table) == 2 + len(bench.BINS)
     assert sum('nan' not in line for line in table[2:]) >= 3      # all four found
     assert len(bench.coverage_table(results)) == 2 + len(bench.BINS)
+
+
+@pytest.mark.parametrize('true, configured, height, blur', [
+    (HMarker.helideck(), MARKER, 44, 0.8), (HMarker.helideck(), MARKER, 70, 1.5),
+    (MARKER, HMarker.helideck(), 55, 0.8), (MARKER, HMarker.helideck(), 75, 1.5)])
+def test_the_wrong_marking_is_told_by_its_proportions(cam, true, configured, height, blur):
+    # A helideck H taken for an ICAO one (or the other way) fits with a dilation that makes
+    # up for its strokes, the range off by a third; the right marking's fit keeps its
+    # proportions. The start: the truth scaled to the configured size (the same image).
+    R, t = look_at_pose(true.height * cam.fx / height, 12.0, 50.0, 0.0)
+    img = shot(cam, R, t, Imaging(blur_sigma=blur, noise_sigma=3), seed=2,
+               scene=Scene(marker=true))
+    wrong = PhotometricRefiner(cam, configured).refine(img, R, t * configured.height
+                                                       / true.height, blur)
+    assert abs(np.linalg.norm(wrong.translation) / np.linalg.norm(t) - 1) > 0.2
+    assert wrong.proportions is not None and not wrong.proportions_match
+    assert not wrong.is_consistent(max_chi2_per_dof=8.0)
+    assert wrong.is_consistent(max_chi2_per_dof=100.0, max_grid_sigma_px=10.0,
+                               check_proportions=False) or wrong.ambiguous
+    right = PhotometricRefiner(cam, true).refine(img, R, t, blur)
+    assert right.proportions_match
+    np.testing.assert_allclose(right.proportions.ratios, right.proportions.expected, atol=0.03)
+    pos, rot = errors(right, R, t)
+    assert pos < 5e-3 and rot < 2.0
+
+
+@pytest.mark.parametrize('condition, k', [('overexposed', 1), ('overexposed', 5),
+                                          ('low_light', 0), ('motion_blur', 6)])
+def test_a_tone_curve_or_clipping_keeps_the_right_proportions(condition, k):
+    # Exposure clipped at 255, the sRGB curve, linear-light motion blur: the strokes grow or
+    # thin alike (a dilation), which the proportions' ratios do not see.
+    from helipad_pose.tools.conditions import condition_frame, frame
+    f = frame(k)
+    img = condition_frame(condition, k).image.astype(np.float32)
+    fit = PhotometricRefiner(f.camera).refine(img, f.rotation, f.translation,
+                                              f.imaging.blur_sigma)
+    assert fit.proportions is not None and fit.proportions_match
+    assert np.hypot(*(fit.proportions.ratios - fit.proportions.expected)) < 0.04

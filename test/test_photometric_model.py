@@ -153,3 +153,32 @@ def test_noise_measure_sees_white_and_jpeg_smoothed_noise(jpeg):
     est = noise_sigma(noisy.astype(np.float32), np.column_stack([uu.ravel(), vv.ravel()]))
     assert est == pytest.approx(truth, rel=0.12)
     assert math.isnan(noise_sigma(noisy.astype(np.float32), np.zeros((3, 2))))
+
+
+def test_local_jacobian_matches_finite_differences(camera):
+    # By each line's marker coordinate and by the pixels' raw position (pinhole: exact).
+    R, t = look_at_pose(20.0, 35.0, 30.0, 10.0, (0.1, -0.05))
+    model = HModel(HMarker())
+    px = _pixels_near_edges(camera, R, t)
+    blur = np.array([[1.3, 0.2], [0.2, 0.9]])
+    ev = model.evaluate(R, t, blur, px, dilation=0.3)
+    d_lines, d_uv = model.local_jacobian(R, t, blur, px, ev, 0.3)
+    eps = 1e-6
+    for k in range(8):
+        moved = [HModel(HMarker()) for _ in range(2)]
+        moved[0].coords[k] += eps
+        moved[1].coords[k] -= eps
+        num = (moved[0].evaluate(R, t, blur, px, False, 0.3).h
+               - moved[1].evaluate(R, t, blur, px, False, 0.3).h) / (2 * eps)
+        # The corners' correlation is held (its change with the line: 4e-4 of the largest).
+        assert np.abs(num - d_lines[:, k]).max() <= 1e-3 * np.abs(d_lines).max(), k
+    und = Undistorter(camera)
+    for j in range(2):
+        h = []
+        for sign in (1, -1):
+            uv = px.uv.copy()
+            uv[:, j] += sign * eps
+            h.append(model.evaluate(R, t, blur, Pixels(uv, *und.exact(uv), px.values),
+                                    False, 0.3).h)
+        num = (h[0] - h[1]) / (2 * eps)
+        assert np.abs(num - d_uv[:, j]).max() <= 1e-5 * np.abs(d_uv).max(), j

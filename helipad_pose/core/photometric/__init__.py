@@ -9,7 +9,8 @@ from the line-based pose: :class:`PhotometricRefiner` (one per camera) and its r
 distribution's functions, :mod:`.surround` a ring painted around
 the H), :mod:`.pixels` which pixels are read and the image's noise, :mod:`.fit` the fit's
 course (:mod:`.solver` its parameters and Levenberg-Marquardt steps), :mod:`.uncertainty`
-its residuals, loss and covariance, :mod:`.start` its inputs' checks, :mod:`.results` its
+its residuals, loss and covariance, :mod:`.proportions` whether the marking is the
+configured one, :mod:`.start` its inputs' checks, :mod:`.results` its
 settings, result and error.
 """
 

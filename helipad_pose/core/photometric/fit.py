@@ -26,10 +26,11 @@ import numpy as np
 
 from .model import eigenvalues_2x2, Evaluation, HModel
 from .pixels import Band, band_stride, narrow_band, select_band, Undistorter
+from .proportions import measure_proportions
 from .results import PhotometricConfig, PhotometricError, PhotometricPose
 from .solver import Solver, State
 from .start import check_image, check_start, grid_ideal, grid_jacobian, moved_px, twin
-from .uncertainty import (band_noise, initial_photometry, loss_cost, loss_weights,
+from .uncertainty import (band_noise, INFLATION, initial_photometry, loss_cost, loss_weights,
                           pose_covariance, residuals, robust_scale)
 from ..camera import Camera
 from ..errors import DegenerateGeometryError
@@ -336,7 +337,9 @@ class PhotometricRefiner:
         found = pose_covariance(A, r, w, band, Jg)
         if found is None:
             raise PhotometricError('singular', 'the pixels do not constrain every parameter')
-        cov, area = found
+        cov, area, s2 = found
+        shape = measure_proportions(self.solver, st, band, ev, J, A, w, r, s2 * area,
+                                    INFLATION)
         grid_sigma = (math.sqrt(max(float(np.max(np.einsum('ij,jk,ik->i', Jg, cov, Jg))), 0.0))
                       if Jg is not None else math.nan)
         blur_opt = final.blur - PIXEL_VARIANCE * np.eye(2)
@@ -357,7 +360,8 @@ class PhotometricRefiner:
             iterations=iterations, converged=converged,
             moved_px=self._moved(final, start_grid), grid_sigma_px=grid_sigma,
             twin_delta_chi2=math.nan if other is None else other[0] / area,
-            twin_rotation=None if other is None else other[1], residuals=r)
+            twin_rotation=None if other is None else other[1], residuals=r,
+            proportions=shape)
 
     # Grid helpers ---------------------------------------------------------------------------
 

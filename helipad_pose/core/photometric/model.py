@@ -27,13 +27,14 @@ Pose perturbations follow :mod:`helipad_pose.core.pose.model`: ``t <- t + δt``,
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 import math
 
 import numpy as np
 
 from .gauss import normal_cdf_pdf
-from .terms import contract, CornerTerms, plane_inverse, PoseTerms
+from .terms import contract, CornerTerms, outer3, plane_inverse, PoseTerms
 from ..marker import HMarker
 
 
@@ -102,6 +103,10 @@ class Evaluation:
         d_blur: (N, 3) dh/d(Σ_uu, Σ_uv, Σ_vv), or None.
         d_dilation: (N,) dh/d(dilation), or None.
         ring: (N,) the blurred ring around the H (:mod:`.surround`), when one is modelled.
+        slope: (N, 8) dh/dc_k, the H's change by each line's equation c_k (normalized
+            coordinates over depth), or None; spread: (N, 8) dh/dn_k, by each line's blur
+            variance n_k = lᵀ M l; inv_depth: (N,) 1 / depth of each pixel's ray on the plane
+            (the model's q_3). What :meth:`HModel.local_jacobian` makes of them.
     """
 
     h: np.ndarray
@@ -111,6 +116,9 @@ class Evaluation:
     d_blur: np.ndarray | None
     d_dilation: np.ndarray | None
     ring: np.ndarray | None = None
+    slope: np.ndarray | None = None
+    spread: np.ndarray | None = None
+    inv_depth: np.ndarray | None = None
 
 
 def eigenvalues_2x2(m: np.ndarray) -> tuple[float, float]:
@@ -136,6 +144,15 @@ class HModel:
         is_b = (self.axis == 0).astype(float)
         # (8, 3): a weighted sum over the lines of (B lines, A lines, -coordinate).
         self._sums = np.column_stack([is_b, 1.0 - is_b, -self.coords])
+
+    def reshaped(self, width: float, stroke: float, crossbar: float) -> 'HModel':
+        """Return this model for an H of its height with other sizes (metres), unchecked."""
+        other = copy.copy(self)
+        h = self.marker.height
+        other.coords = np.array([-width / 2, -width / 2 + stroke, width / 2 - stroke, width / 2,
+                                 -h / 2, -crossbar / 2, crossbar / 2, h / 2])
+        other._sums = np.column_stack([self._sums[:, :2], -other.coords])
+        return other
 
     def lines(self, G: np.ndarray) -> np.ndarray:
         """(8, 3) the lines' homogeneous coefficients in normalized coordinates (c = l·x̃)."""
@@ -172,7 +189,31 @@ class HModel:
         return Evaluation(*(None if getattr(parts[0], f) is None else
                             np.concatenate([getattr(p, f) for p in parts])
                             for f in ('h', 'in_front', 'distance', 'd_pose', 'd_blur',
-                                      'd_dilation')))
+                                      'd_dilation', 'ring', 'slope', 'spread', 'inv_depth')))
+
+    def local_jacobian(self, rotation: np.ndarray, translation: np.ndarray, blur: np.ndarray,
+                       pixels: Pixels, ev: Evaluation, dilation: float = 0.0
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Return dh by each line's marker coordinate and by the pixels' image position.
+
+        From an evaluation with derivatives at the same pose, blur and pixels: (N, 8) dh/dx_k
+        (x_k the line's marker coordinate, :data:`LINE_NAMES`, metres: c_k = q_axis - x_k
+        q_3, whose normal and so whose blur width move with it; the corners' correlations
+        held, which move with it by a few 1e-4 of the largest), and (N, 2) dh/d(u, v), the
+        H's change by the pixel's raw position (the H model read a little further along u
+        or v; without the blur width's change across the image, which lens distortion
+        alone makes).
+        """
+        terms = PoseTerms(self, rotation, translation, blur, pixels.jac, False)
+        M3, P3, _, g_norm, g = terms.per_pixel(pixels.jac)
+        # dl_k/dx_k = -G_3[:2]: dn_k = -2 l_kᵀ M G_3, d|g_k| = -l_kᵀ P G_3 / |g_k|.
+        cross = outer3(terms.L[:, :2], np.broadcast_to(terms.G[2, :2], (8, 2)))   # (3, 8)
+        dn = -2.0 * (M3 @ cross)
+        dg = -(P3 @ cross) / g_norm
+        d_lines = ev.slope * (dilation * DILATION_SIGN * dg - ev.inv_depth[:, None]) \
+            + ev.spread * dn
+        d_uv = ev.slope @ g[0] if len(g) == 1 else np.einsum('nk,nkj->nj', ev.slope, g)
+        return d_lines, d_uv
 
     def near_edges(self, rotation: np.ndarray, translation: np.ndarray, xy: np.ndarray,
                    jac: np.ndarray, width_px: float, dilation: float
@@ -259,7 +300,7 @@ class HModel:
             corner_terms.add_rho_derivatives(d_pose, d_blur)
         if not all_in_front:
             d_pose[~in_front] = 0.0
-        return Evaluation(h, in_front, e, d_pose, d_blur, d_dilation)
+        return Evaluation(h, in_front, e, d_pose, d_blur, d_dilation, None, w, u, q[:, 2])
 
     def _through_c(self, R: np.ndarray, G: np.ndarray, q: np.ndarray, w: np.ndarray
                    ) -> np.ndarray:

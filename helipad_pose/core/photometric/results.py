@@ -6,11 +6,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import DegenerateGeometryError
 from ..frames import log_so3
+
+if TYPE_CHECKING:        # proportions imports the fit's modules, which import these
+    from .proportions import ProportionCheck
 
 
 #: A twin's Δχ² under this is a near tie; χ²₃'s 99.73 % point (3 σ in three dimensions).
@@ -163,6 +167,8 @@ class PhotometricPose:
             with clear perspective).
         twin_rotation: (3, 3) that other pose's rotation (the same H centre), or None.
         residuals: (pixels,) image minus model, grey levels.
+        proportions: the marking's proportions measured against the configured ones
+            (:mod:`.proportions`; None where they could not be), see :attr:`proportions_match`.
     """
 
     rotation: np.ndarray
@@ -190,6 +196,7 @@ class PhotometricPose:
     twin_delta_chi2: float = math.nan
     twin_rotation: np.ndarray | None = field(repr=False, default=None)
     residuals: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    proportions: ProportionCheck | None = field(repr=False, default=None)
 
     @property
     def ambiguous(self) -> bool:
@@ -208,15 +215,28 @@ class PhotometricPose:
         except np.linalg.LinAlgError:
             return True
 
+    @property
+    def proportions_match(self) -> bool:
+        """Tell whether the H seen has the configured marking's proportions.
+
+        False when its measured proportions (:attr:`proportions`) say another marking (see
+        :meth:`.proportions.ProportionCheck.mismatch`): its pose would be the wrong size's,
+        the range off by the ratio of the markings' sizes. True where they could not be
+        measured (the covariance then is singular too).
+        """
+        return self.proportions is None or not self.proportions.mismatch()
+
     def is_consistent(self, max_chi2_per_dof: float = 3.0, min_inlier_fraction: float = 0.7,
-                      max_grid_sigma_px: float = 0.5) -> bool:
+                      max_grid_sigma_px: float = 0.5, check_proportions: bool = True) -> bool:
         """Tell whether the fit can be trusted.
 
-        Converged, residuals near the noise, the pose pinned and not :attr:`ambiguous`.
+        Converged, residuals near the noise, the pose pinned, not :attr:`ambiguous`, and
+        (``check_proportions``) the marking the configured one (:attr:`proportions_match`).
 
         Defaults from the rendered benchmark (bench/photometric_benchmark.py).
         """
         return bool(self.converged and self.chi2_per_dof <= max_chi2_per_dof
                     and self.inlier_fraction >= min_inlier_fraction
                     and self.grid_sigma_px <= max_grid_sigma_px and not self.ambiguous
-                    and np.all(np.isfinite(self.covariance)))
+                    and np.all(np.isfinite(self.covariance))
+                    and (self.proportions_match or not check_proportions))

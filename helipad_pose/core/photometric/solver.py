@@ -83,9 +83,10 @@ class Solver:
         return replace(band, ring=ring_profile(st.R, st.t, st.blur, band.pixels,
                                                self.config.ring_m))
 
-    def evaluate(self, st: State, band: Band) -> Evaluation:
-        """Evaluate the H model with its derivatives (and the band's ring) at its pixels."""
-        ev = self.model.evaluate(st.R, st.t, st.blur, band.pixels, True, st.dilation)
+    def evaluate(self, st: State, band: Band, model: HModel | None = None) -> Evaluation:
+        """Evaluate the H model (or ``model``) with its derivatives (and the band's ring)."""
+        ev = (model or self.model).evaluate(st.R, st.t, st.blur, band.pixels, True,
+                                            st.dilation)
         if self.n_ring:
             ring = band.ring if band.ring is not None else self.with_ring(band, st).ring
             ev = replace(ev, ring=ring)
@@ -127,6 +128,14 @@ class Solver:
             J[:, k + kl:] = base[:, None] * d
             return base * light, J
         return base, J
+
+    def gain_map(self, st: State, band: Band) -> np.ndarray:
+        """(N,) the H's contrast at each pixel: the gain, times the lighting ramp if fitted."""
+        gain = np.full(len(band.pixels), float(st.photo[0]))
+        if self.n_light:
+            kl = 2 + self.n_ring
+            gain *= 1.0 + (band.pixels.uv - band.centre) / band.extent @ st.photo[kl:kl + 2]
+        return gain
 
     def step(self, st: State, delta: np.ndarray) -> State | None:
         """Return the state moved by ``delta`` (None when the blur would leave its domain)."""

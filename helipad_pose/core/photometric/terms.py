@@ -65,13 +65,13 @@ class PoseTerms:
         self.R, self.blur = R, blur
         self.G = plane_inverse(R, t)
         self.L = L = model.lines(self.G)                             # (8, 3)
-        self.L3 = _outer3(L[:, :2], L[:, :2])                        # (3, 8)
+        self.L3 = outer3(L[:, :2], L[:, :2])                        # (3, 8)
         self.shared = self._per_pixel(jac) if len(jac) == 1 else None
         # The corners' correlations at the mean J_n (exact when it is shared).
         jac_mean = jac.mean(axis=0)
         m = _sym3((jac_mean @ blur @ jac_mean.T)[None])[0]
         b, a = CORNERS[:, 0], CORNERS[:, 1]
-        self.Lba = _outer3(L[b, :2], L[a, :2])                       # (3, 12)
+        self.Lba = outer3(L[b, :2], L[a, :2])                       # (3, 12)
         nb, na = m @ self.L3[:, b], m @ self.L3[:, a]
         self.rho_corner = (m @ self.Lba) / np.sqrt(nb * na)
         self.rho_clipped = np.clip(self.rho_corner, -0.999, 0.999)
@@ -88,8 +88,8 @@ class PoseTerms:
             dn[b] / nb[:, None] + dn[a] / na[:, None])
         # ... and by (Σ_uu, Σ_uv, Σ_vv) through M = J Σ Jᵀ (g = Jᵀ l).
         gb, ga = L[b, :2] @ jac_mean, L[a, :2] @ jac_mean
-        self.drho_blur = _outer3(gb, ga).T / root[:, None] - 0.5 * rho[:, None] * (
-            _outer3(gb, gb).T / nb[:, None] + _outer3(ga, ga).T / na[:, None])
+        self.drho_blur = outer3(gb, ga).T / root[:, None] - 0.5 * rho[:, None] * (
+            outer3(gb, gb).T / nb[:, None] + outer3(ga, ga).T / na[:, None])
 
     def dn_pose(self, M3: np.ndarray) -> np.ndarray:
         """(8, 6) d(lᵀ M l)/d[δt, ω] of every line for one shared M (``M3`` (1, 3))."""
@@ -164,7 +164,7 @@ def _sym3(M: np.ndarray) -> np.ndarray:
     return np.column_stack([M[:, 0, 0], M[:, 0, 1], M[:, 1, 1]])
 
 
-def _outer3(p: np.ndarray, r: np.ndarray) -> np.ndarray:
+def outer3(p: np.ndarray, r: np.ndarray) -> np.ndarray:
     """(3, K) the coefficients of pᵀ M r on (m00, m01, m11) for rows p, r of (K, 2)."""
     return np.array([p[:, 0] * r[:, 0], p[:, 0] * r[:, 1] + p[:, 1] * r[:, 0],
                      p[:, 1] * r[:, 1]])

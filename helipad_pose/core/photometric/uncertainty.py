@@ -115,8 +115,9 @@ def band_noise(img: np.ndarray, band: Band, ev: Evaluation, r: np.ndarray,
 
 
 def pose_covariance(A: np.ndarray, r: np.ndarray, w: np.ndarray, band: Band,
-                    grid_jacobian: np.ndarray | None) -> tuple[np.ndarray, float] | None:
-    """Return the (6, 6) pose covariance and the correlation area, or None if A is singular.
+                    grid_jacobian: np.ndarray | None
+                    ) -> tuple[np.ndarray, float, float] | None:
+    """Return the (6, 6) pose covariance, the correlation area and s², or None (A singular).
 
     Args:
         A: (P, P) the normal matrix Jᵀ W J (with the priors), pose first.
@@ -136,7 +137,7 @@ def pose_covariance(A: np.ndarray, r: np.ndarray, w: np.ndarray, band: Band,
         floor = inv(Jg.T @ Jg)
         if floor is not None:
             cov = cov + FLOOR_PX ** 2 * floor
-    return 0.5 * (cov + cov.T), area
+    return 0.5 * (cov + cov.T), area, s2
 
 
 def correlation_area(uv: np.ndarray, r: np.ndarray, inliers: np.ndarray,
