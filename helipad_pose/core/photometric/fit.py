@@ -20,6 +20,7 @@ count one way only (:func:`.uncertainty.residuals`). The uncertainty: :mod:`.unc
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -28,6 +29,7 @@ from .model import eigenvalues_2x2, Evaluation, HModel
 from .pixels import Band, band_stride, narrow_band, select_band, Undistorter
 from .proportions import measure_proportions
 from .results import PhotometricConfig, PhotometricError, PhotometricPose
+from .rows import measure_rows, row_jacobian
 from .solver import Solver, State
 from .start import check_image, check_start, grid_ideal, grid_jacobian, moved_px, twin
 from .uncertainty import (band_noise, INFLATION, initial_photometry, loss_cost, loss_weights,
@@ -51,6 +53,11 @@ _CORE_SIGMAS = 1.5
 _TWIN_NEAR_PX = 1.0
 _TWIN_HOPELESS = 100.0
 _TWIN_REACH = 3.0
+
+#: A twin within this Δχ² after phase 1 is compared again on phase 2's band, after at most
+#: _TWIN_STEPS steps there.
+_TWIN_RECHECK = 64.0
+_TWIN_STEPS = 4
 
 #: Phase 1 reads its band on a lattice that keeps it near this many pixels.
 _PHASE1_PIXELS = 600
@@ -138,6 +145,8 @@ class PhotometricRefiner:
         # residuals and the covariance are those before it.
         final = state if last is None else self.solver.step(state, last) or state
         self._check_diverged(final, start_grid)
+        if other is not None and other[2] is not None and other[0] < _TWIN_RECHECK:
+            other = self._twin_again(other[2], band, (state, ev, 0, True))
         return self._result(img, state, final, band, ev, it1 + it2, converged, start_grid,
                             other)
 
@@ -181,7 +190,7 @@ class PhotometricRefiner:
             for _ in range(self.config.max_iterations):
                 predicted = self._twin_prediction(first, tw, ev, band)
                 if predicted > _TWIN_HOPELESS:
-                    return [], (predicted, tw.R)
+                    return [], (predicted, tw.R, None)
                 tw, ev, it, converged, _ = self.solver.solve(tw, band, ev, 'huber',
                                                              _COARSE_PX, 1)
                 steps += it
@@ -190,6 +199,22 @@ class PhotometricRefiner:
         except DegenerateGeometryError:           # PhotometricError too
             return [], None
         return [(tw, ev, steps, converged)], None
+
+    def _twin_again(self, tw: State, band: Band, best: tuple) -> tuple:
+        """Return the twin's Δχ² over the ``best`` fit on phase 2's band, and its rotation.
+
+        Phase 1 compares the two on its own band, a lattice of a few hundred pixels; where
+        that says they are near, the twin is fitted on phase 2's for a few steps too and
+        compared there, as the pose's covariance is.
+        """
+        try:
+            twin_band = replace(band, ring=None)
+            run = self.solver.solve(tw, twin_band, self.solver.evaluate(tw, twin_band),
+                                    'tukey', self.config.converged_px, _TWIN_STEPS)[:4]
+        except DegenerateGeometryError:           # PhotometricError too
+            return math.inf, tw.R, None
+        costs = self._costs([best, run], band)
+        return 2.0 * (costs[1] - costs[0]), run[0].R, None
 
     def _twin_prediction(self, first: tuple, tw: State, ev: Evaluation, band: Band) -> float:
         """Return the twin's Δχ² over the first run after one Gauss-Newton step (predicted).
@@ -226,7 +251,7 @@ class PhotometricRefiner:
         """Return the phase-1 run with the lower cost (at a common residual scale).
 
         And for two runs the other's: twice its cost above the better (about its Δχ² in
-        residual scales) and its rotation; None for a single run.
+        residual scales), its rotation and its state; None for a single run.
         """
         if len(runs) == 1:
             st, ev, it, _ = runs[0]
@@ -235,7 +260,7 @@ class PhotometricRefiner:
         best = int(np.argmin(costs))
         st, ev, _, _ = runs[best]
         return (st, ev, sum(run[2] for run in runs),
-                (2.0 * (max(costs) - min(costs)), runs[1 - best][0].R))
+                (2.0 * (max(costs) - min(costs)), runs[1 - best][0].R, runs[1 - best][0]))
 
     def _costs(self, runs: list, band: Band) -> list[float]:
         """Return the runs' robust costs (with the priors) at their common residual scale."""
@@ -338,8 +363,19 @@ class PhotometricRefiner:
         if found is None:
             raise PhotometricError('singular', 'the pixels do not constrain every parameter')
         cov, area, s2 = found
-        shape = measure_proportions(self.solver, st, band, ev, J, A, w, r, s2 * area,
-                                    INFLATION)
+        d_lines, d_uv = self.model.local_jacobian(st.R, st.t, st.blur, band.pixels, ev,
+                                                  st.dilation)
+        gain = self.solver.gain_map(st, band)
+        shape = measure_proportions(self.marker, d_lines * gain[:, None], J, A, w, r,
+                                    s2 * area, INFLATION)
+        rows, step, joint = measure_rows(
+            J, A, row_jacobian(band.pixels.uv, band.centre, band.extent, d_uv, gain), w, r,
+            s2 * area, cfg.row_shift_evidence)
+        if step is not None:
+            # The rows moved: the pose with their shifts fitted, as uncertain as they leave it.
+            final = self.solver.step(st, step) or final
+            cov = pose_covariance(joint, r, w, band, Jg)[0]
+            Jg = grid_jacobian(self.marker, self._focal, final.R, final.t)
         grid_sigma = (math.sqrt(max(float(np.max(np.einsum('ij,jk,ik->i', Jg, cov, Jg))), 0.0))
                       if Jg is not None else math.nan)
         blur_opt = final.blur - PIXEL_VARIANCE * np.eye(2)
@@ -361,7 +397,7 @@ class PhotometricRefiner:
             moved_px=self._moved(final, start_grid), grid_sigma_px=grid_sigma,
             twin_delta_chi2=math.nan if other is None else other[0] / area,
             twin_rotation=None if other is None else other[1], residuals=r,
-            proportions=shape)
+            proportions=shape, row_shifts=rows)
 
     # Grid helpers ---------------------------------------------------------------------------
 

@@ -25,9 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import Evaluation
-from .pixels import Band
-from .solver import Solver, State
 from ..marker import HMarker
 
 
@@ -83,16 +80,15 @@ def shape_ratios(width: np.ndarray, stroke: np.ndarray, crossbar: np.ndarray,
                      (stroke - crossbar) / (height - crossbar)])
 
 
-def measure_proportions(solver: Solver, st: State, band: Band, ev: Evaluation, J: np.ndarray,
-                        A: np.ndarray, w: np.ndarray, r: np.ndarray, variance: float,
-                        inflation: float) -> ProportionCheck | None:
-    """Return the marking's proportions at the fit's minimum ``st`` (see the module docstring).
+def measure_proportions(marker: HMarker, d_lines: np.ndarray, J: np.ndarray, A: np.ndarray,
+                        w: np.ndarray, r: np.ndarray, variance: float, inflation: float
+                        ) -> ProportionCheck | None:
+    """Return the marking's proportions at the fit's minimum (see the module docstring).
 
     Args:
-        solver: the fit's model and solver.
-        st: the fit's minimum, evaluated as ``ev`` at ``band``'s pixels.
-        band: its pixels.
-        ev: the model there, with its derivatives.
+        marker: the configured marking.
+        d_lines: (N, 8) the predicted grey levels' derivatives by the lines' marker
+            coordinates there (:meth:`.model.HModel.local_jacobian` times the contrast).
         J: (N, P) the fit's Jacobian there.
         A: (P, P) its normal matrix (with the priors).
         w: (N,) the fit's final weights.
@@ -102,14 +98,7 @@ def measure_proportions(solver: Solver, st: State, band: Band, ev: Evaluation, J
 
     None where the normal matrix is singular.
     """
-    J_shape = _shape_jacobian(solver, st, band, ev)
-    return _linearized(solver.marker, J, A, J_shape, w, r, variance, inflation)
-
-
-def _shape_jacobian(solver: Solver, st: State, band: Band, ev: Evaluation) -> np.ndarray:
-    """(N, 3) the predicted grey levels' derivatives by (width, stroke, crossbar), metres."""
-    d_lines, _ = solver.model.local_jacobian(st.R, st.t, st.blur, band.pixels, ev, st.dilation)
-    return (d_lines @ LINES_BY_SHAPE) * solver.gain_map(st, band)[:, None]
+    return _linearized(marker, J, A, d_lines @ LINES_BY_SHAPE, w, r, variance, inflation)
 
 
 def _linearized(marker: HMarker, J: np.ndarray, A: np.ndarray, J_shape: np.ndarray,

@@ -15,6 +15,7 @@ from ..frames import log_so3
 
 if TYPE_CHECKING:        # proportions imports the fit's modules, which import these
     from .proportions import ProportionCheck
+    from .rows import RowShifts
 
 
 #: A twin's Δχ² under this is a near tie; χ²₃'s 99.73 % point (3 σ in three dimensions).
@@ -79,6 +80,12 @@ class PhotometricConfig:
         max_blur_px: a larger fitted blur has diverged.
         min_pixels: fewer band pixels in view than this is too few.
         min_contrast: |gain| must be at least this many noise sigmas.
+        row_shift_evidence: the Δχ² beyond which the image rows are taken to have moved
+            across the H (:mod:`.rows`: a rolling shutter's wobble), and the pose has their
+            shifts fitted and its covariance their uncertainty; ``inf``: never. Rendered
+            frames (bench/photometric_benchmark.py): with rows shifted 1-3 px over 0.3-1.5
+            frame heights their Δχ² was 4-147 (median 60); without, 0.4-72, the larger ones on
+            large H's, whose covariance the shifts leave small.
     """
 
     max_pixels: int = 3000
@@ -101,6 +108,7 @@ class PhotometricConfig:
     max_blur_px: float = 10.0
     min_pixels: int = 40
     min_contrast: float = 4.0
+    row_shift_evidence: float = 40.0
 
     def __post_init__(self) -> None:
         if self.blur not in ('isotropic', 'anisotropic'):
@@ -116,6 +124,8 @@ class PhotometricConfig:
                                      and math.isfinite(ring[1])):
             raise ValueError(f'ring_m must be (inner, outer) radii with 0 < inner < outer, got '
                              f'{self.ring_m}')
+        if not self.row_shift_evidence >= 0:
+            raise ValueError('row_shift_evidence must be >= 0 (inf: never)')
         if not self.dilation_prior_px > 0:
             raise ValueError('dilation_prior_px must be > 0')
         numbers = (self.band_inner_sigmas, self.band_outer_sigmas, self.band_margin_px,
@@ -169,6 +179,9 @@ class PhotometricPose:
         residuals: (pixels,) image minus model, grey levels.
         proportions: the marking's proportions measured against the configured ones
             (:mod:`.proportions`; None where they could not be), see :attr:`proportions_match`.
+        row_shifts: the image rows' shifts across the H the pixels show (a rolling
+            shutter's wobble, :mod:`.rows`); where ``applied``, the pose has them fitted and
+            its covariance includes their uncertainty.
     """
 
     rotation: np.ndarray
@@ -197,6 +210,7 @@ class PhotometricPose:
     twin_rotation: np.ndarray | None = field(repr=False, default=None)
     residuals: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     proportions: ProportionCheck | None = field(repr=False, default=None)
+    row_shifts: RowShifts | None = field(repr=False, default=None)
 
     @property
     def ambiguous(self) -> bool:
