@@ -16,10 +16,13 @@ errors of
 medians over the poses all four found. Then the refinement's covariance coverage (all six
 components within 3 σ; the 6-D Mahalanobis distance within χ²₆'s 99.73 % point), over all its
 fits and over those ``is_consistent`` keeps, its wrong poses (> 5 % or > 5°) among them, and
-its time per fit (30, 80, 200 px H, one thread) beside the line-based detection's.
+its time per fit (30-200 px H, one thread, without and with a blur guess) beside the
+line-based detection's. Then bench/photometric_checks.py: the marking's proportions (a
+helideck H taken for an ICAO one and the other way) and the real-light conditions, each
+frame fitted rigidly and with the rows' shifts (a rolling shutter) and the proportions.
 
     python bench/photometric_benchmark.py              # 40 poses a bin and condition
-    python bench/photometric_benchmark.py --quick      # 3 poses a bin
+    python bench/photometric_benchmark.py --quick      # 3 poses a bin, 4 condition frames
     python bench/photometric_benchmark.py --out docs/BENCHMARKS.md   # also its section there
 """
 
@@ -38,6 +41,8 @@ from helipad_pose.core.evaluation import (orientation_error_deg, percentile,
 from helipad_pose.core.photometric import PhotometricConfig, PhotometricError, PhotometricRefiner
 from helipad_pose.tools.render import look_at_pose, render, Scene
 import numpy as np
+from photometric_checks import (condition_rows, conditions_table, proportion_rows,
+                                proportions_table)
 from report import machine_line, this_run, write_section
 from scoring import CHI2_6, pose_error, WRONG_DEG, WRONG_RANGE_SHARE
 from tag_accuracy import BINS, camera, IMAGING, QUIET_CELLS, TAGS
@@ -163,35 +168,38 @@ def coverage_table(results: dict) -> list[str]:
     return lines
 
 
-def fit_times(repeats: int) -> list[str]:
-    """Time the fit from the line pose for an H 30, 80 and 200 px tall (tilt 30°), per imaging.
+def fit_times(repeats: int, heights: tuple[int, ...] = (30, 45, 60, 80, 100, 200)
+              ) -> list[str]:
+    """Time the fit from the line pose for an H of ``heights`` px (tilt 30°), per imaging.
 
-    The least CPU ms of ``repeats`` fits, and the line-based detection's of the same frame,
-    alternated with them (on a busy machine wall times say more about the machine).
+    The least CPU ms of ``repeats`` fits without a blur guess (1 px) and with the estimator's
+    (the render's blur here), and the line-based detection's of the same frame, alternated
+    with them (on a busy machine wall times say more about the machine).
     """
     cv2.setNumThreads(1)
     cam, marker = camera(), HMarker()
     est = Estimator(cam)
     ref = PhotometricRefiner(cam, marker, PhotometricConfig(ring_m=ring(marker)))
-    lines = []
+    lines = ['| imaging | H px | fit ms (no guess) | fit ms (blur guessed) | line-based '
+             'detection ms |', '| --- | --- | --- | --- | --- |']
     for cond, imaging in IMAGING.items():
-        for height in (30, 80, 200):
+        for height in heights:
             R, t = look_at_pose(marker.height * cam.fx / height, 30.0, 20.0, 5.0, (0.03, 0.02))
             image = render(cam, R, t, Scene(marker=marker), imaging, seed=height).image
             det = est.process(image)
             if det is None:
                 continue
             gray = est.prepare(image)
-            fit, line = [], []
+            best = [math.inf] * 3
             for _ in range(repeats):
-                c0 = time.process_time()
-                ref.refine(gray, det.rotation, det.position)
-                fit.append((time.process_time() - c0) * 1e3)
+                for j, guess in enumerate((None, imaging.blur_sigma)):
+                    c0 = time.process_time()
+                    ref.refine(gray, det.rotation, det.position, guess)
+                    best[j] = min(best[j], (time.process_time() - c0) * 1e3)
                 c0 = time.process_time()
                 est.process(image)
-                line.append((time.process_time() - c0) * 1e3)
-            lines.append(f'- {cond}, H {height} px: {min(fit):.1f} ms a fit (the line-based '
-                         f'detection of the frame: {min(line):.1f} ms)')
+                best[2] = min(best[2], (time.process_time() - c0) * 1e3)
+            lines.append(f'| {cond} | {height} | ' + ' | '.join(f'{b:.1f}' for b in best) + ' |')
     return lines
 
 
@@ -202,20 +210,28 @@ _ABOUT = ("bench/tag_accuracy.py's poses, renders and tags; the photometric refi
           "Mahalanobis distance within χ²₆'s 99.73 % point; wrong: > 5 % of the range or > 5°.")
 
 
-def section(results: dict, repeats: int) -> str:
+def section(results: dict, repeats: int, checks: tuple[dict, dict]) -> str:
+    proportions, conditions = checks
     return '\n'.join(['## The photometric refinement (issue 17)', '', machine_line(), '',
                       f'Regenerate: `python bench/photometric_benchmark.py` (this run: '
                       f'`{this_run()}`): ' + _ABOUT, '',
                       *accuracy_table(results), '', *coverage_table(results), '',
                       f'Time per fit, one thread, the least CPU time of {repeats}:', '',
-                      *fit_times(repeats)])
+                      *fit_times(repeats), '',
+                      'The marking\'s proportions (bench/photometric_checks.py):', '',
+                      *proportions_table(proportions), '',
+                      'The conditions, rigid -> with the rows\' shifts and the proportions '
+                      '(bench/photometric_checks.py; published: is_consistent(8) and 1 σ '
+                      'under 5/3° and 5/3 % of range):', '', *conditions_table(conditions)])
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--poses', type=int, default=40, help='poses per bin and condition')
     p.add_argument('--repeats', type=int, default=15, help='fits timed per size')
-    p.add_argument('--quick', action='store_true', help='3 poses a bin, 3 fits timed')
+    p.add_argument('--frames', type=int, default=48, help='condition frames per condition')
+    p.add_argument('--quick', action='store_true',
+                   help='3 poses a bin, 3 fits timed, 4 condition frames, no bag')
     p.add_argument('--out', type=Path, help='also write the section into this markdown')
     args = p.parse_args(argv)
     if pupil_apriltags is None:
@@ -223,8 +239,10 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     if args.quick:
-        args.poses, args.repeats = 3, 3
-    text = section(run(args.poses, IMAGING), args.repeats)
+        args.poses, args.repeats, args.frames = 3, 3, 4
+    checks = (proportion_rows(1 if args.quick else 3, args.frames, 0 if args.quick else 3),
+              condition_rows(args.frames))
+    text = section(run(args.poses, IMAGING), args.repeats, checks)
     if args.out:
         write_section(args.out, 'photometric', text)
     print(text)

@@ -337,6 +337,24 @@ def test_the_benchmark_runs_and_reports_numbers():
     assert len(bench.coverage_table(results)) == 2 + len(bench.BINS)
 
 
+def test_the_benchmark_checks_run_and_report_numbers():
+    import importlib
+    from pathlib import Path
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+    checks = importlib.import_module('photometric_checks')
+    shapes = checks.proportion_rows(1, 1, 0)
+    assert len(shapes['renders']) == 32 and len(shapes['conditions']) == 4
+    wrong = [r for r in shapes['renders'] if not r['right'] and not r['refused']]
+    assert sum(r['flagged'] for r in wrong) >= 0.8 * len(wrong)
+    assert all(abs(r['range']) > 0.2 for r in wrong)
+    table = checks.proportions_table(shapes)
+    assert len(table) == 5 and table[-1] == '| bag | - | - |'
+    rows = checks.condition_rows(2, ('none', 'rolling_shutter'))
+    assert all(len(modes[m]) == 2 for modes in rows.values() for m in modes)
+    assert len(checks.conditions_table(rows)) == 4
+
+
 @pytest.mark.parametrize('true, configured, height, blur', [
     (HMarker.helideck(), MARKER, 44, 0.8), (HMarker.helideck(), MARKER, 70, 1.5),
     (MARKER, HMarker.helideck(), 55, 0.8), (MARKER, HMarker.helideck(), 75, 1.5)])

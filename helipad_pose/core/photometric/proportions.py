@@ -35,7 +35,7 @@ LINES_BY_SHAPE = np.array([[-0.5, 0, 0], [-0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 0]
 
 #: A wrong marking moves the ratios by more than this, with a Δχ² of more than SIGNIFICANT
 #: (see :meth:`ProportionCheck.mismatch`).
-MATERIAL = 0.04
+MATERIAL = 0.045
 SIGNIFICANT = 30.0
 
 #: The normal matrix's eigenvalues under this share of its largest are the directions the
@@ -65,9 +65,12 @@ class ProportionCheck:
         """Tell whether the ratios moved by more than ``material`` for more than ``delta_chi2``.
 
         The move is the length of the two ratios' change; the defaults from renders
-        (bench/photometric_benchmark.py): the right marking moved them 0.001-0.048 with a
-        Δχ² of 0.4-91 (the larger Δχ² where the move was under 0.01), the wrong one (ICAO
-        for a helideck H or the other way, 40-80 px, blur 0.8-1.5) 0.047-0.19 with 45-152.
+        (bench/photometric_checks.py): the right marking (48 renders at 40-80 px, blur
+        0.8-1.5; 177 condition frames without, with motion blur, overexposed, in low light;
+        30 frames of bags/harder) moved them 0-0.068, 8 of them more than 0.03 (with Δχ² of
+        2-52), none more than 0.045 with a Δχ² over 30; the wrong one (ICAO for a helideck
+        H and the other way, the same 48 renders) 0.013-0.175 with Δχ² of 1-169, 46 of 48
+        beyond both.
         """
         move = float(np.hypot(*(self.ratios - self.expected)))
         return move > material and self.delta_chi2 > delta_chi2
