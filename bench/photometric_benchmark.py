@@ -218,9 +218,9 @@ def section(results: dict, repeats: int, checks: tuple[dict, dict]) -> str:
                       *accuracy_table(results), '', *coverage_table(results), '',
                       f'Time per fit, one thread, the least CPU time of {repeats}:', '',
                       *fit_times(repeats), '',
-                      'The marking\'s proportions (bench/photometric_checks.py):', '',
+                      "The marking's proportions (bench/photometric_checks.py):", '',
                       *proportions_table(proportions), '',
-                      'The conditions, rigid -> with the rows\' shifts and the proportions '
+                      "The conditions, rigid -> with the rows' shifts and the proportions "
                       '(bench/photometric_checks.py; published: is_consistent(8) and 1 σ '
                       'under 5/3° and 5/3 % of range):', '', *conditions_table(conditions)])
 

@@ -30,7 +30,7 @@ from helipad_pose.core.evaluation import orientation_error_deg, relative_positio
 from helipad_pose.core.frames import log_so3, matrix_from_quaternion
 from helipad_pose.core.marker import HALF_TURN
 from helipad_pose.core.photometric import PhotometricConfig, PhotometricError, PhotometricRefiner
-from helipad_pose.tools.conditions import CONDITIONS, condition_frame, frame
+from helipad_pose.tools.conditions import condition_frame, CONDITIONS, frame
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 from scoring import WRONG_DEG, WRONG_RANGE_SHARE

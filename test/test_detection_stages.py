@@ -121,8 +121,8 @@ def test_small_h_in_a_1280x720_frame_is_traced_at_full_resolution():
                 if det is not None:
                     assert relative_position_error(det.position, t) < 0.10, (span, seed)
                     found[limit] += 1
-    # Measured: 12 of 16 at full resolution (the others refused as orientation-ambiguous:
-    # 20-24 px seen nearly straight down); 4 of 16 when the fine pass is halved too.
+    # Measured: 13 of 16 at full resolution (the others refused as orientation-ambiguous:
+    # 20-24 px seen nearly straight down); 6 of 16 when the fine pass is halved too.
     assert found[DetectorConfig().small_max_trace_px] >= 11
     assert found[1000] <= 7
 
@@ -160,7 +160,7 @@ def test_motion_blur_cross_ratio_allowance_follows_the_edge_width():
         cands = find_candidates(to_gray(img), cam, HMarker(), DetectorConfig(), rej)
         widths += [c.edge_width_px for c in cands]
         found['fixed'] += Estimator(cam, config=fixed).process(img) is not None
-    # Measured: 8 of 8 with the allowance from the edge width, 3 of 8 with a fixed one.
+    # Measured: 8 of 8 with the allowance from the edge width, 1 of 8 with a fixed one.
     assert found['measured'] >= 7
     assert found['fixed'] <= found['measured'] - 3
     # The measured width is the blur's (9 px motion + 0.8 px optics: a 10-90 % rise of 4-9 px).

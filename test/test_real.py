@@ -52,14 +52,17 @@ def test_real_printed_pads():
             assert inside[0].polarity == 'dark'
     # Measured: 25 of 42 frames (36 before the poses were gated: the target, 95 %, is
     # not met). The misses:
-    # - 11 whose orientation is a toss-up (125848_00000015, _60; 125935_00000010, _15, _35;
-    #   130046_00000004, _08, _28, _40, _44, _52): the photometric fit finds the planar pose's
-    #   mirror explaining the pixels as well (twin Δχ² under 16) and outside the covariance.
-    #   The camera is a guess (55° field of view, no distortion), which leaves the perspective
-    #   that would tell the two apart less trustworthy still. Refusing them is the honest
-    #   answer for a single frame; in a stream the track (a prior) resolves the ambiguity.
-    # - 125848_00000065, 125935_00000000, _00000005: H's of 12-17 px seen very obliquely, legs
-    #   about 1 px thick: a line keeps no edge point.
+    # - 9 the photometric fit refuses, H's of 20-60 px: the orientation a toss-up with the
+    #   planar pose's mirror (125848_00000005, 130046_00000000, _52), too uncertain (125935_
+    #   00000015, _25, 130046_00000032: 2.2-3.7 deg at 1 sigma), the grid loosely pinned
+    #   (125848_00000020), the pixels not the model's (130046_00000040, chi2/dof 11), another
+    #   marking's proportions (125848_00000005, 125935_00000056: the print's were measured
+    #   from these frames under a guessed camera). The camera is a guess (55 deg field of
+    #   view, no distortion), which leaves the perspective that would settle the orientation
+    #   less trustworthy still; in a stream the track (a prior) resolves the mirror.
+    # - 125848_00000065, 130046_00000008, and (edge support 0.32-0.46) 125935_00000000, _05,
+    #   _10: H's of 12-17 px seen very obliquely, legs about 1 px thick: lines keep too few
+    #   edge points.
     # - 130046_00000016, _00000048: motion blur washes the strokes out, edge steps of 3-17 grey
     #   levels on most sides (under min_contrast, 12; 47-132 on a sharp frame of the same pad).
     # - 130046_00000036: the cross arm is under-resolved: it dips 44 grey levels under the

@@ -25,8 +25,9 @@ from .marker import grid_to_corners, HMarker
 from .photometric import PhotometricError, PhotometricPose, PhotometricRefiner
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
-from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, photometric_covariance,
-                               PHOTOMETRIC_MODES, photometric_verdict, PoseGate, PoseUncertainty)
+from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, MAX_PHOTOMETRIC_CHI2,
+                               photometric_covariance, PHOTOMETRIC_MODES, photometric_verdict,
+                               PoseGate, PoseUncertainty)
 
 
 @dataclass
@@ -117,6 +118,10 @@ class SearchOutcome:
     def best(self) -> Detection | None:
         """Return the best detection, or None."""
         return self.detections[0] if self.detections else None
+
+
+#: Photometric failures that say nothing about the pose (there is too little to fit).
+_PHOTOMETRIC_SILENT = frozenset({'out_of_view', 'too_few_pixels', 'no_contrast'})
 
 
 class Estimator:
@@ -307,13 +312,21 @@ class Estimator:
             photo = self._refiner().refine(gray, est.rotation, est.translation,
                                            blur_guess(cand.edge_width_px))
             why = photometric_verdict(photo, self.gate, prior)
+            # Pixels the H model does not explain (texture, a painted ring, a seam) say
+            # nothing about the pose either way.
+            silent = not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
         except PhotometricError as err:
             why = str(err)
+            silent = err.reason in _PHOTOMETRIC_SILENT
         if why:
-            if isinstance(fit, Rejection) or fit is None:
+            if isinstance(fit, Rejection) or fit is None or not silent:
                 return Rejection('verify', 'photometric', f'photometric: {why}')
-            # Refined only for its size, and the lines alone pass: the pixels' misfit (a
-            # shadow's edge, a ring, texture in the band) leaves the line-based pose as it is.
+            # Refined only for its size, the lines alone pass and the pixels say nothing (too
+            # few of them, or not the model's): the line-based pose stands. A fit that explains
+            # them and still refuses (not converged, the grid loosely pinned, uncertain,
+            # ambiguous, another marking's proportions) is evidence against the lines: on the
+            # rendered conditions it refused 4 line-based poses 5-81 deg off (a rolling
+            # shutter's rows, the vehicle's shadow) and 7 right ones.
             est.covariance = fit.covariance
             return est, fit, None
         refined = PoseEstimate(photo.rotation, photo.translation, photometric_covariance(photo),

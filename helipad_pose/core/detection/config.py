@@ -83,8 +83,11 @@ class DetectorConfig:
             the halfway crossing of a blurred edge by 0.2-0.35 of that width, widening bright
             strokes and thinning dark ones: motion-blurred frames whose lines fit well were
             rejected with a fixed allowance. 0.15 passes 9 px motion blur through gamma 2.2,
-            real motion-blurred frames of a printed H need 0.16-0.18; 0.22 lets the helideck H
-            pass for an ICAO H once in the bundled 'harder' bag.
+            real motion-blurred frames of a printed H need 0.16-0.18; 0.22 let the helideck H
+            pass for an ICAO H once in the bundled 'harder' bag until the photometric fit
+            checked the marking's proportions; with that check, 0.4 finds 33 of 48 motion-
+            blurred condition frames (15 with 0.2), none wrong, and the 'harder' bag's
+            helideck H is still refused as an ICAO one in all 100 frames.
         clipped_bias_per_width: the same where the H's paint is clipped at the sensor's
             white level (overexposure): the halfway crossing of a clipped, blurred edge lies
             further out, by about 0.45 of the edge width for paint 4x over the white level.
@@ -117,7 +120,7 @@ class DetectorConfig:
     min_edge_support: float = 0.5
     refine_iterations: int = 4
     edge_bias_px: float = 0.5
-    edge_bias_per_width: float = 0.2
+    edge_bias_per_width: float = 0.4
     clipped_bias_per_width: float = 0.6
     max_candidates: int = 40
 

@@ -336,6 +336,8 @@ def photometric_verdict(photo, gate: PoseGate, prior_rotation: np.ndarray | None
         problems.append(f'grid sigma {photo.grid_sigma_px:.2f} px')
     if not np.all(np.isfinite(photo.covariance)):
         problems.append('no covariance')
+    if not photo.proportions_match:
+        problems.append("not the configured marking's proportions")
     if photo.ambiguous and not _prior_decides(photo.rotation, photo.twin_rotation,
                                               prior_rotation):
         problems.append("orientation ambiguous (the planar pose's mirror fits as well)")
