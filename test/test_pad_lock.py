@@ -54,6 +54,32 @@ def test_acquisition_takes_the_pad_nearest_the_vertical_and_keeps_it():
     assert lock.distance(b2) == 0.0
 
 
+def test_the_lock_settles_on_the_pad_nearest_the_vertical_then_keeps_it():
+    """A first search that found only the farther pad: the nearer one takes the lock in time."""
+    lock = PadLock(settle_s=0.5)
+    a, b = _Seen([1.0, 0.5, 24.0]), _Seen([-11.0, 0.5, 24.0])     # A 1.1 m, B 11 m off
+    assert lock.choose([b], 0.0) is b and lock.settling(0.0)
+    lock.seen(b, 0.0)
+    assert lock.choose([b, a], 0.2) is a and lock.others == 1
+    lock.seen(a, 0.2)
+    assert not lock.settling(0.6)
+    # Settled: a pad nearer the vertical than the locked one no longer takes it.
+    lock2 = PadLock(settle_s=0.5)
+    assert lock2.choose([b], 0.0) is b
+    lock2.seen(b, 0.0)
+    assert lock2.choose([b, a], 0.6) is b
+    # A frame a track follows (no full search): a search beside it moves the settling lock.
+    lock3 = PadLock(settle_s=0.5)
+    assert lock3.choose([b], 0.0) is b
+    lock3.seen(b, 0.0)
+    assert lock3.nearer_pad([a], 0.1) is a and lock3.moved == 1 and lock3.others == 1
+    lock3.seen(a, 0.1)
+    assert lock3.nearer_pad([b], 0.2) is None                  # farther from the vertical
+    assert lock3.nearer_pad([_Seen([0.5, 0.5, 24.0])], 0.3) is None   # the same pad
+    with pytest.raises(ValueError):
+        PadLock(settle_s=-1.0)
+
+
 def test_a_lone_h_far_from_the_locked_pad_is_another_pad():
     """The search may find only the other pad: it is refused, not taken for the locked one."""
     lock = PadLock()
@@ -79,11 +105,13 @@ def test_a_stream_that_goes_back_in_time_forgets_the_lock():
 def test_the_tracker_keeps_the_pad_it_locked_onto():
     """Keep to the first of two H's 12 m apart, whichever ranks first in a search.
 
-    Frames and re-verifications stay on the pad nearest the vertical when acquired.
+    Frames and re-verifications stay on the pad nearest the vertical once the lock settled
+    (PadLock.settle_s of image time after acquisition; the first search may find only the
+    other pad).
     """
     rec = next(r for r in recordings() if r.name == 'two_pads')
     cam, est, tracker = rec.camera, Estimator(rec.camera), Tracker()
-    best_other, chosen = 0, []
+    best_other, chosen, settling = 0, [], []
     for k, R, t, imaging in rec.poses():
         if k % 3 or k > 57:        # every third frame while both are in view (0.2 s apart)
             continue
@@ -95,18 +123,23 @@ def test_the_tracker_keeps_the_pad_it_locked_onto():
             np.linalg.norm(found.best.position - t2) < np.linalg.norm(found.best.position - t)
         out = tracker.process(est, est.prepare(img), k / 15)
         if out.detection is not None:
-            chosen.append(np.linalg.norm(out.detection.position - t) / np.linalg.norm(t))
+            error = np.linalg.norm(out.detection.position - t) / np.linalg.norm(t)
+            (settling if tracker.lock.settling(k / 15) else chosen).append(error)
     assert best_other >= 5                 # ranked first, the other pad would have been taken
     # Where a search finds only the other pad, nothing is chosen (5 of 20 frames): the
     # detector's recall, which this test does not measure, beyond most frames posed.
+    # Measured: the first two frames (0.2 s) on the other pad, every later one on the first.
     assert len(chosen) >= 12 and max(chosen) < 0.01
+    assert len(settling) <= 3
     assert tracker.lock.ignored >= 5        # re-verified with both in view
 
 
 def test_two_pads_bag_the_track_never_jumps(tmp_path):
-    """Replay bags/two_pads: every pose is the first pad's (the truth), never the second's.
+    """Replay bags/two_pads: once the lock settled, every pose is the first pad's (the truth).
 
-    (Taking the best-ranked H, the track started on the second pad and switched 3 times.)
+    (Taking the best-ranked H, the track started on the second pad and switched 3 times.) The
+    first search may find only the second pad; within PadLock.settle_s the first, nearer the
+    vertical, takes the lock, and after it the track never moves.
     """
     rec = next(r for r in recordings() if r.name == 'two_pads')
     result = replay_offline(BAGS / 'two_pads', tmp_path, progress=False, write_bag=False)
@@ -115,8 +148,14 @@ def test_two_pads_bag_the_track_never_jumps(tmp_path):
     # 78-83 of 90 (as the detector changes): the rest find only the second pad (refused), or
     # are ambiguous.
     assert len(detected) >= 0.8 * rec.frames
-    # The second pad is 12 m from the first: a jump would be an error of metres.
-    assert max(r.relative_position_error for r in detected) < 0.02
+    # The second pad is 12 m from the first: a jump would be an error of metres. Measured:
+    # the first pose (frame 0) the second pad's, the other 82 the first's.
+    settle_ns = PadLock().settle_s * 1e9
+    settled = [r for r in detected if r.stamp_ns - detected[0].stamp_ns > settle_ns]
+    assert len(settled) >= len(detected) - 8
+    assert max(r.relative_position_error for r in settled) < 0.02
+    first = next(i for i, r in enumerate(detected) if r.relative_position_error < 0.02)
+    assert first <= 2 and max(r.relative_position_error for r in detected[first:]) < 0.02
     assert result.summary()['position_error_pct_median'] < 0.3
 
 

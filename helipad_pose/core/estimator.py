@@ -311,7 +311,11 @@ class Estimator:
         try:
             photo = self._refiner().refine(gray, est.rotation, est.translation,
                                            blur_guess(cand.edge_width_px))
-            why = photometric_verdict(photo, self.gate, prior)
+            # Lines that passed their own test against the planar twin settle the
+            # orientation the pixels leave a toss-up, as a track's prediction would.
+            lines_passed = fit is not None and not isinstance(fit, Rejection)
+            why = photometric_verdict(photo, self.gate, prior if prior is not None or not
+                                      lines_passed else est.rotation)
             # Pixels the H model does not explain (texture, a painted ring, a seam) say
             # nothing about the pose either way.
             silent = not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
@@ -324,7 +328,7 @@ class Estimator:
             # Refined only for its size, the lines alone pass and the pixels say nothing (too
             # few of them, or not the model's): the line-based pose stands. A fit that explains
             # them and still refuses (not converged, the grid loosely pinned, uncertain,
-            # ambiguous, another marking's proportions) is evidence against the lines: on the
+            # another marking's proportions) is evidence against the lines: on the
             # rendered conditions it refused 4 line-based poses 5-81 deg off (a rolling
             # shutter's rows, the vehicle's shadow) and 7 right ones.
             est.covariance = fit.covariance

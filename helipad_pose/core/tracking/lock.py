@@ -18,7 +18,11 @@ moves it across the pad at small tilts, and two pads of different yaw can put it
   whose centre lies closest, horizontally, to the camera's plumb line (the length of x and y
   of ``-Rᵀt``, which the twin leaves about the same; pads lie level, so this needs neither the
   vehicle's attitude nor the extrinsics). The
-  other H's in that frame are remembered as other pads.
+  other H's in that frame are remembered as other pads. The choice settles over the first
+  ``settle_s`` of image time: within it, an H nearer the vertical found in the same frame as
+  the locked one takes the lock (a search can miss the nearer pad in the first frame: in
+  bags/two_pads a 30 px H refused as orientation-ambiguous, the other pad found). After it the
+  lock never moves to another pad.
 - **While locked**: of the H's in a frame, the one nearest where the locked pad was last
   seen is that pad, unless it lies nearer an other pad's last place, or farther from the
   locked pad's place than :func:`jump_limit` (a share of the range): then no H in the frame
@@ -64,6 +68,11 @@ def camera_in_marker(det: Detection) -> np.ndarray:
     return -det.rotation.T @ det.position
 
 
+def _off_vertical(det: Detection) -> float:
+    """How far (m) the pad lies horizontally from the camera's plumb line (acquisition)."""
+    return float(np.hypot(*camera_in_marker(det)[:2]))
+
+
 def _distance(det: Detection, where: np.ndarray) -> float:
     """How far (m) a detection's pad is from ``where`` (a pad's place in the camera frame)."""
     return float(np.linalg.norm(np.asarray(det.position, float) - where))
@@ -74,12 +83,19 @@ class PadLock:
 
     Args:
         timeout_s: the lock (and an other pad) is forgotten after this long unseen, image s.
+        settle_s: how long after acquisition an H nearer the vertical takes the lock, image s.
     """
 
-    def __init__(self, timeout_s: float = 10.0) -> None:
+    def __init__(self, timeout_s: float = 10.0, settle_s: float = 0.5) -> None:
         if not timeout_s >= 0:
             raise ValueError('timeout_s must be >= 0')
+        if not settle_s >= 0:
+            raise ValueError('settle_s must be >= 0')
         self.timeout_s = float(timeout_s)
+        self.settle_s = float(settle_s)
+        self.moved = 0                          # times the settling lock moved to a nearer pad
+        self._acquired = -np.inf                # image time the lock was acquired, s
+        self._off_vertical = np.inf             # the locked pad's distance from the plumb line
         self.ignored = 0                        # detections of other pads left out, running
         self._where: np.ndarray | None = None   # the locked pad in the camera frame, m
         self._stamp = -np.inf
@@ -89,6 +105,26 @@ class PadLock:
     def locked(self) -> bool:
         return self._where is not None
 
+    def nearer_pad(self, detections: Sequence[Detection], stamp: float) -> Detection | None:
+        """Return an H that takes the settling lock (another pad nearer the vertical), or None.
+
+        For the frames a track follows without a full search: the locked pad's last place is
+        remembered as another pad's, and the caller records the returned one as :meth:`seen`.
+        """
+        if self._where is None or not detections or not self.settling(stamp):
+            return None
+        best = min(detections, key=_off_vertical)
+        if _off_vertical(best) >= self._off_vertical or self.distance(best) <= jump_limit(best):
+            return None
+        self._remember_other_place(self._where, self._stamp)
+        self.moved += 1
+        self.ignored += len(detections) - 1
+        return best
+
+    def settling(self, stamp: float) -> bool:
+        """Tell whether the lock may still move to a pad nearer the vertical (``settle_s``)."""
+        return 0.0 <= stamp - self._acquired <= self.settle_s
+
     @property
     def others(self) -> int:
         """Return how many other pads are remembered."""
@@ -97,6 +133,7 @@ class PadLock:
     def forget(self) -> None:
         """Drop the lock and the other pads: the next H found is acquired afresh."""
         self._where, self._stamp, self._others = None, -np.inf, []
+        self._acquired, self._off_vertical = -np.inf, np.inf
 
     def _expire(self, stamp: float) -> None:
         fresh = lambda seen: 0.0 <= stamp - seen <= self.timeout_s   # noqa: E731
@@ -116,19 +153,29 @@ class PadLock:
         self._expire(stamp)
         if not detections:
             return None
+        nearest = min(detections, key=_off_vertical)
         if self._where is None:
-            chosen = min(detections, key=lambda d: float(np.hypot(*camera_in_marker(d)[:2])))
+            chosen, self._acquired = nearest, float(stamp)
         else:
             chosen = min(detections, key=self.distance)
             if self.distance(chosen) > jump_limit(chosen) or \
                     any(_distance(chosen, w) < self.distance(chosen) for w, _ in self._others):
                 chosen = None       # another pad's place: the locked one is not in view
+            elif nearest is not chosen and self.settling(stamp) and \
+                    _off_vertical(nearest) < _off_vertical(chosen):
+                chosen = nearest    # still settling: the pad nearer the vertical is the one
+                self.moved += 1
         refreshed: set[int] = set()
         for det in detections:
             if det is not chosen:
                 self._remember_other(det, stamp, refreshed)
         self.ignored += len(detections) - (chosen is not None)
         return chosen
+
+    def _remember_other_place(self, where: np.ndarray, stamp: float) -> None:
+        """Add a pad's place (camera frame, m) last seen at ``stamp`` to the other pads."""
+        if len(self._others) < MAX_OTHERS:
+            self._others.append((np.array(where, float), float(stamp)))
 
     def _remember_other(self, det: Detection, stamp: float, refreshed: set[int]) -> None:
         """Refresh the nearest other pad's place with ``det`` (once a frame), or add one."""
@@ -140,11 +187,11 @@ class PadLock:
                 self._others[k] = (where, float(stamp))
                 refreshed.add(k)
                 return
-        if len(self._others) < MAX_OTHERS:
-            refreshed.add(len(self._others))
-            self._others.append((where, float(stamp)))
+        refreshed.add(len(self._others))
+        self._remember_other_place(where, stamp)
 
     def seen(self, det: Detection, stamp: float) -> None:
         """Record that the locked pad (or the one acquired) was seen in the frame at ``stamp``."""
         self._expire(stamp)
         self._where, self._stamp = np.array(det.position, float), float(stamp)
+        self._off_vertical = _off_vertical(det)

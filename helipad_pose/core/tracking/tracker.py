@@ -136,6 +136,13 @@ class Tracker:
             # The H is larger than the frame: the full search cannot confirm it. Try again
             # after another interval; until then the per-frame checks decide.
             self._verified_stamp = stamp
+        elif self.lock.settling(stamp):
+            # While the pad lock settles, each frame is also searched whole for a pad nearer
+            # the vertical that the first search missed (see .lock); a miss changes nothing.
+            nearer = self.lock.nearer_pad(estimator.search_gray(gray, R_p, exhaustive=False)
+                                          .detections, stamp)
+            if nearer is not None:
+                return self._accept(nearer, stamp, 'full search (pad lock settling)', True)
         det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg, *self._look)
         if isinstance(det, str) and not whole:
             # Part of the H: no full search can take over, so look once more with twice the
