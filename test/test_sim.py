@@ -5,6 +5,7 @@
 The flights themselves are in test_sitl.py.
 """
 
+import contextlib
 import math
 import socket
 import stat
@@ -81,22 +82,35 @@ def test_command_line_options():
         options_from_args(build_parser().parse_args(['sim', '--param', 'LAND_SPEED']))
 
 
-def test_the_tap_relays_both_ways_and_times_each_landing_target():
+@contextlib.contextmanager
+def linked_tap(clock):
+    """Yield (tap, autopilot socket, bridge link) once the tap knows both ends; close them.
+
+    The autopilot speaks first (as SITL's udpclient does); the tap learns its address.
+    """
     tap = LandingTargetTap()
-    tap.clock = lambda: 42
+    tap.clock = clock
     autopilot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     autopilot.bind(('127.0.0.1', 0))
     autopilot.settimeout(5.0)
     bridge = mavutil.mavlink_connection(f'udpin:127.0.0.1:{tap.bridge_port}', source_system=1,
                                         source_component=191)
     try:
-        # The autopilot speaks first (as SITL's udpclient does); the tap learns its address.
         autopilot.sendto(b'\xfd hello', ('127.0.0.1', tap.sitl_port))
         end = time.monotonic() + 5.0
         while not bridge.clients and time.monotonic() < end:   # udpin: a server
             bridge.recv_msg()
             time.sleep(0.01)
         assert bridge.clients
+        yield tap, autopilot, bridge
+    finally:
+        bridge.close()
+        autopilot.close()
+        tap.close()
+
+
+def test_the_tap_relays_both_ways_and_times_each_landing_target():
+    with linked_tap(lambda: 42) as (tap, autopilot, bridge):
         bridge.mav.landing_target_send(123456, 0, 12, 0.1, -0.2, 9.5, 0.1, 0.2)
         data, _ = autopilot.recvfrom(65535)
         msg = mavutil.mavlink.MAVLink(None).parse_buffer(data)[0]
@@ -129,10 +143,6 @@ def test_the_tap_relays_both_ways_and_times_each_landing_target():
         while len(tap.targets) < 2 and time.monotonic() < end:
             time.sleep(0.01)
         assert [m.time_usec for _, m in tap.targets] == [123456, 3]
-    finally:
-        bridge.close()
-        autopilot.close()
-        tap.close()
 
 
 def _descent(pad_north=6.1, pad_east=2.9, seconds=30.0):

@@ -6,7 +6,6 @@ The flights themselves are in test_sitl_faults.py.
 """
 
 import math
-import socket
 import sys
 import time
 from types import SimpleNamespace
@@ -21,12 +20,13 @@ from helipad_pose.tools.sim.camera_faults import (AT_LAND, DropsAndFreezes, Offs
 from helipad_pose.tools.sim.events import FlightHooks
 from helipad_pose.tools.sim.faults import FaultOptions, FAULTS
 from helipad_pose.tools.sim.fly_ardupilot import options_from_args, SimOptions
-from helipad_pose.tools.sim.relay import LandingTargetTap, TO_AUTOPILOT
+from helipad_pose.tools.sim.relay import TO_AUTOPILOT
 from helipad_pose.tools.sim.report import add_camera, FlightResult
 from helipad_pose.tools.sim.world import Pad, VehiclePose, World
 import numpy as np
 from pymavlink import mavutil
 import pytest
+from test_sim import linked_tap
 
 
 def _pose(t, height=15.0, north=0.0):
@@ -110,20 +110,8 @@ def test_a_second_pad_and_a_resolution_switch_in_the_picture():
 
 
 def test_the_relay_holds_datagrams_and_late_ones_arrive_out_of_order():
-    tap = LandingTargetTap()
     clock = {'ns': 0}
-    tap.clock = lambda: clock['ns']
-    autopilot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    autopilot.bind(('127.0.0.1', 0))
-    autopilot.settimeout(5.0)
-    bridge = mavutil.mavlink_connection(f'udpin:127.0.0.1:{tap.bridge_port}', source_system=1,
-                                        source_component=191)
-    try:
-        autopilot.sendto(b'\xfd hello', ('127.0.0.1', tap.sitl_port))
-        end = time.monotonic() + 5.0
-        while not bridge.clients and time.monotonic() < end:
-            bridge.recv_msg()
-            time.sleep(0.01)
+    with linked_tap(lambda: clock['ns']) as (tap, autopilot, bridge):
         delays = iter([0.3, 0.1])                       # the first held longer
         tap.delay = lambda direction, data: next(delays) if direction == TO_AUTOPILOT else 0.0
         bridge.mav.landing_target_send(1, 0, 12, 0.1, -0.2, 9.5, 0.1, 0.2)
@@ -142,10 +130,6 @@ def test_the_relay_holds_datagrams_and_late_ones_arrive_out_of_order():
         while not tap.dropped_targets and time.monotonic() < end:
             time.sleep(0.01)
         assert [m.time_usec for _, m in tap.dropped_targets] == [3]
-    finally:
-        bridge.close()
-        autopilot.close()
-        tap.close()
 
 
 def test_a_process_is_killed_and_started_again_with_a_log_of_its_own(tmp_path):
