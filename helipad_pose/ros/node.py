@@ -236,6 +236,8 @@ class HelipadPoseNode(Node):
             except HelipadError as err:
                 self._reject(str(err))
             except Exception as err:  # noqa: BLE001 - a bad frame must not kill the worker
+                if not self.context.ok():
+                    return      # shut down under it (SIGINT): nowhere to publish any more
                 self._reject(f'internal error: {type(err).__name__}: {err}')
                 self.get_logger().error(f'unexpected error on a frame: {err!r}',
                                         throttle_duration_sec=5.0)
