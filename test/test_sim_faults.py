@@ -183,3 +183,20 @@ def test_the_record_ages_targets_from_the_instant_the_picture_was_taken():
     assert r.latency_ms['median'] == pytest.approx(250.0)           # what the stamps claim
     assert r.latency_ms['true_age_max'] == pytest.approx(550.0)     # the repeat's picture
     assert math.isclose(r.last_target_height, 10.0)
+
+
+def test_a_target_on_its_way_at_the_kill_is_not_one_sent_while_down():
+    """The record tells the dead bridge's last datagram from a target sent while it was down."""
+    fault = FaultOptions('kill-bridge').make()
+    fault.install(SimpleNamespace(hooks=FlightHooks(), records=[]))
+    fault.killed, fault.restarted = 15.0, 16.0
+    frames = [FrameRecord(_pose(t), False, True, 100.0, 20.0) for t in (14.9, 15.5, 16.1)]
+    arrivals = [14.95, 15.004, 15.6, 16.2]           # the second: the 14.9 s picture's, late
+    pictures = [0, 0, 1, 2]
+    targets = [(int(a * 1e9), SimpleNamespace(time_usec=frames[k].output_ns // 1000))
+               for a, k in zip(arrivals, pictures)]
+    flight = SimpleNamespace(relay=SimpleNamespace(targets=targets),
+                             camera=SimpleNamespace(frames=lambda: frames))
+    out = fault.summary(flight, FlightResult(options={}), 0.0)
+    assert out['targets_on_their_way_at_the_kill'] == 1 and out['targets_while_down'] == 1
+    assert out['first_target_after_restart_s'] == pytest.approx(0.2)

@@ -49,8 +49,15 @@ class KillRestart(Fault):
         if self.restarted is None:
             return {'restarted': False}
         after = targets_between(flight, self.restarted)
+        frames = frames_by_usec(flight)
+        # A target on its way when the process died (its picture taken before the kill, the
+        # datagram a few ms behind) arrives inside the window: counted apart from the others.
+        down = targets_between(flight, self.killed, self.restarted)
+        in_flight = [m for _, m in down
+                     if m.time_usec in frames and frames[m.time_usec].time_s < self.killed]
         out = {'down_s': round(self.restarted - self.killed, 3),
-               'targets_while_down': len(targets_between(flight, self.killed, self.restarted)),
+               'targets_while_down': len(down) - len(in_flight),
+               'targets_on_their_way_at_the_kill': len(in_flight),
                'first_target_after_restart_s': round(after[0][0] * 1e-9 - self.restarted, 3)
                if after else None}
         if self.process == 'node':
