@@ -316,21 +316,20 @@ class Estimator:
             lines_passed = fit is not None and not isinstance(fit, Rejection)
             why = photometric_verdict(photo, self.gate, prior if prior is not None or not
                                       lines_passed else est.rotation)
-            # Pixels the H model does not explain (texture, a painted ring, a seam) say
-            # nothing about the pose either way.
-            silent = not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
+            # Only a fit that converged to another marking's proportions, or did not
+            # converge, speaks against lines that passed; pixels the H model does not explain
+            # (texture, a painted ring, a seam) or that leave it uncertain say nothing either
+            # way (refusing those too lost a moving-pad flight's poses at 20 m, under blur).
+            silent = (not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
+                      or (photo.converged and photo.proportions_match))
         except PhotometricError as err:
             why = str(err)
             silent = err.reason in _PHOTOMETRIC_SILENT
         if why:
             if isinstance(fit, Rejection) or fit is None or not silent:
                 return Rejection('verify', 'photometric', f'photometric: {why}')
-            # Refined only for its size, the lines alone pass and the pixels say nothing (too
-            # few of them, or not the model's): the line-based pose stands. A fit that explains
-            # them and still refuses (not converged, the grid loosely pinned, uncertain,
-            # another marking's proportions) is evidence against the lines: on the
-            # rendered conditions it refused 4 line-based poses 5-81 deg off (a rolling
-            # shutter's rows, the vehicle's shadow) and 7 right ones.
+            # Refined only for its size, the lines alone pass and the pixels say nothing
+            # against them: the line-based pose stands.
             est.covariance = fit.covariance
             return est, fit, None
         refined = PoseEstimate(photo.rotation, photo.translation, photometric_covariance(photo),

@@ -191,7 +191,13 @@ class HelipadPoseNode(Node):
         stamp_ns = raw_ns + int(round(settings['stamp_offset_s'] * 1e9))
         now_ns = self.get_clock().now().nanoseconds
         self.stats.add_input(raw_ns, (now_ns - stamp_ns) * 1e-9 if now_ns > 0 else None)
-        if now_ns > 0 and stamp_ns - now_ns > STAMP_AHEAD_S * 1e9:
+        # The node's clock at receipt lags at times (a /clock message waiting behind an image
+        # in the executor, a simulator's clock published in steps at a speed-up): a frame
+        # ahead of it is refused only while the window's median lag says the camera's clock
+        # is ahead, not for a late clock (refusing every frame 50 ms ahead took a moving-pad
+        # flight's poses every 0.3-0.5 s, and it landed 121 m off).
+        if now_ns > 0 and stamp_ns - now_ns > STAMP_AHEAD_S * 1e9 and \
+                not self.stats.median_lag_s() >= 0.0:
             self._reject(f'stamped {(stamp_ns - now_ns) * 1e-9:.3f} s after it arrived (the '
                          "camera's clock ahead of the node's?): its age is unknown; not measured")
             return

@@ -19,6 +19,7 @@ the diagnostics timer reads snapshots: every field is read and written under ``s
 from __future__ import annotations
 
 from collections import deque
+import math
 import threading
 import time
 
@@ -141,6 +142,11 @@ class NodeStats:
             if lag_s is not None:
                 self.lags.append((now, float(lag_s)))
             self._trim(now)
+
+    def median_lag_s(self) -> float:
+        """Return the median stamp lag over the window, seconds (NaN without one)."""
+        with self.lock:
+            return float(np.median([lag for _, lag in self.lags])) if self.lags else math.nan
 
     def add_repeat(self, stamp_ns: int, first_ns: int) -> None:
         """Count one frame whose picture is that of the earlier frame stamped ``first_ns``."""
