@@ -45,9 +45,8 @@ from photometric_checks import (condition_rows, conditions_table, proportion_row
                                 proportions_table)
 from report import machine_line, this_run, write_section
 from scoring import CHI2_6, pose_error, WRONG_DEG, WRONG_RANGE_SHARE
-from tag_accuracy import BINS, camera, IMAGING, QUIET_CELLS, TAGS
-from tags import pupil_apriltags, tag_cells, TagDetector
-from views import view_with_height
+from tag_accuracy import benchmark_views, camera, IMAGING, tag_scene, TAGS
+from tags import pupil_apriltags, TagDetector
 
 
 def ring(marker: HMarker) -> tuple[float, float]:
@@ -89,34 +88,21 @@ def run(per_bin: int, imaging: dict, seed0: int = 41_000) -> dict:
     est = Estimator(cam)
     ref = PhotometricRefiner(cam, marker, PhotometricConfig(ring_m=ring(marker)))
     tags = {name: TagDetector(name) for name in TAGS}
-    cells = {name: tag_cells(name) for name in TAGS}
-    half = marker.height / 2 * (1 + 2 * QUIET_CELLS / min(len(c) for c in cells.values()))
-    sheet = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
     out = {}
-    for c, (cond, img) in enumerate(imaging.items()):
-        out[cond] = {}
-        for b, (label, lo, hi) in enumerate(BINS):
-            rows = []
-            for k in range(per_bin):
-                # tag_accuracy's seeds, so its poses.
-                seed = seed0 + 10_000 * c + 1000 * b + k
-                rng = np.random.default_rng(seed)
-                height = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
-                R, t = view_with_height(rng, cam, marker, height, keep_in_view=sheet)
-                ground = str(rng.choice(['grass', 'asphalt']))
-                image = render(cam, R, t, Scene(texture=ground), img, seed=seed).image
-                det = est.process(image)
-                row = {'line': None if det is None else errors(det.rotation, det.position, R, t)}
-                row['photo'] = None if det is None else photometric(
-                    ref, est.prepare(image), det, R, t)
-                for name in TAGS:
-                    scene = Scene(texture=ground, show_h=False, circle=False, perimeter=False,
-                                  pad=False, tag=cells[name], tag_side=marker.height)
-                    pose = tags[name].pose(render(cam, R, t, scene, img, seed=seed).image,
-                                           marker.height, cam)
-                    row[name] = None if pose is None else errors(*pose, R, t, symmetric=False)
-                rows.append(row)
-            out[cond][label] = rows
+    for cond, img, label, bin_views in benchmark_views(per_bin, imaging, cam, marker, seed0):
+        rows = []
+        for seed, _, R, t, ground in bin_views:   # tag_accuracy's views
+            image = render(cam, R, t, Scene(texture=ground), img, seed=seed).image
+            det = est.process(image)
+            row = {'line': None if det is None else errors(det.rotation, det.position, R, t)}
+            row['photo'] = None if det is None else photometric(
+                ref, est.prepare(image), det, R, t)
+            for name in TAGS:
+                pose = tags[name].pose(render(cam, R, t, tag_scene(name, ground, marker), img,
+                                              seed=seed).image, marker.height, cam)
+                row[name] = None if pose is None else errors(*pose, R, t, symmetric=False)
+            rows.append(row)
+        out.setdefault(cond, {})[label] = rows
     return out
 
 

@@ -61,39 +61,56 @@ def _tag_error(detector: TagDetector, image: np.ndarray, side: float, cam: Camer
             'corner_rms_px': float(np.sqrt(((corners - truth) ** 2).sum(axis=1).mean()))}
 
 
+def benchmark_views(per_bin: int, imaging: dict[str, Imaging], cam: Camera, marker: HMarker,
+                    seed0: int = 41_000):
+    """Yield (condition, its imaging, bin label, the bin's views) for every bin of a run.
+
+    A view is (seed, H height px, R, t, ground texture): the same poses for the H and the
+    tags (the whole sheet in view too: the black square and its quiet zone), and for every
+    benchmark that compares with them.
+    """
+    cells = min(len(tag_cells(name)) for name in TAGS)
+    half = marker.height / 2 * (1 + 2 * QUIET_CELLS / cells)
+    sheet = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
+    for c, (cond, img) in enumerate(imaging.items()):
+        for b, (label, lo, hi) in enumerate(BINS):
+            bin_views = []
+            for k in range(per_bin):
+                seed = seed0 + 10_000 * c + 1000 * b + k
+                rng = np.random.default_rng(seed)
+                height = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+                R, t = view_with_height(rng, cam, marker, height, keep_in_view=sheet)
+                bin_views.append((seed, height, R, t, str(rng.choice(['grass', 'asphalt']))))
+            yield cond, img, label, bin_views
+
+
+def tag_scene(name: str, ground: str, marker: HMarker) -> Scene:
+    """Return the scene of tag ``name`` printed on a sheet on ``ground``, no H, no pad."""
+    return Scene(texture=ground, show_h=False, circle=False, perimeter=False, pad=False,
+                 tag=tag_cells(name), tag_side=marker.height)
+
+
 def run(per_bin: int, imaging: dict[str, Imaging], seed0: int = 41_000) -> dict:
     """Render and measure every pose; return the rows by condition and bin."""
     cv2.setNumThreads(1)
     cam, marker = camera(), HMarker()
     est = Estimator(cam)
     tags = {name: TagDetector(name) for name in TAGS}
-    cells = {name: tag_cells(name) for name in TAGS}
-    # The whole sheet in view too: the black square and its quiet zone (markings.tag_layers).
-    half = marker.height / 2 * (1 + 2 * QUIET_CELLS / min(len(c) for c in cells.values()))
-    sheet = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
     out = {}
-    for c, (cond, img) in enumerate(imaging.items()):
-        out[cond] = {}
-        for b, (label, lo, hi) in enumerate(BINS):
-            rows = []
-            for k in range(per_bin):
-                seed = seed0 + 10_000 * c + 1000 * b + k
-                rng = np.random.default_rng(seed)
-                height = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
-                R, t = view_with_height(rng, cam, marker, height, keep_in_view=sheet)
-                ground = str(rng.choice(['grass', 'asphalt']))
-                r = render(cam, R, t, Scene(texture=ground), img, seed=seed)
-                row = {'height': height, 'range': float(np.linalg.norm(t)),
-                       'h': score(est.search(r.image, exhaustive=False).best, R, t)}
-                for name in TAGS:
-                    scene = Scene(texture=ground, show_h=False, circle=False, perimeter=False,
-                                  pad=False, tag=cells[name], tag_side=marker.height)
-                    tag_img = render(cam, R, t, scene, img, seed=seed).image
-                    row[name] = _tag_error(tags[name], tag_img, marker.height, cam, R, t)
-                rows.append(row)
-            out[cond][label] = rows
-            found = {n: sum(r[n]['found'] for r in rows) for n in ('h',) + TAGS}
-            print(f'  {cond}, {label} px: found {found}', file=sys.stderr)
+    for cond, img, label, bin_views in benchmark_views(per_bin, imaging, cam, marker, seed0):
+        rows = []
+        for seed, height, R, t, ground in bin_views:
+            r = render(cam, R, t, Scene(texture=ground), img, seed=seed)
+            row = {'height': height, 'range': float(np.linalg.norm(t)),
+                   'h': score(est.search(r.image, exhaustive=False).best, R, t)}
+            for name in TAGS:
+                tag_img = render(cam, R, t, tag_scene(name, ground, marker), img,
+                                 seed=seed).image
+                row[name] = _tag_error(tags[name], tag_img, marker.height, cam, R, t)
+            rows.append(row)
+        out.setdefault(cond, {})[label] = rows
+        found = {n: sum(r[n]['found'] for r in rows) for n in ('h',) + TAGS}
+        print(f'  {cond}, {label} px: found {found}', file=sys.stderr)
     return out
 
 

@@ -15,6 +15,8 @@ puts them at integers) in the order TR, TL, BL, BR: :func:`apriltag_corners` con
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 from helipad_pose import Camera
 import numpy as np
@@ -57,6 +59,7 @@ else:
     AprilTagDetector = None
 
 
+@lru_cache(maxsize=None)
 def tag_cells(name: str, tag_id: int = TAG_ID) -> tuple[tuple[int, ...], ...]:
     """Return the cell grid (1 = ink) of tag ``tag_id`` of family ``name``, black border in."""
     family, n = FAMILIES[name]

@@ -323,18 +323,19 @@ def test_the_benchmark_runs_and_reports_numbers():
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
     bench = importlib.import_module('photometric_benchmark')
+    bins = importlib.import_module('tag_accuracy').BINS       # the poses' bins, shared
     if bench.pupil_apriltags is None:
         pytest.skip('pupil-apriltags (requirements-bench.txt) is not installed')
     imaging = dict(list(bench.IMAGING.items())[:1])
     results = bench.run(1, imaging)
     rows = [r for bins in results.values() for rs in bins.values() for r in rs]
-    assert len(rows) == len(bench.BINS)
+    assert len(rows) == len(bins)
     fits = [r['photo'] for r in rows if bench._fitted(r)]
     assert len(fits) >= 3 and all(f['pos'] < 0.05 and f['ms'] > 0 for f in fits)
     table = bench.accuracy_table(results)
-    assert len(table) == 2 + len(bench.BINS)
+    assert len(table) == 2 + len(bins)
     assert sum('nan' not in line for line in table[2:]) >= 3      # all four found
-    assert len(bench.coverage_table(results)) == 2 + len(bench.BINS)
+    assert len(bench.coverage_table(results)) == 2 + len(bins)
 
 
 def test_the_benchmark_checks_run_and_report_numbers():
