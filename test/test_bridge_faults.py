@@ -30,6 +30,20 @@ def test_loss_and_reboots_from_sequence_numbers_and_boot_time():
     assert not h.heard(200, 320, 21.0) and h.loss(21.0) == (1, 0)
 
 
+def test_a_message_after_a_silence_is_not_numbered_against_the_last_one():
+    # A SITL restarted 40 s later: its first messages (no boot time, no heartbeat first)
+    # number afresh from 0; counted against the last one they were 199 messages lost.
+    h = LinkHealth(window_s=10.0, silence_s=3.0)
+    for k, seq in enumerate(range(50, 60)):
+        h.heard(seq, None, 0.1 * k)
+    for k, seq in enumerate(range(0, 10)):
+        h.heard(seq, None, 41.0 + 0.1 * k)
+    assert h.loss(42.0) == (10, 0) and h.loss_ratio(42.0) == 0.0
+    # Inside the silence limit a gap still counts: 3 lost over 2.5 s.
+    h.heard(13, None, 44.4)
+    assert h.loss(44.5) == (11, 3)
+
+
 def _streaming(rig, hz=10.0, heartbeats=True, skip_every=0):
     """Let the autopilot send SYSTEM_TIME at ``hz`` (each ``skip_every``-th one lost)."""
     ap, state = rig.ap, {'next': 0.0, 'k': 0}

@@ -10,7 +10,7 @@ from helipad_pose.core.frames import exp_so3, log_so3
 from helipad_pose.core.marker import HALF_TURN
 from helipad_pose.core.photometric import (PhotometricConfig, PhotometricError,
                                            PhotometricRefiner, start)
-from helipad_pose.core.pose.uncertainty import PoseGate
+from helipad_pose.core.pose.uncertainty import photometric_covariance, PoseGate
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 import pytest
@@ -411,6 +411,10 @@ def test_rows_shifted_by_a_rolling_shutter_are_fitted_or_widen_the_covariance(k)
     assert fit.row_shifts.applied and fit.row_shifts.delta_chi2 > 40.0
     assert orientation_error_deg(fit.rotation, f.rotation) < 5.0 \
         or _orientation_sigma_deg(fit) > 5.0 / 3.0
+    # The rows' mean shift moves the H as a whole: the position's covariance allows for it
+    # (without, the x error was 5-45 sigmas on the wobbled frames the estimator published).
+    z = (fit.translation - f.translation) / np.sqrt(np.diag(photometric_covariance(fit))[:3])
+    assert np.all(np.abs(z) < 3.0)
     rigid = PhotometricRefiner(f.camera, config=PhotometricConfig(
         row_shift_evidence=math.inf)).refine(img, f.rotation, f.translation,
                                              f.imaging.blur_sigma)
@@ -425,3 +429,15 @@ def test_rows_that_did_not_move_change_nothing(cam, refiner):
     assert not fit.row_shifts.applied and fit.row_shifts.delta_chi2 < 40.0
     pos, rot = errors(fit, R, t)
     assert pos < 2e-3 and rot < 0.8 and _orientation_sigma_deg(fit) < 0.5
+
+
+@pytest.mark.parametrize('k', [10, 35, 39, 46])
+def test_rows_the_pixels_show_moved_are_not_left_to_the_lines(k):
+    # The lines passed these wobbled frames with a 0.7-1.7 deg sigma at 5.0-7.5 deg off:
+    # the photometric fit's row shifts said the rows moved (its doubt was ignored, 10, 35,
+    # 39) or the H was too large to be refined at all (46, 160 px, whose edges bend).
+    from helipad_pose.tools.conditions import condition_frame
+    r = condition_frame('rolling_shutter', k)
+    oc = Estimator(r.camera).search(r.image, exhaustive=False)
+    for d in oc.detections:
+        assert orientation_error_deg(d.rotation, r.rotation) < 5.0

@@ -213,3 +213,49 @@ def test_homography_start_recovers_a_pose_in_front():
     # Exact data: exact up to the conditioning of the (unnormalised) linear system.
     assert rotation_angle(Rh.T @ R) < 1e-6
     np.testing.assert_allclose(th, t, atol=1e-6 * np.linalg.norm(t))
+
+
+def _edge_points(rng, bend_px=0.0, noise_px=0.1):
+    """Return edge points on the 8 lines of an upright H 200 px tall (ideal pixels).
+
+    Every row shifted by bend_px * ṽ³ along u (ṽ: the row over the H's half height).
+    """
+    from helipad_pose.core.pose.model import marker_lines
+    marker = HMarker()
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    R, t = np.eye(3), np.array([0.0, 0.0, 500.0 * marker.height / 200.0])
+    la, lb = marker_lines(marker, R, t)
+    lines = np.concatenate([la, lb]) @ np.linalg.inv(K)
+    lines /= np.hypot(lines[:, 0], lines[:, 1])[:, None]
+    corners = (marker.corners @ R.T + t) @ K.T
+    corners = corners[:, :2] / corners[:, 2:]
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    pts, labels = [], []
+    for k, (a, b, c) in enumerate(lines):
+        s = np.linspace(-1.0, 1.0, 60)
+        if abs(b) > abs(a):      # a row-like line: along u
+            u = 0.5 * (lo[0] + hi[0]) + 0.4 * (hi[0] - lo[0]) * s
+            v = -(a * u + c) / b
+        else:
+            v = 0.5 * (lo[1] + hi[1]) + 0.4 * (hi[1] - lo[1]) * s
+            u = -(b * v + c) / a
+        pts.append(np.column_stack([u, v]))
+        labels.append(np.full(len(s), k))
+    p = np.concatenate(pts)
+    vt = (p[:, 1] - 0.5 * (lo[1] + hi[1])) / (0.5 * (hi[1] - lo[1]))
+    p[:, 0] += bend_px * vt ** 3
+    p += rng.normal(0.0, noise_px, p.shape)
+    return lines, p, np.concatenate(labels)
+
+
+def test_row_bend_test_sees_rows_shifted_alike_not_straight_lines():
+    from helipad_pose.core.pose.uncertainty import evidence_from_points, row_bend_chi2
+    rng = np.random.default_rng(5)
+    chi2 = {}
+    for bend in (0.0, 2.0):
+        lines, p, lab = _edge_points(rng, bend)
+        chi2[bend] = row_bend_chi2(evidence_from_points(lines, p, lab, 1.5, np.full(8, 0.05)))
+    # Straight: a χ² of 3 degrees of freedom; rows shifted by 2 px · ṽ³ (1 px where the
+    # points end) under 0.1 px noise: beyond the estimator's 100.
+    assert chi2[0.0] < 15.0
+    assert chi2[2.0] > 200.0

@@ -27,7 +27,7 @@ from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_fro
                    PoseEstimate, prefers_flip)
 from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, MAX_PHOTOMETRIC_CHI2,
                                photometric_covariance, PHOTOMETRIC_MODES, photometric_verdict,
-                               PoseGate, PoseUncertainty)
+                               PoseGate, PoseUncertainty, row_bend_chi2)
 
 
 @dataclass
@@ -122,6 +122,13 @@ class SearchOutcome:
 
 #: Photometric failures that say nothing about the pose (there is too little to fit).
 _PHOTOMETRIC_SILENT = frozenset({'out_of_view', 'too_few_pixels', 'no_contrast'})
+
+#: The lines' bend test (:func:`~helipad_pose.core.pose.uncertainty.row_bend_chi2`) beyond
+#: which an H of any size is refined photometrically too, whose row shifts measure what the
+#: lines cannot (the shear). 17-50 at most on the conditions' H's that no rolling shutter
+#: wobbles (a leg or a worn edge sometimes more: those cost the fit's time only), 100 to
+#: 13 000 on 7 of the 14 lines-only poses of wobbled ones.
+ROW_BEND_CHI2 = 100.0
 
 
 class Estimator:
@@ -286,8 +293,9 @@ class Estimator:
         The line-based uncertainty (:meth:`assess`) first. The photometric refinement
         (:mod:`~helipad_pose.core.photometric`) follows where ``photometric`` asks for it:
         ``always``; ``auto`` (the default) for H's under ``photometric_below_px`` (where the
-        lines' halfway crossings measure the blur more than the strokes) and wherever the
-        lines alone are refused; never with the ``paper`` method (its published estimator
+        lines' halfway crossings measure the blur more than the strokes), wherever the
+        lines alone are refused and where their edges bend as a rolling shutter's rows do
+        (:data:`ROW_BEND_CHI2`); never with the ``paper`` method (its published estimator
         stays as it is). A refined pose is published only when the pixels agree with it
         (:meth:`PhotometricPose.is_consistent`) and its covariance passes :attr:`gate`; where
         the lines alone passed, a refinement the pixels refuse leaves the line-based pose.
@@ -299,8 +307,14 @@ class Estimator:
             (the pose, the lines' uncertainty or None, the photometric fit or None).
         """
         fit = self.assess(est, check, cand) if cand.evidence is not None else None
+        lines_passed = fit is not None and not isinstance(fit, Rejection)
+        # Asked for the rows alone: a large H whose lines passed but bend as a wobble's rows
+        # do. Its pose is the pixels' only where they show the rows moved.
+        rows_only = (self.photometric == 'auto' and lines_passed
+                     and span_px >= self.photometric_below_px
+                     and row_bend_chi2(cand.evidence) > ROW_BEND_CHI2)
         wanted = gray is not None and self.method == 'robust' and (
-            self.photometric == 'always' or (self.photometric == 'auto' and (
+            self.photometric == 'always' or rows_only or (self.photometric == 'auto' and (
                 span_px < self.photometric_below_px or isinstance(fit, Rejection))))
         if not wanted:
             if isinstance(fit, Rejection):
@@ -313,18 +327,29 @@ class Estimator:
                                            blur_guess(cand.edge_width_px))
             # Lines that passed their own test against the planar twin settle the
             # orientation the pixels leave a toss-up, as a track's prediction would.
-            lines_passed = fit is not None and not isinstance(fit, Rejection)
             why = photometric_verdict(photo, self.gate, prior if prior is not None or not
                                       lines_passed else est.rotation)
             # Only a fit that converged to another marking's proportions, or did not
             # converge, speaks against lines that passed; pixels the H model does not explain
             # (texture, a painted ring, a seam) or that leave it uncertain say nothing either
             # way (refusing those too lost a moving-pad flight's poses at 20 m, under blur).
-            silent = (not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
-                      or (photo.converged and photo.proportions_match))
+            # Except where the pixels show the image's rows moved (a rolling shutter's
+            # wobble): the lines take the image as rigid, so their covariance leaves out the
+            # shear the fit measured; its doubt is theirs (3 of 5 wrong rolling-shutter
+            # poses, 5.1-7.5 degrees, published with a line-based 1.4 degree sigma).
+            rows_moved = photo.row_shifts is not None and photo.row_shifts.applied
+            silent = not rows_moved and (not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
+                                         or (photo.converged and photo.proportions_match))
         except PhotometricError as err:
             why = str(err)
-            silent = err.reason in _PHOTOMETRIC_SILENT
+            silent = rows_only or err.reason in _PHOTOMETRIC_SILENT
+            rows_moved = False
+        if rows_only and not rows_moved:
+            # No wobble in the pixels (a leg, a worn edge or the lens bent the lines): the
+            # lines of a large H stay the better measure (an overexposed H's fit, whose bloom
+            # the model leaves out, came out 7.6 sigmas off where the lines were right).
+            est.covariance = fit.covariance
+            return est, fit, None
         if why:
             if isinstance(fit, Rejection) or fit is None or not silent:
                 return Rejection('verify', 'photometric', f'photometric: {why}')

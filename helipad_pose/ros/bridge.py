@@ -76,7 +76,7 @@ class MavlinkBridge(BridgeLink, Node):
         self._streams_at = 0.0            # ... then (monotonic), and SYSTEM_TIME last heard
         self._stream_heard = 0.0
         # Written by the link thread (records); the executor reads counters and the loss.
-        self.health = LinkHealth()
+        self.health = LinkHealth(silence_s=self._values['heartbeat_timeout_s'])
         # The executor never writes the link thread's state: the parameter callback posts a
         # request here (under the lock) and the link thread applies it before it opens the
         # link or handles the next message (_apply_requests), so no half-done reset can be
@@ -137,6 +137,7 @@ class MavlinkBridge(BridgeLink, Node):
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         old, self._values = self._values, values   # in force before the link thread relocks
+        self.health.silence_s = values['heartbeat_timeout_s']   # one float, read per message
         relink = any(values[k] != old[k] for k in (
             'connection', 'baud', 'source_system', 'source_component', 'signing.key',
             'signing.key_file', 'signing.link_id', 'target_system'))

@@ -25,13 +25,19 @@ class LinkHealth:
     Args:
         window_s: the loss is counted over the messages of the last ``window_s`` (monotonic
             seconds).
+        silence_s: a message after this long without any is not numbered against the last
+            one: a sender that rebooted meanwhile numbers afresh, and its first messages
+            (boot STATUSTEXTs, a stream) need not say so by a boot time, nor come after a
+            heartbeat (counted as lost, they made a rebooted SITL's link look 30 % lossy
+            for the window's 10 s).
 
     Not thread-safe: the link thread records, and the executor reads the counters (single
     int and float reads) and :meth:`loss` (it copies the window first).
     """
 
-    def __init__(self, window_s: float = 10.0) -> None:
+    def __init__(self, window_s: float = 10.0, silence_s: float = 3.0) -> None:
         self.window_s = window_s
+        self.silence_s = silence_s
         self.last_heard: float | None = None    # monotonic, any message of the autopilot
         self.reboots = 0
         self.reordered = 0
@@ -51,6 +57,8 @@ class LinkHealth:
 
     def heard(self, seq: int, time_boot_ms: int | None, now: float) -> bool:
         """Record one message of the autopilot; True when it shows the autopilot rebooted."""
+        if self.last_heard is not None and now - self.last_heard > self.silence_s:
+            self._seq = None
         self.last_heard = now
         rebooted = False
         if time_boot_ms is not None:

@@ -29,7 +29,7 @@ from .model import eigenvalues_2x2, Evaluation, HModel
 from .pixels import Band, band_stride, narrow_band, select_band, Undistorter
 from .proportions import measure_proportions
 from .results import PhotometricConfig, PhotometricError, PhotometricPose
-from .rows import measure_rows, row_jacobian
+from .rows import constant_shift_covariance, measure_rows, row_jacobian
 from .solver import Solver, State
 from .start import check_image, check_start, grid_ideal, grid_jacobian, moved_px, twin
 from .uncertainty import (band_noise, INFLATION, initial_photometry, loss_cost, loss_weights,
@@ -378,6 +378,8 @@ class PhotometricRefiner:
             Jg = grid_jacobian(self.marker, self._focal, final.R, final.t)
         grid_sigma = (math.sqrt(max(float(np.max(np.einsum('ij,jk,ik->i', Jg, cov, Jg))), 0.0))
                       if Jg is not None else math.nan)
+        if step is not None:
+            cov = cov + constant_shift_covariance(rows, final.t, self._focal)
         blur_opt = final.blur - PIXEL_VARIANCE * np.eye(2)
         eig = np.clip(eigenvalues_2x2(blur_opt), 0.0, None)
         chi2 = float((r[inliers] ** 2).sum()) / max(n_in - n_params, 1) / max(noise, 0.3) ** 2

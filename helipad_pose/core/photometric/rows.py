@@ -9,10 +9,13 @@ tilt, which a small H's weak perspective cannot tell from one: fitted rigidly, t
 out 5-13° off with χ²/dof 4-7 and a covariance of 0.5-1°. The nuisance here: ``du`` a cubic
 and ``dv`` a quadratic in ``ṽ = (v - v_c) / (half the band's extent)``, without their
 constants (the pose's translation), parameters the shifts at the band's edge in pixels.
-The constants' share is left out of the covariance: with a prior of the wobble's amplitude
-(2 px) it made the grid's σ too wide to publish the four frames in 48 without a rolling
-shutter whose rows the test took to have moved; the position's error it leaves (the mean
-shift over the H, 1-3 px: up to 2 % of the range on the rendered frames) stays uncovered.
+The constants cannot be fitted (they are the translation): their share is added to the
+position's covariance afterwards (:func:`constant_shift_covariance`), with the shifts the
+pixels show as their scale, and not to the grid's σ the fit's consistency is judged by
+(there a prior of the wobble's amplitude, 2 px, refused the four frames in 48 without a
+rolling shutter whose rows the test took to have moved). Without it the mean shift over the
+H (1-3 px, up to 2 % of the range on the rendered frames) left the position's 3 σ covering
+none of the 26 wobbled frames the estimator published.
 
 At the rigid fit's minimum, the score test (one linearized Gauss-Newton step with the shifts
 free as well, at no cost but the derivatives) says how much better they explain the pixels
@@ -98,3 +101,21 @@ def measure_rows(J: np.ndarray, A: np.ndarray, J_rows: np.ndarray, w: np.ndarray
     if not shifts.applied:
         return shifts, None, None
     return shifts, step[:len(A)], joint
+
+
+def constant_shift_covariance(rows: RowShifts, translation: np.ndarray,
+                              focal: tuple[float, float]) -> np.ndarray:
+    """(6, 6) the pose covariance the rows' unfitted constant shifts add, camera frame.
+
+    A constant shift (du, dv) of every row moves the H's image as a whole: its position by
+    range · (du / fx, dv / fy) across the line of sight. The constants are taken as large as
+    the shifts the pixels show (the sum of squares of du's terms and of dv's), a wobble's
+    mean over the H being of the order of its bends.
+    """
+    du = rows.shifts[[k for k, (axis, _) in enumerate(TERMS) if axis == 0]]
+    dv = rows.shifts[[k for k, (axis, _) in enumerate(TERMS) if axis == 1]]
+    z = float(translation[2])
+    cov = np.zeros((6, 6))
+    cov[0, 0] = (z / focal[0]) ** 2 * float(du @ du)
+    cov[1, 1] = (z / focal[1]) ** 2 * float(dv @ dv)
+    return cov

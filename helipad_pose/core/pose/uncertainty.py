@@ -29,7 +29,7 @@ from ..errors import DegenerateGeometryError
 from ..frames import exp_so3, rotation_angle
 from ..lines import group_median
 from ..marker import HALF_TURN, HMarker
-from ..small_solvers import inv
+from ..small_solvers import inv, solve
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,8 @@ class LineEvidence:
         measured: (8,) whether the line was measured (a partial view leaves some out).
         edge_width_px: the edges' 10-90 % width (blur): nearer profiles are not independent.
         systematic_px: (8,) the systematic uncertainty of each line's position (growth).
+        points: (N, 2) the edge points counted, labels: (N,) their line, distance: (N,)
+            their signed distance from it (ideal pixels), for :func:`row_bend_chi2`.
     """
 
     lines: np.ndarray
@@ -53,6 +55,9 @@ class LineEvidence:
     measured: np.ndarray
     edge_width_px: float
     systematic_px: np.ndarray
+    points: np.ndarray | None = None
+    labels: np.ndarray | None = None
+    distance: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -199,7 +204,63 @@ def evidence_from_points(lines_ideal: np.ndarray, points: np.ndarray, labels: np
         measured = count >= 3
     return LineEvidence(ln, count, extent, centroid, rms,
                         np.asarray(measured, bool) & (count >= 2), float(edge_width_px),
-                        np.asarray(systematic, float))
+                        np.asarray(systematic, float), p, lab, dk)
+
+
+#: The rows' shifts the bend test looks for: du(ṽ) by ṽ², ṽ³ and dv(ṽ) by ṽ² (axis, power).
+_BEND_TERMS = ((0, 2), (0, 3), (1, 2))
+
+
+def row_bend_chi2(ev: LineEvidence) -> float:
+    """Return how much better the edge points fit with the image rows bent across the H, Δχ².
+
+    A rolling shutter on a vibrating camera shifts each image row by du(v), dv(v): every
+    line is bent alike, by its normal's share of the shift. A shift linear in v (a shear) only
+    tilts and moves each line, which the lines alone cannot tell from a pose (the photometric
+    fit's row shifts measure it, :mod:`~helipad_pose.core.photometric.rows`); its bends can be
+    seen. The points of each measured line (ideal pixels) are fitted by the line's own offset
+    and tilt, then with shifts du ~ ṽ², ṽ³ and dv ~ ṽ² common to all lines as well (ṽ: the
+    row over half the points' rows); the decrease of the residuals is returned in units of
+    their variance over the independent points (profiles closer than a quarter of the edge
+    width share noise). Lens distortion the calibration leaves in the image bends lines too
+    and sets it off as well (it only asks for the photometric fit, whose row shifts decide).
+    0 without points to test.
+    """
+    if ev.points is None:
+        return 0.0
+    use = ev.measured[ev.labels]
+    lab, p, d = ev.labels[use], ev.points[use], ev.distance[use]
+    ids = np.flatnonzero(ev.measured)
+    if len(ids) < 3 or len(d) < 3 * len(ids) + 8:
+        return 0.0
+    ln = ev.lines
+    v = p[:, 1]
+    half = max(0.5 * float(np.ptp(v)), 1.0)
+    vt = (v - 0.5 * (v.max() + v.min())) / half
+    s = (p[:, 0] * -ln[lab, 1] + p[:, 1] * ln[lab, 0]) / half
+    bend = np.column_stack([ln[lab, axis] * vt ** power for axis, power in _BEND_TERMS])
+    # Each line's own offset and tilt projected out of the distances and the bends, line by
+    # line (a straight-line fit against the position along it, in closed form).
+    cols = np.column_stack([d, bend])
+    n = np.bincount(lab, minlength=8).astype(float)
+    safe = np.maximum(n, 1.0)
+    s_c = s - (np.bincount(lab, s, 8) / safe)[lab]
+    ss = np.maximum(np.bincount(lab, s_c * s_c, 8), 1e-12)
+    for j in range(cols.shape[1]):
+        c = cols[:, j] - (np.bincount(lab, cols[:, j], 8) / safe)[lab]
+        cols[:, j] = c - s_c * (np.bincount(lab, s_c * c, 8) / ss)[lab]
+    r, B = cols[:, 0], cols[:, 1:]
+    coef = solve(B.T @ B, B.T @ r)
+    if coef is None:
+        return 0.0
+    explained = float(coef @ (B.T @ r))
+    dof = len(d) - 2 * len(ids) - B.shape[1]
+    variance = (float(r @ r) - explained) / dof
+    if not variance > 0.0:
+        return 0.0
+    spacing = max(1.0, 0.25 * ev.edge_width_px)
+    n_eff = np.clip(np.maximum(ev.extent[ids], 1.0) / spacing, 2.0, np.maximum(n[ids], 2.0))
+    return explained / variance * float(n_eff.sum() / n[ids].sum())
 
 
 def line_sigmas(ev: LineEvidence) -> tuple[np.ndarray, np.ndarray]:
