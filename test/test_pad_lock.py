@@ -105,7 +105,7 @@ def test_a_stream_that_goes_back_in_time_forgets_the_lock():
 def test_the_tracker_keeps_the_pad_it_locked_onto():
     """Keep to the first of two H's 12 m apart, whichever ranks first in a search.
 
-    Frames and re-verifications stay on the pad nearest the vertical once the lock settled
+    Frames and searches stay on the pad nearest the vertical once the lock settled
     (PadLock.settle_s of image time after acquisition; the first search may find only the
     other pad).
     """
@@ -131,7 +131,9 @@ def test_the_tracker_keeps_the_pad_it_locked_onto():
     # Measured: the first two frames (0.2 s) on the other pad, every later one on the first.
     assert len(chosen) >= 12 and max(chosen) < 0.01
     assert len(settling) <= 3
-    assert tracker.lock.ignored >= 5        # re-verified with both in view
+    # The other pad was seen, and ignored, by the searches of the whole frame (acquisition,
+    # settling, recovery; a re-verification searches the window around the track).
+    assert tracker.lock.ignored >= 2
 
 
 def test_two_pads_bag_the_track_never_jumps(tmp_path):

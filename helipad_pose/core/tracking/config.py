@@ -27,7 +27,10 @@ class TrackingConfig:
             edge with the right polarity.
         min_profiles_in_view: a side with fewer profiles inside the image is not in view.
         min_line_extent_px: a line counts as measured when its edge points span this, pixels.
-        window_margin: the window searched around the predicted H, as a fraction of its size.
+        window_margin: the window searched around the predicted H, as a fraction of its size
+            on each side. 1.0: the detector's local-mean threshold scales with the window, and
+            in a tighter one its coarse pass lost a 50-60 px H (0.3: 3 of 24 found, 0.6: 19;
+            the fine pass then took 20 ms, more than the whole frame's 15); 3.7 ms at 1.0.
         lock_timeout_s: with several H in view, the pad locked onto is kept until it has not
             been seen for this long (image time), seconds (:mod:`.lock`).
     """
@@ -38,7 +41,7 @@ class TrackingConfig:
     min_side_support: float = 0.6
     min_profiles_in_view: int = 4
     min_line_extent_px: float = 10.0
-    window_margin: float = 0.3
+    window_margin: float = 1.0
     lock_timeout_s: float = 10.0
 
     def __post_init__(self) -> None:

@@ -2,9 +2,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """The tracker: per stream, which frames are tracked, searched or re-verified, and its state.
 
-With several H in view, every full search (acquisition, re-verification, recovery) keeps to
-the pad locked onto (:class:`~.lock.PadLock`); frames tracked from the prediction follow
-that pad by construction.
+With several H in view, every full search (acquisition, recovery; a re-verification searches
+the window around the track) keeps to the pad locked onto (:class:`~.lock.PadLock`); frames
+tracked from the prediction follow that pad by construction.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from .config import TrackingConfig
 from .frame import track_frame
 from .lock import PadLock
 from .prediction import fits_frame, predict_pose, same_pose, TrackState
-from .window import window_search
+from .window import window_detections, window_roi, window_search
 from ..estimator import Detection, Estimator
 
 
@@ -122,7 +122,7 @@ class Tracker:
         whole = fits_frame(estimator.camera, estimator.marker, R_p, t_p, gray.shape)
         searched = None
         if stamp - self._verified_stamp >= cfg.reverify_interval_s:
-            searched = self._full_search(estimator, gray, stamp, R_p, 're-verification')
+            searched = self._reverify(estimator, gray, stamp, R_p, t_p)
             if searched.detection is not None:
                 if not same_pose(searched.detection, R_p, t_p, estimator.marker):
                     self.locks_dropped += 1
@@ -164,16 +164,34 @@ class Tracker:
         # (A frame re-verified above is not searched twice: that search found nothing.)
         return self._lost(f'{reason}; full search: {searched.rejection}', searched.mode)
 
+    def _reverify(self, estimator: Estimator, gray: np.ndarray, stamp: float,
+                  R_p: np.ndarray, t_p: np.ndarray) -> TrackOutcome:
+        # The full search, independent of the track, on the window around the predicted H
+        # (the whole frame where that is most of it): the pad locked onto is all it may
+        # confirm, and the whole frame's search cost the soak's re-verified frames 2.6x a
+        # tracked one's, its latency p99 2.4x the median.
+        roi = window_roi(estimator, gray.shape, R_p, t_p, self.config)
+        if roi is None:
+            return self._full_search(estimator, gray, stamp, R_p, 're-verification')
+        found = window_detections(estimator, gray, roi, R_p)
+        return self._chosen(found, 'no H in the window around the track', stamp,
+                            're-verification')
+
     def _full_search(self, estimator: Estimator, gray: np.ndarray, stamp: float,
                      reference: np.ndarray | None, mode: str) -> TrackOutcome:
         # The search of a single frame (Estimator.process): the fine pass (retraces, the
         # narrow-window regions) only when the coarse pass found no H. Searching every
         # retrace of every region as well cost the re-verified frames of a replay 3-5x more.
         found = estimator.search_gray(gray, reference, exhaustive=False)
-        det = self.lock.choose(found.detections, stamp)
+        return self._chosen(found.detections, found.rejection, stamp, mode)
+
+    def _chosen(self, detections: list[Detection], rejection: str, stamp: float,
+                mode: str) -> TrackOutcome:
+        """Accept the locked pad's detection among ``detections``, or say why there is none."""
+        det = self.lock.choose(detections, stamp)
         if det is None:
-            if found.detections:
-                return TrackOutcome(None, f'{len(found.detections)} H in view, none of them '
+            if detections:
+                return TrackOutcome(None, f'{len(detections)} H in view, none of them '
                                     'the pad locked onto: ignored', mode)
-            return TrackOutcome(None, found.rejection, mode)
+            return TrackOutcome(None, rejection, mode)
         return self._accept(det, stamp, mode, verified=True)

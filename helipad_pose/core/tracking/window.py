@@ -11,21 +11,40 @@ from ..detection import find_candidates
 from ..estimator import Detection, Estimator
 
 
-def window_search(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
-                  translation: np.ndarray, cfg: TrackingConfig) -> Detection | None:
-    """Run the full search on a window around the predicted H only; the detection or None."""
+def window_roi(estimator: Estimator, shape: tuple[int, int], rotation: np.ndarray,
+               translation: np.ndarray, cfg: TrackingConfig
+               ) -> tuple[int, int, int, int] | None:
+    """Return the window (x0, y0, x1, y1) around the predicted H, full-image pixels.
+
+    None when it is as large as the frame (more than 0.6 of it: as costly as the full search).
+    """
     cam = estimator.camera
     px = cam.project(estimator.marker.corners @ rotation.T + translation)
     lo, hi = px.min(axis=0), px.max(axis=0)
     m = cfg.window_margin * float(np.max(hi - lo)) + 8.0
-    h, w = gray.shape
+    h, w = shape
     x0, y0 = int(max(lo[0] - m, 0)), int(max(lo[1] - m, 0))
     x1, y1 = int(min(hi[0] + m + 1, w)), int(min(hi[1] + m + 1, h))
-    if (x1 - x0) * (y1 - y0) > 0.6 * w * h:
-        return None                     # as costly as the full search, which follows
-    found = find_candidates(gray, cam, estimator.marker, estimator.config, None,
-                            lambda c: estimator.verify(c, rotation), roi=(x0, y0, x1, y1))
-    if not found:
+    if x1 <= x0 or y1 <= y0 or (x1 - x0) * (y1 - y0) > 0.6 * w * h:
         return None
-    found.sort(key=lambda d: -d.score)
-    return found[0]
+    return x0, y0, x1, y1
+
+
+def window_detections(estimator: Estimator, gray: np.ndarray,
+                      roi: tuple[int, int, int, int], rotation: np.ndarray) -> list[Detection]:
+    """Run the full search on ``roi`` only; its detections, best first.
+
+    As a single frame's search (:meth:`Estimator.search` with ``exhaustive=False``): the fine
+    pass only where the coarse one found no H.
+    """
+    found = find_candidates(gray, estimator.camera, estimator.marker, estimator.config, None,
+                            lambda c: estimator.verify(c, rotation), roi=roi, exhaustive=False)
+    return sorted(found, key=lambda d: -d.score)
+
+
+def window_search(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
+                  translation: np.ndarray, cfg: TrackingConfig) -> Detection | None:
+    """Run the full search on a window around the predicted H only; the detection or None."""
+    roi = window_roi(estimator, gray.shape, rotation, translation, cfg)
+    found = [] if roi is None else window_detections(estimator, gray, roi, rotation)
+    return found[0] if found else None
