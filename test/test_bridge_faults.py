@@ -30,6 +30,33 @@ def test_loss_and_reboots_from_sequence_numbers_and_boot_time():
     assert not h.heard(200, 320, 21.0) and h.loss(21.0) == (1, 0)
 
 
+def test_an_autopilot_numbering_afresh_without_a_silence_is_no_loss():
+    # A SITL restarted quicker than the silence limit: its heartbeats (no boot time) come
+    # first, numbered from 0. Behind the last number, three in a row are a fresh numbering,
+    # not late datagrams; ahead of it, the gap is taken back once a boot time tells the
+    # reboot. (Counted, they were "30 % of its messages lost" for the window's 10 s.)
+    h = LinkHealth(window_s=10.0, silence_s=3.0)
+    for k in range(20):
+        h.heard(100 + k, 5000 + 100 * k, 0.1 * k)          # 100-119, boot clock 5-7 s
+    h.heard(3, None, 2.5)                                  # one late datagram: reordered
+    assert h.reordered == 1 and h.loss(2.5) == (21, 0)
+    for k, seq in enumerate((0, 1, 2, 3, 4)):
+        h.heard(seq, None, 3.0 + 0.1 * k)                  # behind 119: a fresh numbering
+    assert h.reordered == 1 and h.loss(3.5) == (26, 0)
+    h2 = LinkHealth(window_s=10.0, silence_s=3.0)
+    for k in range(20):
+        h2.heard(k, 5000 + 100 * k, 0.1 * k)               # 0-19
+    h2.heard(60, None, 2.2)                                # numbered afresh from 60
+    h2.heard(61, None, 2.3)
+    assert h2.loss(2.3) == (22, 0)                         # 40 'lost': not yet counted
+    assert h2.heard(62, 300, 2.4) and h2.reboots == 1      # the boot clock went back
+    assert h2.loss(2.4) == (23, 0)
+    # The same gap within one boot (a 40-message outage): counted at the next boot time.
+    h2.heard(103, None, 2.5)
+    h2.heard(104, 400, 2.6)
+    assert h2.loss(2.6) == (25, 40)
+
+
 def test_a_message_after_a_silence_is_not_numbered_against_the_last_one():
     # A SITL restarted 40 s later: its first messages (no boot time, no heartbeat first)
     # number afresh from 0; counted against the last one they were 199 messages lost.
@@ -79,6 +106,43 @@ def test_a_restarted_bridge_finds_the_autopilot_from_its_stream_not_its_heartbea
         assert rig.bridge.last_heartbeat is None
         assert rig.targets_from_poses(1)
         assert rig.bridge.last_heartbeat is None               # none heard all along
+    finally:
+        rig.close()
+
+
+def test_messages_outside_the_dialect_are_not_taken_for_loss():
+    """Number the autopilot's messages the bridge's dialect cannot decode too.
+
+    A rebooted ArduCopter SITL streamed its own (ardupilotmega) messages on the link between
+    the ones the bridge knows; pymavlink leaves their header at 0, and their sequence numbers,
+    skipped, were "30 % of its messages lost".
+    """
+    from pymavlink.dialects.v20 import ardupilotmega
+    from helipad_pose.ros.mavlink_link import raw_header
+    rig = Rig({})
+    try:
+        rig.linked()
+        ap = rig.ap
+        own = ardupilotmega.MAVLink(None, srcSystem=1, srcComponent=1)
+        packed = own.ahrs2_encode(0.0, 0.0, 0.0, 0.0, 0, 0)
+        state = {'next': 0.0, 'sent': 0}
+
+        def stream():
+            if time.monotonic() < state['next']:
+                return
+            state['next'] = time.monotonic() + 0.05
+            ap.conn.mav.system_time_send(0, ap.time_boot_ms())
+            own.seq = ap.conn.mav.seq
+            buf = packed.pack(own)
+            assert raw_header(type('M', (), {'get_msgbuf': lambda self: buf})()) == \
+                (own.seq, 1, 1)
+            ap.conn.write(buf)
+            ap.conn.mav.seq = (ap.conn.mav.seq + 1) % 256
+            state['sent'] += 1
+        rig.each_spin = stream
+        assert rig.spin(10.0, until=lambda: state['sent'] >= 40)
+        got, lost = rig.bridge.health.loss(time.monotonic())
+        assert got >= 60 and lost == 0, (got, lost)
     finally:
         rig.close()
 

@@ -26,7 +26,8 @@ os.environ.setdefault('MAVLINK20', '1')  # before pymavlink is imported: MAVLink
 
 from pymavlink import mavutil  # noqa: E402
 
-from .mavlink_link import open_connection, PeerUdpServer, verify_signature_first  # noqa: E402
+from .mavlink_link import (open_connection, PeerUdpServer, raw_header,  # noqa: E402
+                           verify_signature_first)
 from ..core.autopilot import VehicleState  # noqa: E402
 
 
@@ -209,6 +210,14 @@ class BridgeLink:
         kind = msg.get_type()
         if kind == 'BAD_DATA':
             self._count('bad_inbound')
+            return
+        if kind.startswith('UNKNOWN_'):
+            # Not in the dialect (an ArduPilot stream after a reboot), but numbered: left
+            # out, its sequence numbers looked like 30 % of the link lost.
+            header = raw_header(msg)
+            if header is not None and header[1:] == self.autopilot and (
+                    source is None or source == conn.peer):
+                self.health.heard(header[0], None, time.monotonic())
             return
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if kind == 'HEARTBEAT':

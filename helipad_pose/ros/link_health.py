@@ -6,8 +6,11 @@ No rclpy here. Every MAVLink message carries its sender's sequence number (one b
 per message it sends on that link), so a gap between two consecutive numbers counts messages
 the link lost on the way; a number behind the last one is a late (reordered) or repeated
 datagram. A message's ``time_boot_ms`` that goes back by more than a second is an autopilot
-that rebooted (a late datagram is late by less). The bridge's diagnostics use these to name the
-real cause of a silent link: datagrams lost on the way, or nothing coming at all.
+that rebooted (a late datagram is late by less). A sender restarted quicker than the silence
+limit numbers afresh before any message with a boot time says so: a run of numbers behind the
+last one, or a large gap before a heartbeat, is taken for that until a boot time says
+otherwise. The bridge's diagnostics use these to name the real cause of a silent link:
+datagrams lost on the way, or nothing coming at all.
 """
 
 from __future__ import annotations
@@ -17,6 +20,12 @@ from collections import deque
 
 #: A boot time this far (ms) behind the newest one heard means the autopilot rebooted.
 REBOOT_STEP_MS = 1000
+
+#: This many consecutive sequence numbers behind the last one are a sender numbering afresh.
+_FRESH_RUN = 3
+
+#: A gap this large before a message without a boot time waits for one to be counted.
+_LARGE_GAP = 32
 
 
 class LinkHealth:
@@ -43,17 +52,25 @@ class LinkHealth:
         self.reordered = 0
         self._seq: int | None = None
         self._boot_ms: int | None = None
+        self._late: list[int] = []                # a run of consecutive 'late' numbers
+        self._pending = 0                          # a large gap awaiting a boot time
         self._events: deque[tuple[float, int]] = deque()   # (t, messages lost before it)
 
     def reset(self) -> None:
         """Forget the sequence and the boot clock (another autopilot, a reopened link)."""
         self._seq = self._boot_ms = None
+        self._late = []
+        self._pending = 0
         self._events.clear()
         self.last_heard = None
 
     def resync(self) -> None:
-        """Forget the sequence only (after a silence: a rebooted sender numbers afresh)."""
+        """Forget the sequence and a large gap not yet confirmed.
+
+        After a silence, or a stream that stopped: a rebooted sender numbers afresh.
+        """
         self._seq = None
+        self._pending = 0
 
     def heard(self, seq: int, time_boot_ms: int | None, now: float) -> bool:
         """Record one message of the autopilot; True when it shows the autopilot rebooted."""
@@ -61,24 +78,41 @@ class LinkHealth:
             self._seq = None
         self.last_heard = now
         rebooted = False
+        confirmed = 0                          # a large gap this message says was loss
         if time_boot_ms is not None:
             if self._boot_ms is not None and time_boot_ms < self._boot_ms - REBOOT_STEP_MS:
                 rebooted = True
                 self.reboots += 1
                 self._seq = None               # its sequence starts again too
+                self._pending = 0              # ... and its large gap was that
+            else:
+                confirmed, self._pending = self._pending, 0   # the same boot: it was loss
             if self._boot_ms is None or rebooted or time_boot_ms > self._boot_ms:
                 self._boot_ms = time_boot_ms
         lost = 0
         if self._seq is not None:
             gap = (seq - self._seq - 1) % 256
             if gap >= 128:                    # behind the last one: late or repeated
-                self.reordered += 1
-                self._events.append((now, 0))
-                self._trim(now)
-                return rebooted
-            lost = gap
+                # Late datagrams come one by one; a run of consecutive numbers behind the
+                # last one is a sender numbering afresh (restarted within the silence limit).
+                self._late = self._late + [seq] if self._late and \
+                    seq == (self._late[-1] + 1) % 256 else [seq]
+                if len(self._late) < _FRESH_RUN:
+                    self.reordered += 1
+                    self._events.append((now, confirmed))
+                    self._trim(now)
+                    return rebooted
+                self.reordered -= len(self._late) - 1
+            lost = gap if gap < 128 else 0
+            if lost >= _LARGE_GAP and time_boot_ms is None:
+                # A heartbeat (no boot time) far ahead of the last number: a sender that
+                # rebooted within the silence limit numbers afresh; counted as loss only once
+                # a message with a boot time says it is the same boot.
+                self._pending += lost
+                lost = 0
+        self._late = []
         self._seq = seq
-        self._events.append((now, lost))
+        self._events.append((now, lost + confirmed))
         self._trim(now)
         return rebooted
 

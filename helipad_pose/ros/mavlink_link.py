@@ -73,6 +73,23 @@ def _check_signature(mav: Any, msgbuf: bytearray, src_system: int, src_component
     return True
 
 
+def raw_header(msg: Any) -> tuple[int, int, int] | None:
+    """Return (sequence, system, component) from a message's own bytes, or None.
+
+    For messages the bridge's dialect cannot decode (pymavlink's ``UNKNOWN_<id>``, an
+    ArduPilot-only stream), whose header fields pymavlink leaves at 0: they still took a
+    sequence number from their sender.
+    """
+    buf = msg.get_msgbuf() if hasattr(msg, 'get_msgbuf') else None
+    if not buf:
+        return None
+    if buf[0] == 0xFD and len(buf) >= 10:       # MAVLink 2: magic, len, flags x2, seq, ...
+        return buf[4], buf[5], buf[6]
+    if buf[0] == 0xFE and len(buf) >= 6:        # MAVLink 1: magic, len, seq, ...
+        return buf[2], buf[3], buf[4]
+    return None
+
+
 def verify_signature_first(conn: Any) -> None:
     """Replace pymavlink's signature check on ``conn`` (after ``setup_signing``)."""
     conn.mav.check_signature = types.MethodType(_check_signature, conn.mav)
