@@ -279,3 +279,35 @@ def test_a_sliver_of_a_frame_has_no_regions(shape):
     """Halved below 8 pixels across: nothing to trace, and no statistics of an empty sample."""
     gray = np.random.default_rng(0).uniform(0, 255, shape).astype(np.float32)
     assert find_regions(gray, DetectorConfig()) == []
+
+
+@pytest.mark.parametrize('condition, k', [('glint', 11), ('glint', 23), ('worn', 36)])
+def test_a_line_on_two_edge_points_leads_to_the_edges_measured_again(condition, k):
+    # A cross-arm side half under a glint, or worn away, kept two edge points: the candidate
+    # was refused (too few edge points on a marker line). Fitted through its set's vanishing
+    # point, it reaches the checks, whose refusal measures the edges again around the pose
+    # the others give: found, within the bounds of a right pose.
+    from helipad_pose.core.evaluation import orientation_error_deg
+    from helipad_pose.tools.conditions import condition_frame
+    r = condition_frame(condition, k)
+    det = Estimator(r.camera).search(r.image, exhaustive=False).best
+    assert det is not None
+    assert relative_position_error(det.position, r.translation) < 0.05
+    assert orientation_error_deg(det.rotation, r.rotation) < 5.0
+
+
+def test_a_candidate_with_a_line_on_two_points_needs_the_pixels():
+    from dataclasses import replace
+    from helipad_pose.core.estimator import Detection
+    cam = Camera.from_fov(640, 480, 60.0)
+    R, t = look_at_pose(12.0, 20.0, 30.0)
+    img = render(cam, R, t, Scene(), Imaging(noise_sigma=2.0), seed=3).image
+    est = Estimator(cam)
+    gray = est.prepare(img)
+    cand = find_candidates(gray, cam, HMarker(), est.config)[0]
+    assert isinstance(est.verify(cand, None, gray), Detection)
+    thin = replace(cand, thin=True)
+    det = est.verify(thin, None, gray)
+    assert isinstance(det, Detection) and det.photometric is not None   # refined: confirmed
+    off = Estimator(cam, photometric='off').verify(thin, None, gray)
+    assert not isinstance(off, Detection) and 'two edge points' in off.message

@@ -50,8 +50,9 @@ def test_real_printed_pads():
             found += 1
             rms.append(inside[0].reprojection_rms)
             assert inside[0].polarity == 'dark'
-    # Measured: 25 of 42 frames (36 before the poses were gated: the issue's target, 95 %, is
-    # not met). The misses:
+    # Measured: 26 of 42 frames (36 before the poses were gated: the issue's target, 95 %, is
+    # not met; 125935_00000010 is found since a line may rest on two edge points, the
+    # photometric fit confirming it). The misses:
     # - 9 the photometric fit refuses, H's of 20-60 px: the orientation a toss-up with the
     #   planar pose's mirror (125848_00000005, 130046_00000000, _52), too uncertain (125935_
     #   00000015, _25, 130046_00000032: 2.2-3.7 deg at 1 sigma), the grid loosely pinned
@@ -60,15 +61,15 @@ def test_real_printed_pads():
     #   from these frames under a guessed camera). The camera is a guess (55 deg field of
     #   view, no distortion), which leaves the perspective that would settle the orientation
     #   less trustworthy still; in a stream the track (a prior) resolves the mirror.
-    # - 125848_00000065, 130046_00000008, and (edge support 0.32-0.46) 125935_00000000, _05,
-    #   _10: H's of 12-17 px seen very obliquely, legs about 1 px thick: lines keep too few
-    #   edge points.
+    # - 125848_00000065, 130046_00000008, and (edge support 0.32-0.36) 125935_00000000, _05:
+    #   H's of 12-17 px seen very obliquely, legs about 1 px thick: lines keep too few edge
+    #   points.
     # - 130046_00000016, _00000048: motion blur washes the strokes out, edge steps of 3-17 grey
     #   levels on most sides (under min_contrast, 12; 47-132 on a sharp frame of the same pad).
     # - 130046_00000036: the cross arm is under-resolved: it dips 44 grey levels under the
     #   paper where the legs dip 133, so its halfway crossings are the blur's width (3.2 px)
     #   rather than the stroke's (1.3 px from the dip's area); the two sets' growths disagree.
     # The floor is one frame under the measured count.
-    assert found >= 24, f'{found}/{len(frames)}'
+    assert found >= 25, f'{found}/{len(frames)}'
     assert outside == 0
     assert np.median(rms) < 1.0

@@ -294,8 +294,9 @@ class Estimator:
         (:mod:`~helipad_pose.core.photometric`) follows where ``photometric`` asks for it:
         ``always``; ``auto`` (the default) for H's under ``photometric_below_px`` (where the
         lines' halfway crossings measure the blur more than the strokes), wherever the
-        lines alone are refused and where their edges bend as a rolling shutter's rows do
-        (:data:`ROW_BEND_CHI2`); never with the ``paper`` method (its published estimator
+        lines alone are refused, where their edges bend as a rolling shutter's rows do
+        (:data:`ROW_BEND_CHI2`), and where a line rests on two edge points (without the fit,
+        such a candidate is refused); never with the ``paper`` method (its published estimator
         stays as it is). A refined pose is published only when the pixels agree with it
         (:meth:`PhotometricPose.is_consistent`) and its covariance passes :attr:`gate`; where
         the lines alone passed, a refinement the pixels refuse leaves the line-based pose.
@@ -313,12 +314,17 @@ class Estimator:
         rows_only = (self.photometric == 'auto' and lines_passed
                      and span_px >= self.photometric_below_px
                      and row_bend_chi2(cand.evidence) > ROW_BEND_CHI2)
+        # A line on two edge points only (cand.thin) is published where the pixels confirm it.
         wanted = gray is not None and self.method == 'robust' and (
             self.photometric == 'always' or rows_only or (self.photometric == 'auto' and (
-                span_px < self.photometric_below_px or isinstance(fit, Rejection))))
+                span_px < self.photometric_below_px or isinstance(fit, Rejection)
+                or cand.thin)))
         if not wanted:
             if isinstance(fit, Rejection):
                 return fit
+            if cand.thin:
+                return Rejection('verify', 'thin', 'a line rests on two edge points, and no '
+                                 'photometric fit confirms the pose')
             if fit is not None:
                 est.covariance = fit.covariance
             return est, fit, None
@@ -351,7 +357,7 @@ class Estimator:
             est.covariance = fit.covariance
             return est, fit, None
         if why:
-            if isinstance(fit, Rejection) or fit is None or not silent:
+            if isinstance(fit, Rejection) or fit is None or not silent or cand.thin:
                 return Rejection('verify', 'photometric', f'photometric: {why}')
             # Refined only for its size, the lines alone pass and the pixels say nothing
             # against them: the line-based pose stands.

@@ -265,4 +265,4 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
                                                                axis=0).max())))
     return Candidate(lines[:4], lines[4:], grid, grid_weights(ra, rb), polarity, contrast,
                      edges.support, (cr_a, cr_b), outline_px, fit.free_a, fit.free_b,
-                     max(edges.width_px), growth, evidence)
+                     max(edges.width_px), growth, evidence, fit.thin)

@@ -25,16 +25,18 @@ from ..small_solvers import svd
 SIDE_TO_LINE = np.array([(0 if s == 'A' else 4) + i for s, i in OUTLINE_SIDE_LINE])
 
 
-def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
+def fit_lines(points: np.ndarray, labels: np.ndarray, n: int, least: int = 3,
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Total-least-squares lines through labelled points, with two 3-MAD outlier passes.
 
     Args:
         points: (N, 2); labels: (N,) line index 0..n-1 of each point.
+        least: the fewest points a line may rest on (2: exactly through them).
 
     Returns:
         ((n, 3) lines (a, b, c) with a² + b² = 1, (n,) RMS point-line distances of the points
-        each was fitted to, (N,) mask of the points kept), or None if a line has fewer than 3.
+        each was fitted to, (N,) mask of the points kept), or None if a line has fewer than
+        ``least``.
     """
     keep = np.ones(len(points), bool)
     active = np.ones(n, bool)
@@ -42,7 +44,7 @@ def fit_lines(points: np.ndarray, labels: np.ndarray, n: int,
         lab = labels[keep]
         p = points[keep]
         cnt, mx, my, sxx, sxy, syy = grouped_scatter(p, lab, n)
-        if (cnt < 3).any():
+        if (cnt < least).any():
             return None
         dx, dy = p[:, 0] - mx[lab], p[:, 1] - my[lab]
         # The normal is the minor axis of the scatter: 90° from the major axis' angle.
@@ -194,11 +196,17 @@ def ideal_lines_to_normalized(lines: np.ndarray, K: np.ndarray) -> np.ndarray:
 def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Rejection:
     """Return the 8 marker lines through a candidate's edge points."""
     labels = SIDE_TO_LINE[edges.side]
-    free = fit_lines(edges.points, labels, 8)
+    free = fit_lines(edges.points, labels, 8, least=2)
     if free is None:
         return Rejection('lines', 'too_few_points', 'too few edge points on a marker line')
     free_lines, _, kept = free
     lines, rms = fit_concurrent_lines(edges.points[kept], labels[kept], free_lines)
+    # A line on two points (a short cross-arm side half under a glint or worn away) takes
+    # its direction from its set's vanishing point; its two points say nothing of their own
+    # scatter: it gets the others' worst.
+    thin = np.bincount(labels[kept], minlength=8) < 3
+    if thin.any():
+        rms = np.where(thin, max(float(rms[~thin].max()), 0.3), rms)
     rms_a, rms_b = rms[:4], rms[4:]
     K = camera.K
     both = ideal_lines_to_normalized(np.concatenate([lines, free_lines]), K)
@@ -207,4 +215,5 @@ def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Reject
         grid = grid_from_lines(na, nb)
     except ArithmeticError:
         return Rejection('lines', 'no_intersection', 'fitted lines do not intersect')
-    return MarkerLines(na, nb, both[8:12], both[12:], grid, rms_a, rms_b, edges)
+    return MarkerLines(na, nb, both[8:12], both[12:], grid, rms_a, rms_b, edges,
+                       bool(thin.any()))

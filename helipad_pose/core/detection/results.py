@@ -74,6 +74,7 @@ class MarkerLines:
     rms_a: np.ndarray         # (4,) RMS edge-point distance to each A line, ideal pixels
     rms_b: np.ndarray
     edges: EdgeSamples
+    thin: bool = False        # a line rests on two edge points only
 
     @property
     def contrast(self) -> float:
@@ -151,6 +152,9 @@ class Candidate:
     #: What each of the 8 lines rests on (:class:`~helipad_pose.core.pose.uncertainty.
     #: LineEvidence`): the pose's χ² and covariance come from it.
     evidence: Any = None
+    #: A line rests on two edge points only: its set's cross ratio is barely tested, and the
+    #: pose is published only where the photometric fit confirms it.
+    thin: bool = False
 
 
 STAGES = ('regions', 'shape', 'hypotheses', 'edges', 'lines', 'checks', 'verify')
