@@ -113,9 +113,9 @@ def test_a_restarted_bridge_finds_the_autopilot_from_its_stream_not_its_heartbea
 def test_messages_outside_the_dialect_are_not_taken_for_loss():
     """Number the autopilot's messages the bridge's dialect cannot decode too.
 
-    A rebooted ArduCopter SITL streamed its own (ardupilotmega) messages on the link between
-    the ones the bridge knows; pymavlink leaves their header at 0, and their sequence numbers,
-    skipped, were "30 % of its messages lost".
+    An ArduPilot streams messages of its own dialect (AHRS2 here) between the common ones;
+    pymavlink leaves their header at 0, and their sequence numbers, skipped, counted as loss
+    (38 of 82 in this test).
     """
     from pymavlink.dialects.v20 import ardupilotmega
     from helipad_pose.ros.mavlink_link import raw_header

@@ -212,8 +212,8 @@ class BridgeLink:
             self._count('bad_inbound')
             return
         if kind.startswith('UNKNOWN_'):
-            # Not in the dialect (an ArduPilot stream after a reboot), but numbered: left
-            # out, its sequence numbers looked like 30 % of the link lost.
+            # Not in the common dialect (ArduPilot's AHRS2, SIMSTATE...), but numbered by the
+            # same sender: left out, its sequence numbers would look like loss.
             header = raw_header(msg)
             if header is not None and header[1:] == self.autopilot and (
                     source is None or source == conn.peer):

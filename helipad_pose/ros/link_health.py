@@ -37,8 +37,7 @@ class LinkHealth:
         silence_s: a message after this long without any is not numbered against the last
             one: a sender that rebooted meanwhile numbers afresh, and its first messages
             (boot STATUSTEXTs, a stream) need not say so by a boot time, nor come after a
-            heartbeat (counted as lost, they made a rebooted SITL's link look 30 % lossy
-            for the window's 10 s).
+            heartbeat.
 
     Not thread-safe: the link thread records, and the executor reads the counters (single
     int and float reads) and :meth:`loss` (it copies the window first).

@@ -206,7 +206,8 @@ def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Reject
     # scatter: it gets the others' worst.
     thin = np.bincount(labels[kept], minlength=8) < 3
     if thin.any():
-        rms = np.where(thin, max(float(rms[~thin].max()), 0.3), rms)
+        worst = float(rms[~thin].max()) if not thin.all() else 0.0
+        rms = np.where(thin, max(worst, 0.3), rms)
     rms_a, rms_b = rms[:4], rms[4:]
     K = camera.K
     both = ideal_lines_to_normalized(np.concatenate([lines, free_lines]), K)
