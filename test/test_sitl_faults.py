@@ -62,8 +62,16 @@ def _landed_on_the_pad(r, limit=0.3):
 
 
 def _never_stale(r):
-    """No LANDING_TARGET reached the autopilot later than max_age_s after its picture."""
-    assert r.latency_ms['true_age_max'] <= MAX_AGE_MS + LINK_MS, r.latency_ms
+    """No LANDING_TARGET reached the autopilot later than max_age_s after its picture.
+
+    The bridge judges the age on the flight clock when it sends; the link's own time after
+    that (the relay's process, starved beside busy loops) runs on the flight clock too, as
+    many times faster as the simulator's speed-up (2.0 held there: 333 ms arrived, 16 ms of
+    wall time past the check).
+    """
+    link_ms = LINK_MS * max(1.0, r.speedup_measured)
+    assert r.latency_ms['true_age_max'] <= MAX_AGE_MS + link_ms, (r.latency_ms,
+                                                                  r.speedup_measured)
 
 
 @pytest.mark.sitl
