@@ -27,7 +27,7 @@ from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_fro
                    PoseEstimate, prefers_flip)
 from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, MAX_PHOTOMETRIC_CHI2,
                                photometric_covariance, PHOTOMETRIC_MODES, photometric_verdict,
-                               PoseGate, PoseUncertainty, row_bend_chi2)
+                               PoseGate, PoseUncertainty, ROW_BEND_CHI2, row_bend_chi2)
 
 
 @dataclass
@@ -122,13 +122,6 @@ class SearchOutcome:
 
 #: Photometric failures that say nothing about the pose (there is too little to fit).
 _PHOTOMETRIC_SILENT = frozenset({'out_of_view', 'too_few_pixels', 'no_contrast'})
-
-#: The lines' bend test (:func:`~helipad_pose.core.pose.uncertainty.row_bend_chi2`) beyond
-#: which an H of any size is refined photometrically too, whose row shifts measure what the
-#: lines cannot (the shear). 17-50 at most on the conditions' H's that no rolling shutter
-#: wobbles (a leg or a worn edge sometimes more: those cost the fit's time only), 100 to
-#: 13 000 on 7 of the 14 lines-only poses of wobbled ones.
-ROW_BEND_CHI2 = 100.0
 
 
 class Estimator:
@@ -295,11 +288,12 @@ class Estimator:
         ``always``; ``auto`` (the default) for H's under ``photometric_below_px`` (where the
         lines' halfway crossings measure the blur more than the strokes), wherever the
         lines alone are refused, where their edges bend as a rolling shutter's rows do
-        (:data:`ROW_BEND_CHI2`), and where a line rests on two edge points (without the fit,
-        such a candidate is refused); never with the ``paper`` method (its published estimator
-        stays as it is). A refined pose is published only when the pixels agree with it
-        (:meth:`PhotometricPose.is_consistent`) and its covariance passes :attr:`gate`; where
-        the lines alone passed, a refinement the pixels refuse leaves the line-based pose.
+        (:func:`~.pose.uncertainty.row_bend_chi2`), and where a line rests on two edge points
+        (without the fit, such a candidate is refused); never with the ``paper`` method (its
+        published estimator stays as it is). A refined pose is published only when the pixels
+        agree with it (:meth:`PhotometricPose.is_consistent`) and its covariance passes
+        :attr:`gate`; where the lines alone passed, a refinement the pixels refuse leaves the
+        line-based pose.
 
         ``prior``: a track's predicted rotation, which settles the planar ambiguity where the
         pixels cannot.
@@ -309,16 +303,7 @@ class Estimator:
         """
         fit = self.assess(est, check, cand) if cand.evidence is not None else None
         lines_passed = fit is not None and not isinstance(fit, Rejection)
-        # Asked for the rows alone: a large H whose lines passed but bend as a wobble's rows
-        # do. Its pose is the pixels' only where they show the rows moved.
-        rows_only = (self.photometric == 'auto' and lines_passed
-                     and span_px >= self.photometric_below_px
-                     and row_bend_chi2(cand.evidence) > ROW_BEND_CHI2)
-        # A line on two edge points only (cand.thin) is published where the pixels confirm it.
-        wanted = gray is not None and self.method == 'robust' and (
-            self.photometric == 'always' or rows_only or (self.photometric == 'auto' and (
-                span_px < self.photometric_below_px or isinstance(fit, Rejection)
-                or cand.thin)))
+        wanted, rows_only = self._wants_photometric(fit, cand, gray, span_px)
         if not wanted:
             if isinstance(fit, Rejection):
                 return fit
@@ -367,6 +352,24 @@ class Estimator:
                                est.reprojection_rms, est.method, est.orthogonality_defect_deg,
                                est.directions)
         return refined, (None if isinstance(fit, Rejection) else fit), photo
+
+    def _wants_photometric(self, fit: PoseUncertainty | Rejection | None, cand: Candidate,
+                           gray: np.ndarray | None, span_px: float) -> tuple[bool, bool]:
+        """Return (whether the photometric fit runs, whether it runs for the rows alone).
+
+        For the rows alone: a large H whose lines passed but bend as a wobble's rows do; its
+        pose is the pixels' only where they show the rows moved. A line on two edge points
+        only (``cand.thin``) is published where the pixels confirm it.
+        """
+        lines_passed = fit is not None and not isinstance(fit, Rejection)
+        rows_only = (self.photometric == 'auto' and lines_passed
+                     and span_px >= self.photometric_below_px
+                     and row_bend_chi2(cand.evidence) > ROW_BEND_CHI2)
+        wanted = gray is not None and self.method == 'robust' and (
+            self.photometric == 'always' or rows_only or (self.photometric == 'auto' and (
+                span_px < self.photometric_below_px or isinstance(fit, Rejection)
+                or cand.thin)))
+        return wanted, rows_only
 
     def _refiner(self) -> PhotometricRefiner:
         """Return this camera's photometric refiner (made on first use)."""

@@ -210,6 +210,11 @@ def evidence_from_points(lines_ideal: np.ndarray, points: np.ndarray, labels: np
 #: The rows' shifts the bend test looks for: du(ṽ) by ṽ², ṽ³ and dv(ṽ) by ṽ² (axis, power).
 _BEND_TERMS = ((0, 2), (0, 3), (1, 2))
 
+#: The bend test beyond which an H of any size is refined photometrically for its rows: 17-50
+#: at most on unwobbled condition frames (a leg or a worn edge more: only the fit's time),
+#: 100-13 000 on 7 of the 14 lines-only poses of wobbled ones.
+ROW_BEND_CHI2 = 100.0
+
 
 def row_bend_chi2(ev: LineEvidence) -> float:
     """Return how much better the edge points fit with the image rows bent across the H, Δχ².
@@ -222,9 +227,8 @@ def row_bend_chi2(ev: LineEvidence) -> float:
     and tilt, then with shifts du ~ ṽ², ṽ³ and dv ~ ṽ² common to all lines as well (ṽ: the
     row over half the points' rows); the decrease of the residuals is returned in units of
     their variance over the independent points (profiles closer than a quarter of the edge
-    width share noise). Lens distortion the calibration leaves in the image bends lines too
-    and sets it off as well (it only asks for the photometric fit, whose row shifts decide).
-    0 without points to test.
+    width share noise). Lens distortion left in the image bends lines too (it only asks for
+    the photometric fit, whose row shifts decide). 0 without points to test.
     """
     if ev.points is None:
         return 0.0
