@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import threading
@@ -39,7 +37,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))   # the source tree's helipad_pose (the processes: installed)
 
 from helipad_pose.ros.common import use_shipped_dds_profile  # noqa: E402
-from helipad_pose.tools.processes import executable  # noqa: E402
+from helipad_pose.tools.processes import (executable, free_udp_port,  # noqa: E402
+                                          start_process, stop_process)
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene  # noqa: E402
 from helipad_pose.tools.sim.camera import (camera_info_message, image_message,  # noqa: E402
                                            wide_camera)
@@ -148,18 +147,8 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
-def free_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
-
-
 def start(name: str, args: list[str], log: Path) -> subprocess.Popen:
-    with open(log, 'wb') as fh:
-        return subprocess.Popen([executable(name), '--ros-args', '-r', f'__ns:={NS}', *args],
-                                stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    return start_process([executable(name), '--ros-args', '-r', f'__ns:={NS}', *args], log)
 
 
 def exceptions(log: Path) -> int:
@@ -172,7 +161,7 @@ def soak(minutes: float, warmup_min: float, rate_hz: float, out: Path) -> dict:
     """Run the soak; return its numbers (see the module docstring)."""
     out.mkdir(parents=True, exist_ok=True)
     use_shipped_dds_profile()
-    port = free_port()
+    port = free_udp_port()
     procs = {
         'node': start('helipad_pose_node', ['-r', f'image:={NS}/camera/image_raw', '-r',
                                             f'camera_info:={NS}/camera/camera_info'],
@@ -194,14 +183,7 @@ def soak(minutes: float, warmup_min: float, rate_hz: float, out: Path) -> dict:
             time.sleep(SAMPLE_S)
     finally:
         for proc in procs.values():
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGINT)
-        for proc in procs.values():
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+            stop_process(proc, grace_s=10.0)
         autopilot.close()
         camera.close()
     return summarise(minutes, warmup_min * 60.0, rate_hz, camera.sent, autopilot.latencies,

@@ -13,20 +13,15 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-import socket
 import threading
 import time
 
 import numpy as np
 
+from .processes import free_udp_port
+
 
 os.environ.setdefault('MAVLINK20', '1')
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 class _Autopilot:
@@ -133,7 +128,7 @@ def run_demo(bag: Path, out: Path) -> int:
 
     if not bag.exists():
         raise BagError(f'bag not found: {bag}')
-    port = _free_port()
+    port = free_udp_port()
     autopilot = _Autopilot(port)
     try:
         print(f'== live: {bag} -> helipad_pose_node -> mavlink_bridge -> '

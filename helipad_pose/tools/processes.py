@@ -58,6 +58,13 @@ def port_free(port: int, kind: int = socket.SOCK_DGRAM) -> bool:
     return True
 
 
+def free_udp_port() -> int:
+    """Return a UDP port on 127.0.0.1 that nothing is bound to now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
 def start_process(argv: Sequence[str], log_path: Path, cwd: Path | None = None,
                   env: Mapping[str, str] | None = None) -> subprocess.Popen:
     """Start ``argv`` in its own session with stdout and stderr into ``log_path``.
