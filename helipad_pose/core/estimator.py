@@ -303,7 +303,7 @@ class Estimator:
         """
         fit = self.assess(est, check, cand) if cand.evidence is not None else None
         lines_passed = fit is not None and not isinstance(fit, Rejection)
-        wanted, rows_only = self._wants_photometric(fit, cand, gray, span_px)
+        wanted, rows_only = self._wants_photometric(fit, lines_passed, cand, gray, span_px)
         if not wanted:
             if isinstance(fit, Rejection):
                 return fit
@@ -353,15 +353,15 @@ class Estimator:
                                est.directions)
         return refined, (None if isinstance(fit, Rejection) else fit), photo
 
-    def _wants_photometric(self, fit: PoseUncertainty | Rejection | None, cand: Candidate,
-                           gray: np.ndarray | None, span_px: float) -> tuple[bool, bool]:
+    def _wants_photometric(self, fit: PoseUncertainty | Rejection | None, lines_passed: bool,
+                           cand: Candidate, gray: np.ndarray | None, span_px: float
+                           ) -> tuple[bool, bool]:
         """Return (whether the photometric fit runs, whether it runs for the rows alone).
 
         For the rows alone: a large H whose lines passed but bend as a wobble's rows do; its
         pose is the pixels' only where they show the rows moved. A line on two edge points
         only (``cand.thin``) is published where the pixels confirm it.
         """
-        lines_passed = fit is not None and not isinstance(fit, Rejection)
         rows_only = (self.photometric == 'auto' and lines_passed
                      and span_px >= self.photometric_below_px
                      and row_bend_chi2(cand.evidence) > ROW_BEND_CHI2)

@@ -51,14 +51,15 @@ class LinkHealth:
         self.reordered = 0
         self._seq: int | None = None
         self._boot_ms: int | None = None
-        self._late: list[int] = []                # a run of consecutive 'late' numbers
+        self._late_seq = 0                        # the last 'late' number, and how many
+        self._late_run = 0                        # ... consecutive ones came up to it
         self._pending = 0                          # a large gap awaiting a boot time
         self._events: deque[tuple[float, int]] = deque()   # (t, messages lost before it)
 
     def reset(self) -> None:
         """Forget the sequence and the boot clock (another autopilot, a reopened link)."""
         self._seq = self._boot_ms = None
-        self._late = []
+        self._late_run = 0
         self._pending = 0
         self._events.clear()
         self.last_heard = None
@@ -94,14 +95,14 @@ class LinkHealth:
             if gap >= 128:                    # behind the last one: late or repeated
                 # Late datagrams come one by one; a run of consecutive numbers behind the
                 # last one is a sender numbering afresh (restarted within the silence limit).
-                self._late = self._late + [seq] if self._late and \
-                    seq == (self._late[-1] + 1) % 256 else [seq]
-                if len(self._late) < _FRESH_RUN:
+                follows = self._late_run and seq == (self._late_seq + 1) % 256
+                self._late_seq, self._late_run = seq, self._late_run + 1 if follows else 1
+                if self._late_run < _FRESH_RUN:
                     self.reordered += 1
                     self._events.append((now, confirmed))
                     self._trim(now)
                     return rebooted
-                self.reordered -= len(self._late) - 1
+                self.reordered -= self._late_run - 1
             lost = gap if gap < 128 else 0
             if lost >= _LARGE_GAP and time_boot_ms is None:
                 # A heartbeat (no boot time) far ahead of the last number: a sender that
@@ -109,7 +110,7 @@ class LinkHealth:
                 # a message with a boot time says it is the same boot.
                 self._pending += lost
                 lost = 0
-        self._late = []
+        self._late_run = 0
         self._seq = seq
         self._events.append((now, lost + confirmed))
         self._trim(now)
