@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from helipad_pose.core.frames import matrix_from_rpy, quaternion_from_matrix
 from helipad_pose.ros.bridge import load_signing_key, MavlinkBridge
+from helipad_pose.tools.processes import free_udp_port as free_port
 import numpy as np
 from pymavlink import mavutil
 import pytest
@@ -25,12 +26,6 @@ from rosgraph_msgs.msg import Clock
 
 mavlink = mavutil.mavlink
 pytestmark = pytest.mark.ros
-
-
-def free_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 class Autopilot:
