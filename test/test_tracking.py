@@ -14,6 +14,7 @@ from helipad_pose.core.lines import fit_labelled_lines
 from helipad_pose.core.marker import HALF_TURN
 from helipad_pose.core.pipeline import Pipeline, PipelineConfig
 from helipad_pose.core.tracking import track_frame, Tracker, TrackingConfig
+from helipad_pose.core.tracking.window import window_detections, window_roi
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
 import pytest
@@ -292,6 +293,27 @@ def test_reverification_confirms_a_good_lock():
         modes.append(out.mode)
     assert modes.count('re-verification') >= 2 and modes.count('tracked') >= 3
     assert tracker.locks_dropped == 0
+
+
+def test_a_window_is_searched_as_the_whole_frame_with_the_photometric_fit():
+    """A re-verification's window verifies candidates as the whole frame does.
+
+    A 45 px H under blur 2 and noise 8 whose lines alone are too uncertain (the photometric
+    fit measures it): the window around it finds it too. Verified by the lines alone,
+    the windows of a moving-pad flight dropped their lock every re-verification at 20 m.
+    """
+    R, t = look_at_pose(28.0, 25.0, 34.0)
+    image = render(CAM, R, t, SCENE, Imaging(blur_sigma=2.0, noise_sigma=8.0), seed=2).image
+    assert Estimator(CAM, photometric='off').process(image) is None
+    est = Estimator(CAM)
+    whole = est.process(image)
+    assert whole is not None and whole.photometric is not None
+    gray = est.prepare(image)
+    roi = window_roi(est, gray.shape, R, t, TrackingConfig())
+    assert roi is not None and (roi[2] - roi[0]) * (roi[3] - roi[1]) < 0.1 * gray.size
+    found = window_detections(est, gray, roi, R)
+    assert found and found[0].photometric is not None
+    assert max(_errors(found[0], R, t)) < 3.0
 
 
 def test_pipeline_tracks_by_default_and_can_search_every_frame():

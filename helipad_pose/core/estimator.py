@@ -175,8 +175,6 @@ class Estimator:
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
         """Return the best detection in ``image``, or None (:meth:`search` says why).
 
-        Small or thin-stroked outlines are retraced only when no H was found as traced.
-
         Raises:
             ImageFormatError: for images that cannot be interpreted.
         """
@@ -215,18 +213,20 @@ class Estimator:
         return gray
 
     def search_gray(self, gray: np.ndarray, reference_rotation: np.ndarray | None = None,
-                    exhaustive: bool = True) -> SearchOutcome:
+                    exhaustive: bool = True, roi: tuple[int, int, int, int] | None = None,
+                    ) -> SearchOutcome:
         """Search a grey image from :meth:`prepare` for every H (see :meth:`search`).
 
         ``exhaustive=False`` skips the fine pass (retraces, the narrow-window regions) once
-        the coarse pass has found an H.
+        the coarse pass has found an H. ``roi``: only this window (x0, y0, x1, y1), pixels;
+        each candidate is verified as in the whole frame's search (photometric fit included).
         """
         t0 = time.perf_counter()
         rejections: list[Rejection] = []
         times = StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
                                      lambda c: self.verify(c, reference_rotation, gray),
-                                     times=times, exhaustive=exhaustive)
+                                     roi=roi, times=times, exhaustive=exhaustive)
         detections.sort(key=lambda d: -d.score)
         if detections:
             rejection = ''

@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 
 from .config import TrackingConfig
-from ..detection import find_candidates
 from ..estimator import Detection, Estimator
 
 
@@ -32,14 +31,8 @@ def window_roi(estimator: Estimator, shape: tuple[int, int], rotation: np.ndarra
 
 def window_detections(estimator: Estimator, gray: np.ndarray,
                       roi: tuple[int, int, int, int], rotation: np.ndarray) -> list[Detection]:
-    """Run the full search on ``roi`` only; its detections, best first.
-
-    As a single frame's search (:meth:`Estimator.search` with ``exhaustive=False``): the fine
-    pass only where the coarse one found no H.
-    """
-    found = find_candidates(gray, estimator.camera, estimator.marker, estimator.config, None,
-                            lambda c: estimator.verify(c, rotation), roi=roi, exhaustive=False)
-    return sorted(found, key=lambda d: -d.score)
+    """Run a single frame's search (:meth:`Estimator.search_gray`) on ``roi``; best first."""
+    return list(estimator.search_gray(gray, rotation, exhaustive=False, roi=roi).detections)
 
 
 def window_search(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
