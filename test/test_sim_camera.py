@@ -110,6 +110,19 @@ class _Listener:
 
 
 @pytest.mark.ros
+def test_each_frame_has_sensor_noise_of_its_own():
+    """A vehicle holding still never takes the same picture twice; the texture stays."""
+    view = RenderedView(World(Pad()))
+    a, b = (view(pose(t=k / 10, stamp_ns=k * 100_000_000)).image.astype(float) for k in (1, 2))
+    again = view(pose(t=0.1, stamp_ns=100_000_000)).image
+    np.testing.assert_array_equal(again, a)         # the same instant: the same picture
+    diff = a - b
+    assert np.abs(diff).max() > 0
+    assert np.std(diff) == pytest.approx(1.5 * math.sqrt(2), rel=0.1)    # 1.5 grey levels each
+    quiet = RenderedView(World(Pad()), noise_sigma=0.0)
+    assert np.array_equal(*(quiet(pose(t=k / 10, stamp_ns=k)).image for k in (1, 2)))
+
+
 def test_frames_are_paced_by_the_simulator_clock_and_stamped_with_the_pose_time():
     ros = _Listener()
     try:

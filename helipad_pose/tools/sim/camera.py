@@ -106,12 +106,16 @@ class RenderedView:
         gimbal: the camera hangs in a gimbal that holds it level, looking straight down
             (:func:`~.world.gimbal_extrinsics`; ``extrinsics`` gives only its centre), and each
             frame carries its orientation.
+        noise_sigma: the sensor's noise, grey levels, drawn afresh for every frame. A real
+            sensor's: without it the H's edges are fitted to the renderer's anti-aliasing
+            instead (a 50 px H's photometric fit refused for it, a moving-pad flight's poses
+            lost for 2 s at 15 m), and a vehicle holding still takes the same picture twice.
     """
 
     def __init__(self, world: World, camera: Camera | None = None,
                  extrinsics: Extrinsics | None = None, imaging: Imaging = Imaging(),
                  hidden: Callable[[VehiclePose], bool] | None = None, seed: int = 0,
-                 gimbal: bool = False) -> None:
+                 gimbal: bool = False, noise_sigma: float = 1.5) -> None:
         self.world = world
         self.camera = camera or wide_camera()
         self.extrinsics = extrinsics or down_extrinsics()
@@ -119,6 +123,7 @@ class RenderedView:
         self.hidden = hidden or (lambda pose: False)
         self.seed = seed
         self.gimbal = gimbal
+        self.noise_sigma = float(noise_sigma)
         self._hidden_scene = replace(world.scene, show_h=False)
 
     def __call__(self, pose: VehiclePose) -> Frame:
@@ -129,7 +134,13 @@ class RenderedView:
         rendered = render(self.camera, R, t, self._hidden_scene if hidden else self.world.scene,
                           self.imaging, seed=self.seed)
         in_view = bool(rendered.visible and t[2] > 0)
-        return Frame(np.ascontiguousarray(rendered.image), hidden, in_view,
+        image = rendered.image
+        if self.noise_sigma > 0:
+            # The renderer's noise is the texture's seed's, the same in every frame.
+            rng = np.random.default_rng([self.seed, abs(pose.stamp_ns)])
+            noise = rng.standard_normal(image.shape, dtype=np.float32) * self.noise_sigma
+            image = np.clip(np.round(image + noise), 0, 255).astype(np.uint8)
+        return Frame(np.ascontiguousarray(image), hidden, in_view,
                      rendered.span_px if in_view else float('nan'),
                      mounting.rotation if self.gimbal else None)
 

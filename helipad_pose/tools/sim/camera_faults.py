@@ -136,7 +136,8 @@ class ResolutionSwitch(_Wrapper):
                  hfov_deg: float = 100.0) -> None:
         super().__init__(view)
         self.first = RenderedView(view.world, wide_camera(*before, hfov_deg), view.extrinsics,
-                                  view.imaging, view.hidden, view.seed)
+                                  view.imaging, view.hidden, view.seed,
+                                  noise_sigma=view.noise_sigma)
         self.triggers = [HeightTrigger(height)]
         self.switched_at: float | None = None
 
