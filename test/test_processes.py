@@ -65,6 +65,17 @@ def test_port_free(kind):
     assert port_free(port, kind)
 
 
+def test_free_udp_ports_are_outside_the_ephemeral_range_and_bindable():
+    low = int(Path('/proc/sys/net/ipv4/ip_local_port_range').read_text().split()[0])
+    ports = {processes.free_udp_port() for _ in range(50)}
+    assert len(ports) > 40                      # drawn at random, not one port for everyone
+    for port in ports:
+        # Not where a socket bound to port 0 could take it, nor a DDS multicast port.
+        assert 1024 <= port < low and (port - 7400) % 250 >= 2
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(('127.0.0.1', port))
+
+
 def _start(tmp_path: Path, *ignore: int, name: str = 'child'):
     log = tmp_path / f'{name}.log'
     proc = start_process([sys.executable, '-c', CHILD, *map(str, ignore)], log)

@@ -204,7 +204,10 @@ def test_px4_angles_irlock_and_landing_target_estimator(run):
               f'its own geometry {want.mean(axis=0).round(3)} (error {error:.3f} m, single '
               f'samples {np.percentile(np.linalg.norm(got - want, axis=1), 90):.2f} m at 90%); '
               f'the truth {truth_rel.mean(axis=0).round(3)}')
-        assert error < 0.1
+        # 0.054 m in two runs on an idle machine; 0.133 m beside two busy loops, where the reads
+        # of a sample lie further apart in the hover's wobble. A wrong axis, sign or scale
+        # is metres off.
+        assert error < 0.2
     finally:
         sim.command('landing_target_estimator', 'stop', check=False)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import random
 import shutil
 import signal
 import socket
@@ -59,7 +60,29 @@ def port_free(port: int, kind: int = socket.SOCK_DGRAM) -> bool:
 
 
 def free_udp_port() -> int:
-    """Return a UDP port on 127.0.0.1 that nothing is bound to now."""
+    """Return a UDP port on 127.0.0.1 that nothing is bound to now, for another process.
+
+    Below the kernel's ephemeral range: a port released there may be handed to any socket
+    bound to port 0 before its user binds it (every DDS participant opens several), and a
+    flight's bridge once found its port taken for the whole flight. Here only explicit binds
+    compete; DDS's multicast ports (7400 + 250 x domain, +1) are left out, its unicast ones it
+    moves off by itself.
+    """
+    try:
+        low = int(Path('/proc/sys/net/ipv4/ip_local_port_range').read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768
+    rng = random.Random()
+    for _ in range(100):
+        port = rng.randrange(max(1024, low - 12000), max(1025, low))
+        if port >= 7400 and (port - 7400) % 250 < 2:
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(('127.0.0.1', port))
+            except OSError:
+                continue
+            return port
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(('127.0.0.1', 0))
         return s.getsockname()[1]

@@ -19,6 +19,8 @@ import threading
 import time
 from typing import Any, Callable
 
+from ..processes import free_udp_port
+
 
 #: Directions a datagram can travel through the relay.
 TO_BRIDGE, TO_AUTOPILOT = 'to_bridge', 'to_autopilot'
@@ -54,9 +56,7 @@ class LandingTargetTap:
         self.sitl_port = self.sitl_sock.getsockname()[1]
         self.bridge_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.bridge_sock.bind(('127.0.0.1', 0))
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(('127.0.0.1', 0))
-            self.bridge_port = s.getsockname()[1]
+        self.bridge_port = free_udp_port()        # the bridge binds it (udpin)
         self._parser = mavlink2.MAVLink(None)
         self._parser.robust_parsing = True
         self.targets: list[tuple[int, Any]] = []   # (arrival ns on clock, LANDING_TARGET)
