@@ -8,6 +8,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticStatus
 from helipad_pose.ros.link_health import LinkHealth
 import pytest
+from rcl_interfaces.msg import Log
 from test_bridge import free_port, mavlink, P_FLU, Rig, STATE
 
 
@@ -266,5 +267,28 @@ def test_a_quick_reboot_is_found_from_the_stream_that_stopped():
         assert rig.spin(15.0, until=lambda: len(asked()) > n)     # asked again
         _streaming(rig)                                           # ... and it comes again
         assert rig.spin(5.0, until=lambda: rig.bridge.health.reboots == 1)
+    finally:
+        rig.close()
+
+
+@pytest.mark.slow
+def test_a_stream_that_never_came_is_asked_for_again_quietly():
+    """Ask again for a SYSTEM_TIME that never came, without taking it for a reboot.
+
+    An autopilot (or a router) that does not send it: asked every 5 s, said once; the "no
+    longer comes (rebooted?)" of a stream that stopped is not logged every 5 s for ever.
+    """
+    rig = Rig({'heartbeat_timeout_s': 3.0})
+    logs = []
+    rig.peer.create_subscription(Log, '/rosout', lambda m: logs.append(m.msg), 100)
+    try:
+        rig.linked()
+        asked = lambda: [c for c in rig.ap.of_type('COMMAND_LONG')   # noqa: E731
+                         if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and c.param1 == 2]
+        assert rig.spin(25.0, until=lambda: len(asked()) >= 3)
+        assert rig.spin(5.0, until=lambda: any('does not come' in m for m in logs)), logs
+        assert sum('does not come' in m for m in logs) == 1
+        assert not any('rebooted' in m for m in logs), logs
+        assert rig.bridge.health.reboots == 0
     finally:
         rig.close()

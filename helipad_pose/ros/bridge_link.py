@@ -318,10 +318,15 @@ class BridgeLink:
             self._requested_streams = False
             self.health.resync()
         elif self._requested_streams and self._stream_stopped(now):
-            self.get_logger().info('the SYSTEM_TIME asked for no longer comes (the autopilot '
-                                   'rebooted?); its streams are asked for again')
+            if self._stream_heard:
+                self.get_logger().info('the SYSTEM_TIME asked for no longer comes (the '
+                                       'autopilot rebooted?); its streams are asked for again')
+                self.health.resync()
+            else:
+                # Never came: an autopilot (or a router) that does not send it, no reboot.
+                self.get_logger().info('the SYSTEM_TIME asked for does not come; asked again '
+                                       f'every {STREAM_RETRY_S:g} s', once=True)
             self._requested_streams = False
-            self.health.resync()
         self.last_heartbeat = now
         self._request_streams()
 
