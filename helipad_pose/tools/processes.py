@@ -75,13 +75,7 @@ def free_udp_port() -> int:
     rng = random.Random()
     for _ in range(100):
         port = rng.randrange(max(1024, low - 12000), max(1025, low))
-        if port >= 7400 and (port - 7400) % 250 < 2:
-            continue
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(('127.0.0.1', port))
-            except OSError:
-                continue
+        if not (port >= 7400 and (port - 7400) % 250 < 2) and port_free(port):
             return port
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(('127.0.0.1', 0))
