@@ -117,7 +117,7 @@ def table(results: dict) -> tuple[list[str], bool]:
 def diagnosis(results: dict) -> list[str]:
     """Return the table of where the misses were lost and what let the wrong poses through."""
     lines = ['| condition | misses | ' + ' | '.join(diagnose.STAGE_ORDER)
-             + ' | wrong | let through by the pose fit / by the lines |',
+             + ' | wrong | let through by the pose fit / the lines / the photometric fit |',
              '| --- | --- | ' + ' | '.join('---' for _ in diagnose.STAGE_ORDER) + ' | --- | --- |']
     wrong = []
     for name, res in results.items():
@@ -126,7 +126,8 @@ def diagnosis(results: dict) -> list[str]:
         how = Counter(r['how'][0] for r in res['rows'] if r.get('wrong'))
         lines.append(f'| {name} | {misses} | '
                      + ' | '.join(str(lost.get(s, 0)) for s in diagnose.STAGE_ORDER)
-                     + f' | {sum(how.values())} | {how.get("pose", 0)} / {how.get("lines", 0)} |')
+                     + f' | {sum(how.values())} | {how.get("pose", 0)} / {how.get("lines", 0)} / '
+                     f'{how.get("photometric fit", 0)} |')
         wrong += [f'- {name}, frame {r["k"]} ({r["range"]:.1f} m, H {r["span"]:.0f} px): '
                   f'{100 * r["pos"]:.1f} % of range, {r["rot"]:.1f}°; {r["how"][1]} '
                   f'(let through by the {r["how"][0]})' for r in res['rows'] if r.get('wrong')]

@@ -74,11 +74,13 @@ def missed(est: Estimator, image: np.ndarray, corners: np.ndarray) -> tuple[str,
 def wrong_pose(det, grid: np.ndarray) -> tuple[str, str]:
     """Return (stage, description) of a wrong pose; ``grid`` is the true (4, 4, 2) grid, px.
 
-    The stage that let it through: ``pose`` when the truth explains the measured grid better
-    than the reported pose does (the measured grid's RMS distance to the true one is below
-    the pose's reprojection RMS: the solver settled elsewhere, e.g. the other planar
-    solution of a small, weakly foreshortened H), ``lines`` when the measured grid itself is
-    off the truth by more (an edge, and so a line, in the wrong place).
+    The stage that let it through: ``photometric fit`` when the pose is the photometric fit's
+    (its grid then is the fitted pose's, compared with the true one); else ``pose`` when the
+    truth explains the measured grid better than the reported pose does (the measured grid's
+    RMS distance to the true one is below the pose's reprojection RMS: the solver settled
+    elsewhere, e.g. the other planar solution of a small, weakly foreshortened H), ``lines``
+    when the measured grid itself is off the truth by more (an edge, and so a line, in the
+    wrong place).
     """
     err = np.linalg.norm(det.grid - grid, axis=2)
     flipped = np.linalg.norm(det.grid[::-1, ::-1] - grid, axis=2)
@@ -88,6 +90,14 @@ def wrong_pose(det, grid: np.ndarray) -> tuple[str, str]:
     lines.update({f'B{j + 1}': err[:, j].mean() for j in range(4)})
     worst = max(lines, key=lines.get)
     truth_rms = float(np.sqrt((err ** 2).mean()))
+    photo = getattr(det, 'photometric', None)
+    if photo is not None:
+        sigma = np.degrees(np.sqrt(np.max(np.linalg.eigvalsh(det.covariance[3:, 3:]))))
+        return 'photometric fit', (
+            f"the photometric fit's grid {truth_rms:.2f} px RMS from the true one (worst line "
+            f'{worst} {lines[worst]:.1f} px), chi2/dof {photo.chi2_per_dof:.2f}, inliers '
+            f'{100 * photo.inlier_fraction:.0f} %, blur {photo.blur_sigma_px:.2f} px, '
+            f'orientation sigma {sigma:.2f}°')
     stage = 'pose' if truth_rms < det.reprojection_rms else 'lines'
     return stage, (f'measured grid {truth_rms:.2f} px RMS from the true one (worst line '
                    f'{worst} {lines[worst]:.1f} px), the pose reprojects it at '

@@ -283,6 +283,31 @@ def test_the_planar_ambiguity_twin_is_tried(cam):
     assert orientation_error_deg(fit.rotation, R) < 3.0 or fit.ambiguous
 
 
+def test_an_open_twin_is_fitted_however_far_its_grid(cam):
+    # A larger H: its twin's grid lies 2 px from the truth's, further than the fit tries a
+    # twin on its own; where the lines could not tell the two apart it must be fitted too.
+    R, t = view(cam, 130, tilt=10.0)
+    twin = start.twin(R, t)
+    gap = start.grid_ideal(MARKER, cam, R, t) - start.grid_ideal(MARKER, cam, twin, t)
+    assert math.sqrt(np.mean(np.sum(gap ** 2, axis=-1))) > 1.5
+    ref = PhotometricRefiner(cam, config=PhotometricConfig(ring_m=ring()))
+    img = shot(cam, R, t, Imaging(blur_sigma=0.8, noise_sigma=2))
+    assert math.isnan(ref.refine(img, R, t).twin_delta_chi2)
+    fit = ref.refine(img, R, t, twin_open=True)
+    assert fit.twin_delta_chi2 > 100.0 and not fit.ambiguous
+    assert orientation_error_deg(fit.rotation, R) < 0.5
+
+
+def test_lines_that_leave_the_twin_open_are_not_followed_into_it():
+    # Overexposed (bloom), 135 px: the lines fit the planar twin as well; the fit from their
+    # pose stayed in the wrong minimum (17.6 degrees off, 1.5 degree sigma) and was
+    # published before the twin was fitted too. Now it is refused as a toss-up.
+    from helipad_pose.tools.conditions import condition_frame
+    r = condition_frame('overexposed', 8)
+    found = Estimator(r.camera).search(r.image, exhaustive=False).best
+    assert found is None or orientation_error_deg(found.rotation, r.rotation) < 5.0
+
+
 def test_degenerate_input_is_refused(cam, refiner):
     R, t = view(cam, 80)
     img = shot(cam, R, t)

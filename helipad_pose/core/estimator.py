@@ -228,10 +228,8 @@ class Estimator:
                                      lambda c: self.verify(c, reference_rotation, gray),
                                      roi=roi, times=times, exhaustive=exhaustive)
         detections.sort(key=lambda d: -d.score)
-        if detections:
-            rejection = ''
-        else:
-            rejection = str(rejections[0]) if rejections else 'no H-shaped outline'
+        rejection = '' if detections else (str(rejections[0]) if rejections
+                                           else 'no H-shaped outline')
         return SearchOutcome(tuple(detections), rejection,
                              (time.perf_counter() - t0) * 1e3, times)
 
@@ -314,8 +312,9 @@ class Estimator:
                 est.covariance = fit.covariance
             return est, fit, None
         try:
+            twin_open = isinstance(fit, Rejection) and fit.reason == 'ambiguous'
             photo = self._refiner().refine(gray, est.rotation, est.translation,
-                                           blur_guess(cand.edge_width_px))
+                                           blur_guess(cand.edge_width_px), twin_open)
             # Lines that passed their own test against the planar twin settle the
             # orientation the pixels leave a toss-up, as a track's prediction would.
             why = photometric_verdict(photo, self.gate, prior if prior is not None or not
@@ -402,7 +401,8 @@ class Estimator:
         # reported pose's own misfit (the paper's method) only inflates its covariance.
         why = self.gate.judge(PoseUncertainty(fit.covariance, base.chi2, base.dof),
                               est.translation, delta)
-        return Rejection('verify', 'uncertainty', why) if why else fit
+        near = delta is not None and delta < self.gate.min_twin_chi2    # the twin fits as well
+        return Rejection('verify', 'ambiguous' if near else 'uncertainty', why) if why else fit
 
     def reported_pose(self, check: PoseEstimate, cand: Candidate) -> PoseEstimate | Rejection:
         """Return the pose of the configured method for a candidate whose robust fit passed.

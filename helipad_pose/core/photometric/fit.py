@@ -12,10 +12,11 @@ pose (``t <- t + δt``, ``R <- exp(ω) R``), the blur, the dilation, gain, offse
 Fit: Levenberg-Marquardt on analytic Jacobians, robust in two phases. Phase 1, Huber weights, on
 a band widened by the start's possible error: the pose alone under a blur of at least 1.5 px
 (its wide edges reach a start a few pixels off), then everything, to a twentieth of a pixel;
-from the start and, when it is as near, from its twin of the planar pose ambiguity, keeping
-the better. Phase 2, Tukey weights, on the band read anew around the fitted edges, to
-convergence: occluders, glints, shadow edges and worn paint get no weight. Clipped pixels
-count one way only (:func:`.uncertainty.residuals`). The uncertainty: :mod:`.uncertainty`.
+from the start and, when it is as near (or the caller's lines could not tell the two apart),
+from its twin of the planar pose ambiguity, keeping the better. Phase 2, Tukey weights, on
+the band read anew around the fitted edges, to convergence: occluders, glints, shadow edges
+and worn paint get no weight. Clipped pixels count one way only
+(:func:`.uncertainty.residuals`). The uncertainty: :mod:`.uncertainty`.
 """
 
 from __future__ import annotations
@@ -96,7 +97,7 @@ class PhotometricRefiner:
         self.solver = Solver(self.model, self.marker, self.config, self._focal)
 
     def refine(self, image: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
-               blur_sigma_px: float | None = None) -> PhotometricPose:
+               blur_sigma_px: float | None = None, twin_open: bool = False) -> PhotometricPose:
         """Return the photometrically refined pose of the H seen in ``image``.
 
         Args:
@@ -104,6 +105,9 @@ class PhotometricRefiner:
             rotation, translation: the start pose (``camera_R_marker``, metres), e.g. the
                 line-based detection's; its edges within a few pixels of the true ones.
             blur_sigma_px: a guess of the optical blur σ (default 1 px).
+            twin_open: the start could as well be its planar twin (the lines could not tell
+                them apart): the twin is fitted too, however far its grid lies from the
+                start's.
 
         Raises:
             ImageFormatError: not a 2-D numeric image of the calibration's size.
@@ -129,7 +133,7 @@ class PhotometricRefiner:
         runs = [self._phase1(first, band)]
         other = self.solver.start(twin(R, t), t, s0)
         skipped = None
-        if self._moved(other, start_grid) <= _TWIN_NEAR_PX:
+        if twin_open or self._moved(other, start_grid) <= _TWIN_NEAR_PX:
             twin_runs, skipped = self._twin_run(runs[0], band)
             runs += twin_runs
         state, ev, it1, other = self._pick(runs, band)
