@@ -1,9 +1,9 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
   Fast DDS profile for large images between processes on one machine, and for processes that
-  restart (see the README, "Transport"). helipad_pose_node and mavlink_bridge load it by
-  themselves when no profile is set; give it to the camera driver too (the publisher: its
-  segment holds the images it sends), e.g. in the same launch or shell:
+  restart (see the README, "Transport"). helipad_pose_node loads it by itself when no profile
+  is set (mavlink_bridge its own, fastdds_small_messages.xml); give it to the camera driver
+  too (the publisher: its segment holds the images it sends), e.g. in the same launch or shell:
 
     export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/config/fastdds_large_images.xml
 

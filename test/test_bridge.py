@@ -937,3 +937,29 @@ def test_whole_chain_image_to_autopilot():
         rig.ex.remove_node(node)
         node.destroy_node()
         rig.close()
+
+
+def test_the_bridge_takes_its_own_shipped_dds_profile():
+    # Poses and diagnostics only: UDP, no shared memory (over it, a subscriber SIGKILLed and
+    # started again heard its publisher up to 2.2 s late: test_restarts). In place of the
+    # node's shipped profile too (a shell that exported it for the camera driver), never of
+    # a user's own.
+    import xml.etree.ElementTree as ET
+    from helipad_pose.ros.common import (BRIDGE_PROFILE_NAME, shipped_dds_profile,
+                                         use_shipped_dds_profile)
+    var = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+    node_profile, bridge_profile = shipped_dds_profile(), shipped_dds_profile(BRIDGE_PROFILE_NAME)
+    assert node_profile is not None and bridge_profile is not None
+    for env in ({}, {var: str(node_profile)},
+                {var: str(node_profile), 'FASTDDS_DEFAULT_PROFILES_FILE': str(node_profile)}):
+        assert use_shipped_dds_profile(env, BRIDGE_PROFILE_NAME) == str(bridge_profile)
+        assert set(env.values()) == {str(bridge_profile)}
+    mine = {var: '/etc/my_profile.xml'}
+    assert use_shipped_dds_profile(mine, BRIDGE_PROFILE_NAME) is None
+    assert mine == {var: '/etc/my_profile.xml'}
+    cyclone = {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}
+    assert use_shipped_dds_profile(cyclone, BRIDGE_PROFILE_NAME) is None and var not in cyclone
+    root = ET.parse(bridge_profile).getroot()
+    assert [t.text for t in root.findall('.//{*}transport_descriptor/{*}type')] == ['UDPv4']
+    assert root.find('.//{*}useBuiltinTransports').text == 'false'
+    assert int(root.find('.//{*}leaseAnnouncement/{*}nanosec').text) == 100_000_000

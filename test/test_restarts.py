@@ -7,7 +7,8 @@ sets it), the installed node and bridge as processes, and a pymavlink peer playi
 autopilot. The node is SIGKILLed and started again four times. With Jazzy's default 512 KB
 shared-memory segment on the camera's side, 7 of 12 such restarts lost 47-90 % of the frames
 for good; and a restarted node was heard by a subscriber up to 2.4 s late (the README:
-transport).
+transport). Then the bridge, four times: over shared memory a restarted subscriber heard its
+publisher up to 2.2 s late; the bridge's own profile is UDP only.
 """
 
 import os
@@ -44,7 +45,8 @@ class World:
     (the flight's RosSide), with ``/clock`` at 200 Hz (the node and the bridge on it).
     """
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, heartbeat_s: float = 1.0) -> None:
+        self.heartbeat_s = heartbeat_s
         self.ros = RosSide('restarts_camera', clock=True)
         node = self.ros.node
         self.img_pub = node.create_publisher(Image, f'{NS}/camera/image_raw',
@@ -92,7 +94,7 @@ class World:
                 self.ap.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_QUADROTOR,
                                            mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                            0, 0, mavutil.mavlink.MAV_STATE_ACTIVE)
-                next_hb = time.monotonic() + 1.0
+                next_hb = time.monotonic() + self.heartbeat_s
             m = self.ap.recv_match(type='LANDING_TARGET', blocking=True, timeout=0.05)
             if m is not None:
                 self.targets.append(time.monotonic())
@@ -157,3 +159,49 @@ def test_a_restarted_node_gets_every_frame_and_is_heard_by_the_bridge_at_once(
           np.round(heard, 3))
     assert min(delivery) >= 0.95, delivery
     assert max(heard) <= 0.5, heard
+
+
+def test_a_restarted_bridge_sends_again_within_a_second(tmp_path, private_ros_domain):
+    # Fault 1 without the flight: the bridge SIGKILLed while the node publishes and started
+    # again 1 s later, an autopilot whose heartbeat (10 Hz here; ArduPilot answers the
+    # bridge's SYSTEM_TIME request as fast) is the first message the bridge can lock onto.
+    try:
+        executable('mavlink_bridge')
+    except ProcessError as err:
+        pytest.skip(str(err))
+    port = free_port()
+    world = World(port, heartbeat_s=0.1)
+    log = open(tmp_path / 'processes.log', 'wb')
+    node = _start('helipad_pose_node', ['-r', f'__ns:={NS}', '-r', f'image:={NS}/camera/image_raw',
+                                        '-r', f'camera_info:={NS}/camera/camera_info', '-p',
+                                        'use_sim_time:=true'], log)
+    bridge_args = ['-r', f'__ns:={NS}', '-p', 'use_sim_time:=true', '-p',
+                   f'connection:=udpin:127.0.0.1:{port}']
+    bridge, resumed = None, []
+    try:
+        end = time.monotonic() + 30.0
+        while not world.poses and time.monotonic() < end:
+            time.sleep(0.05)
+        assert world.poses, 'no pose from the node in 30 s'
+        for k in range(RESTARTS + 1):
+            started = time.monotonic()
+            bridge = _start('mavlink_bridge', bridge_args, log)
+            end = started + 30.0
+            while not [t for t in world.targets if t > started] and time.monotonic() < end:
+                time.sleep(0.02)
+            first = min((t for t in world.targets if t > started), default=None)
+            assert first is not None, f'bridge {k} sent nothing in 30 s'
+            if k:                       # the first start is not a restart
+                resumed.append(first - started)
+            os.killpg(bridge.pid, signal.SIGKILL)
+            bridge.wait(timeout=10)
+            time.sleep(1.0)             # the fault: started again 1 s after the kill
+    finally:
+        for proc in (node, bridge):
+            if proc is not None and proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=10)
+        log.close()
+        world.close()
+    print('first target after each restart (s)', np.round(resumed, 3))
+    assert max(resumed) <= 1.0, resumed

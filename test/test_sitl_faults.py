@@ -80,11 +80,11 @@ def test_a_killed_bridge_sends_again_soon_after_its_restart(flights):
     f = r.fault
     assert f['down_s'] == pytest.approx(1.0, abs=0.1)
     assert f['targets_while_down'] == 0
-    # The issue asks for 1 s: 0.54-1.94 s in 5 flights on an idle machine. A restarted bridge
-    # opens its link 0.3-0.4 s after its start (0.6-0.8 s on a loaded machine); its first pose
-    # comes 0.5-1.5 s later (DDS discovery of the pose topic), in some flights as a burst of the
-    # poses the node's reliable writer resent late, older than max_age_s and refused.
-    assert 0.0 < f['first_target_after_restart_s'] < 3.0, f
+    # The issue asks for 1 s: 0.52-0.65 s in 4 flights on an idle machine, 0.56-0.73 s in 2
+    # beside two busy loops, since the bridge's DDS profile is UDP only (0.54-1.94 s before:
+    # over shared memory its first pose came 0.5-1.5 s after the link opened, often as a
+    # burst of stale ones). The margin is for a CI machine loaded harder still.
+    assert 0.0 < f['first_target_after_restart_s'] < 1.5, f
     _landed_on_the_pad(r)
     _never_stale(r)
 

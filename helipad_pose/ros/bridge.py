@@ -38,7 +38,8 @@ from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 from .bridge_link import BridgeLink, Link, load_signing_key  # noqa: E402
-from .common import declare_parameters, spin_node, updated_values  # noqa: E402
+from .common import (BRIDGE_PROFILE_NAME, declare_parameters, spin_node,  # noqa: E402
+                     updated_values)
 from .link_health import LinkHealth  # noqa: E402
 from .mavlink_link import PeerUdpServer  # noqa: E402
 from .stamps import stamp_to_ns  # noqa: E402
@@ -332,7 +333,7 @@ class MavlinkBridge(BridgeLink, Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run helipad_pose mavlink_bridge``."""
-    spin_node(MavlinkBridge, 'mavlink_bridge', args)
+    spin_node(MavlinkBridge, 'mavlink_bridge', args, BRIDGE_PROFILE_NAME)
 
 
 if __name__ == '__main__':

@@ -87,54 +87,70 @@ def updated_values(table: Mapping[str, Param], current: Mapping[str, Any],
 
 #: Where Fast DDS (2.x, 3) looks for a profile file; either set means the user chose one.
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
-#: The shipped profile: a 64 MB shared-memory segment, announcements every 100 ms (its comment
-#: says why: frames lost after a restart, a restarted node heard seconds late).
+#: The shipped profiles. The node's (and the camera driver's): a 64 MB shared-memory segment,
+#: announcements every 100 ms (its comment says why: frames lost after a restart, a restarted
+#: node heard seconds late). The bridge's: UDP only (a bridge restarted after a SIGKILL heard
+#: the node's poses up to 2.2 s late over shared memory, 0.3 s at most over UDP).
 PROFILE_NAME = 'fastdds_large_images.xml'
+BRIDGE_PROFILE_NAME = 'fastdds_small_messages.xml'
 
 
-def shipped_dds_profile() -> Path | None:
-    """Return the package's Fast DDS profile file (installed share, or the source tree)."""
-    candidates = []
+def _profile_dirs() -> list[Path]:
+    """Where the package's config files may be: the installed share, the source tree."""
+    dirs = []
     try:
         from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory('helipad_pose')) / 'config')
+        dirs.append(Path(get_package_share_directory('helipad_pose')) / 'config')
     except Exception:  # noqa: BLE001 - not in an ament index (a pip install): look further
         pass
-    candidates += [Path(sys.prefix) / 'share' / 'helipad_pose' / 'config',
+    return dirs + [Path(sys.prefix) / 'share' / 'helipad_pose' / 'config',
                    Path(__file__).resolve().parents[2] / 'config']
-    return next((c / PROFILE_NAME for c in candidates if (c / PROFILE_NAME).is_file()), None)
 
 
-def use_shipped_dds_profile(env: MutableMapping[str, str] = os.environ) -> str | None:
-    """Point Fast DDS at the shipped profile unless a profile or another RMW is chosen.
+def shipped_dds_profile(name: str = PROFILE_NAME) -> Path | None:
+    """Return one of the package's Fast DDS profile files (installed share, or the source tree)."""
+    return next((d / name for d in _profile_dirs() if (d / name).is_file()), None)
 
-    A profile variable present in the environment is the user's choice, whatever its value.
+
+def use_shipped_dds_profile(env: MutableMapping[str, str] = os.environ,
+                            name: str = PROFILE_NAME) -> str | None:
+    """Point Fast DDS at the shipped profile ``name`` unless the user chose one, or another RMW.
+
+    A profile variable present in the environment is the user's choice, whatever its value,
+    unless it names one of the shipped profiles: then this process's own is set in its place
+    (a shell that exported the node's for the camera driver starts the bridge with its own).
     Must run before the process's first participant (Fast DDS reads the variable once).
     Returns the file set, or None when nothing was changed.
     """
     if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
         return None
-    if any(v in env for v in PROFILE_VARIABLES):
+    names = (PROFILE_NAME, BRIDGE_PROFILE_NAME)
+    shipped = {(d / n).resolve() for d in _profile_dirs() for n in names}
+    chosen = [env[v] for v in PROFILE_VARIABLES if v in env]
+    if any(Path(c).resolve() not in shipped for c in chosen):
         return None
-    path = shipped_dds_profile()
+    path = shipped_dds_profile(name)
     if path is None:
         return None
-    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+    for v in PROFILE_VARIABLES:
+        if v in env or v == PROFILE_VARIABLES[0]:
+            env[v] = str(path)
     return str(path)
 
 
-def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
+def spin_node(factory: Callable[[], Node], name: str, args: list[str] | None = None,
+              profile_name: str = PROFILE_NAME) -> None:
     """Create a node and spin it until shutdown (the Jazzy ``main`` pattern).
 
-    With Fast DDS and no profile of the user's, the shipped one is loaded first
-    (:func:`use_shipped_dds_profile`).
+    With Fast DDS and no profile of the user's, the shipped one ``profile_name`` is loaded
+    first (:func:`use_shipped_dds_profile`).
 
     A node that refuses its parameters while it is built is one FATAL log line and exit
     status 2, never a traceback: the package's own refusals (``HelipadError``, ``ValueError``)
     and rclpy's (``ParameterException``: a value outside its descriptor's range, or of the
     wrong type, e.g. ``-p baud:=fast``).
     """
-    profile = use_shipped_dds_profile()
+    profile = use_shipped_dds_profile(name=profile_name)
     rclpy.init(args=args)
     node = None
     try:
