@@ -9,7 +9,7 @@ from helipad_pose.core.evaluation import orientation_error_deg, position_error
 from helipad_pose.core.frames import exp_so3, log_so3
 from helipad_pose.core.marker import HALF_TURN
 from helipad_pose.core.photometric import (PhotometricConfig, PhotometricError,
-                                           PhotometricRefiner, start)
+                                           PhotometricRefiner, pixels, start)
 from helipad_pose.core.pose.uncertainty import photometric_covariance, PoseGate
 from helipad_pose.tools.render import Imaging, look_at_pose, render, Scene
 import numpy as np
@@ -244,12 +244,45 @@ def test_a_lighting_ramp_across_the_h(cam):
     extent_px = fit.lighting[0] / 0.4 * 120.0
     assert 60.0 < extent_px < 300.0
     assert abs(fit.lighting[1]) < 0.1 * abs(fit.lighting[0])
-    flat = PhotometricRefiner(cam, config=PhotometricConfig(ring_m=ring())).refine(lit, *start)
+    flat = PhotometricRefiner(cam, config=PhotometricConfig(ring_m=ring(), lighting='constant')
+                              ).refine(lit, *start)
     assert fit.residual_sigma < 0.7 * flat.residual_sigma
     pos, rot = errors(fit, R, t)
     # (What the ramp leaves, the rows' test reads as shifted rows, Δχ² 44: with their shifts
     # fitted the pose is 5.3e-4 of the range and 0.154 deg off, rigid 4.3e-4 and 0.143.)
     assert pos < 6e-4 and rot < 0.17
+
+
+def test_auto_lighting_fits_the_ramp_where_the_image_clips_around_the_h(cam):
+    # The light falls off around what saturates (a glint's core, overexposure): 'auto' (the
+    # default) fits the ramp there and nowhere else.
+    R, t = view(cam, 120, tilt=15.0)
+    img = shot(cam, R, t, Imaging(blur_sigma=1.0, noise_sigma=2))
+    start = perturbed(R, t, cam, 1.0, 0.5)
+    auto = PhotometricRefiner(cam, config=PhotometricConfig(ring_m=ring()))
+    assert auto.config.lighting == 'auto'
+    assert np.all(auto.refine(img, *start).lighting == 0.0)
+    u = np.arange(640, dtype=np.float32)
+    c = cam.project(t[None])[0]
+    lit = np.minimum(img * (1.0 + 0.4 * (u[None, :] - c[0]) / 120.0), 255.0)
+    grid = cam.project(MARKER.grid_points @ R.T + t)
+    assert pixels.clipped_share(lit, grid, 255.0) > 0.05
+    assert pixels.clipped_share(img, grid, 255.0) == 0.0
+    fit = auto.refine(lit, *start)
+    assert fit.lighting[0] > 0.1
+    assert errors(fit, R, t)[1] < 0.3
+
+
+def test_a_glint_s_light_is_not_taken_for_the_h_s_tilt():
+    # A wet pad, a glint's saturated core on a 48 px H at 25 m: under constant light the fit
+    # was published 5.3 degrees and 2.7 % of the range off (1.2 degree sigma); with the ramp
+    # 'auto' fits where the image clips, 4.1 degrees and 1.9 %, within its 3 sigmas.
+    from helipad_pose.tools.conditions import condition_frame
+    r = condition_frame('glint', 6)
+    found = Estimator(r.camera).search(r.image, exhaustive=False).best
+    if found is not None:
+        assert orientation_error_deg(found.rotation, r.rotation) < 5.0
+        assert position_error(found.position, r.translation) < 0.05 * np.linalg.norm(r.translation)
 
 
 def test_the_ring_keeps_a_small_h_from_growing(cam):

@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from .model import eigenvalues_2x2, Evaluation, HModel
-from .pixels import Band, band_stride, narrow_band, select_band, Undistorter
+from .pixels import Band, band_stride, clipped_share, narrow_band, select_band, Undistorter
 from .proportions import measure_proportions
 from .results import PhotometricConfig, PhotometricError, PhotometricPose
 from .rows import constant_shift_covariance, measure_rows, row_jacobian
@@ -59,6 +59,14 @@ _TWIN_REACH = 3.0
 #: _TWIN_STEPS steps there.
 _TWIN_RECHECK = 64.0
 _TWIN_STEPS = 4
+
+#: ``lighting='auto'`` fits a lighting ramp where more than this share of the box around the
+#: start's grid is clipped: the light around a glint's saturated core or an overexposed H
+#: falls off across it. A glint's 48 px H under constant light came out 5.3° and 2.7 % of the
+#: range off, 4 sigmas; with the ramp 4.1° and 1.9 %, within 3 sigmas. Conditions benchmark
+#: (found / wrong of 48): glint 37 / 0 (38 / 1 constant), overexposed 17 / 0 (16 / 0), the
+#: others unchanged; a ramp everywhere lost 3 of the 39 H's across a building's shadow edge.
+RAMP_CLIPPED_SHARE = 0.02
 
 #: Phase 1 reads its band on a lattice that keeps it near this many pixels.
 _PHASE1_PIXELS = 600
@@ -95,6 +103,10 @@ class PhotometricRefiner:
         self.undistorter = Undistorter(camera)
         self._focal = (camera.fx, camera.fy)
         self.solver = Solver(self.model, self.marker, self.config, self._focal)
+        # 'auto' picks one of these per fit (:meth:`refine`).
+        self._by_lighting = {name: PhotometricRefiner(camera, marker, replace(
+            self.config, lighting=name)) for name in ('constant', 'gradient')} \
+            if self.config.lighting == 'auto' else {}
 
     def refine(self, image: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
                blur_sigma_px: float | None = None, twin_open: bool = False) -> PhotometricPose:
@@ -116,6 +128,11 @@ class PhotometricRefiner:
         """
         img = check_image(image, self.camera)
         R, t = check_start(rotation, translation)
+        if self._by_lighting:
+            clipped = clipped_share(img, self.camera.project(self.marker.grid_points @ R.T + t),
+                                    self.config.saturation)
+            return self._by_lighting['gradient' if clipped > RAMP_CLIPPED_SHARE else 'constant'
+                                     ].refine(img, R, t, blur_sigma_px, twin_open)
         cfg = self.config
         guess = 1.0 if blur_sigma_px is None else float(blur_sigma_px)
         if not (math.isfinite(guess) and 0 <= guess <= cfg.max_blur_px):

@@ -373,6 +373,22 @@ def read_pixels(image: np.ndarray, uv: np.ndarray, undistorter: Undistorter,
     return Pixels(uv, xy, jac, image[vi, ui].astype(float), clip)
 
 
+def clipped_share(image: np.ndarray, uv: np.ndarray, saturation: float) -> float:
+    """Return the share of the pixels at or above ``saturation`` in the box around ``uv``.
+
+    ``uv``: (N, 2) raw pixels (e.g. the H's grid projected; those not finite are left out);
+    0 for a box out of the image.
+    """
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    if len(uv) == 0:
+        return 0.0
+    h, w = image.shape
+    lo = np.clip(np.floor(uv.min(axis=0)).astype(int), 0, [w, h])
+    hi = np.clip(np.ceil(uv.max(axis=0)).astype(int) + 1, 0, [w, h])
+    box = image[lo[1]:hi[1], lo[0]:hi[0]]
+    return float(np.count_nonzero(box >= saturation)) / box.size if box.size else 0.0
+
+
 def noise_sigma(image: np.ndarray, uv: np.ndarray) -> float:
     """Return the image noise's standard deviation at pixels ``uv``, grey levels.
 

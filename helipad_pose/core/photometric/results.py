@@ -62,7 +62,10 @@ class PhotometricConfig:
         dilation_prior_px: its Gaussian prior's σ (mean 0), pixels: on a small H a thinner
             and brighter stroke looks the same as a wider and darker one, and the prior
             settles what the pixels cannot.
-        lighting: ``constant`` or ``gradient`` (a linear lighting ramp across the H).
+        lighting: ``constant``, ``gradient`` (a linear lighting ramp across the H) or
+            ``auto``: the ramp where the image clips around the H (a glint's core,
+            overexposure: the light falls off around what saturated), else constant
+            (:data:`.fit.RAMP_CLIPPED_SHARE`).
         ring_m: (inner, outer) radius of a ring painted around the H (the ICAO
             touchdown/positioning circle), metres, or None: with it the fit explains the
             ring's blurred edge where it reaches the H's band (small H's) by the ring, with a
@@ -96,7 +99,7 @@ class PhotometricConfig:
     blur: str = 'anisotropic'
     dilation: bool = True
     dilation_prior_px: float = 0.1
-    lighting: str = 'constant'
+    lighting: str = 'auto'
     ring_m: tuple[float, float] | None = None
     censor_clipped: bool = True
     saturation: float = 255.0
@@ -113,8 +116,9 @@ class PhotometricConfig:
     def __post_init__(self) -> None:
         if self.blur not in ('isotropic', 'anisotropic'):
             raise ValueError(f"blur must be 'isotropic' or 'anisotropic', got {self.blur!r}")
-        if self.lighting not in ('constant', 'gradient'):
-            raise ValueError(f"lighting must be 'constant' or 'gradient', got {self.lighting!r}")
+        if self.lighting not in ('constant', 'gradient', 'auto'):
+            raise ValueError("lighting must be 'constant', 'gradient' or 'auto', got "
+                             f'{self.lighting!r}')
         if self.max_pixels < 100 or self.min_pixels < 10:
             raise ValueError('max_pixels must be >= 100 and min_pixels >= 10')
         if not self.saturation > self.black_level:
