@@ -170,3 +170,17 @@ def test_stamps_ahead_of_the_clock_are_reported_and_not_measured(harness):
     assert 'after it arrived' in values['last rejection']
     h.spin_until(lambda: h.poses, 0.5)
     assert not h.poses
+
+
+def test_a_camera_clock_ahead_has_no_frame_measured_however_near_its_stamp_arrives(harness):
+    """Once the frames say the camera's clock is ahead, none is measured.
+
+    A simulator's clock steps: a frame of a camera 0.3 s ahead may arrive within the 50 ms
+    one frame is allowed (three such targets reached a SITL before).
+    """
+    h = harness
+    _stream(h, +0.3)
+    _stream(h, +0.02, frames=3)
+    assert 'median lag -0.' in h.node.stats.last_rejection
+    h.spin_until(lambda: h.poses, 2.0)
+    assert not h.poses

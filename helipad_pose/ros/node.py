@@ -195,11 +195,16 @@ class HelipadPoseNode(Node):
         # in the executor, a simulator's clock published in steps at a speed-up): a frame
         # ahead of it is refused only while the window's median lag says the camera's clock
         # is ahead, not for a late clock (refusing every frame 50 ms ahead took a moving-pad
-        # flight's poses every 0.3-0.5 s, and it landed 121 m off).
-        if now_ns > 0 and stamp_ns - now_ns > STAMP_AHEAD_S * 1e9 and \
-                not self.stats.median_lag_s() >= 0.0:
-            self._reject(f'stamped {(stamp_ns - now_ns) * 1e-9:.3f} s after it arrived (the '
-                         "camera's clock ahead of the node's?): its age is unknown; not measured")
+        # flight's poses every 0.3-0.5 s, and it landed 121 m off). Once the median says the
+        # camera's clock is ahead, no frame's age is known, however near the node's clock
+        # happens to be to its stamp (a simulator's clock stepping: 3 targets of a camera
+        # 0.2 s ahead were sent).
+        median_lag, ahead_s = self.stats.median_lag_s(), (stamp_ns - now_ns) * 1e-9
+        if now_ns > 0 and (median_lag < -STAMP_AHEAD_S or (
+                ahead_s > STAMP_AHEAD_S and not median_lag >= 0.0)):
+            self._reject(f"stamped {ahead_s:.3f} s after it arrived (the camera's clock ahead "
+                         f"of the node's? median lag {median_lag:.3f} s): its age is unknown; "
+                         'not measured')
             return
         if settings['reject_repeated_frames']:
             shape = (getattr(msg, 'width', 0), getattr(msg, 'height', 0),
