@@ -11,6 +11,7 @@ transport). Then the bridge, four times: over shared memory a restarted subscrib
 publisher up to 2.2 s late; the bridge's own profile is UDP only.
 """
 
+import math
 import os
 import signal
 import subprocess
@@ -112,6 +113,30 @@ def _start(name, args, log):
                             stderr=subprocess.STDOUT, start_new_session=True)
 
 
+def _kill(proc):
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+
+
+def _close(procs, log, world):
+    for proc in procs:
+        if proc is not None and proc.poll() is None:
+            _kill(proc)
+    log.close()
+    world.close()
+
+
+def _first_after(times, started, timeout_s=30.0):
+    """Return the first of ``times`` after ``started``, waiting up to ``timeout_s``, or None.
+
+    ``times``: monotonic seconds, appended by the world's threads.
+    """
+    end = time.monotonic() + timeout_s
+    while not [t for t in times if t > started] and time.monotonic() < end:
+        time.sleep(0.02)
+    return min((t for t in times if t > started), default=None)
+
+
 def test_a_restarted_node_gets_every_frame_and_is_heard_by_the_bridge_at_once(
         tmp_path, private_ros_domain):
     try:
@@ -131,10 +156,7 @@ def test_a_restarted_node_gets_every_frame_and_is_heard_by_the_bridge_at_once(
         for k in range(RESTARTS + 1):
             started, n_reports = time.monotonic(), len(world.reports)
             node = _start('helipad_pose_node', node_args, log)
-            end = started + 30.0
-            while not [t for t in world.poses if t > started] and time.monotonic() < end:
-                time.sleep(0.05)
-            first_pose = min((t for t in world.poses if t > started), default=None)
+            first_pose = _first_after(world.poses, started)
             assert first_pose is not None, f'no pose from node {k} in 30 s'
             time.sleep(6.0)
             first_target = min((t for t in world.targets if t > started), default=None)
@@ -145,16 +167,10 @@ def test_a_restarted_node_gets_every_frame_and_is_heard_by_the_bridge_at_once(
             received = int(last['frames received'])
             lost = int(last['frames lost before the node (from stamp gaps)'])
             delivery.append(received / (received + lost))
-            os.killpg(node.pid, signal.SIGKILL)
-            node.wait(timeout=10)
+            _kill(node)
             time.sleep(0.5)
     finally:
-        for proc in (node, bridge):
-            if proc is not None and proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=10)
-        log.close()
-        world.close()
+        _close((node, bridge), log, world)
     print('delivery per node instance', np.round(delivery, 3), 'bridge heard after (s)',
           np.round(heard, 3))
     assert min(delivery) >= 0.95, delivery
@@ -179,29 +195,17 @@ def test_a_restarted_bridge_sends_again_within_a_second(tmp_path, private_ros_do
                    f'connection:=udpin:127.0.0.1:{port}']
     bridge, resumed = None, []
     try:
-        end = time.monotonic() + 30.0
-        while not world.poses and time.monotonic() < end:
-            time.sleep(0.05)
-        assert world.poses, 'no pose from the node in 30 s'
+        assert _first_after(world.poses, -math.inf) is not None, 'no pose from the node in 30 s'
         for k in range(RESTARTS + 1):
             started = time.monotonic()
             bridge = _start('mavlink_bridge', bridge_args, log)
-            end = started + 30.0
-            while not [t for t in world.targets if t > started] and time.monotonic() < end:
-                time.sleep(0.02)
-            first = min((t for t in world.targets if t > started), default=None)
+            first = _first_after(world.targets, started)
             assert first is not None, f'bridge {k} sent nothing in 30 s'
             if k:                       # the first start is not a restart
                 resumed.append(first - started)
-            os.killpg(bridge.pid, signal.SIGKILL)
-            bridge.wait(timeout=10)
+            _kill(bridge)
             time.sleep(1.0)             # the fault: started again 1 s after the kill
     finally:
-        for proc in (node, bridge):
-            if proc is not None and proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=10)
-        log.close()
-        world.close()
+        _close((node, bridge), log, world)
     print('first target after each restart (s)', np.round(resumed, 3))
     assert max(resumed) <= 1.0, resumed
