@@ -21,6 +21,7 @@ and worn paint get no weight. Clipped pixels count one way only
 
 from __future__ import annotations
 
+import copy
 from dataclasses import replace
 import math
 
@@ -103,10 +104,16 @@ class PhotometricRefiner:
         self.undistorter = Undistorter(camera)
         self._focal = (camera.fx, camera.fy)
         self.solver = Solver(self.model, self.marker, self.config, self._focal)
-        # 'auto' picks one of these per fit (:meth:`refine`).
-        self._by_lighting = {name: PhotometricRefiner(camera, marker, replace(
-            self.config, lighting=name)) for name in ('constant', 'gradient')} \
-            if self.config.lighting == 'auto' else {}
+        # 'auto' picks one of these per fit (:meth:`refine`): this camera's model and
+        # undistorter, a configuration and solver of their own.
+        self._by_lighting: dict[str, PhotometricRefiner] = {}
+        if self.config.lighting == 'auto':
+            for name in ('constant', 'gradient'):
+                fixed = copy.copy(self)
+                fixed.config = replace(self.config, lighting=name)
+                fixed.solver = Solver(self.model, self.marker, fixed.config, self._focal)
+                fixed._by_lighting = {}
+                self._by_lighting[name] = fixed
 
     def refine(self, image: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
                blur_sigma_px: float | None = None, twin_open: bool = False) -> PhotometricPose:
