@@ -318,3 +318,25 @@ def test_a_candidate_with_a_line_on_two_points_needs_the_pixels():
     assert isinstance(det, Detection) and det.photometric is not None   # refined: confirmed
     off = Estimator(cam, photometric='off').verify(thin, None, gray)
     assert not isinstance(off, Detection) and 'two edge points' in off.message
+
+
+@pytest.mark.parametrize('k', [41, 45])
+def test_a_light_h_thinner_than_the_marker_is_another_marking(k):
+    # An ICAO H under motion blur searched as the helideck's (thicker strokes): its lines fit
+    # the helideck's cross ratios only moved inward by about a pixel, which nothing widening
+    # a light H does; it was published 29 % (41) and 30 % (45) of the range too far. The
+    # same frame searched as what it is is found.
+    from dataclasses import replace
+    from helipad_pose.tools.conditions import CONDITIONS, frame, sample_effects
+    f = frame(k)
+    effects = sample_effects('motion_blur', np.random.default_rng(
+        [f.seed, list(CONDITIONS).index('motion_blur')]), f)
+    icao = render(f.camera, f.rotation, f.translation, replace(f.scene, marker=HMarker()),
+                  f.imaging, f.seed, effects)
+    assert f.scene.polarity == 'light'
+    out = Estimator(f.camera, HMarker.helideck()).search(icao.image, exhaustive=False)
+    assert out.best is None
+    assert 'moved inward' in out.rejection, out.rejection
+    det = Estimator(f.camera).search(icao.image, exhaustive=False).best
+    assert det is not None
+    assert relative_position_error(det.position, f.translation) < 0.05

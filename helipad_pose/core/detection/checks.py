@@ -170,10 +170,13 @@ def estimate_growth(cr: tuple[float, float], grid_px: np.ndarray, noise_px: floa
 
 #: How far the two sets' growths may differ beside their noise and widths, ideal pixels.
 _ALIKE_PX = 0.15
+#: How far a light H's lines may seem to have moved inward beside their noise, ideal pixels.
+_INWARD_PX = 0.3
 
 
 def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[float, float],
-                 cfg: DetectorConfig, clipped: bool) -> tuple[tuple[float, float], str]:
+                 cfg: DetectorConfig, clipped: bool, light: bool = False
+                 ) -> tuple[tuple[float, float], str]:
     """Judge the H's growth on its A and B lines; return (the growth to correct for, '' or why).
 
     The cross ratios are the marker's only when the lines are moved back by a growth that the
@@ -182,6 +185,11 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     edge widths differ (motion blur widens only one set). An H whose strokes are not the
     configured ones (a helideck H taken for an ICAO one) needs a growth that its blur does not
     explain, or one set grown three times the other.
+    A light H's lines must not have moved inward: blur through a tone curve,
+    clipping and bloom only widen it, so thinner strokes are another marking's (an ICAO H
+    searched as the helideck's, motion-blurred: found 29 % of the range too far before). On
+    the conditions benchmark's renders every light H found grew (by 0.08 px or more, three
+    sigmas down; a dark H shrinks, through the same tone curve, so its sign says nothing).
     A growth not clear of its noise is shrunk toward zero (g² / (g² + (2σ)²)) before it is
     corrected for, so that correcting it does not add more error than it removes.
 
@@ -191,12 +199,16 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
         widths: the sets' edge widths (10-90 %), pixels.
         cfg: the detector's settings (the allowances per width).
         clipped: whether the paint or the pad is clipped (a larger allowance).
+        light: the H is lighter than the pad (its lines may not move inward).
     """
     g = np.array(growth, dtype=float)
     w = np.asarray(widths, dtype=float)
     bias = np.array([edge_bias_px(x, cfg, clipped) for x in w])
     slack = 3.0 * sigma
     for k, name in enumerate(('A', 'B')):
+        if light and g[k] + slack[k] < -_INWARD_PX:
+            return (0.0, 0.0), (f"the light H's {name} lines moved inward ({g[k]:+.2f} px): "
+                                "thinner strokes than the marker's")
         if abs(g[k]) > bias[k] + slack[k]:
             return (0.0, 0.0), (f'growth of the {name} lines {g[k]:+.2f} px beyond '
                                 f'{bias[k] + slack[k]:.2f} px')
@@ -243,7 +255,8 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
     K = camera.K
     width_a, width_b = edges.width_px
     raw, sigma = estimate_growth((cr_a, cr_b), grid_px, noise, marker)
-    growth, why = check_growth(raw, sigma, (width_a, width_b), cfg, clipped)
+    growth, why = check_growth(raw, sigma, (width_a, width_b), cfg, clipped,
+                               polarity == 'light')
     if why:
         return Rejection('checks', 'cross_ratio',
                          f"cross ratios ({cr_a:.3f}, {cr_b:.3f}) are not the marker's "
