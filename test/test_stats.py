@@ -26,6 +26,23 @@ def test_random_loss_is_counted_from_the_estimated_period(keep):
     assert lost == frames[-1] - frames[0] + 1 - frames.size
 
 
+def test_the_estimated_period_follows_a_rate_change():
+    # The estimate is kept between gaps (every snapshot asks it once per gap in its window),
+    # never past a new gap: a camera switched from 30 to 10 Hz is counted at 10 Hz once its
+    # gaps are most of the history, with nothing lost.
+    gaps = StampGaps()
+    stamps = [10**12 + k * PERIOD for k in range(40)]
+    stamps += [stamps[-1] + k * 3 * PERIOD for k in range(1, 60)]
+    seen = []
+    for stamp in stamps:
+        if gaps.add(stamp) is not None:
+            seen.append(gaps.period_ns())
+            assert gaps.period_ns() == seen[-1]             # asked again: the same
+    assert seen[20] == pytest.approx(PERIOD, rel=0.01)
+    assert seen[-1] == pytest.approx(3 * PERIOD, rel=0.01)
+    assert gaps.missing(3 * PERIOD) == 0
+
+
 def test_expected_rate_pause_and_earlier_stamps():
     gaps = StampGaps(expected_period_ns=PERIOD)
     assert gaps.period_ns() == PERIOD

@@ -53,6 +53,11 @@ class StampGaps:
         self.min_gaps = min_gaps
         self._gaps: deque[int] = deque(maxlen=history)
         self._last: int | None = None
+        # The estimate for the gaps as they are (None: not made since the last gap). Every
+        # diagnostics snapshot asks it once per gap in its window: made afresh each time, the
+        # 150 estimates of a 30 Hz stream held the statistics' lock for 10-20 ms once a
+        # second, and the frame behind it made the soak's latency tail.
+        self._estimate: tuple[float | None] | None = None
 
     def add(self, stamp_ns: int) -> int | None:
         """Record one frame's stamp; return the gap to the previous one (ns).
@@ -69,12 +74,18 @@ class StampGaps:
         if gap > PAUSE_NS:
             return None
         self._gaps.append(gap)
+        self._estimate = None
         return gap
 
     def period_ns(self) -> float | None:
         """Return the frame period in force, ns (None while too few gaps are known)."""
         if self.expected_period_ns:
             return float(self.expected_period_ns)
+        if self._estimate is None:
+            self._estimate = (self._estimated(),)
+        return self._estimate[0]
+
+    def _estimated(self) -> float | None:
         if len(self._gaps) < self.min_gaps:
             return None
         gaps = np.asarray(self._gaps, float)
