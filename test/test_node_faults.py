@@ -10,6 +10,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticStatus
 from helipad_pose.core.repeats import RepeatedFrames
 from helipad_pose.ros.stamps import stamp_to_ns
+from helipad_pose.ros.stats import MIN_LAG_FRAMES
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -64,6 +65,13 @@ def _until_received(h, n, send, timeout=10.0):
     assert h.node.stats.received >= want
 
 
+def _clock_judged(h):
+    """Send the stream's first frames, stamped now: they wait for the camera's clock."""
+    for _ in range(MIN_LAG_FRAMES - 1):
+        _until_received(h, 1, lambda: _send(h, h.node.get_clock().now().nanoseconds))
+    assert "stream's first" in h.node.stats.last_rejection
+
+
 def test_repeated_frames_are_fingerprinted_by_their_bytes():
     seen = RepeatedFrames(history=2)
     a, b, c = b'a' * 1000, b'b' * 1000, b'c' * 1000
@@ -82,6 +90,7 @@ def test_a_frozen_camera_sends_no_pose_for_its_repeats_and_diagnostics_say_so(ha
     """A driver repeating its last picture under new stamps gives one pose, not one per stamp."""
     h = harness
     clock = h.node.get_clock()
+    _clock_judged(h)
     first = clock.now().nanoseconds
     _until_received(h, 1, lambda: _send(h, first, fresh=False))
     assert h.spin_until(lambda: len(h.poses) == 1, 10.0)
@@ -106,6 +115,7 @@ def test_a_frozen_camera_sends_no_pose_for_its_repeats_and_diagnostics_say_so(ha
                          indirect=True)
 def test_repeats_are_measured_when_the_check_is_off(harness):
     h = harness
+    _clock_judged(h)
     for k in range(3):
         _until_received(h, 1, lambda: _send(h, h.node.get_clock().now().nanoseconds,
                                             fresh=False))
@@ -170,6 +180,30 @@ def test_stamps_ahead_of_the_clock_are_reported_and_not_measured(harness):
     assert 'after it arrived' in values['last rejection']
     h.spin_until(lambda: h.poses, 0.5)
     assert not h.poses
+
+
+def test_the_first_frames_wait_for_the_cameras_clock(harness):
+    """A stream's first frames that look fresh are measured once its clock is judged.
+
+    One frame's lag cannot tell a fresh frame from a late one of a camera clock ahead (a SITL
+    was sent a target 0.33 s old from a camera 0.2 s ahead: its first frame, late).
+    """
+    h = harness
+    sent = _stream(h, -0.01, frames=MIN_LAG_FRAMES + 2)
+    assert h.spin_until(lambda: len(h.poses) >= 3, 10.0)
+    assert {stamp_to_ns(p.header.stamp) for p in h.poses} <= set(sent[MIN_LAG_FRAMES - 1:])
+    assert h.node.stats.rejected == MIN_LAG_FRAMES - 1
+    st, _ = _status(h)
+    assert 'clock' not in st.message, st.message
+
+
+def test_a_first_frame_already_old_is_measured(harness):
+    """A frame stamped 2 s before its arrival cannot pass for fresh, whatever the clock."""
+    h = harness
+    old = h.node.get_clock().now().nanoseconds - 2 * 10**9
+    _until_received(h, 1, lambda: _send(h, old))
+    assert h.spin_until(lambda: len(h.poses) == 1, 10.0)
+    assert stamp_to_ns(h.poses[0].header.stamp) == old
 
 
 def test_a_camera_clock_ahead_has_no_frame_measured_however_near_its_stamp_arrives(harness):

@@ -1,8 +1,8 @@
 # Copyright 2026 helipad_pose developers
 # SPDX-License-Identifier: Apache-2.0
-"""Frames lost before the node, from the gaps in the header stamps."""
+"""Frames lost before the node, from the gaps in the header stamps; the stamps' lag."""
 
-from helipad_pose.ros.stats import NodeStats, StampGaps
+from helipad_pose.ros.stats import clock_refusal, MIN_LAG_FRAMES, NodeStats, StampGaps
 import numpy as np
 import pytest
 
@@ -78,3 +78,28 @@ def test_rejection_reasons_are_one_short_line():
     assert len(s['last_rejection']) <= 160 and '\n' not in s['last_rejection']
     stats.add_result(False, 1.0, 'no H-shaped outline')
     assert stats.snapshot()['last_rejection'] == 'no H-shaped outline'
+
+
+def test_the_lag_is_judged_on_the_last_frames_when_the_window_holds_too_few():
+    stats = NodeStats(window=5.0)
+    for k in range(MIN_LAG_FRAMES - 1):
+        stats.add_input(10**12 + k * PERIOD, -0.2)
+        assert np.isnan(stats.median_lag_s())
+    stats.add_input(10**12 + 4 * PERIOD, 0.1)
+    assert stats.median_lag_s() == pytest.approx(-0.2)
+    stats.lags.clear()        # the window emptied (a pause): the last frames still tell
+    assert stats.median_lag_s() == pytest.approx(-0.2)
+
+
+@pytest.mark.parametrize('median, ahead, measured, fault', [
+    (float('nan'), -0.02, False, False),   # the first frames: fresh-looking, unknown clock
+    (float('nan'), 0.3, False, False),
+    (float('nan'), -0.5, True, False),     # 0.5 s old already: cannot pass for fresh
+    (0.03, -0.03, True, False),
+    (0.03, 0.2, True, False),              # a late node clock (a simulator's steps)
+    (-0.02, 0.2, False, True),             # ... not when the median says ahead at all
+    (-0.16, -0.02, False, True),           # the clock ahead: not even a frame that looks old
+])
+def test_a_frame_is_measured_only_when_its_age_is_known(median, ahead, measured, fault):
+    why, is_fault = clock_refusal(median, ahead, 0.15)
+    assert (why == '') == measured and is_fault == fault

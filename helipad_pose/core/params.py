@@ -166,7 +166,9 @@ NODE_PARAMS = MARKER_PARAMS | _table(
           'it); the poses carry the corrected stamp', (-60.0, 60.0)),
     Param('max_stamp_lag_s', 0.15, 'diagnostics ERROR when even the least lag of recent '
           'images (receipt on the node clock minus the corrected stamp) exceeds this, '
-          'seconds (a camera clock offset, or a late transport)', (0.01, 60.0)),
+          'seconds (a camera clock offset, or a late transport); of the first 5 frames of a '
+          'stream (its clock not yet judged) those with a lesser lag are not measured',
+          (0.01, 60.0)),
     Param('reject_repeated_frames', True, 'a frame with the very pixels of one of the last '
           '8 (a frozen driver re-sending its last picture under new stamps) is no new '
           'measurement: it is not processed and no pose is published for it'),

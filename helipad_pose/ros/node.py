@@ -35,7 +35,7 @@ from .common import declare_parameters, pose_msg, spin_node, updated_values
 from .markers import landing_markers
 from .raw_image import read_image
 from .stamps import ns_to_stamp, stamp_to_ns
-from .stats import NodeStats
+from .stats import clock_refusal, MIN_LAG_FRAMES, NodeStats, STAMP_AHEAD_S
 from .twist_publisher import TwistPublisher
 from ..core.annotate import draw_detection
 from ..core.camera_info import CameraInfoStore
@@ -53,12 +53,6 @@ from ..core.repeats import RepeatedFrames
 LOSS_WARN_RATIO = 0.2
 
 
-#: A frame stamped this far after its receipt (the node's clock) means the camera's clock is
-#: ahead: its age cannot be known (the bridge would take it for that much younger), so it is
-#: not measured. The bridge refuses poses stamped so far in the future, too.
-STAMP_AHEAD_S = 0.05
-#: The stamp lag is judged once this many frames arrived within the diagnostics window.
-MIN_LAG_FRAMES = 5
 #: Node parameters that act on a frame before the pipeline (not part of PipelineConfig).
 INPUT_PARAMS = ('stamp_offset_s', 'max_stamp_lag_s', 'reject_repeated_frames')
 
@@ -191,21 +185,13 @@ class HelipadPoseNode(Node):
         stamp_ns = raw_ns + int(round(settings['stamp_offset_s'] * 1e9))
         now_ns = self.get_clock().now().nanoseconds
         self.stats.add_input(raw_ns, (now_ns - stamp_ns) * 1e-9 if now_ns > 0 else None)
-        # The node's clock at receipt lags at times (a /clock message waiting behind an image
-        # in the executor, a simulator's clock published in steps at a speed-up): a frame
-        # ahead of it is refused only while the window's median lag says the camera's clock
-        # is ahead, not for a late clock (refusing every frame 50 ms ahead took a moving-pad
-        # flight's poses every 0.3-0.5 s, and it landed 121 m off). Once the median says the
-        # camera's clock is ahead, no frame's age is known, however near the node's clock
-        # happens to be to its stamp (a simulator's clock stepping: 3 targets of a camera
-        # 0.2 s ahead were sent).
-        median_lag, ahead_s = self.stats.median_lag_s(), (stamp_ns - now_ns) * 1e-9
-        if now_ns > 0 and (median_lag < -STAMP_AHEAD_S or (
-                ahead_s > STAMP_AHEAD_S and not median_lag >= 0.0)):
-            self._reject(f"stamped {ahead_s:.3f} s after it arrived (the camera's clock ahead "
-                         f"of the node's? median lag {median_lag:.3f} s): its age is unknown; "
-                         'not measured')
-            return
+        if now_ns > 0:
+            why, fault = clock_refusal(self.stats.median_lag_s(), (stamp_ns - now_ns) * 1e-9,
+                                       settings['max_stamp_lag_s'])
+            if why:
+                # The first frames of every stream wait for the clock: no fault to warn of.
+                (self._reject if fault else self.stats.add_rejection)(why)
+                return
         if settings['reject_repeated_frames']:
             shape = (getattr(msg, 'width', 0), getattr(msg, 'height', 0),
                      getattr(msg, 'encoding', getattr(msg, 'format', '')))

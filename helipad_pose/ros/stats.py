@@ -28,6 +28,44 @@ import numpy as np
 
 #: A stamp gap longer than this is a pause of the stream (or a restart), not lost frames.
 PAUSE_NS = 1_000_000_000
+#: The camera's clock is judged on the lags of at least this many frames (the window's, or
+#: the last ones received when the window holds fewer: a slow camera, a pause).
+MIN_LAG_FRAMES = 5
+#: A frame stamped this far after its receipt (the node's clock) means the camera's clock is
+#: ahead: its age cannot be known (the bridge would take it for that much younger), so it is
+#: not measured. The bridge refuses poses stamped so far in the future, too.
+STAMP_AHEAD_S = 0.05
+
+
+def clock_refusal(median_lag_s: float, ahead_s: float, max_lag_s: float) -> tuple[str, bool]:
+    """Return why a frame's age is unknown ('' when it is known), and whether that is a fault.
+
+    Args:
+        median_lag_s: :meth:`NodeStats.median_lag_s`, seconds (NaN: not judged yet).
+        ahead_s: the frame's (corrected) stamp minus the node's clock at its receipt, s.
+        max_lag_s: the node's ``max_stamp_lag_s``, seconds.
+    """
+    # The node's clock at receipt lags at times (a /clock message waiting behind an image in
+    # the executor, a simulator's clock published in steps at a speed-up): a frame ahead of it
+    # is refused only while the median lag says the camera's clock is ahead, not for a late
+    # clock (refusing every frame 50 ms ahead took a moving-pad flight's poses every 0.3-0.5 s,
+    # and it landed 121 m off). Once the median says the camera's clock is ahead, no frame's
+    # age is known, however near the node's clock happens to be to its stamp. Before it says
+    # anything (the stream's first frames) a frame that looks fresh may be a late one of a
+    # clock ahead (a camera 0.2 s ahead had its first frame, late, sent 0.33 s old); one
+    # stamped further back cannot pass for fresh.
+    if math.isnan(median_lag_s):
+        if -ahead_s < max_lag_s:
+            return (f"one of the stream's first {MIN_LAG_FRAMES} frames, stamped "
+                    f'{-ahead_s:.3f} s before it arrived: its age is known once the '
+                    "camera's clock is; not measured"), False
+        return '', False
+    if median_lag_s < -STAMP_AHEAD_S or (ahead_s > STAMP_AHEAD_S and median_lag_s < 0.0):
+        return (f"stamped {ahead_s:.3f} s after it arrived (the camera's clock ahead of the "
+                f"node's? median lag {median_lag_s:.3f} s): its age is unknown; not measured"
+                ), True
+    return '', False
+
 
 #: Longest 'last rejection' kept for diagnostics, characters (one line, whatever the cause).
 MAX_REASON = 160
@@ -108,6 +146,7 @@ class NodeStats:
         self.processed: deque[tuple[float, bool, float]] = deque()  # (t, detected, latency ms)
         self.gaps: deque[tuple[float, int]] = deque()                # (t, stamp gap ns)
         self.lags: deque[tuple[float, float]] = deque()              # (t, stamp lag s)
+        self.last_lags: deque[float] = deque(maxlen=MIN_LAG_FRAMES)  # whatever their age
         self.repeats: deque[float] = deque()                         # t of each repeat
         self.repeated = 0            # frames that repeated an earlier picture
         self.last_repeat = ''
@@ -152,12 +191,22 @@ class NodeStats:
                 self.gaps.append((now, gap))
             if lag_s is not None:
                 self.lags.append((now, float(lag_s)))
+                self.last_lags.append(float(lag_s))
             self._trim(now)
 
     def median_lag_s(self) -> float:
-        """Return the median stamp lag over the window, seconds (NaN without one)."""
+        """Return the median stamp lag of at least ``MIN_LAG_FRAMES`` frames, seconds.
+
+        Over the window, or over the last frames received when it holds fewer; NaN until
+        that many frames came with a lag (the first frames of a stream: one frame's lag
+        cannot tell a camera clock ahead from a slow delivery).
+        """
         with self.lock:
-            return float(np.median([lag for _, lag in self.lags])) if self.lags else math.nan
+            if len(self.lags) >= MIN_LAG_FRAMES:
+                return float(np.median([lag for _, lag in self.lags]))
+            if len(self.last_lags) == MIN_LAG_FRAMES:
+                return float(np.median(self.last_lags))
+            return math.nan
 
     def add_repeat(self, stamp_ns: int, first_ns: int) -> None:
         """Count one frame whose picture is that of the earlier frame stamped ``first_ns``."""
