@@ -271,26 +271,46 @@ class Px4Sitl:
     def arm_and_take_off(self, altitude: float, timeout: float = 60.0) -> None:
         """Arm, take off to ``altitude`` m (``MIS_TAKEOFF_ALT``) and wait until it holds there.
 
-        Arming is retried while the estimator settles (PX4 refuses with a reason in its log).
+        Arming is retried while the estimator settles (PX4 refuses with a reason in its log),
+        and the take-off is asked again if PX4 disarms meanwhile: just after a landing the
+        vehicle is still armed, and ``COM_DISARM_LAND`` may disarm it as the take-off starts
+        (seen once: "Takeoff detected", then 120 s on the ground).
+
+        Raises:
+            Px4Error: not at ``altitude`` within ``timeout`` seconds, with PX4's last state.
         """
         self.param_set('MIS_TAKEOFF_ALT', float(altitude))
         end = time.monotonic() + timeout
+        last: dict = {}
 
         def armed() -> bool:
             st = self.listen('vehicle_status')
             return bool(st) and st.get('arming_state') == 2  # ARMING_STATE_ARMED
 
-        while not armed():
-            if time.monotonic() > end:
-                raise Px4Error(f'PX4 would not arm: {self.refusals()[-5:]}')
-            self.command('commander', 'arm', check=False)
-            time.sleep(1.0)
-        self.command('commander', 'takeoff')
-
-        def at_altitude() -> bool:
+        def up_or_disarmed() -> str:
             lp = self.listen('vehicle_local_position')
-            return bool(lp) and -lp['z'] > altitude - 0.5 and abs(lp['vz']) < 0.3
-        self.wait_for(at_altitude, max(5.0, end - time.monotonic()), 'take-off altitude')
+            if lp:
+                last.update(z=lp['z'], vz=lp['vz'])
+                if -lp['z'] > altitude - 0.5 and abs(lp['vz']) < 0.3:
+                    return 'up'
+            return '' if armed() else 'disarmed'
+
+        while True:
+            while not armed():
+                if time.monotonic() > end:
+                    raise Px4Error(f'PX4 would not arm: {self.refusals()[-5:]}')
+                self.command('commander', 'arm', check=False)
+                time.sleep(1.0)
+            self.command('commander', 'takeoff')
+            try:
+                if self.wait_for(up_or_disarmed, max(5.0, end - time.monotonic()),
+                                 'take-off altitude', poll=0.5) == 'up':
+                    return
+            except Px4Error as err:
+                st = self.listen('vehicle_status') or {}
+                raise Px4Error(f'{err}\nlast local position {last or "never read"}, nav_state '
+                               f'{st.get("nav_state")}, arming_state {st.get("arming_state")}'
+                               ) from err
 
     def landed(self) -> bool:
         """Tell whether PX4's land detector says the vehicle is on the ground."""
