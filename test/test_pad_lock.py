@@ -89,9 +89,35 @@ def test_a_lone_h_far_from_the_locked_pad_is_another_pad():
     assert lock.choose([near], 0.5) is near and lock.ignored == 0
     lock.seen(near, 0.5)
     far = _Seen([20.0, -2.0, 28.0])        # 16 m from it (the limit: 13.8 m)
-    assert lock.choose([far], 1.0) is None and lock.ignored == 1 and lock.others == 1
+    assert lock.choose([far], 1.0) is None and lock.ignored == 1
+    # Not remembered as another pad: it may be the locked one after a turn of the vehicle.
+    assert lock.others == 0 and lock.locked
     close = _Seen([1.0, 0.0, 1.0])         # low: the jump limit is MIN_JUMP_M
     assert jump_limit(close) == MIN_JUMP_M
+
+
+def test_a_lone_pad_moved_beyond_the_jump_limit_is_acquired_afresh():
+    """One pad lost from a track as the vehicle pitched: refused alone_s, then acquired.
+
+    (A ship's deck, 20 m below: the pad 33 degrees ahead at the last sighting, 15 degrees
+    behind when the vehicle, chasing it, pitched up to stop; remembered as another pad it was
+    refused for the lock's timeout and drove out of view.)
+    """
+    lock = PadLock(timeout_s=10.0, alone_s=0.5)
+    before = _Seen([0.0, 11.2, 17.3])
+    lock.seen(lock.choose([before], 0.0), 0.0)
+    after = _Seen([0.0, -5.0, 18.7])       # 16 m from its last place (the limit: 7.7 m)
+    assert lock.choose([after], 0.3) is None and lock.others == 0
+    assert lock.choose([after], 0.6) is after and lock.settling(0.6)
+    lock.seen(after, 0.6)
+    assert lock.distance(after) == 0.0 and lock.others == 0
+    # With another pad known (two H in one frame) the same jump is refused for the timeout.
+    lock = PadLock(timeout_s=10.0, alone_s=0.5)
+    other = _Seen([-30.0, 11.2, 17.3])
+    lock.seen(lock.choose([before, other], 0.0), 0.0)
+    assert lock.others == 1
+    assert lock.choose([after], 0.6) is None and lock.choose([after], 9.0) is None
+    assert lock.choose([after], 10.5) is after
 
 
 def test_a_stream_that_goes_back_in_time_forgets_the_lock():

@@ -33,10 +33,18 @@ moves it across the pad at small tilts, and two pads of different yaw can put it
   unseen (the next H found is acquired as above), and at once when the stream goes back in
   time (a bag restarted).
 
-Known limits: once the locked pad has been out of a track (out of sight, or frames lost),
-the vehicle's motion and turn until it is seen again must move it less than the jump limit
-and less than half the pads' separation (6 m for pads 12 m apart) in the camera frame;
-otherwise its pad is refused until the lock expires (``timeout_s``), then acquired afresh.
+- **A lone pad**: while no other pad is known, an H beyond the jump limit is refused only
+  until the locked pad has been unseen for ``alone_s``, and is not remembered as another pad;
+  after that it is acquired afresh. A ship's deck lost from a track as the vehicle pitched
+  20 degrees to chase it was beyond the limit when seen again: remembered as another pad, it
+  was refused for the lock's 10 s, and the deck drove out of view (the landing 39 m off).
+
+Known limits: with another pad known, once the locked pad has been out of a track (out of
+sight, or frames lost), the vehicle's motion and turn until it is seen again must move it
+less than the jump limit and less than half the pads' separation (6 m for pads 12 m apart) in
+the camera frame; otherwise its pad is refused until the lock expires (``timeout_s``), then
+acquired afresh. With a lone pad, an H first seen alone within ``alone_s`` of the locked pad
+is refused even if it is that pad.
 """
 
 from __future__ import annotations
@@ -84,15 +92,19 @@ class PadLock:
     Args:
         timeout_s: the lock (and an other pad) is forgotten after this long unseen, image s.
         settle_s: how long after acquisition an H nearer the vertical takes the lock, image s.
+        alone_s: with no other pad known, how long the locked pad's last place refuses an H
+            beyond the jump limit, image s.
     """
 
-    def __init__(self, timeout_s: float = 10.0, settle_s: float = 0.5) -> None:
-        if not timeout_s >= 0:
-            raise ValueError('timeout_s must be >= 0')
-        if not settle_s >= 0:
-            raise ValueError('settle_s must be >= 0')
+    def __init__(self, timeout_s: float = 10.0, settle_s: float = 0.5,
+                 alone_s: float = 0.5) -> None:
+        for name, value in (('timeout_s', timeout_s), ('settle_s', settle_s),
+                            ('alone_s', alone_s)):
+            if not value >= 0:
+                raise ValueError(f'{name} must be >= 0')
         self.timeout_s = float(timeout_s)
         self.settle_s = float(settle_s)
+        self.alone_s = float(alone_s)
         self.moved = 0                          # times the settling lock moved to a nearer pad
         self._acquired = -np.inf                # image time the lock was acquired, s
         self._off_vertical = np.inf             # the locked pad's distance from the plumb line
@@ -154,6 +166,12 @@ class PadLock:
         if not detections:
             return None
         nearest = min(detections, key=_off_vertical)
+        if self._where is not None and len(detections) == 1 and not self._others and \
+                self.distance(nearest) > jump_limit(nearest):
+            if stamp - self._stamp <= self.alone_s:
+                self.ignored += 1   # another pad, or the locked one moved: not remembered
+                return None
+            self.forget()           # the lone pad's last place no longer tells
         if self._where is None:
             chosen, self._acquired = nearest, float(stamp)
         else:

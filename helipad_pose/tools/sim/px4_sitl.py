@@ -37,6 +37,8 @@ from ...core.errors import HelipadError
 
 ENV_VAR = 'HELIPAD_PX4'
 AIRFRAME_SIH_QUAD = 10040
+#: ``vehicle_status`` values read here (PX4's uORB message definitions).
+ARMING_STATE_ARMED, NAV_STATE_AUTO_LOITER = 2, 4
 _REPO = Path(__file__).resolve().parents[3]
 
 
@@ -273,8 +275,11 @@ class Px4Sitl:
 
         Arming is retried while the estimator settles (PX4 refuses with a reason in its log),
         and the take-off is asked again if PX4 disarms meanwhile: just after a landing the
-        vehicle is still armed, and ``COM_DISARM_LAND`` may disarm it as the take-off starts
-        (seen once: "Takeoff detected", then 120 s on the ground).
+        vehicle is still armed, and ``COM_DISARM_LAND`` may disarm it as the take-off starts.
+        The take-off is done when PX4 says so (its navigation state turns to loiter) and the
+        vehicle holds there, 80 % of ``altitude`` up or more: a second take-off, from where a
+        precision landing ended, held at a local height of 11.13 m for 12 m asked, which a
+        0.5 m tolerance kept waiting for until its 120 s ran out.
 
         Raises:
             Px4Error: not at ``altitude`` within ``timeout`` seconds, with PX4's last state.
@@ -285,15 +290,17 @@ class Px4Sitl:
 
         def armed() -> bool:
             st = self.listen('vehicle_status')
-            return bool(st) and st.get('arming_state') == 2  # ARMING_STATE_ARMED
+            return bool(st) and st.get('arming_state') == ARMING_STATE_ARMED
 
         def up_or_disarmed() -> str:
             lp = self.listen('vehicle_local_position')
             if lp:
                 last.update(z=lp['z'], vz=lp['vz'])
-                if -lp['z'] > altitude - 0.5 and abs(lp['vz']) < 0.3:
-                    return 'up'
-            return '' if armed() else 'disarmed'
+            st = self.listen('vehicle_status') or {}
+            if st and st.get('arming_state') != ARMING_STATE_ARMED:
+                return 'disarmed'
+            holding = lp and -lp['z'] > 0.8 * altitude and abs(lp['vz']) < 0.3
+            return 'up' if holding and st.get('nav_state') == NAV_STATE_AUTO_LOITER else ''
 
         while True:
             while not armed():
