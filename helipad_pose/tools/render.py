@@ -26,6 +26,7 @@ import numpy as np
 from .camera_effects import camera_stage, srgb_encode
 from .effects import Effects
 from .ground_effects import GroundEffects
+from .ground_texture import ground_texture
 from .markings import letters, rect, ring, t_polygon, tag_layers, x_polygon
 from ..core.camera import Camera
 from ..core.frames import rot_x, rot_z
@@ -138,27 +139,6 @@ def _clip_near(poly_c: np.ndarray, near: float) -> np.ndarray:
     return np.array(out) if out else np.zeros((0, 3))
 
 
-def _texture(kind: str, rng: np.random.Generator, size: int = 512) -> np.ndarray:
-    """Return a tileable grey/colour ground texture (BGR float32, 0-255)."""
-    if kind == 'flat':
-        return np.full((size, size, 3), (70, 110, 80), np.float32)
-    base = (60, 120, 70) if kind == 'grass' else (95, 95, 100)
-    tex = np.zeros((size, size), np.float32)
-    octaves = (((8, 40.0), (32, 22.0), (128, 12.0)) if kind != 'smooth'
-               else ((8, 30.0), (32, 10.0)))
-    for octave, amp in octaves:
-        coarse = rng.normal(0, 1, (octave, octave)).astype(np.float32)
-        tiled = np.tile(coarse, (3, 3))
-        up = cv2.resize(tiled, (3 * size, 3 * size), interpolation=cv2.INTER_CUBIC)
-        tex += amp * up[size:2 * size, size:2 * size]
-    if kind != 'smooth':  # fine grain (and a texture that compresses poorly)
-        tex += rng.normal(0, 6.0, (size, size)).astype(np.float32)
-    out = np.empty((size, size, 3), np.float32)
-    for c in range(3):
-        out[..., c] = base[c] + tex * (1.0 if kind == 'asphalt' else (0.6 + 0.3 * c))
-    return np.clip(out, 0, 255)
-
-
 def pad_half_size(scene: Scene) -> float:
     """Return half the pad's side, metres."""
     mk = scene.marker
@@ -201,6 +181,18 @@ def _layers(scene: Scene, rng: np.random.Generator):
 
 def _rasterise(polys_px: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray | None:
     """Coverage (0..1 float32) of polygons given in ideal pixels, by supersampling their bbox."""
+    boxed = _rasterise_box(polys_px, shape)
+    if boxed is None:
+        return None
+    small, (y0, y1, x0, x1) = boxed
+    cov = np.zeros(shape, np.float32)
+    cov[y0:y1, x0:x1] = small
+    return cov
+
+
+def _rasterise_box(polys_px: list[np.ndarray], shape: tuple[int, int],
+                   ) -> tuple[np.ndarray, tuple[int, int, int, int]] | None:
+    """Return the coverage within the polygons' bounding box, and the box (y0, y1, x0, x1)."""
     h, w = shape
     pts = [p for p in polys_px if len(p) >= 3]
     if not pts:
@@ -224,9 +216,7 @@ def _rasterise(polys_px: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray
     clipped = [np.clip(p, -(1 << 28), 1 << 28) for p in polys_i]
     cv2.fillPoly(mask, clipped, 255, lineType=cv2.LINE_8, shift=shift)
     small = cv2.resize(mask, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
-    cov = np.zeros(shape, np.float32)
-    cov[y0:y1, x0:x1] = small.astype(np.float32) / 255.0
-    return cov
+    return small.astype(np.float32) / 255.0, (y0, y1, x0, x1)
 
 
 #: Raw-to-canvas sampling maps of the last few cameras (undistorting every pixel is most of
@@ -297,7 +287,7 @@ def _ground(camera: Camera, R: np.ndarray, t: np.ndarray, scene: Scene,
     K[1, 2] -= lo[1]
     # Ground: a homography from the marker plane to the canvas, tileable texture.
     Hm = K @ np.column_stack([R[:, 0], R[:, 1], t])
-    tex = _texture(scene.texture, rng)
+    tex = ground_texture(scene.texture, rng)
     metres_per_tile = 8.0 * scene.marker.size / 3.0
     T = np.array([[tex.shape[1] / metres_per_tile, 0, tex.shape[1] / 2],
                   [0, -tex.shape[0] / metres_per_tile, tex.shape[0] / 2], [0, 0, 1]])
@@ -379,14 +369,18 @@ def render(camera: Camera, rotation: np.ndarray, translation: np.ndarray,
         ground.h_cov[sky] = 0
 
     for name, colour, polys in _layers(scene, rng):
-        cov = _rasterise(_project_polys(polys, R, t, K), sky.shape)
-        if cov is None:
+        boxed = _rasterise_box(_project_polys(polys, R, t, K), sky.shape)
+        if boxed is None:
             continue
-        cov[sky] = 0
+        small, (y0, y1, x0, x1) = boxed
+        small[sky[y0:y1, x0:x1]] = 0
         if ground is not None:
+            cov = np.zeros(sky.shape, np.float32)
+            cov[y0:y1, x0:x1] = small
             ground.paint_layer(name, canvas, cov, colour, polys)
-        else:
-            canvas += cov[..., None] * (np.asarray(colour, np.float32) - canvas)
+        else:  # outside the box the layer covers nothing: the canvas stays as it is there
+            sub = canvas[y0:y1, x0:x1]
+            sub += small[..., None] * (np.asarray(colour, np.float32) - sub)
 
     measured: dict[str, float] = {}
     if ground is None:

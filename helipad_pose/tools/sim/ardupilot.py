@@ -19,6 +19,7 @@ read into the report.
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 from pathlib import Path
@@ -292,8 +293,10 @@ class ArduCopter(Autopilot):
         if not self.gcs.armed:
             return True
         with self.gcs.lock:
-            end = self.gcs.track[-1].time_s if self.gcs.track else -math.inf
-            rest = [s for s in self.gcs.track if s.time_s >= end - REST_S]
+            track = self.gcs.track
+            end = track[-1].time_s if track else -math.inf
+            # Polled while the track grows: only its last REST_S seconds are read.
+            rest = track[bisect.bisect_left(track, end - REST_S, key=lambda s: s.time_s):]
         if not rest or rest[-1].time_s - rest[0].time_s < 0.95 * REST_S:
             return False
         heights = [s.height for s in rest]
