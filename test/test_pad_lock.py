@@ -202,3 +202,40 @@ def test_a_second_pad_is_painted_where_it_lies():
     # A pad behind the camera or out of the picture changes nothing.
     assert with_second_pad(one, rec.camera, R2, -t2, rec.scene) is one
     assert with_second_pad(one, rec.camera, R2, t2 + [500.0, 0.0, 0.0], Scene()) is one
+
+
+def test_acquisition_finds_every_h_and_takes_the_one_nearest_the_vertical():
+    """A hover 20 m over the landing pad, a second pad 12 m away in view (the fault flight's).
+
+    A search that stops at the first H found only the second, farther pad in 2 of these 12
+    frames; acquiring the lock, a fresh tracker searches for every H and takes the first.
+    """
+    from helipad_pose.core.frames import rot_x, rot_y
+    from helipad_pose.tools.sim.camera import RenderedView
+    from helipad_pose.tools.sim.camera_faults import SecondPad
+    from helipad_pose.tools.sim.fly_ardupilot import SimOptions
+    from helipad_pose.tools.sim.world import Pad, VehiclePose
+
+    plan = SimOptions(pad_offset=(6.0, 3.0), pad_yaw_deg=30.0).plan()
+    view = SecondPad(RenderedView(plan.world, plan.camera, plan.extrinsics),
+                     Pad(6.0, -9.0, 0.0, np.radians(-20.0)))
+    est = Estimator(plan.camera, plan.world.scene.marker)
+    rng = np.random.default_rng(1)
+    only_second, acquired = 0, []
+    for i in range(12):
+        R = rot_z(rng.uniform(-0.05, 0.05)) @ rot_y(rng.uniform(-0.06, 0.06)) @ \
+            rot_x(rng.uniform(-0.06, 0.06))
+        where = [rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), -20.0 + rng.uniform(-0.3, 0.3)]
+        gray = est.prepare(view(VehiclePose(i * 0.1, np.array(where), R,
+                                            int(1e9 + i * 1e8))).image)
+        first = est.search_gray(gray, None, exhaustive=False).detections
+        only_second += bool(first) and min(map(_off_vertical_m, first)) > 8.5
+        out = Tracker().process(est, gray, i * 0.1)
+        acquired.append(_off_vertical_m(out.detection))
+    assert only_second >= 1
+    # The landing pad lies 6.7 m from the plumb line, the second pad 10.8 m.
+    assert max(acquired) < 8.5
+
+
+def _off_vertical_m(det) -> float:
+    return float(np.hypot(*camera_in_marker(det)[:2]))

@@ -7,6 +7,7 @@ The flights themselves are in test_sitl.py.
 
 import contextlib
 import math
+from pathlib import Path
 import socket
 import stat
 import time
@@ -234,6 +235,29 @@ def test_the_camera_record_matches_targets_to_frames_by_microsecond():
     assert r.hidden['detections_in_hidden_frames'] == 0
     assert r.hidden['first_target_after_s'] == pytest.approx(0.0, abs=1e-6)
     assert r.hidden['end_s'] - r.hidden['start_s'] == pytest.approx(0.3)
+
+
+def test_the_automatic_speedup_keeps_the_frame_rate_and_the_camera_delay():
+    """The speed-up: 9 frames in 10 rendered in 80 % of a period, the delay within PLND_LAG."""
+    from helipad_pose.tools.sim.ardupilot import ArduCopter
+    from helipad_pose.tools.sim.camera import CameraStats
+
+    sitl = ArduCopter(Path('arducopter'), plnd_lag=0.1, max_speedup=2.0)
+    stats = CameraStats()
+    sitl.camera = SimpleNamespace(stats=stats, period_s=0.1)     # 10 Hz of the flight clock
+    pose = VehiclePose(0.0, np.zeros(3), np.eye(3), 0)
+    stats.frames = [FrameRecord(pose, False, True, 50.0, 40.0) for _ in range(20)]
+    assert sitl._auto_speedup() == 2.0                  # 80 ms of 40: 2x, the cap
+    stats.frames[-3:] = [FrameRecord(pose, False, True, 50.0, 80.0)] * 3
+    assert sitl._auto_speedup() == 1.0                  # the 90th percentile: 80 ms
+    stats.frames = stats.frames[:-3]
+    stats.pose_wall_ms.extend([80.0] * 4)
+    assert sitl._auto_speedup() == 2.0                  # 4 poses: the delay is not known yet
+    stats.pose_wall_ms.extend([80.0] * 3)
+    # 80 ms from rendering to the node's pose: at 1.25x, 100 ms of the flight clock.
+    assert sitl._auto_speedup() == 1.25
+    sitl.plnd_lag = 0.0                                 # at least 50 ms
+    assert sitl._auto_speedup() == pytest.approx(0.62)
 
 
 def test_a_height_trigger_fires_once_after_it_is_armed():

@@ -153,3 +153,33 @@ def test_frames_are_paced_by_the_simulator_clock_and_stamped_with_the_pose_time(
         assert ros.infos[0].header.frame_id == img.header.frame_id
     finally:
         ros.close()
+
+
+@pytest.mark.ros
+def test_the_node_s_poses_are_timed_from_the_rendering_on_the_wall_clock():
+    """Each pose back from the node gives the wall time since its frame's rendering began."""
+    from geometry_msgs.msg import PoseStamped
+    from helipad_pose.ros.stamps import ns_to_stamp
+
+    ros = _Listener()
+    try:
+        cam = SimCamera(ros.node, RenderedView(World(Pad())), rate_hz=10.0)
+        cam.node_correction_ns = 5_000_000        # the node's stamp_offset_s: 5 ms
+        pub = ros.node.create_publisher(PoseStamped, 'landing_pad/pose', 10)
+        ros.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+        records = [cam.step(pose(t=0.1 * k, stamp_ns=1_000_000_000 + 100_000_000 * k))
+                   for k in range(6)]
+        assert cam.stats.pose_ms() is None
+        started = time.perf_counter()
+        for rec in records:
+            msg = PoseStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(rec.output_ns)
+            pub.publish(msg)
+        assert ros.spin_until(lambda: len(cam.stats.pose_wall_ms) == 6)
+        waited_ms = (time.perf_counter() - started) * 1e3
+        assert sorted(cam.detections()) == [r.stamp_ns for r in records]
+        # From each frame's rendering: at least its own rendering, at most the whole test.
+        assert all(r.render_ms <= ms for r, ms in zip(records, cam.stats.pose_wall_ms))
+        assert cam.stats.pose_ms() <= sum(r.render_ms for r in records) + waited_ms
+    finally:
+        ros.close()

@@ -214,19 +214,18 @@ class Estimator:
 
     def search_gray(self, gray: np.ndarray, reference_rotation: np.ndarray | None = None,
                     exhaustive: bool = True, roi: tuple[int, int, int, int] | None = None,
-                    ) -> SearchOutcome:
+                    fine_pass: bool = False) -> SearchOutcome:
         """Search a grey image from :meth:`prepare` for every H (see :meth:`search`).
 
-        ``exhaustive=False`` skips the fine pass (retraces, the narrow-window regions) once
-        the coarse pass has found an H. ``roi``: only this window (x0, y0, x1, y1), pixels;
-        each candidate is verified as in the whole frame's search (photometric fit included).
+        ``exhaustive=False`` stops at the first pass that found an H: the coarse one (unless
+        ``fine_pass``) or the fine one (retraces, narrow-window regions). ``roi``: only this
+        window (x0, y0, x1, y1), pixels, each candidate verified as in the whole frame's.
         """
-        t0 = time.perf_counter()
-        rejections: list[Rejection] = []
-        times = StageTimes()
+        t0, rejections, times = time.perf_counter(), [], StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
                                      lambda c: self.verify(c, reference_rotation, gray),
-                                     roi=roi, times=times, exhaustive=exhaustive)
+                                     roi=roi, times=times, exhaustive=exhaustive,
+                                     fine_pass=fine_pass)
         detections.sort(key=lambda d: -d.score)
         rejection = '' if detections else (str(rejections[0]) if rejections
                                            else 'no H-shaped outline')

@@ -201,7 +201,7 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
                     rejections: list[Rejection] | None = None,
                     accept: Callable[[Candidate], Any] | None = None,
                     roi: Roi | None = None, times: StageTimes | None = None,
-                    exhaustive: bool = True) -> list[Any]:
+                    exhaustive: bool = True, fine_pass: bool = False) -> list[Any]:
     """All H candidates in a greyscale image that pass the shape, edge and cross-ratio checks.
 
     Coarse to fine: every region as traced first; then, only when that found nothing or when
@@ -223,6 +223,8 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
         times: if given, accumulates the time per stage.
         exhaustive: look for every H. When False, the fine pass (retracing small and
             self-intersecting outlines) and the edge segments are skipped once an H is found.
+        fine_pass: with ``exhaustive`` False, the fine pass all the same (it is a tenth of
+            the edge segments' time, and finds the H's a coarse pass misses beside another).
 
     Returns:
         What ``accept`` kept (by default the candidates), largest region first; a region is
@@ -237,7 +239,7 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
     verdicts: dict[int, bool | None] = {}
     if not run.regions([(r, False) for r in regions], verdicts):
         return run.found
-    if run.found and not exhaustive:
+    if run.found and not (exhaustive or fine_pass):
         return run.found
     if not run.regions(_fine_pass(gray, config, roi, search, regions, run.times), verdicts):
         return run.found

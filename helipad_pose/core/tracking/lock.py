@@ -117,6 +117,11 @@ class PadLock:
     def locked(self) -> bool:
         return self._where is not None
 
+    def held(self, stamp: float) -> bool:
+        """Tell whether a lock holds at image time ``stamp`` (not expired by then)."""
+        self._expire(stamp)
+        return self.locked
+
     def nearer_pad(self, detections: Sequence[Detection], stamp: float) -> Detection | None:
         """Return an H that takes the settling lock (another pad nearer the vertical), or None.
 

@@ -182,7 +182,13 @@ class Tracker:
         # The search of a single frame (Estimator.process): the fine pass (retraces, the
         # narrow-window regions) only when the coarse pass found no H. Searching every
         # retrace of every region as well cost the re-verified frames of a replay 3-5x more.
-        found = estimator.search_gray(gray, reference, exhaustive=False)
+        # Acquisition takes the H nearest the vertical, so its search has the fine pass too:
+        # a coarse pass found only the farther of two pads in 8 of 40 frames of a hover
+        # between them (with the fine pass 40 of 40 both), and the lock took that one and
+        # steered to it before it settled on the other. (The edge segments as well would
+        # cost 15-30x a coarse pass, 200 ms, for nothing more there.)
+        found = estimator.search_gray(gray, reference, exhaustive=False,
+                                      fine_pass=not self.lock.held(stamp))
         return self._chosen(found.detections, found.rejection, stamp, mode)
 
     def _chosen(self, detections: list[Detection], rejection: str, stamp: float,

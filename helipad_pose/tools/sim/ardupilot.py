@@ -10,11 +10,11 @@ an extra defaults file). This process is its ground station on SERIAL0 (TCP,
 bridge, which run with ``use_sim_time``), arms, takes off, switches to LAND and reads
 STATUSTEXT. SERIAL1 carries the companion link to the flight's relay.
 
-SITL does not wait for the camera: rendering costs wall time, which the simulator turns into
-camera delay at its speed-up. ``speedup=None`` (auto) measures the render time in the hover and
-picks the speed-up at which the frame rate holds (below 1 on a slow or busy machine), and
-follows the load during the descent. After touchdown the dataflash log's ``PL`` messages are
-read into the report.
+SITL does not wait for the camera: rendering and the node cost wall time, which the simulator
+turns into camera delay at its speed-up. ``speedup=None`` (auto) measures both in the hover and
+picks the speed-up at which the frame rate holds and the delay stays within ``PLND_LAG`` (below
+1 on a slow or busy machine), and follows the load during the descent. After touchdown the
+dataflash log's ``PL`` messages are read into the report.
 """
 
 from __future__ import annotations
@@ -317,15 +317,25 @@ class ArduCopter(Autopilot):
             self.speedups.append(value)
 
     def _auto_speedup(self) -> float:
-        """Choose the speed-up at which 9 frames in 10 render in 80 % of a frame period.
+        """Choose the speed-up at which frames keep their rate and the node its delay.
 
-        The period is simulated time; the node runs alongside, on the other core. The 90th
-        percentile of the last 20 frames, not their median: on a loaded machine render times
-        vary twofold within seconds, and at the median's speed-up 4-21 % of the frames were
-        skipped (load 5-8 on two cores).
+        The rate: 9 frames in 10 render in 80 % of a frame period (simulated time; the node
+        runs alongside, on the other core). The 90th percentile of the last 20 frames, not
+        their median: on a loaded machine render times vary twofold within seconds, and at the
+        median's speed-up 4-21 % of the frames were skipped (load 5-8 on two cores).
+
+        The delay: the wall time from rendering to the node's pose (median of the last 20),
+        times the speed-up, is the camera's delay on the flight clock; it is kept within
+        ``PLND_LAG`` (at least 50 ms), the delay ArduPilot is told to expect. Bound by the
+        render alone, a 4x faster render let the speed-up rise to 1.7-2: the delay on the
+        flight clock grew to 145-160 ms (PLND_LAG 0.1 s) and the car-deck flight, chasing
+        the pad, lost it (131 m off in 2 flights of 2).
         """
-        render_ms = self.camera.stats.render_ms(last=20, percentile=90.0)
-        value = 0.8 * 1e3 * self.camera.period_s / max(render_ms, 1.0)
+        stats = self.camera.stats
+        value = 0.8 * 1e3 * self.camera.period_s / max(stats.render_ms(20, 90.0), 1.0)
+        pose_ms = stats.pose_ms(last=20)
+        if pose_ms is not None:
+            value = min(value, 1e3 * max(self.plnd_lag, 0.05) / max(pose_ms, 1.0))
         return round(float(np.clip(value, 0.05, self.max_speedup)), 2)
 
     def _set_speedup(self, value: float, check: Check) -> None:

@@ -19,6 +19,7 @@ or change the calibration (``Frame.camera``, published with it).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field, replace
 import threading
 import time
@@ -198,6 +199,8 @@ class CameraStats:
     skipped: int = 0        # frames that were due but could not be rendered in time
     lost: int = 0           # frames the source dropped (a driver losing frames)
     detections: dict[int, Any] = field(default_factory=dict)   # true stamp -> PoseStamped
+    #: Wall time from the start of a frame's rendering to the node's pose of it, ms (last 50).
+    pose_wall_ms: deque[float] = field(default_factory=lambda: deque(maxlen=50))
 
     def render_ms(self, last: int = 10, percentile: float = 50.0) -> float:
         """Return the wall time to make and publish the last frames, ms (100 before any).
@@ -207,6 +210,14 @@ class CameraStats:
         frames = self.frames[-last:]
         return float(np.percentile([f.render_ms for f in frames], percentile)) \
             if frames else 100.0
+
+    def pose_ms(self, last: int = 20) -> float | None:
+        """Return the median wall time from rendering to the node's pose, last poses, ms.
+
+        None before 5 poses came back.
+        """
+        times = list(self.pose_wall_ms)[-last:]
+        return float(np.median(times)) if len(times) >= 5 else None
 
 
 def camera_info_message(camera: Camera, frame_id: str, stamp_ns: int) -> Any:
@@ -286,6 +297,7 @@ class SimCamera:
         self.stats = CameraStats()
         self.node_correction_ns = 0
         self._by_output: dict[int, int] = {}   # the node's pose stamp -> the true stamp
+        self._started: dict[int, float] = {}   # true stamp -> perf_counter at its rendering
         self._lock = threading.Lock()
         self._next_due: float | None = None
         self._stop = threading.Event()
@@ -303,7 +315,11 @@ class SimCamera:
     def _on_pose(self, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         with self._lock:
-            self.stats.detections[self._by_output.get(stamp, stamp)] = msg
+            true = self._by_output.get(stamp, stamp)
+            self.stats.detections[true] = msg
+            started = self._started.pop(true, None)
+            if started is not None:
+                self.stats.pose_wall_ms.append((time.perf_counter() - started) * 1e3)
 
     def due(self, pose: VehiclePose) -> bool:
         """Tell whether a frame is due at the pose's time."""
@@ -332,6 +348,9 @@ class SimCamera:
         output = stamp + self.node_correction_ns
         with self._lock:   # before publishing: the node's answer may come back at once
             self._by_output[output] = pose.stamp_ns
+            self._started[pose.stamp_ns] = t0
+            if len(self._started) > 100:     # frames the node gave no pose for
+                del self._started[next(iter(self._started))]
         # CameraInfo (and a gimbal's attitude, on the true clock) first: the node pairs an
         # image with both.
         if frame.orientation is not None:
