@@ -204,11 +204,11 @@ def test_a_second_pad_is_painted_where_it_lies():
     assert with_second_pad(one, rec.camera, R2, t2 + [500.0, 0.0, 0.0], Scene()) is one
 
 
-def test_acquisition_finds_every_h_and_takes_the_one_nearest_the_vertical():
+def test_acquisition_finds_both_pads_and_takes_the_one_nearest_the_vertical():
     """A hover 20 m over the landing pad, a second pad 12 m away in view (the fault flight's).
 
-    A search that stops at the first H found only the second, farther pad in 2 of these 12
-    frames; acquiring the lock, a fresh tracker searches for every H and takes the first.
+    The coarse pass alone found only the second, farther pad in 2 of these 12 frames; to
+    acquire the lock, a fresh tracker's search has the fine pass too, and takes the first.
     """
     from helipad_pose.core.frames import rot_x, rot_y
     from helipad_pose.tools.sim.camera import RenderedView
