@@ -296,8 +296,8 @@ class SimCamera:
         self.frame_id = frame_id
         self.stats = CameraStats()
         self.node_correction_ns = 0
-        self._by_output: dict[int, int] = {}   # the node's pose stamp -> the true stamp
-        self._started: dict[int, float] = {}   # true stamp -> perf_counter at its rendering
+        # The node's pose stamp -> the true stamp, and perf_counter when its rendering began.
+        self._by_output: dict[int, tuple[int, float]] = {}
         self._lock = threading.Lock()
         self._next_due: float | None = None
         self._stop = threading.Event()
@@ -315,11 +315,10 @@ class SimCamera:
     def _on_pose(self, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         with self._lock:
-            true = self._by_output.get(stamp, stamp)
-            self.stats.detections[true] = msg
-            started = self._started.pop(true, None)
-            if started is not None:
+            true, started = self._by_output.get(stamp, (stamp, None))
+            if started is not None and true not in self.stats.detections:
                 self.stats.pose_wall_ms.append((time.perf_counter() - started) * 1e3)
+            self.stats.detections[true] = msg
 
     def due(self, pose: VehiclePose) -> bool:
         """Tell whether a frame is due at the pose's time."""
@@ -347,10 +346,7 @@ class SimCamera:
         stamp = pose.stamp_ns + frame.stamp_offset_ns
         output = stamp + self.node_correction_ns
         with self._lock:   # before publishing: the node's answer may come back at once
-            self._by_output[output] = pose.stamp_ns
-            self._started[pose.stamp_ns] = t0
-            if len(self._started) > 100:     # frames the node gave no pose for
-                del self._started[next(iter(self._started))]
+            self._by_output[output] = (pose.stamp_ns, t0)
         # CameraInfo (and a gimbal's attitude, on the true clock) first: the node pairs an
         # image with both.
         if frame.orientation is not None:
