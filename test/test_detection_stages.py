@@ -257,6 +257,32 @@ def test_stage_times_are_reported():
     assert times.regions >= 1 and times.shapes >= 1 and times.accepted == 1
 
 
+def test_in_a_stream_an_h_too_uncertain_to_publish_is_not_traced_again():
+    """A measured H the gate refuses ends a stream frame's search before the edge segments.
+
+    The gate is set so tight that the photometric fit of this 50 px H is refused for its
+    orientation's sigma alone: the pixels measured the H. A single image's search traces it
+    again from the edge segments (another outline may start a fit that passes); a stream's
+    does not, and says the same.
+    """
+    from helipad_pose.core.detection import StreamSearch
+    from helipad_pose.core.pose.uncertainty import PoseGate
+    cam = Camera.from_fov(640, 480, 90.0)
+    R, t = look_at_pose(19.0, 8.0, 30.0)
+    r = render(cam, R, t, Scene(), Imaging(blur_sigma=0.8, noise_sigma=2), seed=3)
+    est = Estimator(cam, gate=PoseGate(max_orientation_sigma_deg=0.01))
+    gray = est.prepare(r.image)
+    single = est.search_gray(gray, exhaustive=False)
+    stream = est.search_gray(gray, exhaustive=False, stream=StreamSearch())
+    assert not single.detections and not stream.detections
+    assert stream.rejection.startswith('photometric: orientation uncertain')
+    assert single.rejection == stream.rejection
+    assert single.times.ms['hypotheses'] > 0 and single.times.shapes > stream.times.shapes
+    assert stream.times.ms['hypotheses'] == 0 and stream.times.shapes == 1
+    # With the gate's own limits the same H is published, in either search.
+    assert Estimator(cam).search_gray(gray, exhaustive=False, stream=StreamSearch()).detections
+
+
 def test_config_rejects_nonsense():
     with pytest.raises(ValueError):
         DetectorConfig(min_solidity=0.9, max_solidity=0.5)

@@ -6,6 +6,7 @@ The flights themselves are in test_sitl.py.
 """
 
 import contextlib
+from dataclasses import replace
 import math
 from pathlib import Path
 import socket
@@ -21,8 +22,9 @@ from helipad_pose.tools.sim.camera import FrameRecord
 from helipad_pose.tools.sim.events import FlightHooks, HeightTrigger, Occlusion
 from helipad_pose.tools.sim.fly_ardupilot import options_from_args, SimOptions
 from helipad_pose.tools.sim.relay import LandingTargetTap, TO_AUTOPILOT
-from helipad_pose.tools.sim.report import (add_camera, add_touchdown, FlightResult,
+from helipad_pose.tools.sim.report import (add_camera, add_node, add_touchdown, FlightResult,
                                            format_result, TrackPoint, write_report)
+from helipad_pose.tools.sim.ros_side import Report
 from helipad_pose.tools.sim.world import NED_R_MARKER_NORTH, Pad, PadPose, VehiclePose, World
 import numpy as np
 from pymavlink import mavutil
@@ -235,6 +237,39 @@ def test_the_camera_record_matches_targets_to_frames_by_microsecond():
     assert r.hidden['detections_in_hidden_frames'] == 0
     assert r.hidden['first_target_after_s'] == pytest.approx(0.0, abs=1e-6)
     assert r.hidden['end_s'] - r.hidden['start_s'] == pytest.approx(0.3)
+
+
+def test_the_record_names_the_longest_blind_spell_and_what_the_node_said_then():
+    """The H in view 0.5-1.2 s after LAND with no pose: the node's counters and words then."""
+    world = World(Pad(0.0, 0.0))
+    frames, detections = [], {}
+    stamp0 = 5_000_000_000       # the node's clock: the flight clock + 5 s - 100 s
+    for k in range(30):          # 10 Hz from 1 s before LAND
+        t = 99.0 + 0.1 * k
+        pose = VehiclePose(t, np.array([0.0, 0.0, -10.0]), np.eye(3),
+                           stamp0 + int(round((t - 100.0) * 1e9)))
+        in_view = not 25 <= k < 28               # the pad out of view for a while
+        frames.append(FrameRecord(pose, False, in_view, 100.0, 20.0))
+        if not (15 <= k < 23 or 25 <= k < 28):   # blind 0.5..1.2 s (8 frames), then out of view
+            detections[pose.stamp_ns] = _pose_msg(0.0, 0.0, -10.0)
+
+    def said(t, received, dropped, rejection):
+        values = {'frames received': str(received), 'dropped frames': str(dropped),
+                  'frames lost before the node (from stamp gaps)': '0',
+                  'rejected frames': '0', 'tracking': 'full search',
+                  'last rejection': rejection}
+        return Report('node', 0.0, stamp0 + int(t * 1e9), 1, 'no detection', values)
+    reports = [said(-3.0, 1, 0, ''), said(0.4, 14, 1, ''), said(1.3, 23, 7, 'no H-shaped outline')]
+    r = FlightResult(options={})
+    add_camera(r, frames, detections, [], world, land_t0=100.0)
+    add_node(r, reports, frames, land_t0=100.0)
+    assert [row[0] for row in r.node] == [0.4, 1.3]          # from 2 s before LAND
+    assert (r.blind['frames'], r.blind['from_s'], r.blind['to_s']) == (8, 0.5, 1.2)
+    assert r.blind['node_counts']['frames received'] == 9
+    assert r.blind['node_counts']['dropped frames'] == 6
+    assert r.blind['node_said'] == ['no detection; full search: no H-shaped outline']
+    assert 'longest spell with the H in view and no pose: 8 frames, 0.50..1.20 s' in \
+        format_result(replace(r, profile='ardupilot_body_frd'))
 
 
 def test_the_automatic_speedup_keeps_the_frame_rate_and_the_camera_delay():

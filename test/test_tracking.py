@@ -246,6 +246,38 @@ def test_lost_prior_falls_back_to_a_full_search():
     assert tracker.predict(4 / 15) is None
 
 
+def test_frames_without_an_h_run_the_edge_segments_only_every_interval(monkeypatch):
+    """The costly edge segments of a full search at most every edge_interval_s of image time.
+
+    The pad out of view (a vehicle pitching to chase it): 12 frames at 10 Hz without an H,
+    then the H again, found by the coarse pass whether or not the edge segments are due.
+    """
+    R, t = look_at_pose(15.0, 10.0, 0.0)
+    est = Estimator(CAM)
+    searched = est.search_gray
+    ran = []
+
+    def spy(*args, **kw):
+        out = searched(*args, **kw)
+        ran.append(out.times.ms['hypotheses'] > 0)
+        return out
+    monkeypatch.setattr(est, 'search_gray', spy)
+    tracker = Tracker(TrackingConfig(edge_interval_s=0.5))
+    for k in range(12):
+        empty = render(CAM, R, t, Scene(texture='smooth', show_h=False), IMAGING, seed=k).image
+        assert tracker.process(est, est.prepare(empty), 100.0 + 0.1 * k).detection is None
+    assert ran == [k % 5 == 0 for k in range(12)]
+    back = tracker.process(est, est.prepare(_frame(R, t, seed=12).image), 101.2)
+    assert back.detection is not None and back.mode == 'full search'
+    assert max(_errors(back.detection, R, t)) < 0.5
+    # Time went backwards (a bag restarted): the edge segments are due at once.
+    tracker.reset()
+    ran.clear()
+    empty = render(CAM, R, t, Scene(texture='smooth', show_h=False), IMAGING, seed=0).image
+    tracker.process(est, est.prepare(empty), 50.0)
+    assert ran == [True]
+
+
 def test_reverification_drops_an_unconfirmed_lock():
     """Drop a lock that the full search does not confirm, within the re-verification interval.
 

@@ -17,7 +17,8 @@ import time
 import numpy as np
 
 from .camera import Camera
-from .detection import Candidate, DetectorConfig, find_candidates, Rejection, StageTimes
+from .detection import (Candidate, DetectorConfig, find_candidates, Rejection, StageTimes,
+                        StreamSearch)
 from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
@@ -214,18 +215,17 @@ class Estimator:
 
     def search_gray(self, gray: np.ndarray, reference_rotation: np.ndarray | None = None,
                     exhaustive: bool = True, roi: tuple[int, int, int, int] | None = None,
-                    fine_pass: bool = False) -> SearchOutcome:
+                    stream: StreamSearch | None = None) -> SearchOutcome:
         """Search a grey image from :meth:`prepare` for every H (see :meth:`search`).
 
-        ``exhaustive=False`` stops at the first pass that found an H: the coarse one (unless
-        ``fine_pass``) or the fine one (retraces, narrow-window regions). ``roi``: only this
-        window (x0, y0, x1, y1), pixels, each candidate verified as in the whole frame's.
+        ``exhaustive=False`` stops at the first pass that found an H (coarse, then fine:
+        retraces, narrow-window regions); ``stream``: a stream's way (:class:`StreamSearch`).
+        ``roi``: only this window (x0, y0, x1, y1), pixels, verified as in the whole frame.
         """
         t0, rejections, times = time.perf_counter(), [], StageTimes()
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
                                      lambda c: self.verify(c, reference_rotation, gray),
-                                     roi=roi, times=times, exhaustive=exhaustive,
-                                     fine_pass=fine_pass)
+                                     roi=roi, times=times, exhaustive=exhaustive, stream=stream)
         detections.sort(key=lambda d: -d.score)
         rejection = '' if detections else (str(rejections[0]) if rejections
                                            else 'no H-shaped outline')
@@ -316,8 +316,8 @@ class Estimator:
                                            blur_guess(cand.edge_width_px), twin_open)
             # Lines that passed their own test against the planar twin settle the
             # orientation the pixels leave a toss-up, as a track's prediction would.
-            why = photometric_verdict(photo, self.gate, prior if prior is not None or not
-                                      lines_passed else est.rotation)
+            why, measured = photometric_verdict(photo, self.gate, prior if prior is not None
+                                                or not lines_passed else est.rotation)
             # Only a fit that converged to another marking's proportions, or did not
             # converge, speaks against lines that passed; pixels the H model does not explain
             # (texture, a painted ring, a seam) or that leave it uncertain say nothing either
@@ -330,7 +330,7 @@ class Estimator:
             silent = not rows_moved and (not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
                                          or (photo.converged and photo.proportions_match))
         except PhotometricError as err:
-            why = str(err)
+            why, measured = str(err), False
             silent = rows_only or err.reason in _PHOTOMETRIC_SILENT
             rows_moved = False
         if rows_only and not rows_moved:
@@ -341,7 +341,8 @@ class Estimator:
             return est, fit, None
         if why:
             if isinstance(fit, Rejection) or fit is None or not silent or cand.thin:
-                return Rejection('verify', 'photometric', f'photometric: {why}')
+                return Rejection('verify', 'uncertain' if measured else 'photometric',
+                                 f'photometric: {why}')
             # Refined only for its size, the lines alone pass and the pixels say nothing
             # against them: the line-based pose stands.
             est.covariance = fit.covariance

@@ -16,7 +16,7 @@ pixels):
 :class:`helipad_pose.core.estimator.Estimator`'s. Thresholds: :class:`DetectorConfig`.
 """
 
-from .config import DetectorConfig
+from .config import DetectorConfig, StreamSearch
 from .detector import find_candidates, refine_candidate
 from .regions import find_regions
 from .results import Candidate, EdgeSamples, MarkerLines, Region, Rejection, STAGES, StageTimes
@@ -25,5 +25,5 @@ from ..marker import grid_to_corners
 
 
 __all__ = ['Candidate', 'DetectorConfig', 'EdgeSamples', 'MarkerLines', 'Region', 'Rejection',
-           'STAGES', 'StageTimes', 'find_candidates', 'find_regions', 'grid_to_corners',
-           'h_outlines', 'refine_candidate']
+           'STAGES', 'StageTimes', 'StreamSearch', 'find_candidates', 'find_regions',
+           'grid_to_corners', 'h_outlines', 'refine_candidate']

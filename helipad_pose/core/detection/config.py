@@ -141,3 +141,25 @@ class DetectorConfig:
                 or self.refine_iterations < 1 or self.max_candidates < 1):
             raise ValueError('max_trace_px, small_max_trace_px and clutter_trace_px >= 64, '
                              'refine_iterations >= 1 and max_candidates >= 1 are required')
+
+
+@dataclass(frozen=True)
+class StreamSearch:
+    """How a frame of a stream (a track's) is searched, where the next frame is another chance.
+
+    With it, an H the pixels measured but refused as too uncertain (reason 'uncertain') ends
+    the search before the edge segments, as a found one does: they would trace it again (an
+    acquisition at 20 m spent 320 ms refusing one H six times, 50 ms where it passed, and a
+    flight's poses stopped for 2.6 s). In a single image they can start a fit that passes
+    (1 of 48 motion-blurred frames, 3.9 degrees off), so a search without one keeps them.
+
+    Attributes:
+        fine_pass: the fine pass even where the coarse one found an H (an acquisition: it finds
+            the H's the coarse pass misses beside another; a tenth of the edge segments' time).
+        edge_segments: the edge segments where the passes before found nothing. They cost
+            4-5x the rest of a search of a frame without an H (180-250 ms at 640x480): a
+            tracker runs them only now and then (see ``TrackingConfig.edge_interval_s``).
+    """
+
+    fine_pass: bool = False
+    edge_segments: bool = True

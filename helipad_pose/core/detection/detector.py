@@ -10,7 +10,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .checks import check_candidate
-from .config import DetectorConfig
+from .config import DetectorConfig, StreamSearch
 from .edges import blur_width, edge_points
 from .hypotheses import hypotheses
 from .lines import lines_from_edges
@@ -201,7 +201,7 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
                     rejections: list[Rejection] | None = None,
                     accept: Callable[[Candidate], Any] | None = None,
                     roi: Roi | None = None, times: StageTimes | None = None,
-                    exhaustive: bool = True, fine_pass: bool = False) -> list[Any]:
+                    exhaustive: bool = True, stream: StreamSearch | None = None) -> list[Any]:
     """All H candidates in a greyscale image that pass the shape, edge and cross-ratio checks.
 
     Coarse to fine: every region as traced first; then, only when that found nothing or when
@@ -223,15 +223,15 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
         times: if given, accumulates the time per stage.
         exhaustive: look for every H. When False, the fine pass (retracing small and
             self-intersecting outlines) and the edge segments are skipped once an H is found.
-        fine_pass: with ``exhaustive`` False, the fine pass all the same (it is a tenth of
-            the edge segments' time, and finds the H's a coarse pass misses beside another).
+        stream: with ``exhaustive`` False, a frame of a stream: :class:`StreamSearch` (None:
+            a single image).
 
     Returns:
         What ``accept`` kept (by default the candidates), largest region first; a region is
         reported once.
     """
     run = _Search(gray, camera, marker, config, accept, rejections,
-                  times if times is not None else StageTimes())
+                  times if times is not None else StageTimes(), stream=stream is not None)
     with run.times.stage('regions'):
         search = prepare_search(gray, config, roi)
         regions = find_regions(gray, config, roi, search=search)
@@ -239,11 +239,12 @@ def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
     verdicts: dict[int, bool | None] = {}
     if not run.regions([(r, False) for r in regions], verdicts):
         return run.found
-    if run.found and not (exhaustive or fine_pass):
+    if run.found and not (exhaustive or (stream is not None and stream.fine_pass)):
         return run.found
     if not run.regions(_fine_pass(gray, config, roi, search, regions, run.times), verdicts):
         return run.found
-    if run.found and not exhaustive:
+    if not exhaustive and (run.found or run.measured
+                           or (stream is not None and not stream.edge_segments)):
         return run.found
     with run.times.stage('hypotheses'):
         outlines = edge_outlines(gray, camera, marker, config, roi)
@@ -296,6 +297,10 @@ class _Search:
     times: StageTimes
     found: list[Any] = field(default_factory=list)
     centres: list[np.ndarray] = field(default_factory=list)
+    #: In a stream (see find_candidates), the centres of the outlines refused as 'uncertain':
+    #: H's the pixels measured, too uncertain to publish; they are not traced again.
+    stream: bool = False
+    measured: list[np.ndarray] = field(default_factory=list)
     tried: int = 0
 
     def regions(self, todo: list[tuple[Region, bool]], verdicts: dict[int, bool | None],
@@ -326,7 +331,7 @@ class _Search:
         """Refine and accept one outline; what it gave, a repeat's None, or _STOP."""
         centre = poly.mean(axis=0)
         span = float(np.max(np.ptp(poly, axis=0)))
-        if any(np.linalg.norm(centre - c) < 0.1 * span for c in self.centres):
+        if any(np.linalg.norm(centre - c) < 0.1 * span for c in self.centres + self.measured):
             return None
         self.tried += 1
         if self.tried > self.config.max_candidates:
@@ -337,6 +342,8 @@ class _Search:
         if isinstance(result, Rejection):
             if self.rejections is not None:
                 self.rejections.append(result)
+            if self.stream and result.reason == 'uncertain':
+                self.measured.append(centre)
             return result
         self.centres.append(centre)
         self.found.append(result)

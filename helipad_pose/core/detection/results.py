@@ -108,7 +108,8 @@ class Rejection:
 
     Attributes:
         stage: 'edges', 'lines', 'checks', 'pose' or 'verify'.
-        reason: a short key ('edge_support', 'cross_ratio', 'reprojection' ...).
+        reason: a short key ('edge_support', 'cross_ratio', 'reprojection' ...; 'uncertain':
+            the pixels measured the H, its covariance too large to publish).
         message: what a person reads (diagnostics, ``SearchOutcome.rejection``).
     """
 

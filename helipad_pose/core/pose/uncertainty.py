@@ -381,14 +381,14 @@ def blur_guess(edge_width_px: float) -> float:
     return float(np.clip(edge_width_px / 2.56, 0.3, 6.0)) if edge_width_px > 0 else 1.0
 
 
-def photometric_verdict(photo, gate: PoseGate, prior_rotation: np.ndarray | None = None) -> str:
-    """Return why a photometric fit may not be published, or ''.
+def photometric_verdict(photo, gate: PoseGate, prior: np.ndarray | None) -> tuple[str, bool]:
+    """Return why a photometric fit may not be published ('' if it may), and if it measured H.
 
     The pixels must agree with it (converged, residuals near the noise, most pixels inliers,
     the grid pinned; see :class:`~helipad_pose.core.photometric.PhotometricPose`), its
     orientation must not be a toss-up with the planar ambiguity's twin (:attr:`ambiguous`)
-    unless ``prior_rotation`` (a track's prediction) is clearly the fit's and not the twin's,
-    and its covariance must pass ``gate``'s uncertainty limits.
+    unless ``prior`` (a track's prediction) is clearly the fit's, and its covariance must
+    pass ``gate``'s limits (a fit refused for these alone measured the H).
     """
     problems = []
     if not photo.converged:
@@ -403,18 +403,18 @@ def photometric_verdict(photo, gate: PoseGate, prior_rotation: np.ndarray | None
         problems.append('no covariance')
     if not photo.proportions_match:
         problems.append("not the configured marking's proportions")
-    if photo.ambiguous and not _prior_decides(photo.rotation, photo.twin_rotation,
-                                              prior_rotation):
+    if photo.ambiguous and not _prior_decides(photo.rotation, photo.twin_rotation, prior):
         problems.append("orientation ambiguous (the planar pose's mirror fits as well)")
     if problems:
-        return 'pixels disagree: ' + ', '.join(problems)
+        return 'pixels disagree: ' + ', '.join(problems), False
     rot, pos = uncertainty_deg_and_fraction(photometric_covariance(photo), photo.translation)
     if rot > gate.max_orientation_sigma_deg:
-        return f'orientation uncertain: sigma {rot:.2f} deg > {gate.max_orientation_sigma_deg:.2f}'
+        return (f'orientation uncertain: sigma {rot:.2f} deg > '
+                f'{gate.max_orientation_sigma_deg:.2f}'), True
     if pos > gate.max_position_sigma:
         return (f'position uncertain: sigma {100 * pos:.2f} % of range > '
-                f'{100 * gate.max_position_sigma:.2f} %')
-    return ''
+                f'{100 * gate.max_position_sigma:.2f} %'), True
+    return '', True
 
 
 def photometric_covariance(photo) -> np.ndarray:

@@ -33,6 +33,9 @@ class TrackingConfig:
             the fine pass then took 20 ms, more than the whole frame's 15); 3.7 ms at 1.0.
         lock_timeout_s: with several H in view, the pad locked onto is kept until it has not
             been seen for this long (image time), seconds (:mod:`.lock`).
+        edge_interval_s: a full search runs the detector's edge segments (the H's no
+            threshold leaves as one region; 4-5x the rest of a search without an H) at most
+            this often (image time), seconds; 0: on every frame that needs them.
     """
 
     reverify_interval_s: float = 0.5
@@ -43,10 +46,11 @@ class TrackingConfig:
     min_line_extent_px: float = 10.0
     window_margin: float = 1.0
     lock_timeout_s: float = 10.0
+    edge_interval_s: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ('reverify_interval_s', 'max_prior_age_s', 'capture_px',
-                     'min_line_extent_px', 'window_margin', 'lock_timeout_s'):
+                     'min_line_extent_px', 'window_margin', 'lock_timeout_s', 'edge_interval_s'):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f'{name} must be finite and >= 0, got {v}')

@@ -18,6 +18,7 @@ from .frame import track_frame
 from .lock import PadLock
 from .prediction import fits_frame, predict_pose, same_pose, TrackState
 from .window import window_detections, window_roi, window_search
+from ..detection import StreamSearch
 from ..estimator import Detection, Estimator
 
 
@@ -56,6 +57,8 @@ class Tracker:
                                                      repr=False)
     #: The pad followed among several in view; it outlives the track (see :mod:`.lock`).
     lock: PadLock = field(init=False, repr=False)
+    #: Image time of the last full search that ran the edge segments; it outlives the track.
+    _edges_stamp: float = field(default=-np.inf, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.lock = PadLock(self.config.lock_timeout_s)
@@ -139,8 +142,8 @@ class Tracker:
         elif self.lock.settling(stamp):
             # While the pad lock settles, each frame is also searched whole for a pad nearer
             # the vertical that the first search missed (see .lock); a miss changes nothing.
-            nearer = self.lock.nearer_pad(estimator.search_gray(gray, R_p, exhaustive=False)
-                                          .detections, stamp)
+            nearer = self.lock.nearer_pad(estimator.search_gray(
+                gray, R_p, exhaustive=False, stream=StreamSearch()).detections, stamp)
             if nearer is not None:
                 return self._accept(nearer, stamp, 'full search (pad lock settling)', True)
         det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg, *self._look)
@@ -186,9 +189,15 @@ class Tracker:
         # a coarse pass found only the farther of two pads in 8 of 40 frames of a hover
         # between them (with the fine pass 40 of 40 both), and the lock took that one and
         # steered to it before it settled on the other. (The edge segments as well would
-        # cost 15-30x a coarse pass, 200 ms, for nothing more there.)
-        found = estimator.search_gray(gray, reference, exhaustive=False,
-                                      fine_pass=not self.lock.held(stamp))
+        # cost 15-30x a coarse pass, 200 ms, for nothing more there.) The edge segments run at
+        # most every edge_interval_s: on every frame without an H (the pad out of view as the
+        # vehicle pitched to chase it) they took a loaded node to 3-4 frames a second, and it
+        # lost the pad for good when it came back into view.
+        edges = not 0.0 <= stamp - self._edges_stamp < self.config.edge_interval_s
+        found = estimator.search_gray(gray, reference, exhaustive=False, stream=StreamSearch(
+            fine_pass=not self.lock.held(stamp), edge_segments=edges))
+        if found.times.ms['hypotheses'] > 0:
+            self._edges_stamp = stamp
         return self._chosen(found.detections, found.rejection, stamp, mode)
 
     def _chosen(self, detections: list[Detection], rejection: str, stamp: float,

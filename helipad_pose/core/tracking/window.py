@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import TrackingConfig
+from ..detection import StreamSearch
 from ..estimator import Detection, Estimator
 
 
@@ -32,7 +33,8 @@ def window_roi(estimator: Estimator, shape: tuple[int, int], rotation: np.ndarra
 def window_detections(estimator: Estimator, gray: np.ndarray,
                       roi: tuple[int, int, int, int], rotation: np.ndarray) -> list[Detection]:
     """Run a single frame's search (:meth:`Estimator.search_gray`) on ``roi``; best first."""
-    return list(estimator.search_gray(gray, rotation, exhaustive=False, roi=roi).detections)
+    return list(estimator.search_gray(gray, rotation, exhaustive=False, roi=roi,
+                                      stream=StreamSearch()).detections)
 
 
 def window_search(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,

@@ -30,8 +30,8 @@ from .camera import (FrameSource, IMAGE_TOPIC, INFO_TOPIC, ORIENTATION_TOPIC, Re
                      SimCamera)
 from .events import FlightHooks, Occlusion
 from .relay import LandingTargetTap
-from .report import (add_camera, add_touchdown, FlightResult, format_result, land_start,
-                     write_report)
+from .report import (add_camera, add_node, add_touchdown, FlightResult, format_result,
+                     land_start, write_report)
 from .ros_side import RosSide
 from .world import World
 from ..processes import bridge_command, node_command, Processes
@@ -257,6 +257,8 @@ def descend(flight: Flight, result: FlightResult, check: Callable[[], None] = la
         result.frames_skipped = flight.camera.stats.skipped
     if flight.ros is not None:
         result.bridge = flight.ros.bridge_status()
+        if flight.camera is not None:
+            add_node(result, flight.ros.reports('node'), flight.camera.frames(), land_t0)
     return land_t0
 
 

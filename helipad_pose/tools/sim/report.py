@@ -9,6 +9,7 @@ times are flight-clock seconds since the LAND switch. :func:`write_report` leave
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import asdict, dataclass, field
 import json
 import math
@@ -67,6 +68,8 @@ class FlightResult:
     track: list = field(default_factory=list)        # [t, north, east, height]
     track_on_pad: list = field(default_factory=list)  # a moving pad's: [t, x, y, height]
     phases: list = field(default_factory=list)       # [t, height, detected, hidden]
+    node: list = field(default_factory=list)         # the node's diagnostics: NODE_FIELDS
+    blind: dict = field(default_factory=dict)        # the longest run of H in view, no pose
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -175,6 +178,52 @@ def add_camera(result: FlightResult, frames: list[FrameRecord], detections: dict
         _add_hidden(result, frames, detected, targets, land_t0, hide_window)
 
 
+#: What :func:`add_node` keeps of each of the node's diagnostics (after the time since LAND,
+#: the level and the message), by the node's keys.
+NODE_FIELDS = ('frames received', 'frames lost before the node (from stamp gaps)',
+               'dropped frames', 'rejected frames', 'processed rate (Hz)',
+               'processing latency median (ms)', 'processing latency max (ms)', 'tracking',
+               'last rejection')
+
+
+def add_node(result: FlightResult, reports: Sequence[Any], frames: list[FrameRecord],
+             land_t0: float) -> None:
+    """Add what the node said in ``/diagnostics`` from 2 s before LAND, and the blind spell.
+
+    ``reports``: the node's (:class:`~.ros_side.Report`), stamped with its clock, which
+    follows the flight's (``use_sim_time``); the frames' stamps map it to the flight clock.
+    The blind spell: the longest run of frames with the whole H in view and no pose from the
+    node, with what the node said during it (a flight that loses its pad shows why here).
+    """
+    if not frames:
+        return
+    offset = frames[0].stamp_ns * 1e-9 - frames[0].time_s
+    rows = [[round(r.stamp_ns * 1e-9 - offset - land_t0, 2), r.level, r.message,
+             *(r.values.get(k, '') for k in NODE_FIELDS)] for r in reports]
+    result.node = [row for row in rows if row[0] >= -2.0]
+    in_view = {round(f.time_s - land_t0, 3): f.in_view for f in frames}
+    phases, start, best = result.phases, None, (0, 0)     # phases: [t, height, detected, hidden]
+    for i, (t, _, detected, hidden) in enumerate(phases + [[math.inf, 0, True, False]]):
+        if t >= 0 and in_view.get(t, False) and not (detected or hidden):
+            start = i if start is None else start
+        elif start is not None:
+            best, start = max(best, (start, i), key=lambda b: b[1] - b[0]), None
+    if best[1] > best[0]:
+        t0, t1 = phases[best[0]][0], phases[best[1] - 1][0]
+        before = [row for row in result.node if row[0] <= t0] or result.node[:1]
+        after = [row for row in result.node if row[0] >= t1] or result.node[-1:]
+        counts = {}
+        if before and after:
+            for k, key in enumerate(NODE_FIELDS[:4], start=3):
+                with contextlib.suppress(ValueError):
+                    counts[key] = int(after[0][k]) - int(before[-1][k])
+        said = sorted({f'{row[2]}; {row[-2]}: {row[-1]}' for row in result.node
+                       if t0 <= row[0] <= t1 + 1.5})
+        result.blind = {'frames': best[1] - best[0], 'from_s': t0, 'to_s': t1,
+                        'height_m': phases[best[0]][1], 'node_counts': counts,
+                        'node_said': said[:6]}
+
+
 def _add_targets(result: FlightResult, frames: list[FrameRecord],
                  targets: list[tuple[int, Any]]) -> None:
     # Camera-to-autopilot delay: from the instant the image's stamp claims to the
@@ -260,6 +309,12 @@ def format_result(r: FlightResult) -> str:
                   f'{lat.get("render_wall_median")} ms wall per frame',
                   f'last detection at {r.last_detection_height} m, last LANDING_TARGET from '
                   f'{r.last_target_height} m']
+        if r.blind:
+            b = r.blind
+            counts = ', '.join(f'{k} {v:+d}' for k, v in b['node_counts'].items())
+            lines.append(f'longest spell with the H in view and no pose: {b["frames"]} frames, '
+                         f'{b["from_s"]:.2f}..{b["to_s"]:.2f} s from {b["height_m"]:.1f} m; the '
+                         f'node meanwhile: {counts}; it said: ' + ' | '.join(b['node_said']))
         if r.hidden:
             lines.append(f'pad hidden {r.hidden["start_s"]:.1f}..{r.hidden["end_s"]:.1f} s: '
                          f'{r.hidden["targets_from_hidden_frames"]} targets from '
