@@ -26,6 +26,7 @@ import time
 import cv2
 import diagnose
 from helipad_pose import Estimator
+from helipad_pose.core.tone import TONE_CURVES
 from helipad_pose.tools.conditions import (condition_frame, CONDITIONS, lenses, RANGE_M,
                                            TILT_DEG)
 import numpy as np
@@ -44,13 +45,20 @@ def _lens(camera) -> bytes:
 
 
 def run(frames: int, negatives: int, conditions: list[str], diagnose_misses: bool,
-        images: Path | None = None) -> dict:
-    """Detect on every condition's frames and negatives; return the scored rows."""
+        images: Path | None = None, tone_curve: str = 'linear') -> dict:
+    """Detect on every condition's frames and negatives; return the scored rows.
+
+    ``tone_curve``: the estimator's for the effects' frames, which the camera stage makes in
+    linear light and encodes in sRGB; the reference row's frames (the renderer's plain path,
+    blurred in grey levels) always with ``linear``.
+    """
     cv2.setNumThreads(1)
-    by_lens = {_lens(c): Estimator(c) for c in lenses()}
+    by_tone = {tone: {_lens(c): Estimator(c, tone_curve=tone) for c in lenses()}
+               for tone in {'linear', tone_curve}}
     out = {}
     t0 = time.perf_counter()
     for name in conditions:
+        by_lens = by_tone['linear' if name == 'none' else tone_curve]
         rows, neg = [], []
         for k in range(frames):
             r = condition_frame(name, k)
@@ -140,9 +148,16 @@ def section(results: dict, args: argparse.Namespace) -> str:
     """Return the docs/BENCHMARKS.md section of a run."""
     rows, met = table(results)
     n = max(len(r['rows']) for r in results.values())
-    text = ['## The H in real light: rendered conditions (issue 17)', '', machine_line(), '',
-            f'Regenerate: `python bench/conditions_benchmark.py --diagnose` (this run: '
-            f'`{this_run()}`). {n} frames a condition, 640x480, four '
+    srgb = args.tone_curve == 'srgb'
+    text = ['## The H in real light: rendered conditions (issue 17)'
+            + (', fitted as light (tone_curve srgb)' if srgb else ''), '', machine_line(), '',
+            f'Regenerate: `python bench/conditions_benchmark.py --diagnose'
+            f'{" --tone-curve srgb" if srgb else ""}` (this run: `{this_run()}`). '
+            + ("The photometric fit told the camera's tone curve (`tone_curve: srgb`) for "
+               "the effects' frames, which the camera stage blurs in linear light and "
+               "encodes in sRGB (the reference row's, from the plain path, with `linear`). "
+               if srgb else '')
+            + f'{n} frames a condition, 640x480, four '
             f'lenses (60° and 85° pinholes, 70° barrel plumb_bob, 92° equidistant fisheye), '
             f'{RANGE_M[0]:.0f}-{RANGE_M[1]:.0f} m, tilt {TILT_DEG[0]:.0f}-{TILT_DEG[1]:.0f}°, '
             'the whole H in view, light and dark pads on four grounds, blur 0.5-1 px, noise '
@@ -174,12 +189,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--diagnose', action='store_true', help='say where each miss was lost')
     add_output_arguments(p)
     p.add_argument('--images', type=Path, help='save one image per condition here')
+    p.add_argument('--tone-curve', choices=TONE_CURVES, default='linear',
+                   help="the estimator's tone_curve for the effects' frames")
     args = p.parse_args(argv)
     conditions = args.conditions or (['none', 'legs', 'glint'] if args.quick
                                      else list(CONDITIONS))
     frames, negatives = (2, 1) if args.quick else (args.frames, args.negatives)
-    results = run(frames, negatives, conditions, args.diagnose, args.images)
-    publish(args, 'conditions', section(results, args), results)
+    results = run(frames, negatives, conditions, args.diagnose, args.images, args.tone_curve)
+    publish(args, 'conditions' + ('_srgb' if args.tone_curve == 'srgb' else ''),
+            section(results, args), results)
     return 0
 
 

@@ -88,6 +88,9 @@ def test_marker_and_method_options(files):
     assert json.loads(p.stdout)['detected'] is False
     p = _cli('detect', str(d / 'a.png'), '--camera-info', str(cam), '--marker-stroke', '5')
     assert p.returncode == 2 and 'stroke' in p.stderr
+    p = _cli('detect', str(d / 'a.png'), '--camera-info', str(cam), '--json',
+             '--tone-curve', 'srgb')
+    assert json.loads(p.stdout)['detected'] is True
 
 
 def test_a_printed_h_of_4_9_cm(small_h_views, tmp_path):
@@ -233,3 +236,5 @@ def test_annotate_to_a_file_or_an_impossible_folder(files, tmp_path):
 def test_bad_arguments_are_one_line():
     p = _cli('detect', 'x.png', '--camera-info', 'c.yaml', '--method', 'magic')
     assert p.returncode == 2 and 'magic' in _one_line(p.stderr)
+    p = _cli('detect', 'x.png', '--camera-info', 'c.yaml', '--tone-curve', 'gamma')
+    assert p.returncode == 2 and 'gamma' in _one_line(p.stderr)

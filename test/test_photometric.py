@@ -499,3 +499,26 @@ def test_rows_the_pixels_show_moved_are_not_left_to_the_lines(k):
     oc = Estimator(r.camera).search(r.image, exhaustive=False)
     for d in oc.detections:
         assert orientation_error_deg(d.rotation, r.rotation) < 5.0
+
+
+def test_the_pixels_are_fitted_as_light_through_the_tone_curve():
+    # Motion blur acts on the light, the camera's sRGB curve then makes the grey levels (the
+    # conditions' renders): blurred bright strokes look wider across the motion than along
+    # it. Fitted in grey levels, the fit takes that for the H's shape and tilt.
+    from helipad_pose.tools.conditions import condition_frame, frame
+    rot, covered = {'srgb': [], 'linear': []}, {'srgb': 0, 'linear': 0}
+    for k in (3, 8, 10, 12, 15, 24):
+        f, r = frame(k), condition_frame('motion_blur', k)
+        img = r.image.astype(np.float32)
+        for curve in rot:
+            fit = PhotometricRefiner(f.camera, config=PhotometricConfig(
+                tone_curve=curve)).refine(img, f.rotation, f.translation, 1.5)
+            rot[curve].append(errors(fit, f.rotation, f.translation)[1])
+            e = error_vector(fit, f.rotation, f.translation)
+            covered[curve] += float(e @ np.linalg.solve(photometric_covariance(fit), e)) \
+                <= CHI2_6_3SIGMA
+    # Measured: orientation median 0.30 deg in light, 1.9 in grey levels; 6 and 4 of 6
+    # within the covariance's 3 sigma.
+    assert np.median(rot['srgb']) < 0.5 * np.median(rot['linear'])
+    assert covered['srgb'] >= 5
+    assert covered['srgb'] > covered['linear']

@@ -23,7 +23,7 @@ from .errors import DegenerateGeometryError, ImageFormatError
 from .frames import quaternion_from_matrix
 from .image import to_gray
 from .marker import grid_to_corners, HMarker
-from .photometric import PhotometricError, PhotometricPose, PhotometricRefiner
+from .photometric import PhotometricConfig, PhotometricError, PhotometricPose, PhotometricRefiner
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
 from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, MAX_PHOTOMETRIC_CHI2,
@@ -142,13 +142,14 @@ class Estimator:
         photometric: when the pose is refined by fitting the H model to the pixels:
             ``auto``, ``always`` or ``off`` (see :meth:`finalize`).
         photometric_below_px: ``auto`` refines H's whose extent is under this, pixels.
+        tone_curve: the camera's (``linear``, ``srgb``): the pixels are fitted as light.
     """
 
     def __init__(self, camera: Camera, marker: HMarker | None = None, method: str = 'robust',
                  config: DetectorConfig | None = None, max_reprojection_px: float = 1.5,
                  heading_hint: tuple[float, float, float] = DEFAULT_HEADING_HINT,
                  gate: PoseGate | None = None, photometric: str = 'auto',
-                 photometric_below_px: float = 100.0) -> None:
+                 photometric_below_px: float = 100.0, tone_curve: str = 'linear') -> None:
         if method not in METHODS:
             raise ValueError(f'method must be one of {METHODS}, got {method!r}')
         if not (np.isfinite(max_reprojection_px) and max_reprojection_px > 0):
@@ -164,13 +165,12 @@ class Estimator:
         self.heading_hint = hint / np.linalg.norm(hint)
         self.gate = gate or PoseGate()
         if photometric not in PHOTOMETRIC_MODES:
-            raise ValueError(f'photometric must be one of {PHOTOMETRIC_MODES}, '
-                             f'got {photometric!r}')
+            raise ValueError(f'photometric must be in {PHOTOMETRIC_MODES}, got {photometric!r}')
         if not (np.isfinite(photometric_below_px) and photometric_below_px >= 0):
             raise ValueError('photometric_below_px must be finite and >= 0')
         self.photometric = photometric
         self.photometric_below_px = float(photometric_below_px)
-        self._photometric_refiner: PhotometricRefiner | None = None
+        self._photometric = PhotometricConfig(tone_curve=tone_curve)    # its refiner, once used
 
     def process(self, image: np.ndarray, encoding: str | None = None,
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
@@ -372,9 +372,9 @@ class Estimator:
 
     def _refiner(self) -> PhotometricRefiner:
         """Return this camera's photometric refiner (made on first use)."""
-        if self._photometric_refiner is None:
-            self._photometric_refiner = PhotometricRefiner(self.camera, self.marker)
-        return self._photometric_refiner
+        if isinstance(self._photometric, PhotometricConfig):
+            self._photometric = PhotometricRefiner(self.camera, self.marker, self._photometric)
+        return self._photometric
 
     def assess(self, est: PoseEstimate, check: PoseEstimate,
                cand: Candidate) -> PoseUncertainty | Rejection:

@@ -43,6 +43,7 @@ class PipelineConfig:
     max_reprojection_px: float
     photometric: str
     photometric_below_px: float
+    tone_curve: str
     gate: PoseGate
     heading_hint: tuple[float, float, float]
     reference_timeout_s: float
@@ -89,6 +90,7 @@ class PipelineConfig:
                    max_reprojection_px=float(v['max_reprojection_px']),
                    photometric=v['photometric'],
                    photometric_below_px=float(v['photometric_below_px']),
+                   tone_curve=v['tone_curve'],
                    gate=PoseGate(max_orientation_sigma_deg=float(v['max_orientation_sigma_deg']),
                                  max_position_sigma=float(v['max_position_sigma_pct']) / 100.0),
                    heading_hint=hint,
@@ -185,7 +187,8 @@ class Pipeline:
                             max_reprojection_px=cfg.max_reprojection_px,
                             heading_hint=cfg.heading_hint, gate=cfg.gate,
                             photometric=cfg.photometric,
-                            photometric_below_px=cfg.photometric_below_px)
+                            photometric_below_px=cfg.photometric_below_px,
+                            tone_curve=cfg.tone_curve)
             self._estimators[key] = est
         return est
 

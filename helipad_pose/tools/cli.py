@@ -97,7 +97,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
     except (HelipadError, ValueError) as err:
         _error(str(err))
         return 2
-    estimator = Estimator(camera, marker, method=args.method)
+    estimator = Estimator(camera, marker, method=args.method, tone_curve=args.tone_curve)
     status = 0
     if not args.json:
         print(f'{"image":40s} {"found":5s} {"x":>8s} {"y":>8s} {"z":>8s} {"dist":>8s} '
@@ -216,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     method = NODE_PARAMS['method']
     p.add_argument('--method', choices=method.choices, default=method.default,
                    help=method.description)
+    tone = NODE_PARAMS['tone_curve']
+    p.add_argument('--tone-curve', choices=tone.choices, default=tone.default,
+                   help=tone.description)
     p.add_argument('--json', action='store_true', help='one JSON object per image per line')
     p.add_argument('--annotate', metavar='OUT_DIR', help='write annotated images here')
     p.set_defaults(func=cmd_detect)

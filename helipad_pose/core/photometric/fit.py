@@ -2,12 +2,14 @@
 # SPDX-License-Identifier: Apache-2.0
 """Photometric refinement of the H's pose: the blurred H model fitted to the pixels around it.
 
-Model (:mod:`.model`): ``image = offset + gain · (H ⊛ PSF)``, optionally times a linear
-lighting ramp, over a band of raw pixels around the projected H edges (:mod:`.pixels`). The
-PSF is a Gaussian measured per frame (isotropic, or a full 2x2 covariance that also covers
-short motion blur) convolved with the pixel's own area (a box: variance 1/12 px² per axis),
-and the H may be dilated (all its sides moved out by the same pixels). Parameters: the 6-D
-pose (``t <- t + δt``, ``R <- exp(ω) R``), the blur, the dilation, gain, offset (and the ramp).
+Model (:mod:`.model`): ``image = offset + gain · (H ⊛ PSF)`` in linear light (the pixels'
+grey levels through the inverse of the camera's tone curve, :mod:`..tone`, their residuals
+scaled back to grey levels), optionally times a linear lighting ramp, over a band of raw
+pixels around the projected H edges (:mod:`.pixels`). The PSF is a Gaussian measured per
+frame (isotropic, or a full 2x2 covariance that also covers short motion blur) convolved with
+the pixel's own area (a box: variance 1/12 px² per axis), and the H may be dilated (all its
+sides moved out by the same pixels). Parameters: the 6-D pose (``t <- t + δt``,
+``R <- exp(ω) R``), the blur, the dilation, gain, offset (and the ramp).
 
 Fit: Levenberg-Marquardt on analytic Jacobians, robust in two phases. Phase 1, Huber weights, on
 a band widened by the start's possible error: the pose alone under a blur of at least 1.5 px
@@ -40,6 +42,7 @@ from ..camera import Camera
 from ..errors import DegenerateGeometryError
 from ..marker import HMarker
 from ..small_solvers import solve
+from ..tone import grey_per_light
 
 
 #: The pixel's own area as a blur: a 1 px box has variance 1/12 px² per axis.
@@ -335,7 +338,7 @@ class PhotometricRefiner:
                            core_px, final_extent_px, final_core_px,
                            max_pixels or cfg.max_pixels,
                            (cfg.black_level, cfg.saturation), cfg.min_pixels,
-                           cfg.censor_clipped)
+                           cfg.censor_clipped, cfg.tone_curve)
 
     def _final_band(self, img: np.ndarray, wide: Band, first: State, st: State) -> Band:
         """Return the band around the edges of ``st`` for its blur.
@@ -394,6 +397,9 @@ class PhotometricRefiner:
         d_lines, d_uv = self.model.local_jacobian(st.R, st.t, st.blur, band.pixels, ev,
                                                   st.dilation)
         gain = self.solver.gain_map(st, band)
+        grey = grey_per_light(f, band.pixels.tone)
+        if grey is not None:        # the Jacobian's rows are in grey levels
+            gain = gain * grey
         shape = measure_proportions(self.marker, d_lines * gain[:, None], J, A, w, r,
                                     s2 * area, INFLATION)
         rows, step, joint = measure_rows(

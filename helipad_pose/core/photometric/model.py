@@ -73,6 +73,8 @@ class Pixels:
         values: (N,) the image's grey levels there.
         clip: (N,) +1 where the image is clipped at its saturation, -1 at its black level,
             0 elsewhere (None: nowhere).
+        tone: the camera's tone curve: the model's light is compared with ``values``
+            through it (:func:`~helipad_pose.core.tone.from_linear`).
     """
 
     uv: np.ndarray
@@ -80,6 +82,7 @@ class Pixels:
     jac: np.ndarray
     values: np.ndarray
     clip: np.ndarray | None = None
+    tone: str = 'linear'
 
     def __len__(self) -> int:
         return len(self.uv)
@@ -88,7 +91,7 @@ class Pixels:
         """Return the pixels selected by a boolean mask or an index array."""
         jac = self.jac if len(self.jac) == 1 else self.jac[keep]
         clip = None if self.clip is None else self.clip[keep]
-        return Pixels(self.uv[keep], self.xy[keep], jac, self.values[keep], clip)
+        return Pixels(self.uv[keep], self.xy[keep], jac, self.values[keep], clip, self.tone)
 
 
 @dataclass(frozen=True)

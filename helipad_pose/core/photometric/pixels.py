@@ -163,7 +163,7 @@ def select_band(model: HModel, undistorter: Undistorter, image: np.ndarray,
                 rotation: np.ndarray, translation: np.ndarray, extent_px: np.ndarray,
                 core_px: float, final_extent_px: np.ndarray, final_core_px: float,
                 max_pixels: int, clip_levels: tuple[float, float], min_pixels: int,
-                censor: bool = True) -> Band:
+                censor: bool = True, tone_curve: str = 'linear') -> Band:
     """Return the pixels within ``extent_px`` (inside, outside) of the projected H edges.
 
     In view; those at or beyond ``clip_levels`` = (black, saturation) flagged as clipped
@@ -202,7 +202,7 @@ def select_band(model: HModel, undistorter: Undistorter, image: np.ndarray,
     quiet_uv = grid[quiet]
     if len(quiet_uv) > _QUIET_MAX:
         quiet_uv = quiet_uv[np.linspace(0, len(quiet_uv) - 1, _QUIET_MAX).astype(int)]
-    return Band(read_pixels(image, uv, undistorter, clip.astype(np.int8)), stride,
+    return Band(read_pixels(image, uv, undistorter, clip.astype(np.int8), tone_curve), stride,
                 float(clipped.mean()), uv.mean(axis=0),
                 float(np.hypot(*np.ptp(uv, axis=0))) or 1.0, quiet_uv,
                 np.asarray(extent_px, dtype=float), float(core_px), in_view)
@@ -366,11 +366,14 @@ def _classify(model: HModel, undistorter: Undistorter, rotation: np.ndarray,
 
 
 def read_pixels(image: np.ndarray, uv: np.ndarray, undistorter: Undistorter,
-                clip: np.ndarray | None = None) -> Pixels:
-    """Return the pixels at integer positions ``uv`` with their grey levels and geometry."""
+                clip: np.ndarray | None = None, tone_curve: str = 'linear') -> Pixels:
+    """Return the pixels at integer positions ``uv`` with their light and geometry.
+
+    ``tone_curve``: the camera's (:data:`~helipad_pose.core.tone.TONE_CURVES`).
+    """
     xy, jac = undistorter.exact(uv)
     ui, vi = uv[:, 0].astype(int), uv[:, 1].astype(int)
-    return Pixels(uv, xy, jac, image[vi, ui].astype(float), clip)
+    return Pixels(uv, xy, jac, image[vi, ui].astype(float), clip, tone_curve)
 
 
 def clipped_share(image: np.ndarray, uv: np.ndarray, saturation: float) -> float:

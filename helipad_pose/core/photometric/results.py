@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import DegenerateGeometryError
 from ..frames import log_so3
+from ..tone import TONE_CURVES
 
 if TYPE_CHECKING:        # proportions imports the fit's modules, which import these
     from .proportions import ProportionCheck
@@ -71,6 +72,9 @@ class PhotometricConfig:
             ring's blurred edge where it reaches the H's band (small H's) by the ring, with a
             gain of its own, instead of taking it for the H's (:mod:`.surround`).
         saturation, black_level: grey levels at or beyond which a pixel is clipped.
+        tone_curve: the camera's (:data:`~helipad_pose.core.tone.TONE_CURVES`): the pixels
+            are fitted as linear light (:func:`~helipad_pose.core.tone.to_linear`),
+            where the model's blur is right. ``linear`` (the default) fits the grey levels.
         censor_clipped: a clipped pixel says only that the image is at least (at most) that
             bright there: it costs the model nothing while the model agrees and pulls it
             when not (a one-sided residual). False: clipped pixels are not read at all.
@@ -104,6 +108,7 @@ class PhotometricConfig:
     censor_clipped: bool = True
     saturation: float = 255.0
     black_level: float = 0.0
+    tone_curve: str = 'linear'
     max_iterations: int = 20
     converged_px: float = 0.01
     max_move_px: float = 6.0
@@ -119,6 +124,8 @@ class PhotometricConfig:
         if self.lighting not in ('constant', 'gradient', 'auto'):
             raise ValueError("lighting must be 'constant', 'gradient' or 'auto', got "
                              f'{self.lighting!r}')
+        if self.tone_curve not in TONE_CURVES:
+            raise ValueError(f'tone_curve must be one of {TONE_CURVES}, got {self.tone_curve!r}')
         if self.max_pixels < 100 or self.min_pixels < 10:
             raise ValueError('max_pixels must be >= 100 and min_pixels >= 10')
         if not self.saturation > self.black_level:

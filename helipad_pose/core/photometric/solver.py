@@ -26,6 +26,7 @@ from ..errors import DegenerateGeometryError
 from ..frames import exp_so3
 from ..marker import HMarker
 from ..small_solvers import solve
+from ..tone import grey_per_light
 
 
 #: The smallest total blur σ the fit accepts (a sharp image still integrates over the pixel).
@@ -126,7 +127,10 @@ class Solver:
             J[:, k + 2] = ev.ring if light is None else ev.ring * light
         if self.n_light:
             J[:, k + kl:] = base[:, None] * d
-            return base * light, J
+            base = base * light
+        grey = grey_per_light(base, px.tone)
+        if grey is not None:
+            J *= grey[:, None]
         return base, J
 
     def gain_map(self, st: State, band: Band) -> np.ndarray:

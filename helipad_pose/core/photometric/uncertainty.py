@@ -27,6 +27,7 @@ from .model import Evaluation
 from .pixels import Band, noise_sigma
 from .results import PhotometricError
 from ..small_solvers import inv, solve
+from ..tone import from_linear, to_linear
 
 
 #: Huber and Tukey constants (95 % efficiency under Gaussian noise), in residual scales.
@@ -169,11 +170,13 @@ def residuals(band: Band, ev: Evaluation, f: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return image minus model ``f``, which of them count, and which are plain (unclipped).
 
+    In grey levels: the model's light ``f`` through the camera's tone curve (:class:`.Pixels`).
+
     A pixel clipped at the saturation (black level) says only that the image is at least
     (at most) that bright there: its residual is one-sided, zero while the model agrees. It
     counts while the model disagrees; a pixel whose ray misses the plane never counts.
     """
-    r = band.pixels.values - f
+    r = band.pixels.values - from_linear(f, band.pixels.tone)
     clip = band.pixels.clip
     if clip is None or not clip.any():
         return r, ev.in_front, ev.in_front
@@ -193,7 +196,7 @@ def initial_photometry(ev: Evaluation, band: Band) -> np.ndarray:
     """
     use = ev.in_front if band.pixels.clip is None else ev.in_front & (band.pixels.clip == 0)
     h = ev.h[use]
-    y = band.pixels.values[use]
+    y = to_linear(band.pixels.values[use], band.pixels.tone)
     columns = [h, np.ones(len(h))]
     if ev.ring is not None and np.count_nonzero(ev.ring[use] > 0.1) >= 10:
         columns.append(ev.ring[use])

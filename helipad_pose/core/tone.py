@@ -1,0 +1,72 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The camera's tone curve: grey levels back to the linear light the optics blurred.
+
+Optics and motion blur the scene's radiance, linear light; the camera then encodes it through
+its tone curve (8-bit cameras: sRGB or a gamma near 2.2). A blurred edge in the grey levels is
+the tone curve of a blurred step, not a blurred step: bright strokes look wider and dark ones
+thinner by a share of the blur, and more across a motion blur than along it. A model of
+blurred intensities (:mod:`.photometric`) fits the pixels as the camera saw the light after
+its model's light encoded back to grey levels (:func:`from_linear`), where the pixels are.
+Grey levels on the 0-255 scale in and out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+#: ``linear``: grey levels proportional to the light (raw or linear machine-vision output;
+#: the default); ``srgb``: the sRGB curve (IEC 61966-2-1), what most 8-bit cameras deliver.
+TONE_CURVES = ('linear', 'srgb')
+
+
+def srgb_to_linear(v: np.ndarray) -> np.ndarray:
+    """Return the linear light of sRGB-encoded values ``v`` (0-1 scale, clipped), float32."""
+    v = np.clip(np.asarray(v, np.float32), 0.0, 1.0)
+    return np.where(v <= 0.04045, v / 12.92,
+                    ((np.maximum(v, 0.04045) + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def to_linear(gray: np.ndarray, curve: str) -> np.ndarray:
+    """Return the linear light of grey levels (0-255, on the same scale: 0 and 255 stay).
+
+    ``curve``: one of :data:`TONE_CURVES`.
+    """
+    if curve == 'linear':
+        return np.asarray(gray, float)
+    if curve != 'srgb':
+        raise ValueError(f'tone curve must be one of {TONE_CURVES}, got {curve!r}')
+    return 255.0 * srgb_to_linear(np.asarray(gray, float) / 255.0).astype(float)
+
+
+def from_linear(light: np.ndarray, curve: str) -> np.ndarray:
+    """Return the grey levels (0-255 scale) the camera makes of linear light ``light``.
+
+    The inverse of :func:`to_linear`, continued beyond both ends (a model's light may
+    overshoot them): linear below the sRGB knee, the power law above.
+    """
+    x = np.asarray(light, float) / 255.0
+    if curve == 'linear':
+        return np.asarray(light, float)
+    if curve != 'srgb':
+        raise ValueError(f'tone curve must be one of {TONE_CURVES}, got {curve!r}')
+    return 255.0 * np.where(x <= 0.0031308, 12.92 * x,
+                            1.055 * np.maximum(x, 0.0031308) ** (1 / 2.4) - 0.055)
+
+
+def grey_per_light(light: np.ndarray, curve: str) -> np.ndarray | None:
+    """Return d(grey level)/d(linear light) at linear light ``light`` (0-255), or None (linear).
+
+    :func:`from_linear`'s derivative: the model's light and its Jacobian are fitted to the
+    grey levels through it, where the noise (the sensor's after its tone curve, the
+    quantization, JPEG's) is about the same at every level (in linear light it is 2.4 times
+    larger on white than on mid grey).
+    """
+    if curve == 'linear':
+        return None
+    if curve != 'srgb':
+        raise ValueError(f'tone curve must be one of {TONE_CURVES}, got {curve!r}')
+    x = np.asarray(light, float) / 255.0
+    return np.where(x <= 0.0031308, 12.92,
+                    (1.055 / 2.4) * np.maximum(x, 0.0031308) ** (1.0 / 2.4 - 1.0))
