@@ -522,3 +522,15 @@ def test_the_pixels_are_fitted_as_light_through_the_tone_curve():
     assert np.median(rot['srgb']) < 0.5 * np.median(rot['linear'])
     assert covered['srgb'] >= 5
     assert covered['srgb'] > covered['linear']
+
+
+def test_lines_that_barely_beat_their_twin_do_not_stand_for_silent_pixels():
+    # A 48 px H under the vehicle's shadow: its lines beat the planar twin by chi2 22.8 (over
+    # 16, but the wrong twin: 81 degrees off), and the fit in the twin's basin explains the
+    # pixels at chi2/dof 8.05, too poorly to speak against them. Published, before the margin.
+    from helipad_pose.tools.conditions import condition_frame
+    r = condition_frame('vehicle_shadow', 11)
+    for curve in ('srgb', 'linear'):
+        out = Estimator(r.camera, tone_curve=curve).search(r.image, exhaustive=False)
+        assert [orientation_error_deg(d.rotation, r.rotation) < 5.0 for d in out.detections] \
+            in ([], [True]), curve

@@ -204,10 +204,8 @@ class Estimator:
             ImageFormatError: for images that cannot be interpreted or are not the
                 calibration's size.
         """
-        gray = to_gray(image, encoding)
-        cam = self.camera
-        size = (gray.shape[1], gray.shape[0])
-        if cam.width and cam.height and size != (cam.width, cam.height):
+        gray, cam = to_gray(image, encoding), self.camera
+        if cam.width and cam.height and (gray.shape[1], gray.shape[0]) != (cam.width, cam.height):
             raise ImageFormatError(
                 f'image is {gray.shape[1]}x{gray.shape[0]} but the camera calibration is for '
                 f'{cam.width}x{cam.height}')
@@ -227,10 +225,9 @@ class Estimator:
                                      lambda c: self.verify(c, reference_rotation, gray),
                                      roi=roi, times=times, exhaustive=exhaustive, stream=stream)
         detections.sort(key=lambda d: -d.score)
-        rejection = '' if detections else (str(rejections[0]) if rejections
-                                           else 'no H-shaped outline')
-        return SearchOutcome(tuple(detections), rejection,
-                             (time.perf_counter() - t0) * 1e3, times)
+        rejection = '' if detections else str(rejections[0]) if rejections else \
+            'no H-shaped outline'
+        return SearchOutcome(tuple(detections), rejection, (time.perf_counter() - t0) * 1e3, times)
 
     def reprojection_limit(self, span_px: float) -> float:
         """Return the largest accepted RMS reprojection error for an H ``span_px`` wide, pixels."""
@@ -310,22 +307,21 @@ class Estimator:
             if fit is not None:
                 est.covariance = fit.covariance
             return est, fit, None
+        # Lines that beat the planar twin by a margin settle what the pixels leave a toss-up,
+        # as a track would (under a vehicle's shadow, lines beat the true one by 22.8).
+        settled = lines_passed and (fit.twin_chi2 or np.inf) >= 2 * self.gate.min_twin_chi2
         try:
             twin_open = isinstance(fit, Rejection) and fit.reason == 'ambiguous'
             photo = self._refiner().refine(gray, est.rotation, est.translation,
                                            blur_guess(cand.edge_width_px), twin_open)
-            # Lines that passed their own test against the planar twin settle the
-            # orientation the pixels leave a toss-up, as a track's prediction would.
             why, measured = photometric_verdict(photo, self.gate, prior if prior is not None
-                                                or not lines_passed else est.rotation)
-            # Only a fit that converged to another marking's proportions, or did not
-            # converge, speaks against lines that passed; pixels the H model does not explain
-            # (texture, a painted ring, a seam) or that leave it uncertain say nothing either
-            # way (refusing those too lost a moving-pad flight's poses at 20 m, under blur).
-            # Except where the pixels show the image's rows moved (a rolling shutter's
-            # wobble): the lines take the image as rigid, so their covariance leaves out the
-            # shear the fit measured; its doubt is theirs (3 of 5 wrong rolling-shutter
-            # poses, 5.1-7.5 degrees, published with a line-based 1.4 degree sigma).
+                                                or not settled else est.rotation)
+            # Only a fit that converged to another marking's proportions, or did not converge,
+            # speaks against lines that passed; pixels the model does not explain (texture, a
+            # ring, a seam) or that leave it uncertain say nothing (refusing those too lost a
+            # moving-pad flight's poses at 20 m). Except where the rows moved (a rolling
+            # shutter): the rigid lines' covariance leaves out the shear the fit measured
+            # (3 of 5 wrong rolling-shutter poses, 5.1-7.5 degrees, had a 1.4 degree sigma).
             rows_moved = photo.row_shifts is not None and photo.row_shifts.applied
             silent = not rows_moved and (not photo.chi2_per_dof <= MAX_PHOTOMETRIC_CHI2
                                          or (photo.converged and photo.proportions_match))
@@ -343,8 +339,10 @@ class Estimator:
             if isinstance(fit, Rejection) or fit is None or not silent or cand.thin:
                 return Rejection('verify', 'uncertain' if measured else 'photometric',
                                  f'photometric: {why}')
-            # Refined only for its size, the lines alone pass and the pixels say nothing
-            # against them: the line-based pose stands.
+            # The lines pass, the pixels say nothing against them: their pose stands.
+            if prior is None and not settled:
+                return Rejection('verify', 'ambiguous', f'photometric: {why}; the lines beat '
+                                 f'their planar twin by only chi2 {fit.twin_chi2:.1f}')
             est.covariance = fit.covariance
             return est, fit, None
         refined = PoseEstimate(photo.rotation, photo.translation, photometric_covariance(photo),
@@ -399,10 +397,11 @@ class Estimator:
                 delta = None            # the other minimum does not even image the lines
         # The lines' consistency is judged on the robust fit (what the data allow); the
         # reported pose's own misfit (the paper's method) only inflates its covariance.
-        why = self.gate.judge(PoseUncertainty(fit.covariance, base.chi2, base.dof),
-                              est.translation, delta)
+        why = self.gate.judge(PoseUncertainty(fit.covariance, base.chi2, base.dof, delta),
+                              est.translation)
         near = delta is not None and delta < self.gate.min_twin_chi2    # the twin fits as well
-        return Rejection('verify', 'ambiguous' if near else 'uncertainty', why) if why else fit
+        return Rejection('verify', 'ambiguous' if near else 'uncertainty', why) if why \
+            else replace(fit, twin_chi2=delta)
 
     def reported_pose(self, check: PoseEstimate, cand: Candidate) -> PoseEstimate | Rejection:
         """Return the pose of the configured method for a candidate whose robust fit passed.

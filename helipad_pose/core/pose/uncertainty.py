@@ -67,12 +67,14 @@ class PoseUncertainty:
     Attributes:
         covariance: (6, 6) [x y z rx ry rz], camera frame (metres, radians).
         chi2: the lines' squared differences from the pose's, in their own units; dof: its
-            degrees of freedom (2 · lines measured - 6).
+            degrees of freedom (2 · lines measured - 6); twin_chi2: how much worse the
+            planar ambiguity's other minimum fits them (None: there is none).
     """
 
     covariance: np.ndarray
     chi2: float
     dof: int
+    twin_chi2: float | None = None
 
     @property
     def reduced_chi2(self) -> float:
@@ -114,19 +116,14 @@ class PoseGate:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'{name} must be finite and > 0, got {v}')
 
-    def judge(self, fit: 'PoseUncertainty', translation: np.ndarray,
-              twin_delta_chi2: float | None = None) -> str:
-        """Return why a pose with this uncertainty may not be published, or ''.
-
-        ``twin_delta_chi2``: how much worse the planar ambiguity's other minimum fits the same
-        lines (None when there is no distinct other minimum).
-        """
+    def judge(self, fit: 'PoseUncertainty', translation: np.ndarray) -> str:
+        """Return why a pose with this uncertainty may not be published, or ''."""
         if fit.reduced_chi2 > self.max_reduced_chi2:
             return (f'lines inconsistent with a rigid H: chi2 {fit.chi2:.1f} over {fit.dof} '
                     f'dof, {fit.reduced_chi2:.1f} per dof > {self.max_reduced_chi2:.0f}')
-        if twin_delta_chi2 is not None and twin_delta_chi2 < self.min_twin_chi2:
+        if fit.twin_chi2 is not None and fit.twin_chi2 < self.min_twin_chi2:
             return (f'orientation ambiguous: the mirror pose fits within chi2 '
-                    f'{twin_delta_chi2:.1f} (< {self.min_twin_chi2:.0f})')
+                    f'{fit.twin_chi2:.1f} (< {self.min_twin_chi2:.0f})')
         rot, pos = uncertainty_deg_and_fraction(fit.covariance, translation)
         if rot > self.max_orientation_sigma_deg:
             return (f'orientation uncertain: sigma {rot:.2f} deg > '
