@@ -12,6 +12,7 @@ grid are numbered for the reported answer.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 import time
 
 import numpy as np
@@ -142,7 +143,7 @@ class Estimator:
         photometric: when the pose is refined by fitting the H model to the pixels:
             ``auto``, ``always`` or ``off`` (see :meth:`finalize`).
         photometric_below_px: ``auto`` refines H's whose extent is under this, pixels.
-        tone_curve: the camera's (``linear``, ``srgb``): the pixels are fitted as light.
+        tone_curve: the camera's (``linear``, ``srgb``): the fit's model blurs in light.
     """
 
     def __init__(self, camera: Camera, marker: HMarker | None = None, method: str = 'robust',
@@ -170,7 +171,7 @@ class Estimator:
             raise ValueError('photometric_below_px must be finite and >= 0')
         self.photometric = photometric
         self.photometric_below_px = float(photometric_below_px)
-        self._photometric = PhotometricConfig(tone_curve=tone_curve)    # its refiner, once used
+        self._photometric_config = PhotometricConfig(tone_curve=tone_curve)
 
     def process(self, image: np.ndarray, encoding: str | None = None,
                 reference_rotation: np.ndarray | None = None) -> Detection | None:
@@ -312,8 +313,8 @@ class Estimator:
         settled = lines_passed and (fit.twin_chi2 or np.inf) >= 2 * self.gate.min_twin_chi2
         try:
             twin_open = isinstance(fit, Rejection) and fit.reason == 'ambiguous'
-            photo = self._refiner().refine(gray, est.rotation, est.translation,
-                                           blur_guess(cand.edge_width_px), twin_open)
+            photo = self._refiner.refine(gray, est.rotation, est.translation,
+                                         blur_guess(cand.edge_width_px), twin_open)
             why, measured = photometric_verdict(photo, self.gate, prior if prior is not None
                                                 or not settled else est.rotation)
             # Only a fit that converged to another marking's proportions, or did not converge,
@@ -368,11 +369,10 @@ class Estimator:
                 or cand.thin)))
         return wanted, rows_only
 
+    @cached_property
     def _refiner(self) -> PhotometricRefiner:
-        """Return this camera's photometric refiner (made on first use)."""
-        if isinstance(self._photometric, PhotometricConfig):
-            self._photometric = PhotometricRefiner(self.camera, self.marker, self._photometric)
-        return self._photometric
+        """This camera's photometric refiner (made on first use)."""
+        return PhotometricRefiner(self.camera, self.marker, self._photometric_config)
 
     def assess(self, est: PoseEstimate, check: PoseEstimate,
                cand: Candidate) -> PoseUncertainty | Rejection:

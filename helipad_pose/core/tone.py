@@ -6,9 +6,10 @@ Optics and motion blur the scene's radiance, linear light; the camera then encod
 its tone curve (8-bit cameras: sRGB or a gamma near 2.2). A blurred edge in the grey levels is
 the tone curve of a blurred step, not a blurred step: bright strokes look wider and dark ones
 thinner by a share of the blur, and more across a motion blur than along it. A model of
-blurred intensities (:mod:`.photometric`) fits the pixels as the camera saw the light after
-its model's light encoded back to grey levels (:func:`from_linear`), where the pixels are.
-Grey levels on the 0-255 scale in and out.
+blurred intensities (:mod:`.photometric`) blurs in light and meets the pixels in grey levels,
+its light encoded through the curve (:func:`from_linear`). The one sRGB implementation of the
+project (the renderer's camera uses it too). Grey levels on the 0-255 scale, or 0-1 where
+named.
 """
 
 from __future__ import annotations
@@ -21,38 +22,51 @@ import numpy as np
 TONE_CURVES = ('linear', 'srgb')
 
 
+def _floats(v: np.ndarray) -> np.ndarray:
+    """Return ``v`` as floats: float32 stays float32 (the renderer's), others float64."""
+    v = np.asarray(v)
+    return v if v.dtype.kind == 'f' else v.astype(float)
+
+
+def _check(curve: str) -> None:
+    if curve not in TONE_CURVES:
+        raise ValueError(f'tone curve must be one of {TONE_CURVES}, got {curve!r}')
+
+
 def srgb_to_linear(v: np.ndarray) -> np.ndarray:
-    """Return the linear light of sRGB-encoded values ``v`` (0-1 scale, clipped), float32."""
-    v = np.clip(np.asarray(v, np.float32), 0.0, 1.0)
-    return np.where(v <= 0.04045, v / 12.92,
-                    ((np.maximum(v, 0.04045) + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    """Return the linear light of sRGB-encoded values ``v`` (0-1 scale)."""
+    v = _floats(v)
+    return np.where(v <= 0.04045, v / 12.92, ((np.maximum(v, 0.04045) + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(lin: np.ndarray) -> np.ndarray:
+    """Return the sRGB encoding of linear light (0-1 scale; negatives kept linear)."""
+    lin = _floats(lin)
+    return np.where(lin <= 0.0031308, 12.92 * lin,
+                    1.055 * np.maximum(lin, 0.0031308) ** (1 / 2.4) - 0.055)
 
 
 def to_linear(gray: np.ndarray, curve: str) -> np.ndarray:
-    """Return the linear light of grey levels (0-255, on the same scale: 0 and 255 stay).
+    """Return the linear light of grey levels (0-255, clipped, on the same scale: 0 and 255 stay).
 
     ``curve``: one of :data:`TONE_CURVES`.
     """
     if curve == 'linear':
         return np.asarray(gray, float)
-    if curve != 'srgb':
-        raise ValueError(f'tone curve must be one of {TONE_CURVES}, got {curve!r}')
-    return 255.0 * srgb_to_linear(np.asarray(gray, float) / 255.0).astype(float)
+    _check(curve)
+    return 255.0 * srgb_to_linear(np.clip(np.asarray(gray, float) / 255.0, 0.0, 1.0))
 
 
 def from_linear(light: np.ndarray, curve: str) -> np.ndarray:
     """Return the grey levels (0-255 scale) the camera makes of linear light ``light``.
 
     The inverse of :func:`to_linear`, continued beyond both ends (a model's light may
-    overshoot them): linear below the sRGB knee, the power law above.
+    overshoot them).
     """
-    x = np.asarray(light, float) / 255.0
     if curve == 'linear':
         return np.asarray(light, float)
-    if curve != 'srgb':
-        raise ValueError(f'tone curve must be one of {TONE_CURVES}, got {curve!r}')
-    return 255.0 * np.where(x <= 0.0031308, 12.92 * x,
-                            1.055 * np.maximum(x, 0.0031308) ** (1 / 2.4) - 0.055)
+    _check(curve)
+    return 255.0 * linear_to_srgb(np.asarray(light, float) / 255.0)
 
 
 def grey_per_light(light: np.ndarray, curve: str) -> np.ndarray | None:
@@ -65,8 +79,7 @@ def grey_per_light(light: np.ndarray, curve: str) -> np.ndarray | None:
     """
     if curve == 'linear':
         return None
-    if curve != 'srgb':
-        raise ValueError(f'tone curve must be one of {TONE_CURVES}, got {curve!r}')
+    _check(curve)
     x = np.asarray(light, float) / 255.0
     return np.where(x <= 0.0031308, 12.92,
                     (1.055 / 2.4) * np.maximum(x, 0.0031308) ** (1.0 / 2.4 - 1.0))

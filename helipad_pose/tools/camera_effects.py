@@ -18,20 +18,17 @@ import cv2
 import numpy as np
 
 from .effects import Effects, Legs, MotionBlur, RollingShutter, Sensor
+from ..core.tone import linear_to_srgb, srgb_to_linear
 
 
 def srgb_decode(v: np.ndarray) -> np.ndarray:
     """Return linear light from sRGB-encoded values (0-1 scale), float32."""
-    v = np.asarray(v, np.float32)
-    return np.where(v <= 0.04045, v / 12.92,
-                    ((np.maximum(v, 0.04045) + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    return srgb_to_linear(np.asarray(v, np.float32))
 
 
 def srgb_encode(lin: np.ndarray) -> np.ndarray:
     """Return the sRGB tone curve of linear light (0-1 scale; negatives kept linear), float32."""
-    lin = np.asarray(lin, np.float32)
-    return np.where(lin <= 0.0031308, 12.92 * lin,
-                    1.055 * np.maximum(lin, 0.0031308) ** (1 / 2.4) - 0.055).astype(np.float32)
+    return linear_to_srgb(np.asarray(lin, np.float32))
 
 
 def line_psf(length_px: float, angle: float) -> np.ndarray:

@@ -2,9 +2,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """Photometric refinement of the H's pose: the blurred H model fitted to the pixels around it.
 
-Model (:mod:`.model`): ``image = offset + gain · (H ⊛ PSF)`` in linear light (the pixels'
-grey levels through the inverse of the camera's tone curve, :mod:`..tone`, their residuals
-scaled back to grey levels), optionally times a linear lighting ramp, over a band of raw
+Model (:mod:`.model`): ``image = offset + gain · (H ⊛ PSF)`` in linear light, encoded through
+the camera's tone curve to meet the pixels' grey levels (:mod:`..tone`), optionally times a
+linear lighting ramp, over a band of raw
 pixels around the projected H edges (:mod:`.pixels`). The PSF is a Gaussian measured per
 frame (isotropic, or a full 2x2 covariance that also covers short motion blur) convolved with
 the pixel's own area (a box: variance 1/12 px² per axis), and the H may be dilated (all its

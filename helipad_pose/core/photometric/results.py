@@ -72,9 +72,10 @@ class PhotometricConfig:
             ring's blurred edge where it reaches the H's band (small H's) by the ring, with a
             gain of its own, instead of taking it for the H's (:mod:`.surround`).
         saturation, black_level: grey levels at or beyond which a pixel is clipped.
-        tone_curve: the camera's (:data:`~helipad_pose.core.tone.TONE_CURVES`): the pixels
-            are fitted as linear light (:func:`~helipad_pose.core.tone.to_linear`),
-            where the model's blur is right. ``linear`` (the default) fits the grey levels.
+        tone_curve: the camera's (:data:`~helipad_pose.core.tone.TONE_CURVES`): the model
+            blurs in linear light, where blur acts, and its light meets the pixels through the
+            curve (:func:`~helipad_pose.core.tone.from_linear`). ``linear`` (the default):
+            the grey levels are the light.
         censor_clipped: a clipped pixel says only that the image is at least (at most) that
             bright there: it costs the model nothing while the model agrees and pulls it
             when not (a one-sided residual). False: clipped pixels are not read at all.
