@@ -22,7 +22,10 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.ros]
 RATE_HZ = 10.0
 _AHEAD = {'pad_offset': (6.0, 0.0), 'pad_yaw_deg': 30.0, 'rate_hz': RATE_HZ, 'follow_s': 10.0}
 _FLIGHTS = {
-    'car': SimOptions(pad_velocity=(5.0, 0.0), **_AHEAD),
+    # The car's in a gimbal: to catch a pad 6 m ahead at 5 m/s ArduPilot leans up to 29 deg,
+    # which swung a body-fixed camera's view off the pad in 1 of 6 flights (the chase's, not
+    # the node's: it landed 135 m behind, "Target Lost" at 17.6 m); the ship's stays fixed.
+    'car': SimOptions(pad_velocity=(5.0, 0.0), gimbal=True, **_AHEAD),
     'ship': SimOptions(pad_velocity=(1.5, 0.0), deck_heave=(0.5, 8.0), deck_roll=(5.0, 10.0),
                        deck_pitch=(3.0, 7.0), **_AHEAD),
 }
