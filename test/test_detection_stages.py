@@ -329,6 +329,20 @@ def test_a_line_on_two_edge_points_leads_to_the_edges_measured_again(condition, 
     assert orientation_error_deg(det.rotation, r.rotation) < 5.0
 
 
+@pytest.mark.parametrize('k', [27, 39])
+def test_a_line_without_edge_points_rests_on_its_traced_sides(k):
+    # A glint's saturated core over the cross arm left one or both of its lines without an
+    # edge point (refused before: too few edge points on a marker line). Each rests on its
+    # sides' traced vertices, a thin candidate the pixels must confirm: found, right.
+    from helipad_pose.core.evaluation import orientation_error_deg
+    from helipad_pose.tools.conditions import condition_frame
+    r = condition_frame('glint', k)
+    det = Estimator(r.camera).search(r.image, exhaustive=False).best
+    assert det is not None and det.photometric is not None
+    assert relative_position_error(det.position, r.translation) < 0.05
+    assert orientation_error_deg(det.rotation, r.rotation) < 5.0
+
+
 def test_a_candidate_with_a_line_on_two_points_needs_the_pixels():
     from dataclasses import replace
     from helipad_pose.core.estimator import Detection
