@@ -74,7 +74,7 @@ class MarkerLines:
     rms_a: np.ndarray         # (4,) RMS edge-point distance to each A line, ideal pixels
     rms_b: np.ndarray
     edges: EdgeSamples
-    thin: bool = False        # a line rests on two edge points only
+    thin: bool = False        # a line rests on two edge points, or its traced sides, only
 
     @property
     def contrast(self) -> float:
@@ -153,8 +153,9 @@ class Candidate:
     #: What each of the 8 lines rests on (:class:`~helipad_pose.core.pose.uncertainty.
     #: LineEvidence`): the pose's χ² and covariance come from it.
     evidence: Any = None
-    #: A line rests on two edge points only: its set's cross ratio is barely tested, and the
-    #: pose is published only where the photometric fit confirms it.
+    #: A line rests on two edge points, or on its traced sides (no edge point at all), only:
+    #: its set's cross ratio is barely tested, and the pose is published only where the
+    #: photometric fit confirms it.
     thin: bool = False
 
 
