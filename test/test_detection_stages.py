@@ -343,6 +343,38 @@ def test_a_line_without_edge_points_rests_on_its_traced_sides(k):
     assert orientation_error_deg(det.rotation, r.rotation) < 5.0
 
 
+@pytest.mark.parametrize('k', [7, 36])
+def test_a_bloomed_light_h_is_left_to_the_pixels(k):
+    # Overexposed: the white H clipped, bloom grew its lines past what blur explains (7: the
+    # B lines +1.54 px beyond 1.46), or the two sets unalike (36: +0.70 and +1.17 px, 0.44
+    # allowed). Refused by the lines before; now the photometric fit decides: found, right.
+    # Without the pixels the lines alone do not vouch for it.
+    from helipad_pose.core.evaluation import orientation_error_deg
+    from helipad_pose.tools.conditions import condition_frame
+    r = condition_frame('overexposed', k)
+    det = Estimator(r.camera).search(r.image, exhaustive=False).best
+    assert det is not None and det.photometric is not None
+    assert relative_position_error(det.position, r.translation) < 0.05
+    assert orientation_error_deg(det.rotation, r.rotation) < 5.0
+    off = Estimator(r.camera, photometric='off')
+    assert off.search(r.image, exhaustive=False).best is None
+    cands = find_candidates(off.prepare(r.image), r.camera, HMarker(), off.config)
+    assert 'a clipped H grew beyond its blur' in [c.unconfirmed for c in cands]
+
+
+def test_only_a_clipped_light_h_may_grow_beyond_its_blur():
+    from helipad_pose.core.detection.checks import check_growth
+    cfg, sigma, widths = DetectorConfig(), np.array([0.1, 0.1]), (2.0, 2.0)
+    # Outward by 3 px, where blur allows about 1.3: the pixels decide for a clipped light H.
+    growth, why, unconfirmed = check_growth((3.0, 2.0), sigma, widths, cfg, True, True)
+    assert why == '' and unconfirmed and growth[0] > 2.5
+    # Not clipped, or dark (a clipped pad thins a dark H, as a thinner marking would look).
+    assert 'beyond' in check_growth((3.0, 2.0), sigma, widths, cfg, False, True)[1]
+    assert 'beyond' in check_growth((-3.0, -2.0), sigma, widths, cfg, True, False)[1]
+    # Within its blur: the lines vouch for it.
+    assert check_growth((0.8, 0.7), sigma, widths, cfg, True, True)[1:] == ('', False)
+
+
 def test_a_candidate_with_a_line_on_two_points_needs_the_pixels():
     from dataclasses import replace
     from helipad_pose.core.estimator import Detection
@@ -353,7 +385,7 @@ def test_a_candidate_with_a_line_on_two_points_needs_the_pixels():
     gray = est.prepare(img)
     cand = find_candidates(gray, cam, HMarker(), est.config)[0]
     assert isinstance(est.verify(cand, None, gray), Detection)
-    thin = replace(cand, thin=True)
+    thin = replace(cand, unconfirmed='a line rests on two edge points')
     det = est.verify(thin, None, gray)
     assert isinstance(det, Detection) and det.photometric is not None   # refined: confirmed
     off = Estimator(cam, photometric='off').verify(thin, None, gray)

@@ -302,8 +302,8 @@ class Estimator:
         if not wanted:
             if isinstance(fit, Rejection):
                 return fit
-            if cand.thin:
-                return Rejection('verify', 'thin', 'a line rests on two edge points, and no '
+            if cand.unconfirmed:
+                return Rejection('verify', 'unconfirmed', f'{cand.unconfirmed}, and no '
                                  'photometric fit confirms the pose')
             if fit is not None:
                 est.covariance = fit.covariance
@@ -337,7 +337,7 @@ class Estimator:
             est.covariance = fit.covariance
             return est, fit, None
         if why:
-            if isinstance(fit, Rejection) or fit is None or not silent or cand.thin:
+            if isinstance(fit, Rejection) or fit is None or not silent or cand.unconfirmed:
                 return Rejection('verify', 'uncertain' if measured else 'photometric',
                                  f'photometric: {why}')
             # The lines pass, the pixels say nothing against them: their pose stands.
@@ -357,8 +357,8 @@ class Estimator:
         """Return (whether the photometric fit runs, whether it runs for the rows alone).
 
         For the rows alone: a large H whose lines passed but bend as a wobble's rows do; its
-        pose is the pixels' only where they show the rows moved. A line on two edge points
-        only (``cand.thin``) is published where the pixels confirm it.
+        pose is the pixels' only where they show the rows moved. A candidate the lines alone
+        do not vouch for (``cand.unconfirmed``) is published where the pixels confirm it.
         """
         rows_only = (self.photometric == 'auto' and lines_passed
                      and span_px >= self.photometric_below_px
@@ -366,7 +366,7 @@ class Estimator:
         wanted = gray is not None and self.method == 'robust' and (
             self.photometric == 'always' or rows_only or (self.photometric == 'auto' and (
                 span_px < self.photometric_below_px or isinstance(fit, Rejection)
-                or cand.thin)))
+                or cand.unconfirmed)))
         return wanted, rows_only
 
     @cached_property

@@ -176,8 +176,11 @@ _INWARD_PX = 0.3
 
 def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[float, float],
                  cfg: DetectorConfig, clipped: bool, light: bool = False
-                 ) -> tuple[tuple[float, float], str]:
-    """Judge the H's growth on its A and B lines; return (the growth to correct for, '' or why).
+                 ) -> tuple[tuple[float, float], str, bool]:
+    """Judge the H's growth on its A and B lines.
+
+    Returns (the growth to correct for, '' or why not the marker, whether only the pixels
+    can tell).
 
     The cross ratios are the marker's only when the lines are moved back by a growth that the
     edges' blur explains (a fraction of each set's edge width, more where the paint or the pad
@@ -185,6 +188,13 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     edge widths differ (motion blur widens only one set). An H whose strokes are not the
     configured ones (a helideck H taken for an ICAO one) needs a growth that its blur does not
     explain, or one set grown three times the other.
+    The exception is a light H whose paint is clipped: bloom spills charge from its clipped
+    strokes beyond any blur's reach, more on some sides than on others (rendered
+    overexposure: growths of 1.5-4.4 px where blur allows 1.4-2.2, the two sets up to 3.4 px
+    apart). Its outward growth is corrected for as measured and left for the photometric fit
+    to confirm (its clipped pixels one-sided, the marking's proportions tested). Not a dark
+    H's: a clipped pad thins it as a thinner marking would look (an ICAO H searched as the
+    helideck's then passed 3 times in 48 overexposed or glinting frames).
     A light H's lines must not have moved inward: blur through a tone curve,
     clipping and bloom only widen it, so thinner strokes are another marking's (an ICAO H
     searched as the helideck's, motion-blurred: found 29 % of the range too far before). On
@@ -205,25 +215,27 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     w = np.asarray(widths, dtype=float)
     bias = np.array([edge_bias_px(x, cfg, clipped) for x in w])
     slack = 3.0 * sigma
+    bloom = clipped and light and bool((g > 0).all())
     for k, name in enumerate(('A', 'B')):
         if light and g[k] + slack[k] < -_INWARD_PX:
             return (0.0, 0.0), (f"the light H's {name} lines moved inward ({g[k]:+.2f} px): "
-                                "thinner strokes than the marker's")
-        if abs(g[k]) > bias[k] + slack[k]:
+                                "thinner strokes than the marker's"), False
+        if abs(g[k]) > bias[k] + slack[k] and not bloom:
             return (0.0, 0.0), (f'growth of the {name} lines {g[k]:+.2f} px beyond '
-                                f'{bias[k] + slack[k]:.2f} px')
+                                f'{bias[k] + slack[k]:.2f} px'), False
     per_width = cfg.clipped_bias_per_width if clipped else cfg.edge_bias_per_width
     alike = per_width * abs(w[0] - w[1]) + _ALIKE_PX + math.sqrt(float(slack @ slack))
-    if abs(g[0] - g[1]) > alike:
+    if abs(g[0] - g[1]) > alike and not bloom:
         return (0.0, 0.0), (f'the A and B lines grew unalike ({g[0]:+.2f} and {g[1]:+.2f} px, '
-                            f'at most {alike:.2f} px apart)')
+                            f'at most {alike:.2f} px apart)'), False
+    unconfirmed = bool((np.abs(g) > bias + slack).any()) or abs(g[0] - g[1]) > alike
     var = sigma ** 2
     if abs(g[0] - g[1]) <= 3.0 * math.sqrt(var.sum()):
         inv = 1.0 / var
         g[:] = float(g @ inv / inv.sum())
         var[:] = 1.0 / inv.sum()
     g *= g * g / (g * g + 4.0 * var)
-    return (float(g[0]), float(g[1])), ''
+    return (float(g[0]), float(g[1])), '', unconfirmed
 
 
 def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: DetectorConfig,
@@ -255,8 +267,8 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
     K = camera.K
     width_a, width_b = edges.width_px
     raw, sigma = estimate_growth((cr_a, cr_b), grid_px, noise, marker)
-    growth, why = check_growth(raw, sigma, (width_a, width_b), cfg, clipped,
-                               polarity == 'light')
+    growth, why, bloomed = check_growth(raw, sigma, (width_a, width_b), cfg, clipped,
+                                        polarity == 'light')
     if why:
         return Rejection('checks', 'cross_ratio',
                          f"cross ratios ({cr_a:.3f}, {cr_b:.3f}) are not the marker's "
@@ -278,4 +290,6 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
                                                                axis=0).max())))
     return Candidate(lines[:4], lines[4:], grid, grid_weights(ra, rb), polarity, contrast,
                      edges.support, (cr_a, cr_b), outline_px, fit.free_a, fit.free_b,
-                     max(edges.width_px), growth, evidence, fit.thin)
+                     max(edges.width_px), growth, evidence,
+                     'a line rests on two edge points' if fit.thin else
+                     'a clipped H grew beyond its blur' if bloomed else '')

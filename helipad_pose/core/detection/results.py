@@ -153,10 +153,11 @@ class Candidate:
     #: What each of the 8 lines rests on (:class:`~helipad_pose.core.pose.uncertainty.
     #: LineEvidence`): the pose's χ² and covariance come from it.
     evidence: Any = None
-    #: A line rests on two edge points, or on its traced sides (no edge point at all), only:
-    #: its set's cross ratio is barely tested, and the pose is published only where the
-    #: photometric fit confirms it.
-    thin: bool = False
+    #: Why the lines alone do not vouch for the marking ('' when they do), and the pose is
+    #: published only where the photometric fit confirms it: a line rests on two edge points
+    #: or its traced sides (its set's cross ratio barely tested), or a clipped light H grew
+    #: beyond what its blur explains (bloom).
+    unconfirmed: str = ''
 
 
 STAGES = ('regions', 'shape', 'hypotheses', 'edges', 'lines', 'checks', 'verify')
