@@ -365,12 +365,14 @@ def test_a_bloomed_light_h_is_left_to_the_pixels(k):
 def test_only_a_clipped_light_h_may_grow_beyond_its_blur():
     from helipad_pose.core.detection.checks import check_growth
     cfg, sigma, widths = DetectorConfig(), np.array([0.1, 0.1]), (2.0, 2.0)
-    # Outward by 3 px, where blur allows about 1.3: the pixels decide for a clipped light H.
-    growth, why, unconfirmed = check_growth((3.0, 2.0), sigma, widths, cfg, True, True)
-    assert why == '' and unconfirmed and growth[0] > 2.5
+    # Outward by 2.3 px, where blur allows 1.5: the pixels decide for a clipped light H.
+    growth, why, unconfirmed = check_growth((2.3, 2.0), sigma, widths, cfg, True, True)
+    assert why == '' and unconfirmed and growth[0] > 2.0
     # Not clipped, or dark (a clipped pad thins a dark H, as a thinner marking would look).
     assert 'beyond' in check_growth((3.0, 2.0), sigma, widths, cfg, False, True)[1]
     assert 'beyond' in check_growth((-3.0, -2.0), sigma, widths, cfg, True, False)[1]
+    # Bloom moves lines a pixel beyond blur at most: 3 px past it is another marking's.
+    assert 'beyond' in check_growth((4.5, 1.0), sigma, widths, cfg, True, True)[1]
     # Within its blur: the lines vouch for it.
     assert check_growth((0.8, 0.7), sigma, widths, cfg, True, True)[1:] == ('', False)
 

@@ -170,6 +170,8 @@ def estimate_growth(cr: tuple[float, float], grid_px: np.ndarray, noise_px: floa
 
 #: How far the two sets' growths may differ beside their noise and widths, ideal pixels.
 _ALIKE_PX = 0.15
+#: How far bloom may move a clipped light H's lines beyond what blur explains, ideal pixels.
+_BLOOM_PX = 1.0
 #: How far a light H's lines may seem to have moved inward beside their noise, ideal pixels.
 _INWARD_PX = 0.3
 
@@ -191,10 +193,13 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     The exception is a light H whose paint is clipped: bloom spills charge from its clipped
     strokes beyond any blur's reach, more on some sides than on others (rendered
     overexposure: growths of 1.5-4.4 px where blur allows 1.4-2.2, the two sets up to 3.4 px
-    apart). Its outward growth is corrected for as measured and left for the photometric fit
-    to confirm (its clipped pixels one-sided, the marking's proportions tested). Not a dark
-    H's: a clipped pad thins it as a thinner marking would look (an ICAO H searched as the
-    helideck's then passed 3 times in 48 overexposed or glinting frames).
+    apart). Its outward growth, up to :data:`_BLOOM_PX` beyond those bounds, is corrected for
+    as measured and left for the photometric fit to confirm (its clipped pixels one-sided,
+    the marking's proportions tested). The rendered growths passed them by at most 0.7 px,
+    but one by 2.8 (A +4.4 px, B +0.9), whose fit came out 10° off with the sRGB tone curve
+    (its blur collapsed to nothing). Not a dark H's: a clipped pad thins it as a thinner
+    marking would look (an ICAO H searched as the helideck's then passed 3 times in 48
+    overexposed or glinting frames).
     A light H's lines must not have moved inward: blur through a tone curve,
     clipping and bloom only widen it, so thinner strokes are another marking's (an ICAO H
     searched as the helideck's, motion-blurred: found 29 % of the range too far before). On
@@ -215,7 +220,10 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     w = np.asarray(widths, dtype=float)
     bias = np.array([edge_bias_px(x, cfg, clipped) for x in w])
     slack = 3.0 * sigma
-    bloom = clipped and light and bool((g > 0).all())
+    per_width = cfg.clipped_bias_per_width if clipped else cfg.edge_bias_per_width
+    alike = per_width * abs(w[0] - w[1]) + _ALIKE_PX + math.sqrt(float(slack @ slack))
+    excess = max(float(np.max(np.abs(g) - bias - slack)), abs(g[0] - g[1]) - alike)
+    bloom = clipped and light and bool((g > 0).all()) and excess <= _BLOOM_PX
     for k, name in enumerate(('A', 'B')):
         if light and g[k] + slack[k] < -_INWARD_PX:
             return (0.0, 0.0), (f"the light H's {name} lines moved inward ({g[k]:+.2f} px): "
@@ -223,12 +231,10 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
         if abs(g[k]) > bias[k] + slack[k] and not bloom:
             return (0.0, 0.0), (f'growth of the {name} lines {g[k]:+.2f} px beyond '
                                 f'{bias[k] + slack[k]:.2f} px'), False
-    per_width = cfg.clipped_bias_per_width if clipped else cfg.edge_bias_per_width
-    alike = per_width * abs(w[0] - w[1]) + _ALIKE_PX + math.sqrt(float(slack @ slack))
     if abs(g[0] - g[1]) > alike and not bloom:
         return (0.0, 0.0), (f'the A and B lines grew unalike ({g[0]:+.2f} and {g[1]:+.2f} px, '
                             f'at most {alike:.2f} px apart)'), False
-    unconfirmed = bool((np.abs(g) > bias + slack).any()) or abs(g[0] - g[1]) > alike
+    unconfirmed = excess > 0
     var = sigma ** 2
     if abs(g[0] - g[1]) <= 3.0 * math.sqrt(var.sum()):
         inv = 1.0 / var
