@@ -283,12 +283,12 @@ class Estimator:
         ``always``; ``auto`` (the default) for H's under ``photometric_below_px`` (where the
         lines' halfway crossings measure the blur more than the strokes), wherever the
         lines alone are refused, where their edges bend as a rolling shutter's rows do
-        (:func:`~.pose.uncertainty.row_bend_chi2`), and where a line rests on two edge points
-        (without the fit, such a candidate is refused); never with the ``paper`` method (its
-        published estimator stays as it is). A refined pose is published only when the pixels
-        agree with it (:meth:`PhotometricPose.is_consistent`) and its covariance passes
-        :attr:`gate`; where the lines alone passed, a refinement the pixels refuse leaves the
-        line-based pose.
+        (:func:`~.pose.uncertainty.row_bend_chi2`), and where they do not vouch for the
+        marking (``Candidate.unconfirmed``, refused without the fit); never with the
+        ``paper`` method (its published estimator stays as it is). A refined pose is
+        published only when the pixels agree with it (:meth:`PhotometricPose.is_consistent`)
+        and its covariance passes :attr:`gate`; where the lines alone passed, a refinement
+        the pixels refuse leaves the line-based pose.
 
         ``prior``: a track's predicted rotation, which settles the planar ambiguity where the
         pixels cannot.

@@ -199,9 +199,9 @@ def lines_from_edges(edges: EdgeSamples, camera: Camera, outline: np.ndarray | N
 
     ``outline``: the traced 12-vertex outline (ideal pixels, OUTLINE order) the edges were
     read around. A line with fewer than two edge points (its sides under a glint, clipped
-    or blurred away) then rests on its sides' traced vertices, as a line on two points does
-    (:attr:`MarkerLines.thin`), if it is the only one of its set: the traced boundary is a
-    measurement of its own, so the cross-ratio checks still test it.
+    or blurred away) then rests on its sides' traced vertices, thin as a line on two points
+    is (:attr:`MarkerLines.thin`), if at most two of its set do: the traced boundary is a
+    measurement of its own, and the set's other lines keep its cross ratio tested.
     """
     labels = SIDE_TO_LINE[edges.side]
     points = edges.points
