@@ -329,22 +329,15 @@ def test_a_line_on_two_edge_points_leads_to_the_edges_measured_again(condition, 
     assert orientation_error_deg(det.rotation, r.rotation) < 5.0
 
 
-@pytest.mark.parametrize('condition, k, why', [
-    ('glint', 27, 'a line rests on two edge points or its traced sides'),
-    ('glint', 39, 'a line rests on two edge points or its traced sides'),
-    ('overexposed', 7, 'a clipped H grew beyond its blur'),
-    ('overexposed', 36, 'a clipped H grew beyond its blur')])
-def test_what_the_lines_alone_cannot_vouch_for_the_pixels_confirm(condition, k, why):
-    # Refused by the lines before, found now, right, and only with the photometric fit:
-    # - glint: the saturated core over the cross arm left one (27) or both (39) of its lines
-    #   without an edge point (too few edge points on a marker line); each rests on its
-    #   sides' traced vertices.
-    # - overexposed: the white H clipped, bloom grew its lines past what blur explains (7: the
-    #   B lines +1.54 px beyond 1.46), or the two sets unalike (36: +0.70 and +1.17 px, 0.44
-    #   allowed).
+@pytest.mark.parametrize('k', [7, 36])
+def test_a_bloomed_light_h_is_left_to_the_pixels(k):
+    # Overexposed: the white H clipped, bloom grew its lines past what blur explains (7: the
+    # B lines +1.54 px beyond 1.46), or the two sets unalike (36: +0.70 and +1.17 px, 0.44
+    # allowed). Refused by the lines before; found now, right, and only with the photometric
+    # fit: without it the lines alone do not vouch for it.
     from helipad_pose.core.evaluation import orientation_error_deg
     from helipad_pose.tools.conditions import condition_frame
-    r = condition_frame(condition, k)
+    r = condition_frame('overexposed', k)
     det = Estimator(r.camera).search(r.image, exhaustive=False).best
     assert det is not None and det.photometric is not None
     assert relative_position_error(det.position, r.translation) < 0.05
@@ -352,7 +345,7 @@ def test_what_the_lines_alone_cannot_vouch_for_the_pixels_confirm(condition, k, 
     off = Estimator(r.camera, photometric='off')
     assert off.search(r.image, exhaustive=False).best is None
     cands = find_candidates(off.prepare(r.image), r.camera, HMarker(), off.config)
-    assert why in [c.unconfirmed for c in cands]
+    assert 'a clipped H grew beyond its blur' in [c.unconfirmed for c in cands]
 
 
 def test_only_a_clipped_light_h_may_grow_beyond_its_blur():
@@ -380,7 +373,7 @@ def test_a_candidate_with_a_line_on_two_points_needs_the_pixels():
     gray = est.prepare(img)
     cand = find_candidates(gray, cam, HMarker(), est.config)[0]
     assert isinstance(est.verify(cand, None, gray), Detection)
-    thin = replace(cand, unconfirmed='a line rests on two edge points or its traced sides')
+    thin = replace(cand, unconfirmed='a line rests on two edge points')
     det = est.verify(thin, None, gray)
     assert isinstance(det, Detection) and det.photometric is not None   # refined: confirmed
     off = Estimator(cam, photometric='off').verify(thin, None, gray)

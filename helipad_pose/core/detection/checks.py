@@ -297,5 +297,5 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
     return Candidate(lines[:4], lines[4:], grid, grid_weights(ra, rb), polarity, contrast,
                      edges.support, (cr_a, cr_b), outline_px, fit.free_a, fit.free_b,
                      max(edges.width_px), growth, evidence,
-                     'a line rests on two edge points or its traced sides' if fit.thin else
+                     'a line rests on two edge points' if fit.thin else
                      'a clipped H grew beyond its blur' if bloomed else '')

@@ -49,10 +49,7 @@ def measure_outline(gray: np.ndarray, camera: Camera, outline: np.ndarray,
             return Rejection('edges', 'edge_support',
                              f'edge support {support:.2f} below {cfg.min_edge_support:.2f}')
         with times.stage('lines'):
-            # A line without edge points may rest on the traced outline's sides, a measurement;
-            # not on a later pass's corners, which are the previous lines' own (they would
-            # hold the line where it was while the others move: measured worse).
-            new = lines_from_edges(edges, camera, outline if it == 0 else None)
+            new = lines_from_edges(edges, camera)
         if isinstance(new, Rejection):
             if fit is None:
                 return new

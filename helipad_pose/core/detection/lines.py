@@ -193,33 +193,18 @@ def ideal_lines_to_normalized(lines: np.ndarray, K: np.ndarray) -> np.ndarray:
     return ln / _normal_norms(ln)
 
 
-def lines_from_edges(edges: EdgeSamples, camera: Camera, outline: np.ndarray | None = None,
-                     ) -> MarkerLines | Rejection:
-    """Return the 8 marker lines through a candidate's edge points.
-
-    ``outline``: the traced 12-vertex outline (ideal pixels, OUTLINE order) the edges were
-    read around. A line with fewer than two edge points (its sides under a glint, clipped
-    or blurred away) then rests on its sides' traced vertices, thin as a line on two points
-    is (:attr:`MarkerLines.thin`), if at most two of its set do: the traced boundary is a
-    measurement of its own, and the set's other lines keep its cross ratio tested.
-    """
+def lines_from_edges(edges: EdgeSamples, camera: Camera) -> MarkerLines | Rejection:
+    """Return the 8 marker lines through a candidate's edge points."""
     labels = SIDE_TO_LINE[edges.side]
-    points = edges.points
-    missing = np.bincount(labels, minlength=8) < 2
-    if outline is not None and missing.any() and missing.reshape(2, 4).sum(axis=1).max() <= 2:
-        sides = np.flatnonzero(missing[SIDE_TO_LINE])
-        ends = np.concatenate([outline[sides], outline[(sides + 1) % 12]])
-        points = np.concatenate([points, ends])
-        labels = np.concatenate([labels, np.tile(SIDE_TO_LINE[sides], 2)])
-    free = fit_lines(points, labels, 8, least=2)
+    free = fit_lines(edges.points, labels, 8, least=2)
     if free is None:
         return Rejection('lines', 'too_few_points', 'too few edge points on a marker line')
     free_lines, _, kept = free
-    lines, rms = fit_concurrent_lines(points[kept], labels[kept], free_lines)
+    lines, rms = fit_concurrent_lines(edges.points[kept], labels[kept], free_lines)
     # A line on two points (a short cross-arm side half under a glint or worn away) takes
     # its direction from its set's vanishing point; its two points say nothing of their own
     # scatter: it gets the others' worst.
-    thin = (np.bincount(labels[kept], minlength=8) < 3) | missing
+    thin = np.bincount(labels[kept], minlength=8) < 3
     if thin.any():
         worst = float(rms[~thin].max()) if not thin.all() else 0.0
         rms = np.where(thin, max(worst, 0.3), rms)

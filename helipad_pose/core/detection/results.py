@@ -74,7 +74,7 @@ class MarkerLines:
     rms_a: np.ndarray         # (4,) RMS edge-point distance to each A line, ideal pixels
     rms_b: np.ndarray
     edges: EdgeSamples
-    thin: bool = False        # a line rests on two edge points, or its traced sides, only
+    thin: bool = False        # a line rests on two edge points only
 
     @property
     def contrast(self) -> float:
@@ -155,8 +155,8 @@ class Candidate:
     evidence: Any = None
     #: Why the lines alone do not vouch for the marking ('' when they do), and the pose is
     #: published only where the photometric fit confirms it: a line rests on two edge points
-    #: or its traced sides (its set's cross ratio barely tested), or a clipped light H grew
-    #: beyond what its blur explains (bloom).
+    #: (its set's cross ratio barely tested), or a clipped light H grew beyond what its blur
+    #: explains (bloom).
     unconfirmed: str = ''
 
 
