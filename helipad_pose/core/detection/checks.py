@@ -218,19 +218,19 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     """
     g = np.array(growth, dtype=float)
     w = np.asarray(widths, dtype=float)
-    bias = np.array([edge_bias_px(x, cfg, clipped) for x in w])
     slack = 3.0 * sigma
+    bound = np.array([edge_bias_px(x, cfg, clipped) for x in w]) + slack
     per_width = cfg.clipped_bias_per_width if clipped else cfg.edge_bias_per_width
     alike = per_width * abs(w[0] - w[1]) + _ALIKE_PX + math.sqrt(float(slack @ slack))
-    excess = max(float(np.max(np.abs(g) - bias - slack)), abs(g[0] - g[1]) - alike)
+    excess = max(float(np.max(np.abs(g) - bound)), float(abs(g[0] - g[1]) - alike))
     bloom = clipped and light and bool((g > 0).all()) and excess <= _BLOOM_PX
     for k, name in enumerate(('A', 'B')):
         if light and g[k] + slack[k] < -_INWARD_PX:
             return (0.0, 0.0), (f"the light H's {name} lines moved inward ({g[k]:+.2f} px): "
                                 "thinner strokes than the marker's"), False
-        if abs(g[k]) > bias[k] + slack[k] and not bloom:
+        if abs(g[k]) > bound[k] and not bloom:
             return (0.0, 0.0), (f'growth of the {name} lines {g[k]:+.2f} px beyond '
-                                f'{bias[k] + slack[k]:.2f} px'), False
+                                f'{bound[k]:.2f} px'), False
     if abs(g[0] - g[1]) > alike and not bloom:
         return (0.0, 0.0), (f'the A and B lines grew unalike ({g[0]:+.2f} and {g[1]:+.2f} px, '
                             f'at most {alike:.2f} px apart)'), False
