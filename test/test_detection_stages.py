@@ -352,15 +352,17 @@ def test_only_a_clipped_light_h_may_grow_beyond_its_blur():
     from helipad_pose.core.detection.checks import check_growth
     cfg, sigma, widths = DetectorConfig(), np.array([0.1, 0.1]), (2.0, 2.0)
     # Outward by 2.3 px, where blur allows 1.5: the pixels decide for a clipped light H.
-    growth, why, unconfirmed = check_growth((2.3, 2.0), sigma, widths, cfg, True, True)
+    growth, why, unconfirmed = check_growth((2.3, 2.0), sigma, widths, cfg, True, True, True)
     assert why == '' and unconfirmed and growth[0] > 2.0
     # Not clipped, or dark (a clipped pad thins a dark H, as a thinner marking would look).
     assert 'beyond' in check_growth((3.0, 2.0), sigma, widths, cfg, False, True)[1]
-    assert 'beyond' in check_growth((-3.0, -2.0), sigma, widths, cfg, True, False)[1]
+    assert 'beyond' in check_growth((-3.0, -2.0), sigma, widths, cfg, True, False, True)[1]
+    # Only its pad clipped (at black): nothing blooms.
+    assert 'beyond' in check_growth((2.3, 2.0), sigma, widths, cfg, True, True, False)[1]
     # Bloom moves lines a pixel beyond blur at most: 3 px past it is another marking's.
-    assert 'beyond' in check_growth((4.5, 1.0), sigma, widths, cfg, True, True)[1]
+    assert 'beyond' in check_growth((4.5, 1.0), sigma, widths, cfg, True, True, True)[1]
     # Within its blur: the lines vouch for it.
-    assert check_growth((0.8, 0.7), sigma, widths, cfg, True, True)[1:] == ('', False)
+    assert check_growth((0.8, 0.7), sigma, widths, cfg, True, True, True)[1:] == ('', False)
 
 
 def test_a_candidate_with_a_line_on_two_points_needs_the_pixels():

@@ -177,8 +177,8 @@ _INWARD_PX = 0.3
 
 
 def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[float, float],
-                 cfg: DetectorConfig, clipped: bool, light: bool = False
-                 ) -> tuple[tuple[float, float], str, bool]:
+                 cfg: DetectorConfig, clipped: bool, light: bool = False,
+                 paint_clipped: bool = False) -> tuple[tuple[float, float], str, bool]:
     """Judge the H's growth on its A and B lines.
 
     Returns (the growth to correct for, '' or why not the marker, whether only the pixels
@@ -199,7 +199,8 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     but one by 2.8 (A +4.4 px, B +0.9), whose fit came out 10° off with the sRGB tone curve
     (its blur collapsed to nothing). Not a dark H's: a clipped pad thins it as a thinner
     marking would look (an ICAO H searched as the helideck's then passed 3 times in 48
-    overexposed or glinting frames).
+    overexposed or glinting frames); nor a light H whose pad alone is clipped, at black
+    (nothing there blooms).
     A light H's lines must not have moved inward: blur through a tone curve,
     clipping and bloom only widen it, so thinner strokes are another marking's (an ICAO H
     searched as the helideck's, motion-blurred: found 29 % of the range too far before). On
@@ -215,6 +216,7 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
         cfg: the detector's settings (the allowances per width).
         clipped: whether the paint or the pad is clipped (a larger allowance).
         light: the H is lighter than the pad (its lines may not move inward).
+        paint_clipped: whether the paint itself is clipped (a light H's may bloom).
     """
     g = np.array(growth, dtype=float)
     w = np.asarray(widths, dtype=float)
@@ -223,7 +225,7 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
     per_width = cfg.clipped_bias_per_width if clipped else cfg.edge_bias_per_width
     alike = per_width * abs(w[0] - w[1]) + _ALIKE_PX + math.sqrt(float(slack @ slack))
     excess = max(float(np.max(np.abs(g) - bound)), float(abs(g[0] - g[1]) - alike))
-    bloom = clipped and light and bool((g > 0).all()) and excess <= _BLOOM_PX
+    bloom = paint_clipped and light and bool((g > 0).all()) and excess <= _BLOOM_PX
     for k, name in enumerate(('A', 'B')):
         if light and g[k] + slack[k] < -_INWARD_PX:
             return (0.0, 0.0), (f"the light H's {name} lines moved inward ({g[k]:+.2f} px): "
@@ -245,11 +247,14 @@ def check_growth(growth: tuple[float, float], sigma: np.ndarray, widths: tuple[f
 
 
 def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: DetectorConfig,
-                    outline_px: np.ndarray, clipped: bool = False) -> Candidate | Rejection:
+                    outline_px: np.ndarray, clipped: bool = False, paint_clipped: bool = False,
+                    ) -> Candidate | Rejection:
     """Return the candidate a line fit gives, or why it is not the configured marker.
 
-    ``clipped``: the H's paint is clipped at the sensor's white (or black) level, which moves
-    its edges further than blur alone (see :attr:`DetectorConfig.clipped_bias_per_width`).
+    ``clipped``: the H's paint or the pad is clipped at the sensor's white (or black) level,
+    which moves its edges further than blur alone (see
+    :attr:`DetectorConfig.clipped_bias_per_width`); ``paint_clipped``: the paint itself (see
+    :func:`check_growth`).
     The candidate's lines and grid are corrected for the H's growth measured by its cross
     ratios (:func:`estimate_growth`); its free lines are left as fitted.
     """
@@ -274,7 +279,7 @@ def check_candidate(fit: MarkerLines, camera: Camera, marker: HMarker, cfg: Dete
     width_a, width_b = edges.width_px
     raw, sigma = estimate_growth((cr_a, cr_b), grid_px, noise, marker)
     growth, why, bloomed = check_growth(raw, sigma, (width_a, width_b), cfg, clipped,
-                                        polarity == 'light')
+                                        polarity == 'light', paint_clipped)
     if why:
         return Rejection('checks', 'cross_ratio',
                          f"cross ratios ({cr_a:.3f}, {cr_b:.3f}) are not the marker's "

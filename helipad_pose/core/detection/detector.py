@@ -113,8 +113,8 @@ def refine_candidate(gray: np.ndarray, camera: Camera, outline: np.ndarray,
 def _checked(gray, camera, marker, cfg, fit, outline_px, times, accept):
     """Run the checks (and ``accept``) on a fit."""
     with times.stage('checks'):
-        cand = check_candidate(fit, camera, marker, cfg, outline_px,
-                               paint_clipped(gray, camera, fit.grid, fit.edges.sign))
+        paint, pad = clipping(gray, camera, fit.grid, fit.edges.sign)
+        cand = check_candidate(fit, camera, marker, cfg, outline_px, paint or pad, paint)
     if isinstance(cand, Rejection) or accept is None:
         return cand
     with times.stage('verify'):
@@ -169,13 +169,19 @@ def _project_outline(camera: Camera, marker: HMarker, R: np.ndarray, t: np.ndarr
 CLIP_LEVELS = (250.0, 5.0)
 
 
-def paint_clipped(gray: np.ndarray, camera: Camera, grid: np.ndarray, sign: float) -> bool:
-    """Tell whether the H's paint, or the pad between its legs, is clipped at a sensor limit.
+def clipping(gray: np.ndarray, camera: Camera, grid: np.ndarray, sign: float,
+             ) -> tuple[bool, bool]:
+    """Tell whether the H's paint, and whether the pad between its legs, is clipped.
 
     Either moves the halfway crossings of the H's blurred edges (a light H against its clipped
-    white looks wider, a dark H on a clipped white pad thinner). Read at seven points inside
-    the paint (three along the middle of each leg, the cross arm's centre) and at the middle
-    of the two bays between the legs. ``grid``: (4, 4, 2) normalized coordinates.
+    white looks wider, a dark H on a clipped white pad thinner); only clipped paint blooms.
+    Read at seven points inside the paint (three along the middle of each leg, the cross
+    arm's centre) and at the middle of the two bays between the legs, against the sensor's
+    limit on the paint's side (white for a light H) and on the pad's. ``grid``: (4, 4, 2)
+    normalized coordinates.
+
+    Returns:
+        (the paint clipped, the pad clipped).
     """
     g = grid.reshape(4, 4, 2)
     legs = np.concatenate([0.5 * (g[:, 0] + g[:, 1]), 0.5 * (g[:, 2] + g[:, 3])])   # (8, 2)
@@ -192,8 +198,8 @@ def paint_clipped(gray: np.ndarray, camera: Camera, grid: np.ndarray, sign: floa
     paint_level, pad_level = float(np.median(level[:7])), level[7:]
     white, black = CLIP_LEVELS
     if sign > 0:
-        return paint_level >= white or bool((pad_level <= black).any())
-    return paint_level <= black or bool((pad_level >= white).any())
+        return paint_level >= white, bool((pad_level <= black).any())
+    return paint_level <= black, bool((pad_level >= white).any())
 
 
 def find_candidates(gray: np.ndarray, camera: Camera, marker: HMarker,
