@@ -524,6 +524,27 @@ def test_the_pixels_are_fitted_as_light_through_the_tone_curve():
     assert covered['srgb'] > covered['linear']
 
 
+def test_auto_tells_the_tone_curve_by_the_pixels():
+    # The conditions' effects are blurred in light and encoded in sRGB; the renderer's plain
+    # path blurs in grey levels (a linear camera). Fitted in both, the one with the smaller
+    # residuals is the camera's, and it is that curve's own fit.
+    from helipad_pose.tools.conditions import condition_frame, frame
+    for condition, want in (('motion_blur', 'srgb'), ('none', 'linear')):
+        for k in (3, 10, 12):
+            f, img = frame(k), condition_frame(condition, k).image.astype(np.float32)
+            auto = PhotometricRefiner(f.camera, config=PhotometricConfig(tone_curve='auto'))
+            fit = auto.refine(img, f.rotation, f.translation, 1.5)
+            assert fit.tone_curve == want, (condition, k)
+            alone = PhotometricRefiner(f.camera, config=PhotometricConfig(tone_curve=want))
+            np.testing.assert_allclose(
+                fit.translation, alone.refine(img, f.rotation, f.translation, 1.5).translation,
+                rtol=1e-9)
+            # A track names the curve an earlier fit told: that one alone is fitted.
+            other = 'linear' if want == 'srgb' else 'srgb'
+            assert auto.refine(img, f.rotation, f.translation, 1.5,
+                               tone_curve=other).tone_curve == other
+
+
 def test_lines_that_barely_beat_their_twin_do_not_stand_for_silent_pixels():
     # A 48 px H under the vehicle's shadow: its lines beat the planar twin by chi2 22.8 (over
     # 16, but the wrong twin: 81 degrees off), and the fit in the twin's basin explains the

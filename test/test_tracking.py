@@ -246,6 +246,30 @@ def test_lost_prior_falls_back_to_a_full_search():
     assert tracker.predict(4 / 15) is None
 
 
+def test_a_track_fits_in_the_tone_curve_its_first_fit_told(monkeypatch):
+    """With ``tone_curve`` auto, the full search fits in both curves, the tracked frames in one.
+
+    The camera's curve does not change from frame to frame: a track need not pay twice.
+    """
+    import helipad_pose.core.photometric.fit as fit
+    both = []
+    real = fit.better_fit
+    monkeypatch.setattr(fit, 'better_fit', lambda *a: both.append(a) or real(*a))
+    est = Estimator(CAM, tone_curve='auto')
+    tracker = Tracker()
+    outcomes = []
+    for k in range(4):
+        R, t = _overhead(20.0 - 0.2 * k, 0.3)     # a 60 px H: the photometric fit runs
+        outcomes.append(tracker.process(est, est.prepare(_frame(R, t, seed=k).image), k / 15))
+        det = outcomes[-1].detection
+        assert det is not None and det.photometric is not None, outcomes[-1].rejection
+        pos, rot = _errors(det, R, t)
+        assert pos < 0.5 and rot < 2.0, (k, pos, rot)
+    assert [o.mode for o in outcomes] == ['full search'] + ['tracked'] * 3
+    assert len(both) == 1                     # the full search's alone
+    assert {o.detection.photometric.tone_curve for o in outcomes} == {'linear'}
+
+
 def test_frames_without_an_h_run_the_edge_segments_only_every_interval(monkeypatch):
     """The costly edge segments of a full search at most every edge_interval_s of image time.
 

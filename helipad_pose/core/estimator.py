@@ -143,7 +143,7 @@ class Estimator:
         photometric: when the pose is refined by fitting the H model to the pixels:
             ``auto``, ``always`` or ``off`` (see :meth:`finalize`).
         photometric_below_px: ``auto`` refines H's whose extent is under this, pixels.
-        tone_curve: the camera's (``linear``, ``srgb``): the fit's model blurs in light.
+        tone_curve: the camera's (``linear``, ``srgb``; ``auto``: told per fit by its pixels).
     """
 
     def __init__(self, camera: Camera, marker: HMarker | None = None, method: str = 'robust',
@@ -222,8 +222,9 @@ class Estimator:
         ``roi``: only this window (x0, y0, x1, y1), pixels, verified as in the whole frame.
         """
         t0, rejections, times = time.perf_counter(), [], StageTimes()
+        tone = stream.tone_curve if stream is not None else None
         detections = find_candidates(gray, self.camera, self.marker, self.config, rejections,
-                                     lambda c: self.verify(c, reference_rotation, gray),
+                                     lambda c: self.verify(c, reference_rotation, gray, tone),
                                      roi=roi, times=times, exhaustive=exhaustive, stream=stream)
         detections.sort(key=lambda d: -d.score)
         rejection = '' if detections else str(rejections[0]) if rejections else \
@@ -235,14 +236,15 @@ class Estimator:
         return self.max_reprojection_px + 0.005 * span_px
 
     def verify(self, cand: Candidate, reference: np.ndarray | None,
-               gray: np.ndarray | None = None) -> Detection | Rejection:
+               gray: np.ndarray | None = None, tone_curve: str | None = None,
+               ) -> Detection | Rejection:
         """Return the detection a candidate gives, or why it is rejected.
 
         The robust fit is the consistency check for either output method: its 16 grid points
         must reproject within :meth:`reprojection_limit`; :meth:`reported_pose` then gives the
         pose of the configured method, and :meth:`finalize` its uncertainty (and, with
         ``gray``, the image the candidate was found in, the photometric refinement where it
-        is wanted). ``reference`` resolves the 180° symmetry.
+        is wanted, in ``tone_curve``). ``reference`` resolves the 180° symmetry.
         """
         focal = (self.camera.fx, self.camera.fy)
         try:
@@ -259,7 +261,7 @@ class Estimator:
         est = self.reported_pose(check, cand)
         if isinstance(est, Rejection):
             return est
-        out = self.finalize(est, check, cand, gray, span)
+        out = self.finalize(est, check, cand, gray, span, tone_curve=tone_curve)
         if isinstance(out, Rejection):
             return out
         est, fit, photo = out
@@ -274,8 +276,8 @@ class Estimator:
 
     def finalize(self, est: PoseEstimate, check: PoseEstimate, cand: Candidate,
                  gray: np.ndarray | None, span_px: float, prior: np.ndarray | None = None,
-                 ) -> tuple[PoseEstimate, PoseUncertainty | None, PhotometricPose | None] \
-            | Rejection:
+                 tone_curve: str | None = None) -> tuple[PoseEstimate, PoseUncertainty | None,
+                                                         PhotometricPose | None] | Rejection:
         """Return the pose to publish with its uncertainty, or why there is none.
 
         The line-based uncertainty (:meth:`assess`) first. The photometric refinement
@@ -290,8 +292,8 @@ class Estimator:
         and its covariance passes :attr:`gate`; where the lines alone passed, a refinement
         the pixels refuse leaves the line-based pose.
 
-        ``prior``: a track's predicted rotation, which settles the planar ambiguity where the
-        pixels cannot.
+        ``prior``, ``tone_curve``: a track's predicted rotation, which settles the planar
+        ambiguity where the pixels cannot, and the tone curve its earlier fits told.
 
         Returns:
             (the pose, the lines' uncertainty or None, the photometric fit or None).
@@ -314,7 +316,7 @@ class Estimator:
         try:
             twin_open = isinstance(fit, Rejection) and fit.reason == 'ambiguous'
             photo = self._refiner.refine(gray, est.rotation, est.translation,
-                                         blur_guess(cand.edge_width_px), twin_open)
+                                         blur_guess(cand.edge_width_px), twin_open, tone_curve)
             why, measured = photometric_verdict(photo, self.gate, prior if prior is not None
                                                 or not settled else est.rotation)
             # Only a fit that converged to another marking's proportions, or did not converge,
@@ -414,8 +416,7 @@ class Estimator:
         try:
             grid = grid_from_lines(cand.free_lines_a, cand.free_lines_b)
             return estimate_pose(grid, self.marker, self.method, lines_a=cand.free_lines_a,
-                                 lines_b=cand.free_lines_b,
-                                 focal=(self.camera.fx, self.camera.fy))
+                                 lines_b=cand.free_lines_b, focal=(self.camera.fx, self.camera.fy))
         except DegenerateGeometryError as err:
             return Rejection('pose', 'degenerate', f'{self.method}: {err}')
 

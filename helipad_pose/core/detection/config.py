@@ -159,7 +159,10 @@ class StreamSearch:
         edge_segments: the edge segments where the passes before found nothing. They cost
             4-5x the rest of a search of a frame without an H (180-250 ms at 640x480): a
             tracker runs them only now and then (see ``TrackingConfig.edge_interval_s``).
+        tone_curve: the tone curve the stream's photometric fits told, or None (with
+            ``tone_curve='auto'``, the fit is then made in that curve alone).
     """
 
     fine_pass: bool = False
     edge_segments: bool = True
+    tone_curve: str | None = None

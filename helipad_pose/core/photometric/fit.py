@@ -23,7 +23,6 @@ and worn paint get no weight. Clipped pixels count one way only
 
 from __future__ import annotations
 
-import copy
 from dataclasses import replace
 import math
 
@@ -38,11 +37,12 @@ from .solver import Solver, State
 from .start import check_image, check_start, grid_ideal, grid_jacobian, moved_px, twin
 from .uncertainty import (band_noise, INFLATION, initial_photometry, loss_cost, loss_weights,
                           pose_covariance, residuals, robust_scale)
+from .variants import better_fit, LIGHTINGS, variants
 from ..camera import Camera
 from ..errors import DegenerateGeometryError
 from ..marker import HMarker
 from ..small_solvers import solve
-from ..tone import grey_per_light
+from ..tone import grey_per_light, TONE_CURVES
 
 
 #: The pixel's own area as a blur: a 1 px box has variance 1/12 px² per axis.
@@ -107,19 +107,14 @@ class PhotometricRefiner:
         self.undistorter = Undistorter(camera)
         self._focal = (camera.fx, camera.fy)
         self.solver = Solver(self.model, self.marker, self.config, self._focal)
-        # 'auto' picks one of these per fit (:meth:`refine`): this camera's model and
-        # undistorter, a configuration and solver of their own.
-        self._by_lighting: dict[str, PhotometricRefiner] = {}
-        if self.config.lighting == 'auto':
-            for name in ('constant', 'gradient'):
-                fixed = copy.copy(self)
-                fixed.config = replace(self.config, lighting=name)
-                fixed.solver = Solver(self.model, self.marker, fixed.config, self._focal)
-                fixed._by_lighting = {}
-                self._by_lighting[name] = fixed
+        # 'auto' settings: a refiner of each (:meth:`refine` fits in both tone curves, or
+        # picks the lighting).
+        self._by_tone = variants(self, 'tone_curve', TONE_CURVES)
+        self._by_lighting = {} if self._by_tone else variants(self, 'lighting', LIGHTINGS)
 
     def refine(self, image: np.ndarray, rotation: np.ndarray, translation: np.ndarray,
-               blur_sigma_px: float | None = None, twin_open: bool = False) -> PhotometricPose:
+               blur_sigma_px: float | None = None, twin_open: bool = False,
+               tone_curve: str | None = None) -> PhotometricPose:
         """Return the photometrically refined pose of the H seen in ``image``.
 
         Args:
@@ -130,6 +125,8 @@ class PhotometricRefiner:
             twin_open: the start could as well be its planar twin (the lines could not tell
                 them apart): the twin is fitted too, however far its grid lies from the
                 start's.
+            tone_curve: with ``tone_curve='auto'``, fit in this curve alone (a track's: the
+                camera's curve, told by an earlier fit, does not change).
 
         Raises:
             ImageFormatError: not a 2-D numeric image of the calibration's size.
@@ -138,6 +135,10 @@ class PhotometricRefiner:
         """
         img = check_image(image, self.camera)
         R, t = check_start(rotation, translation)
+        if self._by_tone:
+            told = self._by_tone.get(tone_curve)
+            return (told.refine(img, R, t, blur_sigma_px, twin_open) if told else
+                    better_fit(self._by_tone.values(), img, R, t, blur_sigma_px, twin_open))
         if self._by_lighting:
             clipped = clipped_share(img, self.camera.project(self.marker.grid_points @ R.T + t),
                                     self.config.saturation)
@@ -433,7 +434,7 @@ class PhotometricRefiner:
             moved_px=self._moved(final, start_grid), grid_sigma_px=grid_sigma,
             twin_delta_chi2=math.nan if other is None else other[0] / area,
             twin_rotation=None if other is None else other[1], residuals=r,
-            proportions=shape, row_shifts=rows)
+            proportions=shape, row_shifts=rows, tone_curve=cfg.tone_curve)
 
     # Grid helpers ---------------------------------------------------------------------------
 

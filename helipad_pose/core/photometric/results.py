@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import DegenerateGeometryError
 from ..frames import log_so3
-from ..tone import TONE_CURVES
+from ..tone import TONE_CHOICES
 
 if TYPE_CHECKING:        # proportions imports the fit's modules, which import these
     from .proportions import ProportionCheck
@@ -75,7 +75,8 @@ class PhotometricConfig:
         tone_curve: the camera's (:data:`~helipad_pose.core.tone.TONE_CURVES`): the model
             blurs in linear light, where blur acts, and its light meets the pixels through the
             curve (:func:`~helipad_pose.core.tone.from_linear`). ``linear`` (the default):
-            the grey levels are the light.
+            the grey levels are the light; ``auto``: a fit in each curve, the one whose
+            residuals are the smaller kept (two fits, see :mod:`.variants`).
         censor_clipped: a clipped pixel says only that the image is at least (at most) that
             bright there: it costs the model nothing while the model agrees and pulls it
             when not (a one-sided residual). False: clipped pixels are not read at all.
@@ -125,8 +126,8 @@ class PhotometricConfig:
         if self.lighting not in ('constant', 'gradient', 'auto'):
             raise ValueError("lighting must be 'constant', 'gradient' or 'auto', got "
                              f'{self.lighting!r}')
-        if self.tone_curve not in TONE_CURVES:
-            raise ValueError(f'tone_curve must be one of {TONE_CURVES}, got {self.tone_curve!r}')
+        if self.tone_curve not in TONE_CHOICES:
+            raise ValueError(f'tone_curve must be one of {TONE_CHOICES}, got {self.tone_curve!r}')
         if self.max_pixels < 100 or self.min_pixels < 10:
             raise ValueError('max_pixels must be >= 100 and min_pixels >= 10')
         if not self.saturation > self.black_level:
@@ -194,6 +195,7 @@ class PhotometricPose:
         row_shifts: the image rows' shifts across the H the pixels show (a rolling
             shutter's wobble, :mod:`.rows`); where ``applied``, the pose has them fitted and
             its covariance includes their uncertainty.
+        tone_curve: the tone curve the fit's model met the pixels through.
     """
 
     rotation: np.ndarray
@@ -223,6 +225,7 @@ class PhotometricPose:
     residuals: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     proportions: ProportionCheck | None = field(repr=False, default=None)
     row_shifts: RowShifts | None = field(repr=False, default=None)
+    tone_curve: str = 'linear'
 
     @property
     def ambiguous(self) -> bool:

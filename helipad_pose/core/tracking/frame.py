@@ -160,7 +160,7 @@ def lines_from_prediction(gray: np.ndarray, camera: Camera, marker: HMarker,
 def track_frame(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
                 translation: np.ndarray, polarity: str, cfg: TrackingConfig,
                 edge_width_px: float = 0.0, growth_px: tuple[float, float] = (0.0, 0.0),
-                ) -> Detection | str:
+                tone_curve: str | None = None) -> Detection | str:
     """Detect the H around a predicted pose; the detection, or why there is none (a string).
 
     The pose is refined from the prediction to the measured lines' intersections (the grid
@@ -169,15 +169,17 @@ def track_frame(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
     edges are measured again around it (edges near the end of a profile are read from a
     clipped plateau). With the ``paper`` method and the whole H in view, the paper's estimator
     on the candidate's lines (see :class:`TrackedCandidate`) gives the reported pose; a partial
-    view always uses the robust fit (the paper's needs all 8 lines).
+    view always uses the robust fit (the paper's needs all 8 lines). ``tone_curve``: the one
+    the track's photometric fits told (:meth:`Estimator.finalize`), or None.
     """
     look = (edge_width_px, growth_px)
-    out = _track_once(estimator, gray, rotation, translation, polarity, cfg, look)
+    out = _track_once(estimator, gray, rotation, translation, polarity, cfg, look, tone_curve)
     if isinstance(out, str):
         return out
     det, moved = out
     if moved > 0.5 * cfg.capture_px:
-        again = _track_once(estimator, gray, det.rotation, det.position, polarity, cfg, look)
+        again = _track_once(estimator, gray, det.rotation, det.position, polarity, cfg, look,
+                            tone_curve)
         if not isinstance(again, str):
             det = again[0]
     return det
@@ -185,7 +187,7 @@ def track_frame(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
 
 def _track_once(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
                 translation: np.ndarray, polarity: str, cfg: TrackingConfig,
-                look: tuple[float, tuple[float, float]],
+                look: tuple[float, tuple[float, float]], tone_curve: str | None = None,
                 ) -> tuple[Detection, float] | str:
     """Run one pass of :func:`track_frame`: (detection, image motion px) or a reason."""
     cam, marker = estimator.camera, estimator.marker
@@ -220,7 +222,7 @@ def _track_once(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
         est = estimator.reported_pose(est, cand)
         if isinstance(est, Rejection):
             return f'tracking: {est}'
-    out = estimator.finalize(est, check, cand, gray, tc.span_px, rotation)
+    out = estimator.finalize(est, check, cand, gray, tc.span_px, rotation, tone_curve)
     if isinstance(out, Rejection):
         return f'tracking: {out}'
     est, fit, photo = out

@@ -55,6 +55,10 @@ class Tracker:
     #: The last detection's edge width and growth (see Detection), for the tracked frames.
     _look: tuple[float, tuple[float, float]] = field(default=(0.0, (0.0, 0.0)), init=False,
                                                      repr=False)
+    #: The tone curve the last photometric fit told (``tone_curve`` auto): the camera's, for
+    #: the fits of the frames a track follows (one curve, not both); a full search (an
+    #: acquisition) fits both again.
+    _tone: str | None = field(default=None, init=False, repr=False)
     #: The pad followed among several in view; it outlives the track (see :mod:`.lock`).
     lock: PadLock = field(init=False, repr=False)
     #: Image time of the last full search that ran the edge segments; it outlives the track.
@@ -94,6 +98,8 @@ class Tracker:
         self._history = (self._history + [TrackState(stamp, det.rotation, det.position)])[-2:]
         self._polarity = det.polarity
         self._look = (det.edge_width_px, det.growth_px)
+        if det.photometric is not None:
+            self._tone = det.photometric.tone_curve
         self.lock.seen(det, stamp)
         if verified:
             self._verified_stamp = stamp
@@ -143,21 +149,24 @@ class Tracker:
             # While the pad lock settles, each frame is also searched whole for a pad nearer
             # the vertical that the first search missed (see .lock); a miss changes nothing.
             nearer = self.lock.nearer_pad(estimator.search_gray(
-                gray, R_p, exhaustive=False, stream=StreamSearch()).detections, stamp)
+                gray, R_p, exhaustive=False, stream=StreamSearch(tone_curve=self._tone)
+            ).detections, stamp)
             if nearer is not None:
                 return self._accept(nearer, stamp, 'full search (pad lock settling)', True)
-        det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg, *self._look)
+        det = track_frame(estimator, gray, R_p, t_p, self._polarity, cfg, *self._look,
+                          self._tone)
         if isinstance(det, str) and not whole:
             # Part of the H: no full search can take over, so look once more with twice the
             # capture range (a jolt between frames), the same checks.
             det = track_frame(estimator, gray, R_p, t_p, self._polarity,
-                              replace(cfg, capture_px=2 * cfg.capture_px), *self._look)
+                              replace(cfg, capture_px=2 * cfg.capture_px), *self._look,
+                              self._tone)
         if not isinstance(det, str):
             return self._accept(det, stamp, 'tracked (partial)' if det.partial else 'tracked',
                                 verified=False)
         reason = det
         if whole:
-            found = window_search(estimator, gray, R_p, t_p, cfg)
+            found = window_search(estimator, gray, R_p, t_p, cfg, self._tone)
             if found is not None:
                 return self._accept(found, stamp, 'window search', verified=False)
         if searched is None:
@@ -176,7 +185,7 @@ class Tracker:
         roi = window_roi(estimator, gray.shape, R_p, t_p, self.config)
         if roi is None:
             return self._full_search(estimator, gray, stamp, R_p, 're-verification')
-        found = window_detections(estimator, gray, roi, R_p)
+        found = window_detections(estimator, gray, roi, R_p, self._tone)
         return self._chosen(found, 'no H in the window around the track', stamp,
                             're-verification')
 

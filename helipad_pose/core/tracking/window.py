@@ -31,15 +31,21 @@ def window_roi(estimator: Estimator, shape: tuple[int, int], rotation: np.ndarra
 
 
 def window_detections(estimator: Estimator, gray: np.ndarray,
-                      roi: tuple[int, int, int, int], rotation: np.ndarray) -> list[Detection]:
-    """Run a single frame's search (:meth:`Estimator.search_gray`) on ``roi``; best first."""
+                      roi: tuple[int, int, int, int], rotation: np.ndarray,
+                      tone_curve: str | None = None) -> list[Detection]:
+    """Run a single frame's search (:meth:`Estimator.search_gray`) on ``roi``; best first.
+
+    ``tone_curve``: the one the track's fits told (see :class:`StreamSearch`).
+    """
     return list(estimator.search_gray(gray, rotation, exhaustive=False, roi=roi,
-                                      stream=StreamSearch()).detections)
+                                      stream=StreamSearch(tone_curve=tone_curve)).detections)
 
 
 def window_search(estimator: Estimator, gray: np.ndarray, rotation: np.ndarray,
-                  translation: np.ndarray, cfg: TrackingConfig) -> Detection | None:
+                  translation: np.ndarray, cfg: TrackingConfig,
+                  tone_curve: str | None = None) -> Detection | None:
     """Run the full search on a window around the predicted H only; the detection or None."""
     roi = window_roi(estimator, gray.shape, rotation, translation, cfg)
-    found = [] if roi is None else window_detections(estimator, gray, roi, rotation)
+    found = [] if roi is None else window_detections(estimator, gray, roi, rotation,
+                                                     tone_curve)
     return found[0] if found else None

@@ -1,0 +1,77 @@
+# Copyright 2026 helipad_pose developers
+# SPDX-License-Identifier: Apache-2.0
+"""The fit's ``auto`` settings: a refiner for each value, picked or compared per fit.
+
+``lighting='auto'`` picks the lighting ramp by the clipped share around the start
+(:data:`.fit.RAMP_CLIPPED_SHARE`). ``tone_curve='auto'`` fits in each tone curve and keeps the
+fit whose residuals are the smaller: the camera's curve told by its pixels. A blurred edge
+encoded through another curve than the model's is skewed, its bright side steeper than its
+dark one, which no blur and dilation of the model mimics on both sides of a stroke. On the
+conditions benchmark's renders (effects blurred in linear light, encoded in sRGB) the sRGB
+fit was the better on every motion-blurred frame, and the linear fit on 26 of 29 frames of
+the renderer's plain path, which blurs in grey levels.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+from typing import Iterable, TYPE_CHECKING
+
+import numpy as np
+
+from .results import PhotometricError, PhotometricPose
+from .solver import Solver
+
+if TYPE_CHECKING:
+    from .fit import PhotometricRefiner
+
+#: The lightings ``lighting='auto'`` picks from.
+LIGHTINGS = ('constant', 'gradient')
+
+
+def variants(refiner: PhotometricRefiner, name: str, values: tuple[str, ...],
+             ) -> dict[str, PhotometricRefiner]:
+    """Return a refiner for each of ``values`` of setting ``name`` where it is 'auto', else {}.
+
+    Each shares the camera's model and undistorter, with a configuration and solver of its
+    own (and, for a tone curve, its own lightings).
+    """
+    out = {}
+    if getattr(refiner.config, name) != 'auto':
+        return out
+    for value in values:
+        fixed = copy.copy(refiner)
+        fixed.config = replace(refiner.config, **{name: value})
+        fixed.solver = Solver(refiner.model, refiner.marker, fixed.config, refiner._focal)
+        fixed._by_tone = {}
+        fixed._by_lighting = variants(fixed, 'lighting', LIGHTINGS)
+        out[value] = fixed
+    return out
+
+
+def misfit(fit: PhotometricPose) -> float:
+    """Return the fit's mean squared residual, each capped at 3 noise sigmas, grey levels².
+
+    Over all its pixels, so that a fit that calls more of them outliers does not look the
+    better for it (an outlier costs the cap).
+    """
+    cap = 9.0 * max(fit.noise_sigma, 0.3) ** 2
+    return float(np.mean(np.minimum(fit.residuals ** 2, cap))) if len(fit.residuals) else cap
+
+
+def better_fit(refiners: Iterable[PhotometricRefiner], image: np.ndarray, R: np.ndarray,
+               t: np.ndarray, blur_sigma_px: float | None, twin_open: bool) -> PhotometricPose:
+    """Return the fit, of one by each refiner, the less misfit (:func:`misfit`).
+
+    Raises the first refiner's error when none fits.
+    """
+    fits, errors = [], []
+    for refiner in refiners:
+        try:
+            fits.append(refiner.refine(image, R, t, blur_sigma_px, twin_open))
+        except PhotometricError as err:
+            errors.append(err)
+    if not fits:
+        raise errors[0]
+    return min(fits, key=misfit)
