@@ -26,7 +26,7 @@ import time
 import cv2
 import diagnose
 from helipad_pose import Estimator
-from helipad_pose.core.tone import TONE_CURVES
+from helipad_pose.core.tone import TONE_CHOICES
 from helipad_pose.tools.conditions import (condition_frame, CONDITIONS, lenses, RANGE_M,
                                            TILT_DEG)
 import numpy as np
@@ -50,15 +50,16 @@ def run(frames: int, negatives: int, conditions: list[str], diagnose_misses: boo
 
     ``tone_curve``: the estimator's for the effects' frames, which the camera stage makes in
     linear light and encodes in sRGB; the reference row's frames (the renderer's plain path,
-    blurred in grey levels) always with ``linear``.
+    blurred in grey levels) with ``linear`` where it is ``srgb``.
     """
     cv2.setNumThreads(1)
     by_tone = {tone: {_lens(c): Estimator(c, tone_curve=tone) for c in lenses()}
                for tone in {'linear', tone_curve}}
+    reference = 'linear' if tone_curve == 'srgb' else tone_curve
     out = {}
     t0 = time.perf_counter()
     for name in conditions:
-        by_lens = by_tone['linear' if name == 'none' else tone_curve]
+        by_lens = by_tone[reference if name == 'none' else tone_curve]
         rows, neg = [], []
         for k in range(frames):
             r = condition_frame(name, k)
@@ -148,15 +149,19 @@ def section(results: dict, args: argparse.Namespace) -> str:
     """Return the docs/BENCHMARKS.md section of a run."""
     rows, met = table(results)
     n = max(len(r['rows']) for r in results.values())
-    srgb = args.tone_curve == 'srgb'
+    tone = args.tone_curve
+    told = {'linear': '',
+            'auto': 'The photometric fit made in both tone curves, the one with the smaller '
+                    'residuals kept (`tone_curve: auto`; the reference row too). ',
+            'srgb': "The photometric fit told the camera's tone curve (`tone_curve: srgb`) "
+                    "for the effects' frames, which the camera stage blurs in linear light and "
+                    "encodes in sRGB (the reference row's, from the plain path, with `linear`). "}
     text = ['## The H in real light: rendered conditions (issue 17)'
-            + (', fitted as light (tone_curve srgb)' if srgb else ''), '', machine_line(), '',
+            + {'linear': '', 'srgb': ', fitted as light (tone_curve srgb)',
+               'auto': ', both tone curves (tone_curve auto)'}[tone], '', machine_line(), '',
             f'Regenerate: `python bench/conditions_benchmark.py --diagnose'
-            f'{" --tone-curve srgb" if srgb else ""}` (this run: `{this_run()}`). '
-            + ("The photometric fit told the camera's tone curve (`tone_curve: srgb`) for "
-               "the effects' frames, which the camera stage blurs in linear light and "
-               "encodes in sRGB (the reference row's, from the plain path, with `linear`). "
-               if srgb else '')
+            f'{"" if tone == "linear" else " --tone-curve " + tone}` (this run: `{this_run()}`). '
+            + told[tone]
             + f'{n} frames a condition, 640x480, four '
             f'lenses (60° and 85° pinholes, 70° barrel plumb_bob, 92° equidistant fisheye), '
             f'{RANGE_M[0]:.0f}-{RANGE_M[1]:.0f} m, tilt {TILT_DEG[0]:.0f}-{TILT_DEG[1]:.0f}°, '
@@ -189,14 +194,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--diagnose', action='store_true', help='say where each miss was lost')
     add_output_arguments(p)
     p.add_argument('--images', type=Path, help='save one image per condition here')
-    p.add_argument('--tone-curve', choices=TONE_CURVES, default='linear',
+    p.add_argument('--tone-curve', choices=TONE_CHOICES, default='linear',
                    help="the estimator's tone_curve for the effects' frames")
     args = p.parse_args(argv)
     conditions = args.conditions or (['none', 'legs', 'glint'] if args.quick
                                      else list(CONDITIONS))
     frames, negatives = (2, 1) if args.quick else (args.frames, args.negatives)
     results = run(frames, negatives, conditions, args.diagnose, args.images, args.tone_curve)
-    publish(args, 'conditions' + ('_srgb' if args.tone_curve == 'srgb' else ''),
+    publish(args, 'conditions' + ('' if args.tone_curve == 'linear' else '_' + args.tone_curve),
             section(results, args), results)
     return 0
 
