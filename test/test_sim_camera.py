@@ -73,12 +73,16 @@ def test_node_extrinsics_map_the_view_back_to_the_true_target(seed):
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
 
 
-def test_the_detector_finds_the_pad_where_the_geometry_says():
+@pytest.mark.parametrize('tone_curve', ['linear', 'auto'])
+def test_the_detector_finds_the_pad_where_the_geometry_says(tone_curve):
+    # With 'auto', the sRGB fit's own noise estimate fell to 0.3 grey levels (a third of its
+    # pixels outliers) where the linear fit's was 8.7: judged each by its own, it won and was
+    # refused. Judged on one scale, the linear fit is kept.
     camera = wide_camera()
     v = pose(north=-3.0, east=2.0, height=15.0, roll=0.05, pitch=-0.08, yaw=1.0)
     pad = Pad(yaw=0.4)
     R, t = camera_view(v, pad, down_extrinsics())
-    det = Estimator(camera, HMarker()).process(render(camera, R, t).image)
+    det = Estimator(camera, HMarker(), tone_curve=tone_curve).process(render(camera, R, t).image)
     assert det is not None
     np.testing.assert_allclose(det.position, t, atol=0.02 * np.linalg.norm(t))
 

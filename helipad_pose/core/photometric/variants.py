@@ -50,13 +50,14 @@ def variants(refiner: PhotometricRefiner, name: str, values: tuple[str, ...],
     return out
 
 
-def misfit(fit: PhotometricPose) -> float:
-    """Return the fit's mean squared residual, each capped at 3 noise sigmas, grey levels².
+def misfit(fit: PhotometricPose, noise: float) -> float:
+    """Return the fit's mean squared residual, each capped at 3 ``noise`` sigmas, grey levels².
 
     Over all its pixels, so that a fit that calls more of them outliers does not look the
-    better for it (an outlier costs the cap).
+    better for it (an outlier costs the cap). ``noise``: one scale for every fit compared
+    (each fit's own estimate, from its flat pixels, can differ many times over).
     """
-    cap = 9.0 * max(fit.noise_sigma, 0.3) ** 2
+    cap = 9.0 * max(noise, 0.3) ** 2
     return float(np.mean(np.minimum(fit.residuals ** 2, cap))) if len(fit.residuals) else cap
 
 
@@ -64,7 +65,9 @@ def better_fit(refiners: Iterable[PhotometricRefiner], image: np.ndarray, R: np.
                t: np.ndarray, blur_sigma_px: float | None, twin_open: bool) -> PhotometricPose:
     """Return the fit, of one by each refiner, the less misfit (:func:`misfit`).
 
-    Raises the first refiner's error when none fits.
+    Their residuals are capped at the larger of their noise estimates: a fit whose misfit
+    drove its own estimate down (0.3 grey levels, a third of its pixels outliers, where the
+    other's was 8.7) is not the better for it. Raises the first refiner's error when none fits.
     """
     fits, errors = [], []
     for refiner in refiners:
@@ -74,4 +77,5 @@ def better_fit(refiners: Iterable[PhotometricRefiner], image: np.ndarray, R: np.
             errors.append(err)
     if not fits:
         raise errors[0]
-    return min(fits, key=misfit)
+    noise = max(f.noise_sigma for f in fits)
+    return min(fits, key=lambda f: misfit(f, noise))
