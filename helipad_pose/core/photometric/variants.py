@@ -7,9 +7,9 @@
 fit whose residuals are the smaller: the camera's curve told by its pixels. A blurred edge
 encoded through another curve than the model's is skewed, its bright side steeper than its
 dark one, which no blur and dilation of the model mimics on both sides of a stroke. On the
-conditions benchmark's renders (effects blurred in linear light, encoded in sRGB) the sRGB
-fit was the better on every motion-blurred frame, and the linear fit on 26 of 29 frames of
-the renderer's plain path, which blurs in grey levels.
+conditions benchmark's renders (effects blurred in linear light, encoded in sRGB, the plain
+path blurred in grey levels) the motion-blurred H's came out as with ``srgb`` (orientation
+median 0.24°) and the plain path's as with ``linear`` (0.11°).
 """
 
 from __future__ import annotations
