@@ -53,9 +53,9 @@ def run(frames: int, negatives: int, conditions: list[str], diagnose_misses: boo
     blurred in grey levels) with ``linear`` where it is ``srgb``.
     """
     cv2.setNumThreads(1)
-    by_tone = {tone: {_lens(c): Estimator(c, tone_curve=tone) for c in lenses()}
-               for tone in {'linear', tone_curve}}
     reference = 'linear' if tone_curve == 'srgb' else tone_curve
+    by_tone = {tone: {_lens(c): Estimator(c, tone_curve=tone) for c in lenses()}
+               for tone in {reference, tone_curve}}
     out = {}
     t0 = time.perf_counter()
     for name in conditions:
@@ -145,23 +145,29 @@ def diagnosis(results: dict) -> list[str]:
     return lines
 
 
+#: Per --tone-curve: what its section's title adds, and what its text says of the fit.
+_TONE_TEXT = {
+    'linear': ('', ''),
+    'srgb': (', fitted as light (tone_curve srgb)',
+             "The photometric fit told the camera's tone curve (`tone_curve: srgb`) for the "
+             "effects' frames, which the camera stage blurs in linear light and encodes in "
+             "sRGB (the reference row's, from the plain path, with `linear`). "),
+    'auto': (', both tone curves (tone_curve auto)',
+             'The photometric fit made in both tone curves, the one with the smaller residuals '
+             'kept (`tone_curve: auto`; the reference row too). ')}
+
+
 def section(results: dict, args: argparse.Namespace) -> str:
     """Return the docs/BENCHMARKS.md section of a run."""
     rows, met = table(results)
     n = max(len(r['rows']) for r in results.values())
     tone = args.tone_curve
-    told = {'linear': '',
-            'auto': 'The photometric fit made in both tone curves, the one with the smaller '
-                    'residuals kept (`tone_curve: auto`; the reference row too). ',
-            'srgb': "The photometric fit told the camera's tone curve (`tone_curve: srgb`) "
-                    "for the effects' frames, which the camera stage blurs in linear light and "
-                    "encodes in sRGB (the reference row's, from the plain path, with `linear`). "}
-    text = ['## The H in real light: rendered conditions (issue 17)'
-            + {'linear': '', 'srgb': ', fitted as light (tone_curve srgb)',
-               'auto': ', both tone curves (tone_curve auto)'}[tone], '', machine_line(), '',
+    title, told = _TONE_TEXT[tone]
+    text = ['## The H in real light: rendered conditions (issue 17)' + title, '',
+            machine_line(), '',
             f'Regenerate: `python bench/conditions_benchmark.py --diagnose'
             f'{"" if tone == "linear" else " --tone-curve " + tone}` (this run: `{this_run()}`). '
-            + told[tone]
+            + told
             + f'{n} frames a condition, 640x480, four '
             f'lenses (60° and 85° pinholes, 70° barrel plumb_bob, 92° equidistant fisheye), '
             f'{RANGE_M[0]:.0f}-{RANGE_M[1]:.0f} m, tilt {TILT_DEG[0]:.0f}-{TILT_DEG[1]:.0f}°, '
