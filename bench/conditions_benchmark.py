@@ -45,7 +45,7 @@ def _lens(camera) -> bytes:
 
 
 def run(frames: int, negatives: int, conditions: list[str], diagnose_misses: bool,
-        images: Path | None = None, tone_curve: str = 'linear') -> dict:
+        images: Path | None = None, tone_curve: str = 'auto') -> dict:
     """Detect on every condition's frames and negatives; return the scored rows.
 
     ``tone_curve``: the estimator's for the effects' frames, which the camera stage makes in
@@ -147,14 +147,16 @@ def diagnosis(results: dict) -> list[str]:
 
 #: Per --tone-curve: what its section's title adds, and what its text says of the fit.
 _TONE_TEXT = {
-    'linear': ('', ''),
+    'auto': ('', 'The photometric fit made in both tone curves (`tone_curve: auto`, the '
+                 "default): the better-fitting curve's fit, or the other's where only it "
+                 'passes. '),
+    'linear': (', grey levels fitted as they are (tone_curve linear)',
+               'The photometric fit in grey levels (`tone_curve: linear`). '),
     'srgb': (', fitted as light (tone_curve srgb)',
              "The photometric fit told the camera's tone curve (`tone_curve: srgb`) for the "
              "effects' frames, which the camera stage blurs in linear light and encodes in "
              "sRGB (the reference row's, from the plain path, with `linear`). "),
-    'auto': (', both tone curves (tone_curve auto)',
-             'The photometric fit made in both tone curves, the one with the smaller residuals '
-             'kept (`tone_curve: auto`; the reference row too). ')}
+}
 
 
 def section(results: dict, args: argparse.Namespace) -> str:
@@ -166,7 +168,7 @@ def section(results: dict, args: argparse.Namespace) -> str:
     text = ['## The H in real light: rendered conditions (issue 17)' + title, '',
             machine_line(), '',
             f'Regenerate: `python bench/conditions_benchmark.py --diagnose'
-            f'{"" if tone == "linear" else " --tone-curve " + tone}` (this run: `{this_run()}`). '
+            f'{"" if tone == "auto" else " --tone-curve " + tone}` (this run: `{this_run()}`). '
             + told
             + f'{n} frames a condition, 640x480, four '
             f'lenses (60° and 85° pinholes, 70° barrel plumb_bob, 92° equidistant fisheye), '
@@ -200,14 +202,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--diagnose', action='store_true', help='say where each miss was lost')
     add_output_arguments(p)
     p.add_argument('--images', type=Path, help='save one image per condition here')
-    p.add_argument('--tone-curve', choices=TONE_CHOICES, default='linear',
+    p.add_argument('--tone-curve', choices=TONE_CHOICES, default='auto',
                    help="the estimator's tone_curve for the effects' frames")
     args = p.parse_args(argv)
     conditions = args.conditions or (['none', 'legs', 'glint'] if args.quick
                                      else list(CONDITIONS))
     frames, negatives = (2, 1) if args.quick else (args.frames, args.negatives)
     results = run(frames, negatives, conditions, args.diagnose, args.images, args.tone_curve)
-    publish(args, 'conditions' + ('' if args.tone_curve == 'linear' else '_' + args.tone_curve),
+    publish(args, 'conditions' + ('' if args.tone_curve == 'auto' else '_' + args.tone_curve),
             section(results, args), results)
     return 0
 

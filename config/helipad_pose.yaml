@@ -34,7 +34,7 @@
     max_reprojection_px: 1.5   # acceptance limit, pixels RMS
     photometric: auto          # refine from the pixels: auto (small H, refused lines), always, off
     photometric_below_px: 100.0
-    tone_curve: linear         # the camera's: linear, srgb, or auto (told by the pixels)
+    tone_curve: auto           # the camera's: auto (told by the pixels), linear or srgb
     max_orientation_sigma_deg: 1.6666666666666667   # publish only with 3 sigma within 5 deg
     max_position_sigma_pct: 1.6666666666666667      # ... and within 5 % of the range
     heading_hint: [0.0, -1.0, 0.0]   # marker +y toward the image top unless a recent estimate

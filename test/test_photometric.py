@@ -458,7 +458,7 @@ def _orientation_sigma_deg(fit):
 
 @pytest.mark.parametrize('k', [6, 10, 28, 40])
 def test_rows_shifted_by_a_rolling_shutter_are_fitted_or_widen_the_covariance(k):
-    # Rows shifted 1-3 px along a sine: fitted rigidly, these came out 5-12 deg off with a
+    # Rows shifted 1-3 px along a sine: fitted rigidly, these came out 4.9-13 deg off with a
     # covariance of 0.4-0.8 deg. With the shifts fitted the pose is within 5 deg or its
     # covariance says it is that uncertain (more than 5/3 deg at 1 sigma).
     from helipad_pose.tools.conditions import condition_frame, frame
@@ -473,12 +473,14 @@ def test_rows_shifted_by_a_rolling_shutter_are_fitted_or_widen_the_covariance(k)
     # (without, the x error was 5-45 sigmas on the wobbled frames the estimator published).
     z = (fit.translation - f.translation) / np.sqrt(np.diag(photometric_covariance(fit))[:3])
     assert np.all(np.abs(z) < 3.0)
+    # Rigid, in the tone curve the pixels told: confidently wrong (4.9-13 deg off, 9-21
+    # sigmas of its covariance).
     rigid = PhotometricRefiner(f.camera, config=PhotometricConfig(
-        row_shift_evidence=math.inf)).refine(img, f.rotation, f.translation,
-                                             f.imaging.blur_sigma)
+        row_shift_evidence=math.inf, tone_curve=fit.tone_curve)).refine(
+            img, f.rotation, f.translation, f.imaging.blur_sigma)
     assert not rigid.row_shifts.applied
-    assert orientation_error_deg(rigid.rotation, f.rotation) > 5.0
-    assert _orientation_sigma_deg(rigid) < 1.0
+    err, sigma = orientation_error_deg(rigid.rotation, f.rotation), _orientation_sigma_deg(rigid)
+    assert err > 4.5 and err > 3.0 * sigma and sigma < 1.0
 
 
 def test_rows_that_did_not_move_change_nothing(cam, refiner):
@@ -535,6 +537,7 @@ def test_auto_tells_the_tone_curve_by_the_pixels():
             auto = PhotometricRefiner(f.camera, config=PhotometricConfig(tone_curve='auto'))
             fit = auto.refine(img, f.rotation, f.translation, 1.5)
             assert fit.tone_curve == want, (condition, k)
+            assert fit.other_curve.tone_curve != want and fit.other_curve.other_curve is None
             alone = PhotometricRefiner(f.camera, config=PhotometricConfig(tone_curve=want))
             np.testing.assert_allclose(
                 fit.translation, alone.refine(img, f.rotation, f.translation, 1.5).translation,
@@ -543,6 +546,44 @@ def test_auto_tells_the_tone_curve_by_the_pixels():
             other = 'linear' if want == 'srgb' else 'srgb'
             assert auto.refine(img, f.rotation, f.translation, 1.5,
                                tone_curve=other).tone_curve == other
+
+
+def test_auto_publishes_the_other_curves_fit_where_only_it_passes():
+    # The better-fitting curve's fit is judged first; refused, the other curve's is judged by
+    # the same verdict (on a simulated hover the sRGB fit explained a linear camera's pad
+    # better, and was refused: test_pad_lock's acquisition). Both refused: the first's reason.
+    from helipad_pose.core.photometric.variants import published_fit
+    from helipad_pose.tools.conditions import condition_frame, frame
+    f = frame(3)
+    fit = PhotometricRefiner(f.camera, config=PhotometricConfig(tone_curve='auto')).refine(
+        condition_frame('none', 3).image.astype(np.float32), f.rotation, f.translation, 1.5)
+    judged = []
+
+    def refusing(*curves):
+        def verdict(p):
+            judged.append(p.tone_curve)
+            return ('refused ' + p.tone_curve if p.tone_curve in curves else ''), True
+        return verdict
+
+    chosen, why, measured = published_fit(fit, refusing('linear'))
+    assert chosen is fit.other_curve and why == '' and measured
+    assert judged == ['linear', 'srgb']
+    chosen, why, _ = published_fit(fit, refusing('linear', 'srgb'))
+    assert chosen is fit and why == 'refused linear'
+    # A told curve's fit has no other to fall back on.
+    chosen, why, _ = published_fit(fit.other_curve, refusing('srgb'))
+    assert chosen is fit.other_curve and why == 'refused srgb'
+    # Nor is the better fit overruled where it speaks of the scene: another marking's
+    # proportions, or the planar twin (here 29 deg away) fitting as well.
+    from dataclasses import replace
+    from types import SimpleNamespace
+    another = replace(fit, proportions=SimpleNamespace(mismatch=lambda: True))
+    twin = replace(fit, twin_rotation=exp_so3(np.array([0.5, 0.0, 0.0])) @ fit.rotation,
+                   twin_delta_chi2=0.0)
+    assert not fit.ambiguous and twin.ambiguous and not another.proportions_match
+    for refused in (another, twin):
+        chosen, why, _ = published_fit(refused, refusing('linear'))
+        assert chosen is refused and why == 'refused linear'
 
 
 def test_lines_that_barely_beat_their_twin_do_not_stand_for_silent_pixels():

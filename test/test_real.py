@@ -50,15 +50,20 @@ def test_real_printed_pads():
             found += 1
             rms.append(inside[0].reprojection_rms)
             assert inside[0].polarity == 'dark'
-    # Measured: 26 of 42 frames (36 before the poses were gated: the issue's target, 95 %, is
+    # Measured: 27 of 42 frames (36 before the poses were gated: the issue's target, 95 %, is
     # not met; 125935_00000010 is found since a line may rest on two edge points, the
-    # photometric fit confirming it). The misses:
-    # - 9 the photometric fit refuses, H's of 20-60 px: the orientation a toss-up with the
+    # photometric fit confirming it). With tone_curve linear 26, srgb 24. Auto publishes the
+    # other curve's fit where only it passes: the sRGB fits of 125935_00000025 and
+    # 130046_00000032, where the linear ones were too uncertain (2.5, 3.7 deg at 1 sigma);
+    # not where the better-fitting one measured another marking's proportions
+    # (125935_00000056, _61: the sRGB fit of one, the linear fit of the other would pass).
+    # The misses:
+    # - 8 the photometric fit refuses, H's of 20-60 px: the orientation a toss-up with the
     #   planar pose's mirror (125848_00000005, 130046_00000000, _52), too uncertain (125935_
-    #   00000015, _25, 130046_00000032: 2.2-3.7 deg at 1 sigma), the grid loosely pinned
-    #   (125848_00000020), the pixels not the model's (130046_00000040, chi2/dof 11), another
-    #   marking's proportions (125848_00000005, 125935_00000056: the print's were measured
-    #   from these frames under a guessed camera). The camera is a guess (55 deg field of
+    #   00000015: 2.2 deg at 1 sigma), the grid loosely pinned (125848_00000020), the pixels
+    #   not the model's (130046_00000040, chi2/dof 11), another marking's proportions
+    #   (125848_00000005, 125935_00000056: the print's were measured from these frames under
+    #   a guessed camera), 125935_00000061 (above). The camera is a guess (55 deg field of
     #   view, no distortion), which leaves the perspective that would settle the orientation
     #   less trustworthy still; in a stream the track (a prior) resolves the mirror.
     # - 125848_00000065, 130046_00000008, and (edge support 0.32-0.36) 125935_00000000, _05:
@@ -70,6 +75,6 @@ def test_real_printed_pads():
     #   paper where the legs dip 133, so its halfway crossings are the blur's width (3.2 px)
     #   rather than the stroke's (1.3 px from the dip's area); the two sets' growths disagree.
     # The floor is one frame under the measured count.
-    assert found >= 25, f'{found}/{len(frames)}'
+    assert found >= 26, f'{found}/{len(frames)}'
     assert outside == 0
     assert np.median(rms) < 1.0

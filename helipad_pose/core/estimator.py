@@ -3,10 +3,9 @@
 """From an image to the landing site's pose: detector + pose core + verification.
 
 The 180° symmetry of the H: both answers (R and R·Rz(π), same position) explain an image
-equally. :meth:`Estimator.process` reports the one closest to ``reference_rotation`` when given
-(e.g. the previous estimate), otherwise the one whose marker +y axis points more along
-``heading_hint`` (camera optical frame; default (0, -1, 0), the top of the image). Corners and
-grid are numbered for the reported answer.
+equally. :meth:`Estimator.process` reports the one closest to ``reference_rotation`` (a track's)
+when given, else the one whose marker +y axis points more along ``heading_hint`` (camera
+optical frame; default (0, -1, 0), the image's top). Corners and grid are numbered for it.
 """
 
 from __future__ import annotations
@@ -25,6 +24,7 @@ from .frames import quaternion_from_matrix
 from .image import to_gray
 from .marker import grid_to_corners, HMarker
 from .photometric import PhotometricConfig, PhotometricError, PhotometricPose, PhotometricRefiner
+from .photometric.variants import published_fit
 from .pose import (DEFAULT_HEADING_HINT, estimate_pose, flip_symmetric, grid_from_lines, METHODS,
                    PoseEstimate, prefers_flip)
 from .pose.uncertainty import (assess_pose, blur_guess, lines_chi2, MAX_PHOTOMETRIC_CHI2,
@@ -143,14 +143,14 @@ class Estimator:
         photometric: when the pose is refined by fitting the H model to the pixels:
             ``auto``, ``always`` or ``off`` (see :meth:`finalize`).
         photometric_below_px: ``auto`` refines H's whose extent is under this, pixels.
-        tone_curve: the camera's (``linear``, ``srgb``; ``auto``: told per fit by its pixels).
+        tone_curve: the camera's (``auto``: told per fit by its pixels; ``linear``, ``srgb``).
     """
 
     def __init__(self, camera: Camera, marker: HMarker | None = None, method: str = 'robust',
                  config: DetectorConfig | None = None, max_reprojection_px: float = 1.5,
                  heading_hint: tuple[float, float, float] = DEFAULT_HEADING_HINT,
                  gate: PoseGate | None = None, photometric: str = 'auto',
-                 photometric_below_px: float = 100.0, tone_curve: str = 'linear') -> None:
+                 photometric_below_px: float = 100.0, tone_curve: str = 'auto') -> None:
         if method not in METHODS:
             raise ValueError(f'method must be one of {METHODS}, got {method!r}')
         if not (np.isfinite(max_reprojection_px) and max_reprojection_px > 0):
@@ -317,8 +317,8 @@ class Estimator:
             twin_open = isinstance(fit, Rejection) and fit.reason == 'ambiguous'
             photo = self._refiner.refine(gray, est.rotation, est.translation,
                                          blur_guess(cand.edge_width_px), twin_open, tone_curve)
-            why, measured = photometric_verdict(photo, self.gate, prior if prior is not None
-                                                or not settled else est.rotation)
+            photo, why, measured = published_fit(photo, lambda p: photometric_verdict(
+                p, self.gate, prior if prior is not None or not settled else est.rotation))
             # Only a fit that converged to another marking's proportions, or did not converge,
             # speaks against lines that passed; pixels the model does not explain (texture, a
             # ring, a seam) or that leave it uncertain say nothing (refusing those too lost a

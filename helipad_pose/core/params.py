@@ -136,10 +136,10 @@ NODE_PARAMS = MARKER_PARAMS | _table(
           'refused), always or off', choices=PHOTOMETRIC_MODES),
     Param('photometric_below_px', 100.0, 'auto refines H whose image extent is under this, '
           'pixels', (0.0, 100000.0)),
-    Param('tone_curve', 'linear', "the camera's tone curve, through which the "
+    Param('tone_curve', 'auto', "the camera's tone curve, through which the "
           "photometric fit's blurred light meets the pixels: srgb (8-bit cameras), linear "
           '(raw, linear machine-vision output) or auto (the fit made in both, the '
-          'better-fitting kept)', choices=TONE_CHOICES),
+          'better-fitting kept, or the other where only it passes)', choices=TONE_CHOICES),
     Param('max_orientation_sigma_deg', 5.0 / 3.0, 'publish a pose only when its 1-sigma '
           'orientation uncertainty is under this, degrees (3 sigma: 5 degrees)', (0.01, 180.0)),
     Param('max_position_sigma_pct', 5.0 / 3.0, 'publish a pose only when its 1-sigma position '

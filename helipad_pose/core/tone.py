@@ -17,11 +17,11 @@ from __future__ import annotations
 import numpy as np
 
 
-#: ``linear``: grey levels proportional to the light (raw or linear machine-vision output;
-#: the default); ``srgb``: the sRGB curve (IEC 61966-2-1), what most 8-bit cameras deliver.
+#: ``linear``: grey levels proportional to the light (raw or linear machine-vision output);
+#: ``srgb``: the sRGB curve (IEC 61966-2-1), what most 8-bit cameras deliver.
 TONE_CURVES = ('linear', 'srgb')
-#: What a configuration may name: a curve, or ``auto`` (the photometric fit made in each,
-#: the better-fitting kept: the curve told by the pixels).
+#: What a configuration may name: a curve, or ``auto``, the default (the photometric fit
+#: made in each, the better-fitting judged first: the curve told by the pixels).
 TONE_CHOICES = ('auto',) + TONE_CURVES
 
 

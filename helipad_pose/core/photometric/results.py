@@ -74,9 +74,10 @@ class PhotometricConfig:
         saturation, black_level: grey levels at or beyond which a pixel is clipped.
         tone_curve: the camera's (:data:`~helipad_pose.core.tone.TONE_CURVES`): the model
             blurs in linear light, where blur acts, and its light meets the pixels through the
-            curve (:func:`~helipad_pose.core.tone.from_linear`). ``linear`` (the default):
-            the grey levels are the light; ``auto``: a fit in each curve, the one whose
-            residuals are the smaller kept (two fits, see :mod:`.variants`).
+            curve (:func:`~helipad_pose.core.tone.from_linear`). ``auto`` (the default): a
+            fit in each curve, the one whose residuals are the smaller returned, the other as
+            its ``other_curve`` (two fits, see :mod:`.variants`); ``linear``: the grey levels
+            are the light.
         censor_clipped: a clipped pixel says only that the image is at least (at most) that
             bright there: it costs the model nothing while the model agrees and pulls it
             when not (a one-sided residual). False: clipped pixels are not read at all.
@@ -110,7 +111,7 @@ class PhotometricConfig:
     censor_clipped: bool = True
     saturation: float = 255.0
     black_level: float = 0.0
-    tone_curve: str = 'linear'
+    tone_curve: str = 'auto'
     max_iterations: int = 20
     converged_px: float = 0.01
     max_move_px: float = 6.0
@@ -196,6 +197,8 @@ class PhotometricPose:
             shutter's wobble, :mod:`.rows`); where ``applied``, the pose has them fitted and
             its covariance includes their uncertainty.
         tone_curve: the tone curve the fit's model met the pixels through.
+        other_curve: with ``tone_curve='auto'``, the other curve's fit (its pixels explained
+            less well), or None; see :func:`.variants.published_fit`.
     """
 
     rotation: np.ndarray
@@ -226,6 +229,7 @@ class PhotometricPose:
     proportions: ProportionCheck | None = field(repr=False, default=None)
     row_shifts: RowShifts | None = field(repr=False, default=None)
     tone_curve: str = 'linear'
+    other_curve: PhotometricPose | None = field(repr=False, default=None)
 
     @property
     def ambiguous(self) -> bool:
